@@ -1,0 +1,182 @@
+"""GENERATED from rig.dbc by `rigloop gen msgs` - do not edit.
+
+Message ids (ID_*), lengths (DLC_*), signal specs for canpack.getsig/setsig
+(start | length << 6 | signed << 11) and the DBC value tables.
+"""
+try:
+    from micropython import const
+except ImportError:
+    def const(x):
+        return x
+
+# HookLoad (RIG_IO -> CTRL)
+ID_HOOK_LOAD = const(0x100)
+DLC_HOOK_LOAD = const(8)
+HOOK_LOAD_COUNTS = const(3584)  # bits 0+24, signed, scale 1 counts
+HOOK_LOAD_ADC_STATUS = const(536)  # bits 24+8, unsigned, scale 1
+HOOK_LOAD_ADC_STATUS_OK = const(0)
+HOOK_LOAD_ADC_STATUS_OVER_RANGE = const(1)
+HOOK_LOAD_ADC_STATUS_UNDER_RANGE = const(2)
+HOOK_LOAD_ADC_STATUS_ADC_FAULT = const(3)
+HOOK_LOAD_SEQ = const(544)  # bits 32+8, unsigned, scale 1
+
+# BlockPosition (RIG_IO -> CTRL)
+ID_BLOCK_POSITION = const(0x101)
+DLC_BLOCK_POSITION = const(8)
+BLOCK_TRAVEL = const(1536)  # bits 0+24, unsigned, scale 0.0001 m
+LIMIT_TOP = const(88)  # bits 24+1, unsigned, scale 1
+LIMIT_BOTTOM = const(89)  # bits 25+1, unsigned, scale 1
+LASER_VALID = const(90)  # bits 26+1, unsigned, scale 1
+BLOCK_SEQ = const(544)  # bits 32+8, unsigned, scale 1
+
+# Tacho (RIG_IO -> CTRL)
+ID_TACHO = const(0x102)
+DLC_TACHO = const(8)
+PULSE_COUNT = const(1024)  # bits 0+16, unsigned, scale 1 pulses
+PULSE_PERIOD = const(1552)  # bits 16+24, unsigned, scale 1e-06 s
+TACHO_SEQ = const(552)  # bits 40+8, unsigned, scale 1
+
+# TopDriveFb (DRIVES -> CTRL)
+ID_TOP_DRIVE_FB = const(0x103)
+DLC_TOP_DRIVE_FB = const(8)
+SURFACE_TORQUE = const(3584)  # bits 0+24, signed, scale 0.01 N.m
+MOTOR_CURRENT = const(3096)  # bits 24+16, signed, scale 0.01 A
+DRIVE_FAULT = const(104)  # bits 40+1, unsigned, scale 1
+TOP_DRIVE_SEQ = const(560)  # bits 48+8, unsigned, scale 1
+
+# RigIO (RIG_IO -> CTRL)
+ID_RIG_IO = const(0x104)
+DLC_RIG_IO = const(2)
+ESTOP = const(64)  # bits 0+1, unsigned, scale 1
+RIG_IOSEQ = const(520)  # bits 8+8, unsigned, scale 1
+
+# DrawworksCmd (CTRL -> RIG_IO)
+ID_DRAWWORKS_CMD = const(0x200)
+DLC_DRAWWORKS_CMD = const(4)
+VELOCITY_CMD = const(3584)  # bits 0+24, signed, scale 1e-06 m/s
+DRAWWORKS_ENABLE = const(88)  # bits 24+1, unsigned, scale 1
+BRAKE = const(89)  # bits 25+1, unsigned, scale 1
+
+# TopDriveCmd (CTRL -> DRIVES)
+ID_TOP_DRIVE_CMD = const(0x201)
+DLC_TOP_DRIVE_CMD = const(4)
+DUTY_CMD = const(3072)  # bits 0+16, signed, scale 6.10352e-05
+TOP_DRIVE_ENABLE = const(80)  # bits 16+1, unsigned, scale 1
+
+# SetPoints (HMI -> CTRL)
+ID_SET_POINTS = const(0x300)
+DLC_SET_POINTS = const(8)
+WOB_SP = const(1536)  # bits 0+24, unsigned, scale 0.1 N
+RPM_SP = const(1048)  # bits 24+16, unsigned, scale 0.1 rpm
+ROP_LIMIT = const(1576)  # bits 40+24, unsigned, scale 1e-06 m/s
+
+# Limits (HMI -> CTRL)
+ID_LIMITS = const(0x301)
+DLC_LIMITS = const(8)
+TORQUE_LIMIT = const(1536)  # bits 0+24, unsigned, scale 0.01 N.m
+WOB_LIMIT = const(1560)  # bits 24+24, unsigned, scale 0.1 N
+
+# DrillPlan (HMI -> CTRL)
+ID_DRILL_PLAN = const(0x302)
+DLC_DRILL_PLAN = const(4)
+TARGET_DEPTH = const(1536)  # bits 0+24, unsigned, scale 0.0001 m
+
+# Command (HMI -> CTRL)
+ID_COMMAND = const(0x303)
+DLC_COMMAND = const(2)
+CMD = const(512)  # bits 0+8, unsigned, scale 1
+CMD_NONE = const(0)
+CMD_ARM = const(1)
+CMD_DISARM = const(2)
+CMD_START_AUTO = const(3)
+CMD_HOLD = const(4)
+CMD_RESUME = const(5)
+CMD_ABORT = const(6)
+CMD_RESET = const(7)
+CMD_TARE = const(8)
+CMD_MANUAL = const(9)
+CMD_SEQ = const(520)  # bits 8+8, unsigned, scale 1
+
+# ManualCmd (HMI -> CTRL)
+ID_MANUAL_CMD = const(0x304)
+DLC_MANUAL_CMD = const(8)
+MANUAL_VELOCITY = const(3584)  # bits 0+24, signed, scale 1e-06 m/s
+MANUAL_RPM = const(1048)  # bits 24+16, unsigned, scale 0.1 rpm
+
+# Heartbeat (HMI -> CTRL)
+ID_HEARTBEAT = const(0x305)
+DLC_HEARTBEAT = const(1)
+HEARTBEAT_COUNTER = const(512)  # bits 0+8, unsigned, scale 1
+
+# CtrlStatus (CTRL -> HMI)
+ID_CTRL_STATUS = const(0x400)
+DLC_CTRL_STATUS = const(8)
+STATE = const(256)  # bits 0+4, unsigned, scale 1
+STATE_IDLE = const(0)
+STATE_ARMED = const(1)
+STATE_DRILLING = const(2)
+STATE_HOLD = const(3)
+STATE_FAULT = const(4)
+STATE_ESTOP = const(5)
+SEQ_STEP = const(260)  # bits 4+4, unsigned, scale 1
+SEQ_STEP_NONE = const(0)
+SEQ_STEP_SETTLE = const(1)
+SEQ_STEP_TARE = const(2)
+SEQ_STEP_SPIN_UP = const(3)
+SEQ_STEP_LOWER = const(4)
+SEQ_STEP_DRILL = const(5)
+SEQ_STEP_PULL_OFF = const(6)
+SEQ_STEP_DONE = const(7)
+MODE = const(136)  # bits 8+2, unsigned, scale 1
+MODE_MANUAL = const(0)
+MODE_AUTO = const(1)
+SELECTED_LOOP = const(138)  # bits 10+2, unsigned, scale 1
+SELECTED_LOOP_NONE = const(0)
+SELECTED_LOOP_WOB = const(1)
+SELECTED_LOOP_ROP = const(2)
+SELECTED_LOOP_TORQUE = const(3)
+FAULT_CODE = const(528)  # bits 16+8, unsigned, scale 1
+FAULT_MASK = const(1048)  # bits 24+16, unsigned, scale 1
+STATUS_COUNTER = const(552)  # bits 40+8, unsigned, scale 1
+CONFIG_SOURCE = const(176)  # bits 48+2, unsigned, scale 1
+CONFIG_SOURCE_BUILTIN = const(0)
+CONFIG_SOURCE_FILE = const(1)
+CONFIG_SOURCE_FILE_INVALID_BUILTIN_USED = const(2)
+
+# CtrlMeas (CTRL -> HMI)
+ID_CTRL_MEAS = const(0x401)
+DLC_CTRL_MEAS = const(8)
+WOB = const(3584)  # bits 0+24, signed, scale 0.1 N
+BIT_RPM = const(3096)  # bits 24+16, signed, scale 0.1 rpm
+BIT_DEPTH = const(3624)  # bits 40+24, signed, scale 0.0001 m
+
+# CtrlMeas2 (CTRL -> HMI)
+ID_CTRL_MEAS2 = const(0x402)
+DLC_CTRL_MEAS2 = const(8)
+TORQUE_MEAS = const(3584)  # bits 0+24, signed, scale 0.01 N.m
+BLOCK_VELOCITY = const(3608)  # bits 24+24, signed, scale 1e-06 m/s
+HOOK_LOAD_N = const(3120)  # bits 48+16, signed, scale 10 N
+
+# CtrlAck (CTRL -> HMI)
+ID_CTRL_ACK = const(0x403)
+DLC_CTRL_ACK = const(4)
+ACK_ID = const(704)  # bits 0+11, unsigned, scale 1
+ACK_RESULT = const(528)  # bits 16+8, unsigned, scale 1
+ACK_RESULT_ACCEPTED = const(0)
+ACK_RESULT_OUT_OF_RANGE = const(1)
+ACK_RESULT_BAD_STATE = const(2)
+ACK_RESULT_UNKNOWN_COMMAND = const(3)
+ACK_RESULT_BAD_LENGTH = const(4)
+ACK_COUNT = const(536)  # bits 24+8, unsigned, scale 1
+
+# CtrlDiag (CTRL -> HMI)
+ID_CTRL_DIAG = const(0x404)
+DLC_CTRL_DIAG = const(8)
+BAD_FRAMES = const(1024)  # bits 0+16, unsigned, scale 1
+UNKNOWN_IDS = const(1040)  # bits 16+16, unsigned, scale 1
+REJECTED = const(1056)  # bits 32+16, unsigned, scale 1
+LOOP_EXCEPTIONS = const(560)  # bits 48+8, unsigned, scale 1
+STALE_INPUTS = const(568)  # bits 56+8, unsigned, scale 1
+
+# id -> expected data length, for rejecting frames of the wrong size
+DLC = {ID_HOOK_LOAD: DLC_HOOK_LOAD, ID_BLOCK_POSITION: DLC_BLOCK_POSITION, ID_TACHO: DLC_TACHO, ID_TOP_DRIVE_FB: DLC_TOP_DRIVE_FB, ID_RIG_IO: DLC_RIG_IO, ID_DRAWWORKS_CMD: DLC_DRAWWORKS_CMD, ID_TOP_DRIVE_CMD: DLC_TOP_DRIVE_CMD, ID_SET_POINTS: DLC_SET_POINTS, ID_LIMITS: DLC_LIMITS, ID_DRILL_PLAN: DLC_DRILL_PLAN, ID_COMMAND: DLC_COMMAND, ID_MANUAL_CMD: DLC_MANUAL_CMD, ID_HEARTBEAT: DLC_HEARTBEAT, ID_CTRL_STATUS: DLC_CTRL_STATUS, ID_CTRL_MEAS: DLC_CTRL_MEAS, ID_CTRL_MEAS2: DLC_CTRL_MEAS2, ID_CTRL_ACK: DLC_CTRL_ACK, ID_CTRL_DIAG: DLC_CTRL_DIAG}

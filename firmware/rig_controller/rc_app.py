@@ -1,0 +1,598 @@
+"""The rig controller: safety supervisor, sequencer, WOB/ROP/torque auto-driller with
+min-select, and the top-drive RPM loop.  Pure integer logic, no hardware, no clock.
+
+Inputs are attributes written by the protocol layer (``rc_protocol``) when frames
+arrive; :meth:`step` runs one control period of ``dt_us`` and leaves the commands in
+``vel_cmd_umps`` (+ lowers the block), ``duty_q14``, ``dw_enable``, ``brake`` and
+``td_enable``.  Units: force 0.1 N, travel 0.1 mm, velocity µm/s, speed 0.1 rpm,
+torque 0.01 N·m, duty Q14, time µs.
+
+Safe state (FAULT, ESTOP, IDLE): top drive disabled with duty 0, drawworks stopped
+with the brake set - never lowering.  HOLD lifts ``backoff_dmm`` at ``lift_umps``
+then stops, keeping rotation.  Any exception inside the step drives FAULT with
+F_LOOP_EXCEPTION and the safe outputs (the step itself never raises).
+
+Supervisor transitions (anything else is refused with ACK_BAD_STATE)::
+
+    IDLE     --ARM-->         ARMED     (no stop fault active, E-stop released)
+    ARMED    --DISARM-->      IDLE
+    ARMED    --START_AUTO-->  DRILLING  (sequencer from SETTLE)
+    DRILLING --HOLD-->        HOLD
+    DRILLING --MANUAL-->      ARMED     (driller takes over, bumpless)
+    DRILLING --done-->        ARMED
+    DRILLING --torque/WOB limit--> HOLD
+    HOLD     --RESUME-->      DRILLING  (re-tags bottom, then drills)
+    HOLD     --MANUAL-->      ARMED
+    ARMED/DRILLING/HOLD --ABORT--> IDLE
+    IDLE/ARMED/DRILLING/HOLD --stop fault--> FAULT
+    any      --E-stop input-->  ESTOP
+    FAULT    --RESET-->       IDLE      (only when no stop fault is still present)
+    ESTOP    --RESET-->       IDLE      (only with the E-stop input released)
+"""
+from fx import mulsh, sat, slew, ramp
+from pid import PID
+from gainsched import GainSchedule, VAR_DEPTH
+from rc_wob import WobEstimator
+from rc_rpm import Tacho
+from rc_codes import (IDLE, ARMED, DRILLING, HOLD, FAULT, ESTOP,
+                      SEQ_NONE, SEQ_SETTLE, SEQ_TARE, SEQ_SPIN_UP, SEQ_LOWER, SEQ_DRILL, SEQ_PULL_OFF, SEQ_DONE,
+                      SEL_NONE, SEL_WOB, SEL_ROP, SEL_TORQUE,
+                      CMD_NONE, CMD_ARM, CMD_DISARM, CMD_START_AUTO, CMD_HOLD, CMD_RESUME, CMD_ABORT,
+                      CMD_RESET, CMD_TARE, CMD_MANUAL,
+                      ACK_OK, ACK_BAD_STATE, ACK_UNKNOWN_COMMAND,
+                      F_ESTOP, F_WATCHDOG, F_SENSOR_TIMEOUT, F_HOOK_RANGE, F_HOOK_STUCK, F_HOOK_SPIKE,
+                      F_BLOCK_POS, F_TACH_MISSING, F_TORQUE_LIMIT, F_WOB_LIMIT, F_DRIVE, F_LIMIT_SWITCH,
+                      F_LOOP_EXCEPTION, F_CONFIG, F_TORQUE_RANGE, F_BAD_DT,
+                      FAULT_MASK_STOP, FAULT_MASK_HOLD)
+
+try:
+    from micropython import const
+except ImportError:
+    def const(x):
+        return x
+
+_T_MAX = const(0x1FFFFFFF)      # saturating µs timers
+HOOK_CODE_MAX = const(8388607)  # load-cell ADC rails: treated as NaN-like codes
+HOOK_CODE_MIN = const(-8388608)
+ADC_OK = const(0)
+N_SENSORS = const(5)            # hook load, block position, tacho, top drive, rig I/O
+TORQUE_SENSOR_MAX = const(8388000)
+
+
+def _pid_from(p, lo, hi):
+    c = PID(lo, hi)
+    c.set_gains(p["kp"][0], p["kp"][1], p["ki"][0], p["ki"][1], 0, 0, 0)
+    return c
+
+
+class RigController:
+    def __init__(self, cfg, config_source=0, config_error=None):
+        self.cfg = cfg
+        self.dt_nom = cfg["dt_us"]
+        L = cfg["limits"]
+        S = cfg["safety"]
+        Q = cfg["sequence"]
+        D = cfg["defaults"]
+        # limits (validated set points are kept within these)
+        self.wob_max = L["wob_max_dn"]
+        self.rpm_max = L["rpm_max_drpm"]
+        self.rop_max = L["rop_max_umps"]
+        self.torque_trip = L["torque_trip_cnm"]
+        self.torque_op_max = L["torque_op_max_cnm"]
+        self.vel_max = L["vel_max_umps"]
+        self.vel_slew = L["vel_slew_umps"]
+        self.depth_max = L["target_depth_max_dmm"]
+        self.duty_max = L["duty_max_q14"]
+        self.travel_max = L["travel_max_dmm"]
+        self.S = S
+        self.Q = Q
+        self.watchdog_us = S["watchdog_ms"] * 1000
+        self.sensor_timeout_us = S["sensor_timeout_ms"] * 1000
+        self.stuck_us = S["stuck_ms"] * 1000
+        self.tach_missing_us = S["tach_missing_ms"] * 1000
+        self.settle_us = Q["settle_ms"] * 1000
+        # estimators
+        self.wob_est = WobEstimator(cfg)
+        self.tacho = Tacho(2000000)
+        self.vel_alpha = cfg["filters"]["vel_alpha_q14"]
+        # loops: WOB (scheduled), ROP, torque -> block velocity; RPM -> duty
+        vm = self.vel_max
+        self.sched = GainSchedule(cfg["schedule"])
+        self.wob_pid = PID(-vm, vm)
+        self.sched.apply(0, self.wob_pid)
+        self.rop_pid = _pid_from(cfg["rop_pid"], -vm, vm)
+        self.tq_pid = _pid_from(cfg["torque_pid"], -vm, vm)
+        self.rpm_pid = _pid_from(cfg["rpm_pid"], 0, self.duty_max)
+        self.ff_m = cfg["rpm_pid"]["ff"][0]
+        self.ff_s = cfg["rpm_pid"]["ff"][1]
+        # --- inputs (written by the protocol layer) ---
+        self.hook_counts = 0
+        self.hook_status = ADC_OK
+        self.travel_dmm = 0
+        self.limit_top = 0
+        self.limit_bottom = 0
+        self.laser_valid = 0
+        self.pulse_count = 0
+        self.period_us = 0
+        self.torque_cnm = 0
+        self.drive_fault = 0
+        self.estop_in = 0
+        self.manual_vel_umps = 0
+        self.manual_drpm = 0
+        self.new_hook = False
+        self.new_block = False
+        self.new_tacho = False
+        self.age_us = [_T_MAX] * N_SENSORS  # per sensor message, since last receipt
+        self.host_age_us = _T_MAX
+        # --- set points (validated by the protocol layer) ---
+        self.wob_sp = D["wob_sp_dn"]
+        self.rpm_sp = D["rpm_sp_drpm"]
+        self.rop_limit = D["rop_limit_umps"]
+        self.torque_limit = D["torque_limit_cnm"]
+        self.wob_limit = D["wob_limit_dn"]
+        self.target_depth = D["target_depth_dmm"]
+        # --- state ---
+        self.state = IDLE
+        self.seq = SEQ_NONE
+        self.auto = False
+        self.selected = SEL_NONE
+        self.fault_code = F_CONFIG if config_source == 2 else 0
+        self.fault_mask = (1 << (F_CONFIG - 1)) if config_source == 2 else 0
+        self.config_source = config_source
+        self.config_error = config_error
+        self.loop_exceptions = 0
+        self.seq_timer_us = 0
+        self.stuck_us_acc = 0
+        self.last_counts = 0
+        self.spikes = 0
+        self.hook_dn = 0
+        self.hook_valid = False
+        self.wob_dn = 0
+        self.drpm = 0
+        self.vel_umps = 0        # filtered block velocity (ROP while drilling)
+        self.last_travel = 0
+        self.travel_primed = False
+        self.block_elapsed_us = 0
+        self.tag_travel = 0
+        self.depth_dmm = 0       # bit depth below tag
+        self.hold_target = 0     # travel to lift to in HOLD / PULL_OFF
+        self.wob_sp_r = 0        # ramped WOB set point
+        self.rpm_sp_r = 0        # ramped RPM set point
+        self.no_pulse_us = 0
+        # --- outputs ---
+        self.vel_cmd_umps = 0
+        self.duty_q14 = 0
+        self.dw_enable = 0
+        self.brake = 1
+        self.td_enable = 0
+        self.steps = 0
+
+    # ------------------------------------------------------------------ faults
+    def raise_fault(self, code):
+        """Record ``code`` and move to the state its class requires."""
+        bit = 1 << (code - 1)
+        self.fault_mask |= bit
+        self.fault_code = code
+        if code == F_ESTOP:
+            self.state = ESTOP
+        elif bit & FAULT_MASK_STOP:
+            if self.state != ESTOP:
+                self.state = FAULT
+        else:
+            return
+        if self.state == FAULT or self.state == ESTOP:
+            self.seq = SEQ_NONE
+            self.auto = False
+            self.selected = SEL_NONE
+        elif bit & FAULT_MASK_HOLD:
+            if self.state == DRILLING or self.state == ARMED:
+                self._enter_hold()
+
+    def _enter_hold(self):
+        self.state = HOLD
+        self.hold_target = self.travel_dmm - self.S["backoff_dmm"]
+        if self.hold_target < 0:
+            self.hold_target = 0
+
+    def stop_faults_active(self):
+        return self.fault_mask & FAULT_MASK_STOP
+
+    # ---------------------------------------------------------------- commands
+    def command(self, cmd):
+        """Apply an operator command; returns an ACK_* code (never raises)."""
+        st = self.state
+        if cmd == CMD_NONE:
+            return ACK_OK
+        if cmd == CMD_ARM:
+            if st == IDLE and not self.stop_faults_active() and not self.estop_in:
+                self.state = ARMED
+                self.auto = False
+                self._bumpless_to(self.vel_cmd_umps)
+                return ACK_OK
+            return ACK_BAD_STATE
+        if cmd == CMD_DISARM:
+            if st == ARMED:
+                self.state = IDLE
+                return ACK_OK
+            return ACK_BAD_STATE
+        if cmd == CMD_START_AUTO:
+            if st == ARMED:
+                self.state = DRILLING
+                self.auto = True
+                self.seq = SEQ_SETTLE
+                self.seq_timer_us = 0
+                return ACK_OK
+            return ACK_BAD_STATE
+        if cmd == CMD_HOLD:
+            if st == DRILLING:
+                self._enter_hold()
+                return ACK_OK
+            return ACK_BAD_STATE
+        if cmd == CMD_RESUME:
+            if st == HOLD and not (self.fault_mask & FAULT_MASK_STOP):
+                self.fault_mask &= ~FAULT_MASK_HOLD
+                self.state = DRILLING
+                self.auto = True
+                self.seq = SEQ_SPIN_UP if self.wob_est.tared else SEQ_SETTLE
+                self.seq_timer_us = 0
+                return ACK_OK
+            return ACK_BAD_STATE
+        if cmd == CMD_MANUAL:
+            if st == DRILLING or st == HOLD:
+                self.state = ARMED
+                self.auto = False
+                self.seq = SEQ_NONE
+                # the driller's stick starts where the auto-driller was (bumpless)
+                self.manual_vel_umps = self.vel_cmd_umps if self.vel_cmd_umps < 0 or st == DRILLING else 0
+                self.manual_drpm = self.rpm_sp_r
+                self.fault_mask &= ~FAULT_MASK_HOLD
+                return ACK_OK
+            if st == ARMED:
+                return ACK_OK
+            return ACK_BAD_STATE
+        if cmd == CMD_ABORT:
+            if st == ARMED or st == DRILLING or st == HOLD:
+                self.state = IDLE
+                self.seq = SEQ_NONE
+                self.auto = False
+                return ACK_OK
+            return ACK_BAD_STATE
+        if cmd == CMD_RESET:
+            if st == ESTOP:
+                if self.estop_in:
+                    return ACK_BAD_STATE
+                self.fault_mask = 0
+                self.fault_code = 0
+                self.state = IDLE
+                self._clear_sensor_checks()
+                return ACK_OK
+            if st == FAULT or st == IDLE:
+                self.fault_mask = 0
+                self.fault_code = 0
+                self._clear_sensor_checks()
+                if st == FAULT:
+                    self.state = IDLE
+                return ACK_OK
+            return ACK_BAD_STATE
+        if cmd == CMD_TARE:
+            if (st == IDLE or st == ARMED) and self.hook_valid:
+                self.wob_est.tare()
+                return ACK_OK
+            return ACK_BAD_STATE
+        return ACK_UNKNOWN_COMMAND
+
+    def _clear_sensor_checks(self):
+        self.stuck_us_acc = 0
+        self.spikes = 0
+        self.no_pulse_us = 0
+
+    def host_seen(self):
+        """A valid frame from the host/console arrived: feed the watchdog."""
+        self.host_age_us = 0
+
+    # -------------------------------------------------------------------- step
+    def step(self, dt_us):
+        """One control period.  Never raises: an exception drives the safe state."""
+        try:
+            self._step(dt_us)
+        except Exception:  # noqa: BLE001 - the loop must survive anything
+            self.loop_exceptions += 1
+            self.raise_fault(F_LOOP_EXCEPTION)
+            self._safe_outputs()
+
+    def _safe_outputs(self):
+        self.vel_cmd_umps = 0
+        self.duty_q14 = 0
+        self.dw_enable = 0
+        self.brake = 1
+        self.td_enable = 0
+
+    def _age(self, dt_us):
+        a = self.age_us
+        for i in range(N_SENSORS):
+            if a[i] < _T_MAX - dt_us:
+                a[i] += dt_us
+        if self.host_age_us < _T_MAX - dt_us:
+            self.host_age_us += dt_us
+
+    def _step(self, dt_us):
+        self.steps += 1
+        active = self.state == ARMED or self.state == DRILLING or self.state == HOLD
+        if dt_us * 2 < self.dt_nom or dt_us > self.dt_nom * 2:
+            self.raise_fault(F_BAD_DT)
+            dt_us = self.dt_nom
+        self._age(dt_us)
+        self._measure(dt_us)
+        # ---- supervisor checks, in order of severity ----
+        if self.estop_in:
+            if self.state != ESTOP or not (self.fault_mask & 1):
+                self.raise_fault(F_ESTOP)
+        if active:
+            if self.host_age_us > self.watchdog_us:
+                self.raise_fault(F_WATCHDOG)
+            for i in range(N_SENSORS):
+                if self.age_us[i] > self.sensor_timeout_us:
+                    self.raise_fault(F_SENSOR_TIMEOUT)
+                    break
+            if self.drive_fault:
+                self.raise_fault(F_DRIVE)
+        if self.state == ARMED or self.state == DRILLING or self.state == HOLD:
+            if self.torque_cnm > self.torque_trip or -self.torque_cnm > self.torque_trip:
+                if self.state != HOLD:
+                    self.raise_fault(F_TORQUE_LIMIT)
+            if self.wob_dn > self.wob_limit and self.wob_est.tared:
+                if self.state != HOLD:
+                    self.raise_fault(F_WOB_LIMIT)
+        # ---- act ----
+        st = self.state
+        if st == ARMED:
+            self._manual()
+        elif st == DRILLING:
+            self._auto(dt_us)
+        elif st == HOLD:
+            self._hold()
+        else:
+            self._safe_outputs()
+            self._track_all(0)
+            self.rpm_pid.reset(self.drpm, 0)
+            self.rpm_sp_r = self.drpm
+        # bottom limit switch: never lower into it
+        if self.limit_bottom and self.vel_cmd_umps > 0:
+            self.vel_cmd_umps = 0
+            if st == ARMED or st == DRILLING:
+                self.raise_fault(F_LIMIT_SWITCH)
+                self._safe_outputs()
+        if self.limit_top and self.vel_cmd_umps < 0:
+            self.vel_cmd_umps = 0
+        # final guarantee of the safe state
+        if self.state == FAULT or self.state == ESTOP or self.state == IDLE:
+            self._safe_outputs()
+
+    # ------------------------------------------------------------- measurement
+    def _measure(self, dt_us):
+        S = self.S
+        active = self.state == ARMED or self.state == DRILLING or self.state == HOLD
+        # hook load -> WOB, with range, stuck and spike plausibility
+        if self.new_hook:
+            self.new_hook = False
+            c = self.hook_counts
+            ok = self.hook_status == ADC_OK and HOOK_CODE_MIN < c < HOOK_CODE_MAX
+            h = self.wob_est.hook_from_counts(c) if ok else 0
+            if ok and not (S["hook_min_dn"] <= h <= S["hook_max_dn"]):
+                ok = False
+            if not ok:
+                self.hook_valid = False
+                if active:
+                    self.raise_fault(F_HOOK_RANGE)
+            else:
+                if self.hook_valid and (h - self.hook_dn > S["hook_spike_dn"] or self.hook_dn - h > S["hook_spike_dn"]):
+                    self.spikes += 1
+                    if self.spikes >= S["hook_spike_samples"]:
+                        if active:
+                            self.raise_fault(F_HOOK_SPIKE)
+                        self.hook_dn = h  # accept: it is a real step, or we are faulted anyway
+                        self.spikes = 0
+                    # else: reject the sample, keep the previous value
+                else:
+                    self.spikes = 0
+                    self.hook_dn = h
+                self.hook_valid = True
+                if c == self.last_counts:
+                    if self.stuck_us_acc < _T_MAX - self.dt_nom:
+                        self.stuck_us_acc += self.dt_nom
+                else:
+                    self.stuck_us_acc = 0
+                self.last_counts = c
+                self.wob_dn = self.wob_est.update(self.hook_dn, self.travel_dmm)
+        if active and self.stuck_us_acc > self.stuck_us:
+            self.raise_fault(F_HOOK_STUCK)
+        # block position -> velocity (ROP when drilling) and bit depth
+        if self.block_elapsed_us < _T_MAX - dt_us:
+            self.block_elapsed_us += dt_us
+        if self.new_block:
+            self.new_block = False
+            t = self.travel_dmm
+            if not self.laser_valid or t < 0 or t > self.travel_max:
+                if active:
+                    self.raise_fault(F_BLOCK_POS)
+            elif not self.travel_primed:
+                self.last_travel = t
+                self.travel_primed = True
+                self.block_elapsed_us = 0
+            else:
+                ms = self.block_elapsed_us // 1000
+                if ms < 1:
+                    ms = 1
+                d = sat(t - self.last_travel, -5000, 5000)
+                v = (d * 100000) // ms            # 0.1 mm per ms -> µm/s
+                self.vel_umps += mulsh(v - self.vel_umps, self.vel_alpha, 14)
+                self.last_travel = t
+                self.block_elapsed_us = 0
+        self.depth_dmm = self.travel_dmm - self.tag_travel if self.seq >= SEQ_DRILL else 0
+        # tachometer
+        self.drpm = self.tacho.update(self.pulse_count, self.period_us, dt_us)
+        # missing pulses: commanded to rotate (duty above rotate_duty_min) yet no pulse
+        # for tach_missing_ms
+        if self.duty_q14 > S["rotate_duty_min_q14"] and self.tacho.age_us != 0:
+            if self.no_pulse_us < _T_MAX - dt_us:
+                self.no_pulse_us += dt_us
+        else:
+            self.no_pulse_us = 0
+        if active and self.no_pulse_us > self.tach_missing_us:
+            self.raise_fault(F_TACH_MISSING)
+        # torque sensor range
+        if active and (self.torque_cnm > TORQUE_SENSOR_MAX or self.torque_cnm < -TORQUE_SENSOR_MAX):
+            self.raise_fault(F_TORQUE_RANGE)
+
+    # ------------------------------------------------------------------ loops
+    def _track_all(self, u):
+        self.wob_pid.track(u)
+        self.rop_pid.track(u)
+        self.tq_pid.track(u)
+
+    def _bumpless_to(self, u):
+        self.wob_pid.reset(self.wob_dn, u)
+        self.rop_pid.reset(self.vel_umps, u)
+        self.tq_pid.reset(self.torque_cnm, u)
+
+    def _rpm_loop(self, sp):
+        self.rpm_sp_r = ramp(self.rpm_sp_r, sp, self.Q["rpm_ramp_drpm"])
+        if self.rpm_sp_r <= 0 and sp <= 0:
+            self.rpm_pid.reset(self.drpm, 0)
+            self.duty_q14 = 0
+            self.td_enable = 0
+            return
+        ff = mulsh(self.rpm_sp_r, self.ff_m, self.ff_s)
+        u = self.rpm_pid.step(self.rpm_sp_r, self.drpm, True) + ff
+        self.duty_q14 = sat(u, 0, self.duty_max)
+        self.rpm_pid.note_limited(self.duty_q14 - ff)
+        self.td_enable = 1
+
+    def _apply_vel(self, u):
+        u = sat(u, -self.vel_max, self.vel_max)
+        u = slew(u, self.vel_cmd_umps, self.vel_slew)
+        self.vel_cmd_umps = u
+        self.dw_enable = 1
+        self.brake = 0
+        return u
+
+    def _manual(self):
+        """ARMED: the driller's commands; loops track so auto starts bumpless."""
+        u = self._apply_vel(self.manual_vel_umps)
+        self.wob_pid.step(self.wob_sp_r, self.wob_dn, False)
+        self.rop_pid.step(self.rop_limit, self.vel_umps, False)
+        self.tq_pid.step(self.torque_limit, self.torque_cnm, False)
+        self._track_all(u)
+        self.selected = SEL_NONE
+        self.wob_sp_r = self.wob_dn
+        self._rpm_loop(sat(self.manual_drpm, 0, self.rpm_max))
+
+    def _hold(self):
+        """Lift ``backoff_dmm`` at ``lift_umps``, then stop; keep rotating."""
+        if self.travel_dmm > self.hold_target and not self.limit_top:
+            u = self._apply_vel(-self.S["lift_umps"])
+        else:
+            u = self._apply_vel(0)
+        self._track_all(u)
+        self.selected = SEL_NONE
+        self.wob_sp_r = self.wob_dn
+        self._rpm_loop(self.rpm_sp)
+
+    def _auto(self, dt_us):
+        Q = self.Q
+        sq = self.seq
+        if self.seq_timer_us < _T_MAX - dt_us:
+            self.seq_timer_us += dt_us
+        if sq == SEQ_SETTLE:
+            # off bottom, block still, not rotating: wait for a steady hook load
+            u = self._apply_vel(0)
+            self._rpm_loop(0)
+            if self.seq_timer_us >= self.settle_us and self.hook_valid and self.rpm_sp_r == 0:
+                self._next(SEQ_TARE)
+        elif sq == SEQ_TARE:
+            u = self._apply_vel(0)
+            self._rpm_loop(0)
+            self.wob_est.tare()
+            self.wob_dn = self.wob_est.wob_dn
+            self._next(SEQ_SPIN_UP)
+        elif sq == SEQ_SPIN_UP:
+            u = self._apply_vel(0)
+            self._rpm_loop(self.rpm_sp)
+            err = self.drpm - self.rpm_sp
+            if err < 0:
+                err = -err
+            if self.rpm_sp_r == self.rpm_sp and err * 100 <= self.rpm_sp * Q["rpm_ok_pct"]:
+                self._next(SEQ_LOWER)
+        elif sq == SEQ_LOWER:
+            u = self._apply_vel(Q["approach_umps"])
+            self._rpm_loop(self.rpm_sp)
+            if self.wob_dn >= Q["tag_wob_dn"]:
+                self.tag_travel = self.travel_dmm
+                self.wob_sp_r = self.wob_dn
+                self._next(SEQ_DRILL)
+        elif sq == SEQ_DRILL:
+            self._rpm_loop(self.rpm_sp)
+            u = self._drill()
+            if self.travel_dmm - self.tag_travel >= self.target_depth:
+                self.hold_target = self.travel_dmm - Q["pulloff_dmm"]
+                if self.hold_target < 0:
+                    self.hold_target = 0
+                self._next(SEQ_PULL_OFF)
+        elif sq == SEQ_PULL_OFF:
+            if (self.travel_dmm > self.hold_target or self.wob_dn > Q["tag_wob_dn"]) and not self.limit_top:
+                u = self._apply_vel(-Q["pulloff_umps"])
+                self._rpm_loop(self.rpm_sp)
+            else:
+                u = self._apply_vel(0)
+                self._rpm_loop(0)
+                if self.rpm_sp_r == 0 and self.drpm <= Q["stop_drpm"]:
+                    self._next(SEQ_DONE)
+        else:  # SEQ_DONE
+            u = self._apply_vel(0)
+            self._rpm_loop(0)
+            self.state = ARMED
+            self.auto = False
+            self.seq = SEQ_NONE
+            self.manual_vel_umps = 0
+            self.manual_drpm = 0
+        if sq != SEQ_DRILL:
+            self._track_all(u)
+            self.selected = SEL_NONE
+
+    def _next(self, sq):
+        self.seq = sq
+        self.seq_timer_us = 0
+
+    def _drill(self):
+        """Auto-driller: WOB, ROP and torque loops propose a block velocity; the
+        smallest (most restrictive) drives; the others track it."""
+        self.wob_sp_r = ramp(self.wob_sp_r, self.wob_sp, self.Q["wob_ramp_dn"])
+        xv = self.depth_dmm if self.sched.variable == VAR_DEPTH else self.wob_sp_r
+        self.sched.apply(xv, self.wob_pid)
+        sel = self.selected
+        u_w = self.wob_pid.step(self.wob_sp_r, self.wob_dn, sel == SEL_WOB or sel == SEL_NONE)
+        u_r = self.rop_pid.step(self.rop_limit, self.vel_umps, sel == SEL_ROP)
+        u_t = self.tq_pid.step(self.torque_limit, self.torque_cnm, sel == SEL_TORQUE)
+        u = u_w
+        sel = SEL_WOB
+        if u_r < u:
+            u = u_r
+            sel = SEL_ROP
+        if u_t < u:
+            u = u_t
+            sel = SEL_TORQUE
+        self.selected = sel
+        applied = self._apply_vel(u)
+        if sel == SEL_WOB:
+            self.wob_pid.note_limited(applied)
+        else:
+            self.wob_pid.track(applied)
+        if sel == SEL_ROP:
+            self.rop_pid.note_limited(applied)
+        else:
+            self.rop_pid.track(applied)
+        if sel == SEL_TORQUE:
+            self.tq_pid.note_limited(applied)
+        else:
+            self.tq_pid.track(applied)
+        return applied

@@ -1,0 +1,81 @@
+"""States, sequencer steps, fault codes and command results of the rig controller.
+
+The numeric values are the DBC's value tables (CtrlStatus.State, .SeqStep,
+.SelectedLoop, CtrlAck.AckResult, Command.Cmd); ``tests/test_rc_codes.py`` checks
+that they agree with ``rig_msgs``.  Fault codes are reported in CtrlStatus.FaultCode
+(most recent) and CtrlStatus.FaultMask (bit n = code n+1 active).
+"""
+try:
+    from micropython import const
+except ImportError:
+    def const(x):
+        return x
+
+# supervisor states
+IDLE = const(0)
+ARMED = const(1)
+DRILLING = const(2)
+HOLD = const(3)
+FAULT = const(4)
+ESTOP = const(5)
+
+# sequencer steps (auto mode, state DRILLING)
+SEQ_NONE = const(0)
+SEQ_SETTLE = const(1)
+SEQ_TARE = const(2)
+SEQ_SPIN_UP = const(3)
+SEQ_LOWER = const(4)
+SEQ_DRILL = const(5)
+SEQ_PULL_OFF = const(6)
+SEQ_DONE = const(7)
+
+# auto-driller loop selection
+SEL_NONE = const(0)
+SEL_WOB = const(1)
+SEL_ROP = const(2)
+SEL_TORQUE = const(3)
+
+# commands (Command.Cmd)
+CMD_NONE = const(0)
+CMD_ARM = const(1)
+CMD_DISARM = const(2)
+CMD_START_AUTO = const(3)
+CMD_HOLD = const(4)
+CMD_RESUME = const(5)
+CMD_ABORT = const(6)
+CMD_RESET = const(7)
+CMD_TARE = const(8)
+CMD_MANUAL = const(9)
+
+# acknowledgement results (CtrlAck.AckResult)
+ACK_OK = const(0)
+ACK_OUT_OF_RANGE = const(1)
+ACK_BAD_STATE = const(2)
+ACK_UNKNOWN_COMMAND = const(3)
+ACK_BAD_LENGTH = const(4)
+
+# fault codes: what happened -> where the rig goes
+F_NONE = const(0)
+F_ESTOP = const(1)            # E-stop input -> ESTOP (latched until released + RESET)
+F_WATCHDOG = const(2)         # no valid host frame within watchdog_ms -> FAULT
+F_SENSOR_TIMEOUT = const(3)   # a sensor message older than sensor_timeout_ms -> FAULT
+F_HOOK_RANGE = const(4)       # load-cell status/code/value out of range -> FAULT
+F_HOOK_STUCK = const(5)       # load-cell counts identical for stuck_ms -> FAULT
+F_HOOK_SPIKE = const(6)       # rate-of-change limit broken on consecutive samples -> FAULT
+F_BLOCK_POS = const(7)        # laser invalid or travel outside its range -> FAULT
+F_TACH_MISSING = const(8)     # commanded to rotate but no tachometer pulses -> FAULT
+F_TORQUE_LIMIT = const(9)     # surface torque above twist-off protection -> HOLD (back off)
+F_WOB_LIMIT = const(10)       # WOB above the WOB limit -> HOLD (back off)
+F_DRIVE = const(11)           # top drive reports a fault -> FAULT
+F_LIMIT_SWITCH = const(12)    # bottom limit switch while lowering -> FAULT
+F_LOOP_EXCEPTION = const(13)  # unexpected exception in the control step -> FAULT
+F_CONFIG = const(14)          # config file invalid, built-in default used (warning only)
+F_TORQUE_RANGE = const(15)    # torque reading outside the sensor range -> FAULT
+F_BAD_DT = const(16)          # control step dt outside 0.5..2x nominal -> FAULT
+
+# faults that stop the rig (FAULT state) vs hold it (HOLD state); others are warnings
+FAULT_MASK_STOP = const((1 << (F_WATCHDOG - 1)) | (1 << (F_SENSOR_TIMEOUT - 1)) | (1 << (F_HOOK_RANGE - 1))
+                        | (1 << (F_HOOK_STUCK - 1)) | (1 << (F_HOOK_SPIKE - 1)) | (1 << (F_BLOCK_POS - 1))
+                        | (1 << (F_TACH_MISSING - 1)) | (1 << (F_DRIVE - 1)) | (1 << (F_LIMIT_SWITCH - 1))
+                        | (1 << (F_LOOP_EXCEPTION - 1)) | (1 << (F_TORQUE_RANGE - 1)) | (1 << (F_BAD_DT - 1)))
+FAULT_MASK_HOLD = const((1 << (F_TORQUE_LIMIT - 1)) | (1 << (F_WOB_LIMIT - 1)))

@@ -1,0 +1,260 @@
+"""Conformance vectors of the rig controller, runnable on CPython, on the MicroPython
+interpreter and on a board (``mpremote run``).
+
+A deterministic integer lab-rig stand-in (spring string, linear bit-rock law, first
+order top drive, LCG load-cell noise) produces sensor frames; a scripted console
+produces commands, set points and bad input.  Every frame crosses the real serial
+codec (COBS + CRC-16) into RigProtocol, and RigController runs each 10 ms step.
+
+Output: one line per step with the controller's outputs and state, then summary
+lines ``HEAP <bytes per step>``, ``LOCKED <ok|fail>``, ``US <mean µs per step>`` and
+``DIGEST <crc of the stream>``.  The per-step lines (everything before HEAP) must be
+identical on every interpreter; HEAP must be 0.
+
+Usage from Python: ``run(steps, measure)``; from the host: ``rigloop fw check``.
+"""
+import sys
+import gc
+
+import rig_msgs as M
+from canpack import setsig
+from crc16 import crc16
+from serial_frame import FrameCodec
+from rc_app import RigController
+from rc_protocol import RigProtocol
+from rc_defaults import BUILTIN
+import rc_codes as C
+
+try:
+    import micropython
+    _MP = True
+except ImportError:
+    _MP = False
+
+try:
+    from time import ticks_us, ticks_diff
+except ImportError:
+    import time
+
+    def ticks_us():
+        return time.perf_counter_ns() // 1000
+
+    def ticks_diff(a, b):
+        return a - b
+
+DT_US = 10000
+
+
+class Plant:
+    """Integer stand-in for the lab rig; units: µm, 0.1 N, 0.1 rpm, 0.01 N·m."""
+
+    def __init__(self):
+        self.z_um = 0                 # block travel from top
+        self.v_umps = 0
+        self.rock_um = 3000           # rock surface 3 mm below the start
+        self.drilled_um = 0
+        self.rop_frac = 0             # sub-µm remainder of drilling, in µm * 100
+        self.drpm = 0
+        self.tq_cnm = 0
+        self.w0_dn = 4000             # off-bottom hook load 400 N
+        self.wob_dn = 0
+        self.pulses = 0
+        self.phase = 0                # 0.1 rev * µs units accumulator
+        self.period_us = 0
+        self.seed = 12345
+        self.stuck = False
+        self.stuck_counts = 0
+        self.estop = 0
+
+    def rnd(self, span):
+        self.seed = (self.seed * 1103515245 + 12345) & 0x3FFFFFFF
+        return (self.seed >> 12) % (2 * span + 1) - span
+
+    def step(self, vel_cmd, duty, td_en):
+        # drawworks: first-order velocity follower (tau ~ 40 ms)
+        self.v_umps += (vel_cmd - self.v_umps) // 4
+        self.z_um += self.v_umps // 100       # µm/s * 10 ms
+        if self.z_um <= 0:                    # top stop
+            self.z_um = 0
+            if self.v_umps < 0:
+                self.v_umps = 0
+        pen = self.z_um - self.rock_um - self.drilled_um
+        self.wob_dn = (pen * 2) // 10 if pen > 0 else 0
+        # top drive: first-order speed response, torque load
+        tgt = (duty * 15000) // 16384 if td_en else 0
+        tgt -= self.tq_cnm // 2
+        if tgt < 0:
+            tgt = 0
+        self.drpm += (tgt - self.drpm) // 8
+        self.tq_cnm = (10 if self.drpm > 0 else 0) + (self.wob_dn * 48) // 1000
+        # bit-rock: ROP = WOB * RPM / K (µm/s), integrated with a remainder
+        rop100 = (self.wob_dn * self.drpm) // 180      # µm/s * 100
+        self.rop_frac += rop100                          # per 10 ms -> µm*100 per s * 0.01
+        self.drilled_um += self.rop_frac // 10000
+        self.rop_frac %= 10000
+        # tachometer: one pulse per revolution
+        if self.drpm > 0:
+            self.phase += self.drpm * DT_US // 10     # rpm*µs
+            while self.phase >= 60000000:
+                self.phase -= 60000000
+                self.pulses = (self.pulses + 1) & 0xFFFF
+                self.period_us = 600000000 // self.drpm
+
+    def hook_counts(self):
+        if self.stuck:
+            return self.stuck_counts
+        hook = self.w0_dn - self.wob_dn
+        return hook * 839 + self.rnd(40)
+
+
+class Script:
+    """Console events by step number (bad input included)."""
+
+    def __init__(self):
+        self.b = bytearray(8)
+
+
+def _frame(codec, out, can_id, buf, dlc, rx, proto):
+    n = codec.encode(can_id, buf, dlc, out)
+    i = 0
+    while i < n:
+        if rx.feed(out[i]):
+            proto.on_frame(rx.can_id, rx.data, rx.dlc)
+        i += 1
+
+
+def run(steps=3000, measure=True, emit=None):
+    ctrl = RigController(BUILTIN)
+    proto = RigProtocol(ctrl)
+    plant = Plant()
+    tx = FrameCodec()     # rig side encoder
+    rx = FrameCodec()     # controller side decoder
+    out = bytearray(16)
+    wire = bytearray(16)
+    b_hl = bytearray(M.DLC_HOOK_LOAD)
+    b_bp = bytearray(M.DLC_BLOCK_POSITION)
+    b_ta = bytearray(M.DLC_TACHO)
+    b_td = bytearray(M.DLC_TOP_DRIVE_FB)
+    b_io = bytearray(M.DLC_RIG_IO)
+    b_cmd = bytearray(M.DLC_COMMAND)
+    b_sp = bytearray(M.DLC_SET_POINTS)
+    b_lim = bytearray(M.DLC_LIMITS)
+    b_hb = bytearray(M.DLC_HEARTBEAT)
+    b_dp = bytearray(M.DLC_DRILL_PLAN)
+    garbage = bytearray(b"\x11\x00\x22\x00\x7f\x00\x05\x00")
+    digest = 0xFFFF
+    heap_bytes = 0
+    heap_steps = 0
+    locked_ok = True
+    t_us = 0
+    t_n = 0
+    line = []
+    for k in range(steps):
+        # ---- scripted console ----
+        cmd = 0
+        if k == 5:
+            cmd = C.CMD_ARM
+        elif k == 8:
+            setsig(b_dp, M.TARGET_DEPTH, 60)       # 6 mm below tag
+            _frame(tx, out, M.ID_DRILL_PLAN, b_dp, M.DLC_DRILL_PLAN, rx, proto)
+        elif k == 10:
+            cmd = C.CMD_START_AUTO
+        elif k == 700:
+            setsig(b_sp, M.WOB_SP, 99999)          # beyond the WOB limit -> NACK
+            setsig(b_sp, M.RPM_SP, 6000)
+            setsig(b_sp, M.ROP_LIMIT, 3000)
+            _frame(tx, out, M.ID_SET_POINTS, b_sp, M.DLC_SET_POINTS, rx, proto)
+        elif k == 900:
+            setsig(b_sp, M.WOB_SP, 2000)
+            _frame(tx, out, M.ID_SET_POINTS, b_sp, M.DLC_SET_POINTS, rx, proto)
+        elif k == 1300:
+            setsig(b_lim, M.TORQUE_LIMIT, 90)      # operating torque limit below the WOB demand
+            setsig(b_lim, M.WOB_LIMIT, 3000)
+            _frame(tx, out, M.ID_LIMITS, b_lim, M.DLC_LIMITS, rx, proto)
+        elif k == 1600:
+            _frame(tx, out, 0x7FF, garbage, 8, rx, proto)             # unknown id
+            _frame(tx, out, M.ID_SET_POINTS, garbage, 3, rx, proto)   # wrong length
+            # corrupt serial bytes: flip a byte of an encoded frame
+            n = tx.encode(M.ID_HEARTBEAT, b_hb, 1, wire)
+            wire[2] ^= 0x40
+            for i in range(n):
+                rx.feed(wire[i])
+        elif k == 2400:
+            plant.stuck = True
+            plant.stuck_counts = plant.hook_counts()
+        elif k == 2600:
+            plant.stuck = False
+            cmd = C.CMD_RESET
+        elif k == 2610:
+            cmd = C.CMD_ARM
+        elif k == 2800:
+            plant.estop = 1
+        if cmd:
+            setsig(b_cmd, M.CMD, cmd)
+            setsig(b_cmd, M.CMD_SEQ, k & 0xFF)
+            _frame(tx, out, M.ID_COMMAND, b_cmd, M.DLC_COMMAND, rx, proto)
+        # ---- sensors -> frames (rig side, not part of the measured step) ----
+        setsig(b_hl, M.HOOK_LOAD_COUNTS, plant.hook_counts())
+        setsig(b_bp, M.BLOCK_TRAVEL, plant.z_um // 100)
+        setsig(b_bp, M.LASER_VALID, 1)
+        setsig(b_bp, M.LIMIT_TOP, 1 if plant.z_um <= 0 else 0)
+        setsig(b_ta, M.PULSE_COUNT, plant.pulses)
+        setsig(b_ta, M.PULSE_PERIOD, plant.period_us)
+        setsig(b_td, M.SURFACE_TORQUE, plant.tq_cnm)
+        setsig(b_io, M.ESTOP, plant.estop)
+        setsig(b_hb, M.HEARTBEAT_COUNTER, k & 0xFF)
+        # ---- the measured part: receive, step, transmit ----
+        if measure and _MP:
+            gc.collect()
+            gc.disable()
+            a0 = gc.mem_alloc()
+            micropython.heap_lock()
+        t0 = ticks_us()
+        try:
+            _frame(tx, out, M.ID_HOOK_LOAD, b_hl, M.DLC_HOOK_LOAD, rx, proto)
+            _frame(tx, out, M.ID_BLOCK_POSITION, b_bp, M.DLC_BLOCK_POSITION, rx, proto)
+            _frame(tx, out, M.ID_TACHO, b_ta, M.DLC_TACHO, rx, proto)
+            _frame(tx, out, M.ID_TOP_DRIVE_FB, b_td, M.DLC_TOP_DRIVE_FB, rx, proto)
+            _frame(tx, out, M.ID_RIG_IO, b_io, M.DLC_RIG_IO, rx, proto)
+            if k % 10 == 0 and not (1800 <= k < 1900):   # heartbeats; a silent link at 1.8-1.9 s
+                _frame(tx, out, M.ID_HEARTBEAT, b_hb, M.DLC_HEARTBEAT, rx, proto)
+            ctrl.step(DT_US)
+            nq = proto.collect()
+            q = 0
+            while q < nq:
+                n = tx.encode(proto.q_id[q], proto.q_buf[q], proto.q_dlc[q], wire)
+                digest = crc16(wire, 0, n, digest)
+                q += 1
+        except MemoryError:
+            locked_ok = False
+        t1 = ticks_us()
+        if measure and _MP:
+            micropython.heap_unlock()
+            heap_bytes += gc.mem_alloc() - a0
+            heap_steps += 1
+            gc.enable()
+        t_us += ticks_diff(t1, t0)
+        t_n += 1
+        plant.step(ctrl.vel_cmd_umps, ctrl.duty_q14, ctrl.td_enable)
+        line = "%d %d %d %d %d %d %d %d %d %d" % (k, ctrl.vel_cmd_umps, ctrl.duty_q14, ctrl.state, ctrl.seq,
+                                                ctrl.selected, ctrl.fault_mask, ctrl.wob_dn, ctrl.drpm,
+                                                ctrl.depth_dmm)
+        if emit is not None:
+            emit(line)
+        else:
+            print(line)
+    res = (heap_bytes // heap_steps if heap_steps else 0, locked_ok, t_us // t_n if t_n else 0, digest)
+    return res
+
+
+def main(steps=3000):
+    heap, ok, us, digest = run(steps)
+    print("HEAP %d" % heap)
+    print("LOCKED %s" % ("ok" if ok else "fail"))
+    print("US %d" % us)
+    print("DIGEST %04x" % digest)
+    print("IMPL %s" % sys.implementation.name)
+
+
+if __name__ == "__main__":
+    main()

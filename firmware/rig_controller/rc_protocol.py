@@ -1,0 +1,199 @@
+"""Rig controller <-> bus: decode received frames into the controller, validate set
+points, and pack the controller's commands and status.
+
+Message layouts come from ``rig_msgs`` (generated from rig.dbc).  Transport-neutral:
+the board layer (CAN) and the serial link both call :meth:`on_frame` with
+``(can_id, data, dlc)`` and send what :meth:`collect` queues.
+
+Bad input: a known id with the wrong length is counted in ``bad_frames`` and dropped;
+an unknown id is counted in ``unknown_ids``; a set point or limit out of range is
+refused with CtrlAck OUT_OF_RANGE (the previous value stays - never clamped) and
+counted in ``rejected``.
+"""
+import rig_msgs as M
+from canpack import getsig, setsig
+from rc_codes import ACK_OK, ACK_OUT_OF_RANGE, ACK_BAD_STATE, ARMED
+
+try:
+    from micropython import const
+except ImportError:
+    def const(x):
+        return x
+
+STATUS_EVERY = const(10)  # status frames every 10th step (10 Hz at 100 Hz control)
+ACK_SLOTS = const(4)
+MAX_TX = const(2 + 4 + ACK_SLOTS)
+
+
+class RigProtocol:
+    def __init__(self, ctrl):
+        self.c = ctrl
+        self.bad_frames = 0
+        self.unknown_ids = 0
+        self.rejected = 0
+        self.status_counter = 0
+        self.b_dw = bytearray(M.DLC_DRAWWORKS_CMD)
+        self.b_td = bytearray(M.DLC_TOP_DRIVE_CMD)
+        self.b_st = bytearray(M.DLC_CTRL_STATUS)
+        self.b_m1 = bytearray(M.DLC_CTRL_MEAS)
+        self.b_m2 = bytearray(M.DLC_CTRL_MEAS2)
+        self.b_dg = bytearray(M.DLC_CTRL_DIAG)
+        self.b_ack = [bytearray(M.DLC_CTRL_ACK) for _ in range(ACK_SLOTS)]
+        self.n_ack = 0
+        self.ack_count = 0
+        # transmit queue filled by collect(): q_id[i], q_buf[i], q_dlc[i] for i < n
+        self.q_id = [0] * MAX_TX
+        self.q_buf = [self.b_dw] * MAX_TX
+        self.q_dlc = [0] * MAX_TX
+
+    # ------------------------------------------------------------------ receive
+    def on_frame(self, can_id, d, dlc):
+        exp = M.DLC.get(can_id, -1)
+        if exp < 0:
+            self.unknown_ids += 1
+            return
+        if dlc != exp:
+            self.bad_frames += 1
+            return
+        c = self.c
+        a = c.age_us
+        if can_id == M.ID_HOOK_LOAD:
+            c.hook_counts = getsig(d, M.HOOK_LOAD_COUNTS)
+            c.hook_status = getsig(d, M.HOOK_LOAD_ADC_STATUS)
+            c.new_hook = True
+            a[0] = 0
+        elif can_id == M.ID_BLOCK_POSITION:
+            c.travel_dmm = getsig(d, M.BLOCK_TRAVEL)
+            c.limit_top = getsig(d, M.LIMIT_TOP)
+            c.limit_bottom = getsig(d, M.LIMIT_BOTTOM)
+            c.laser_valid = getsig(d, M.LASER_VALID)
+            c.new_block = True
+            a[1] = 0
+        elif can_id == M.ID_TACHO:
+            c.pulse_count = getsig(d, M.PULSE_COUNT)
+            c.period_us = getsig(d, M.PULSE_PERIOD)
+            a[2] = 0
+        elif can_id == M.ID_TOP_DRIVE_FB:
+            c.torque_cnm = getsig(d, M.SURFACE_TORQUE)
+            c.drive_fault = getsig(d, M.DRIVE_FAULT)
+            a[3] = 0
+        elif can_id == M.ID_RIG_IO:
+            c.estop_in = getsig(d, M.ESTOP)
+            a[4] = 0
+        elif can_id == M.ID_HEARTBEAT:
+            c.host_seen()
+        elif can_id == M.ID_COMMAND:
+            c.host_seen()
+            self._ack(can_id, c.command(getsig(d, M.CMD)))
+        elif can_id == M.ID_SET_POINTS:
+            c.host_seen()
+            w = getsig(d, M.WOB_SP)
+            r = getsig(d, M.RPM_SP)
+            q = getsig(d, M.ROP_LIMIT)
+            if w > c.wob_max or w > c.wob_limit or r > c.rpm_max or q > c.rop_max:
+                self._reject(can_id)
+            else:
+                c.wob_sp = w
+                c.rpm_sp = r
+                c.rop_limit = q
+                self._ack(can_id, ACK_OK)
+        elif can_id == M.ID_LIMITS:
+            c.host_seen()
+            t = getsig(d, M.TORQUE_LIMIT)
+            w = getsig(d, M.WOB_LIMIT)
+            if t > c.torque_op_max or w > c.wob_max or w < c.wob_sp:
+                self._reject(can_id)
+            else:
+                c.torque_limit = t
+                c.wob_limit = w
+                self._ack(can_id, ACK_OK)
+        elif can_id == M.ID_DRILL_PLAN:
+            c.host_seen()
+            t = getsig(d, M.TARGET_DEPTH)
+            if t <= 0 or t > c.depth_max:
+                self._reject(can_id)
+            else:
+                c.target_depth = t
+                self._ack(can_id, ACK_OK)
+        elif can_id == M.ID_MANUAL_CMD:
+            c.host_seen()
+            v = getsig(d, M.MANUAL_VELOCITY)
+            r = getsig(d, M.MANUAL_RPM)
+            if v > c.vel_max or -v > c.vel_max or r > c.rpm_max:
+                self._reject(can_id)
+            elif c.state == ARMED:
+                c.manual_vel_umps = v
+                c.manual_drpm = r
+            # outside ARMED the stream is ignored: the driller takes over with MANUAL
+        # our own outputs echoed on the bus: nothing to do
+
+    def _reject(self, can_id):
+        self.rejected += 1
+        self._ack(can_id, ACK_OUT_OF_RANGE)
+
+    def _ack(self, can_id, result):
+        if result == ACK_BAD_STATE:
+            self.rejected += 1
+        if self.n_ack >= ACK_SLOTS:
+            return  # more than ACK_SLOTS commands in one step: later acks dropped
+        b = self.b_ack[self.n_ack]
+        self.ack_count = (self.ack_count + 1) & 0xFF
+        setsig(b, M.ACK_ID, can_id)
+        setsig(b, M.ACK_RESULT, result)
+        setsig(b, M.ACK_COUNT, self.ack_count)
+        self.n_ack += 1
+
+    # ----------------------------------------------------------------- transmit
+    def _q(self, i, can_id, buf):
+        self.q_id[i] = can_id
+        self.q_buf[i] = buf
+        self.q_dlc[i] = len(buf)
+        return i + 1
+
+    def collect(self):
+        """Pack this step's frames; returns how many are queued in q_*."""
+        c = self.c
+        b = self.b_dw
+        setsig(b, M.VELOCITY_CMD, c.vel_cmd_umps)
+        setsig(b, M.DRAWWORKS_ENABLE, c.dw_enable)
+        setsig(b, M.BRAKE, c.brake)
+        b = self.b_td
+        setsig(b, M.DUTY_CMD, c.duty_q14)
+        setsig(b, M.TOP_DRIVE_ENABLE, c.td_enable)
+        n = self._q(0, M.ID_DRAWWORKS_CMD, self.b_dw)
+        n = self._q(n, M.ID_TOP_DRIVE_CMD, self.b_td)
+        i = 0
+        while i < self.n_ack:
+            n = self._q(n, M.ID_CTRL_ACK, self.b_ack[i])
+            i += 1
+        self.n_ack = 0
+        if c.steps % STATUS_EVERY == 0:
+            self.status_counter = (self.status_counter + 1) & 0xFF
+            b = self.b_st
+            setsig(b, M.STATE, c.state)
+            setsig(b, M.SEQ_STEP, c.seq)
+            setsig(b, M.MODE, 1 if c.auto else 0)
+            setsig(b, M.SELECTED_LOOP, c.selected)
+            setsig(b, M.FAULT_CODE, c.fault_code)
+            setsig(b, M.FAULT_MASK, c.fault_mask)
+            setsig(b, M.STATUS_COUNTER, self.status_counter)
+            setsig(b, M.CONFIG_SOURCE, c.config_source)
+            b = self.b_m1
+            setsig(b, M.WOB, c.wob_dn)
+            setsig(b, M.BIT_RPM, c.drpm)
+            setsig(b, M.BIT_DEPTH, c.depth_dmm)
+            b = self.b_m2
+            setsig(b, M.TORQUE_MEAS, c.torque_cnm)
+            setsig(b, M.BLOCK_VELOCITY, c.vel_umps)
+            setsig(b, M.HOOK_LOAD_N, c.hook_dn // 100)
+            b = self.b_dg
+            setsig(b, M.BAD_FRAMES, self.bad_frames)
+            setsig(b, M.UNKNOWN_IDS, self.unknown_ids)
+            setsig(b, M.REJECTED, self.rejected)
+            setsig(b, M.LOOP_EXCEPTIONS, c.loop_exceptions)
+            setsig(b, M.STALE_INPUTS, c.tacho.bad_jumps)
+            n = self._q(n, M.ID_CTRL_STATUS, self.b_st)
+            n = self._q(n, M.ID_CTRL_MEAS, self.b_m1)
+            n = self._q(n, M.ID_CTRL_MEAS2, self.b_m2)
+            n = self._q(n, M.ID_CTRL_DIAG, self.b_dg)
+        return n

@@ -1,0 +1,1 @@
+"""rigloop HIL: the rig emulator (plant, sensors, transports, scenarios, runner)."""

@@ -1,0 +1,180 @@
+"""Rig controller configuration: engineering units in, firmware integers out.
+
+The rig controller reads ``rig_config.json`` (integers only, so single-precision
+boards and CPython compute bit-identical gains).  This module is the one place that
+converts an engineering description (SI units, floats) into that file, and it also
+generates the firmware's built-in default (``firmware/rig_controller/rc_defaults.py``)
+from :func:`lab_rig`, so the default and the file format cannot drift apart.
+
+Firmware units: force 0.1 N, travel/depth 0.1 mm, velocity µm/s, speed 0.1 rpm,
+torque 0.01 N·m, duty Q14, time ms (or µs for dt).
+"""
+from __future__ import annotations
+
+import copy
+import json
+from pathlib import Path
+
+from .fxhost import gain_from_float
+
+CONFIG_VERSION = 1
+
+
+def lab_rig() -> dict:
+    """Engineering defaults for the thesis lab rig (Drillbotics, 1.125 in bit,
+    0.375 in aluminium pipe that twists off near 3.6 N·m, WOB up to ~35 kg)."""
+    return {
+        "dt_s": 0.01,
+        "load_cell": {"full_scale_n": 1000.0, "counts_full_scale": 8388607, "offset_counts": 0},
+        # WOB correction vs block travel (thesis fig. 4.6 corrects up to ~16 lbf); flat
+        # until the rig is calibrated.
+        "wob_correction": {"travel_m": [0.0, 0.5], "correction_n": [0.0, 0.0]},
+        "limits": {
+            "wob_max_n": 343.0, "rpm_max": 1200.0, "rop_max_m_s": 0.005,
+            "torque_trip_nm": 3.0, "torque_op_max_nm": 2.8, "vel_max_m_s": 0.02,
+            "accel_max_m_s2": 0.05, "target_depth_max_m": 0.5, "duty_max": 1.0,
+            "travel_max_m": 1.0,
+        },
+        "safety": {
+            "watchdog_s": 0.5, "sensor_timeout_s": 0.1, "stuck_s": 1.0,
+            "hook_spike_n": 100.0, "hook_spike_samples": 3, "tach_missing_s": 1.5,
+            "hook_min_n": -50.0, "hook_max_n": 990.0, "backoff_m": 0.005,
+            "lift_m_s": 0.002, "rotate_duty_min": 0.05,
+        },
+        "sequence": {
+            "settle_s": 1.0, "tag_wob_n": 10.0, "approach_m_s": 0.001,
+            "pulloff_m_s": 0.003, "pulloff_m": 0.01, "wob_ramp_n_s": 100.0,
+            "rpm_ramp_rpm_s": 500.0, "rpm_ok_frac": 0.1, "stop_rpm": 5.0,
+        },
+        # WOB PID: velocity command (m/s) per N of WOB error.  Scheduled on bit depth.
+        "wob_pid": {
+            "variable": "depth", "x": [0.0, 0.2, 0.4],
+            "kp": [1.0e-4, 0.9e-4, 0.8e-4], "ki": [6.0e-5, 5.4e-5, 4.8e-5],
+            "kd": [0.0, 0.0, 0.0], "tf_s": [0.05, 0.05, 0.05],
+        },
+        "rop_pid": {"kp": 0.2, "ki": 2.0},            # (m/s)/(m/s), 1/s
+        "torque_pid": {"kp": 2.0e-3, "ki": 4.0e-3},   # (m/s) per N·m, per N·m·s
+        "rpm_pid": {"kp": 0.5 / 16384 * 10, "ki": 1.6 / 16384 * 10, "ff": 1.0 / 1500.0},  # duty per rpm
+        "defaults": {"wob_sp_n": 150.0, "rpm_sp": 600.0, "rop_limit_m_s": 0.003,
+                     "torque_limit_nm": 2.5, "wob_limit_n": 300.0, "target_depth_m": 0.02},
+        "filters": {"hook_tau_s": 0.05, "vel_tau_s": 0.1},
+    }
+
+
+def _i(x: float) -> int:
+    return int(round(x))
+
+
+def _alpha_q14(tau: float, dt: float) -> int:
+    """Q14 weight of the new sample for a first-order low-pass: dt/(tau+dt)."""
+    return max(1, min(16384, _i(16384 * dt / (tau + dt))))
+
+
+def to_firmware(eng: dict) -> dict:
+    """Convert an engineering description to the firmware config dict.
+
+    Raises ValueError naming the key when a value cannot be represented."""
+    e = copy.deepcopy(eng)
+    dt = float(e["dt_s"])
+    if not (0.0005 <= dt <= 0.1):
+        raise ValueError("dt_s must be within 0.0005..0.1 s")
+    lc = e["load_cell"]
+    dn_per_count = lc["full_scale_n"] * 10.0 / lc["counts_full_scale"]
+    gm, gs = gain_from_float(dn_per_count)
+    L, S, Q = e["limits"], e["safety"], e["sequence"]
+    steps = lambda s: max(1, _i(s / dt))  # noqa: E731
+    ms = lambda s: _i(s * 1000)  # noqa: E731
+    sched = e["wob_pid"]
+    # per-step WOB gains: input 0.1 N, output µm/s
+    kp = [k * 1e6 / 10 for k in sched["kp"]]
+    ki = [k * 1e6 / 10 * dt for k in sched["ki"]]
+    kd = [k * 1e6 / 10 / (tf + dt) for k, tf in zip(sched["kd"], sched["tf_s"])]
+    da = [_i(16384 * tf / (tf + dt)) for tf in sched["tf_s"]]
+    xunit = 1e4 if sched["variable"] == "depth" else 10.0
+
+    def column(vals, what, min_shift=0):
+        big = max(abs(v) for v in vals)
+        if big == 0:
+            return [0] * len(vals), max(min_shift, 0)
+        _, s = gain_from_float(big)
+        s = max(s, min_shift)
+        ms_ = [_i(v * (1 << s)) for v in vals]
+        if any(abs(m) >= 16384 for m in ms_):
+            raise ValueError(f"wob_pid.{what}: gain too large for the firmware format")
+        return ms_, s
+
+    kp_m, kp_s = column(kp, "kp")
+    ki_m, ki_s = column(ki, "ki", 8)
+    kd_m, kd_s = column(kd, "kd")
+
+    def pid2(p, kin, kout, name):
+        """kp/ki scaled from (out unit / in unit) with unit factors kin -> kout."""
+        f = kout / kin
+        km, ks = gain_from_float(p["kp"] * f)
+        im, is_ = gain_from_float(p["ki"] * f * dt)
+        if is_ < 8:
+            raise ValueError(f"{name}.ki too large for the firmware format")
+        return {"kp": [km, ks], "ki": [im, is_]}
+
+    rop = pid2(e["rop_pid"], 1e6, 1e6, "rop_pid")          # µm/s per µm/s
+    tq = pid2(e["torque_pid"], 100.0, 1e6, "torque_pid")    # µm/s per 0.01 N·m
+    rpm = pid2(e["rpm_pid"], 10.0, 16384.0, "rpm_pid")      # Q14 duty per 0.1 rpm
+    rpm["ff"] = list(gain_from_float(e["rpm_pid"]["ff"] * 16384 / 10.0))
+    D = e["defaults"]
+    wc = e["wob_correction"]
+    cfg = {
+        "version": CONFIG_VERSION,
+        "dt_us": _i(dt * 1e6),
+        "hookload": {"offset_counts": int(lc["offset_counts"]), "gain": [gm, gs]},
+        "wob_correction": {"travel_dmm": [_i(t * 1e4) for t in wc["travel_m"]],
+                           "corr_dn": [_i(c * 10) for c in wc["correction_n"]]},
+        "limits": {
+            "wob_max_dn": _i(L["wob_max_n"] * 10), "rpm_max_drpm": _i(L["rpm_max"] * 10),
+            "rop_max_umps": _i(L["rop_max_m_s"] * 1e6), "torque_trip_cnm": _i(L["torque_trip_nm"] * 100),
+            "torque_op_max_cnm": _i(L["torque_op_max_nm"] * 100), "vel_max_umps": _i(L["vel_max_m_s"] * 1e6),
+            "vel_slew_umps": max(1, _i(L["accel_max_m_s2"] * 1e6 * dt)),
+            "target_depth_max_dmm": _i(L["target_depth_max_m"] * 1e4), "duty_max_q14": _i(L["duty_max"] * 16384),
+            "travel_max_dmm": _i(L["travel_max_m"] * 1e4),
+        },
+        "safety": {
+            "watchdog_ms": ms(S["watchdog_s"]), "sensor_timeout_ms": ms(S["sensor_timeout_s"]),
+            "stuck_ms": ms(S["stuck_s"]), "hook_spike_dn": _i(S["hook_spike_n"] * 10),
+            "hook_spike_samples": int(S["hook_spike_samples"]), "tach_missing_ms": ms(S["tach_missing_s"]),
+            "hook_min_dn": _i(S["hook_min_n"] * 10), "hook_max_dn": _i(S["hook_max_n"] * 10),
+            "backoff_dmm": _i(S["backoff_m"] * 1e4), "lift_umps": _i(S["lift_m_s"] * 1e6),
+            "rotate_duty_min_q14": _i(S["rotate_duty_min"] * 16384),
+        },
+        "sequence": {
+            "settle_ms": ms(Q["settle_s"]), "tag_wob_dn": _i(Q["tag_wob_n"] * 10),
+            "approach_umps": _i(Q["approach_m_s"] * 1e6), "pulloff_umps": _i(Q["pulloff_m_s"] * 1e6),
+            "pulloff_dmm": _i(Q["pulloff_m"] * 1e4), "wob_ramp_dn": max(1, _i(Q["wob_ramp_n_s"] * 10 * dt)),
+            "rpm_ramp_drpm": max(1, _i(Q["rpm_ramp_rpm_s"] * 10 * dt)), "rpm_ok_pct": _i(Q["rpm_ok_frac"] * 100),
+            "stop_drpm": _i(Q["stop_rpm"] * 10),
+        },
+        "schedule": {
+            "variable": sched["variable"], "x": [_i(x * xunit) for x in sched["x"]],
+            "kp": kp_m, "kp_shift": kp_s, "ki": ki_m, "ki_shift": ki_s,
+            "kd": kd_m, "kd_shift": kd_s, "d_alpha_q14": da,
+        },
+        "rop_pid": rop, "torque_pid": tq, "rpm_pid": rpm,
+        "defaults": {
+            "wob_sp_dn": _i(D["wob_sp_n"] * 10), "rpm_sp_drpm": _i(D["rpm_sp"] * 10),
+            "rop_limit_umps": _i(D["rop_limit_m_s"] * 1e6), "torque_limit_cnm": _i(D["torque_limit_nm"] * 100),
+            "wob_limit_dn": _i(D["wob_limit_n"] * 10), "target_depth_dmm": _i(D["target_depth_m"] * 1e4),
+        },
+        "filters": {"hook_alpha_q14": _alpha_q14(e["filters"]["hook_tau_s"], dt),
+                    "vel_alpha_q14": _alpha_q14(e["filters"]["vel_tau_s"], dt)},
+    }
+    return cfg
+
+
+def render_defaults(cfg: dict) -> str:
+    body = json.dumps(cfg, indent=1, sort_keys=True)
+    return ('"""GENERATED by `rigloop gen defaults` from rigloop.fwconfig.lab_rig() - do not edit.\n\n'
+            "The safe built-in configuration used when no valid rig_config.json is on the board.\n"
+            '"""\n\nBUILTIN = ' + body + "\n")
+
+
+def defaults_file() -> Path:
+    from . import paths
+    return paths.firmware_root() / "rig_controller" / "rc_defaults.py"

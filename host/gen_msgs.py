@@ -1,0 +1,97 @@
+"""Generate ``firmware/lib/rig_msgs.py`` (message ids, lengths, signal specs and value
+tables) from the DBC, so the firmware packs exactly what cantools decodes.
+
+``rigloop gen msgs`` writes it; ``rigloop gen msgs --check`` exits 1 if the checked-in
+file differs from what the DBC gives (CI runs this through the tests).
+"""
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+from pathlib import Path
+
+import cantools
+
+from . import paths
+
+MAX_BITS = 29
+
+
+def _snake(name: str) -> str:
+    s = re.sub(r"(?<=[a-z0-9])(?=[A-Z])", "_", name)
+    return re.sub(r"[^A-Za-z0-9]+", "_", s).upper().strip("_")
+
+
+def render(dbc: Path) -> str:
+    db = cantools.database.load_file(str(dbc))
+    out = [
+        '"""GENERATED from rig.dbc by `rigloop gen msgs` - do not edit.',
+        "",
+        "Message ids (ID_*), lengths (DLC_*), signal specs for canpack.getsig/setsig",
+        "(start | length << 6 | signed << 11) and the DBC value tables.",
+        '"""',
+        "try:",
+        "    from micropython import const",
+        "except ImportError:",
+        "    def const(x):",
+        "        return x",
+        "",
+    ]
+    dlc_items = []
+    for m in sorted(db.messages, key=lambda m: m.frame_id):
+        if m.is_extended_frame or m.frame_id > 0x7FF:
+            raise ValueError(f"{dbc}: message {m.name}: only 11-bit ids are supported")
+        mn = _snake(m.name)
+        out.append(f"# {m.name} ({m.senders[0] if m.senders else '?'} -> {', '.join(sorted({r for s in m.signals for r in s.receivers}))})")
+        out.append(f"ID_{mn} = const(0x{m.frame_id:03X})")
+        out.append(f"DLC_{mn} = const({m.length})")
+        dlc_items.append(f"ID_{mn}: DLC_{mn}")
+        for s in m.signals:
+            if s.byte_order != "little_endian":
+                raise ValueError(f"{dbc}: {m.name}.{s.name}: signals must be little-endian (@1)")
+            if s.length > MAX_BITS:
+                raise ValueError(f"{dbc}: {m.name}.{s.name}: {s.length} bits > {MAX_BITS} (small-int limit)")
+            spec = s.start | (s.length << 6) | ((1 if s.is_signed else 0) << 11)
+            unit = f" {s.unit}" if s.unit else ""
+            out.append(f"{_snake(s.name)} = const({spec})  # bits {s.start}+{s.length}, "
+                       f"{'signed' if s.is_signed else 'unsigned'}, scale {s.scale:g}{unit}")
+            if s.choices:
+                for val, label in sorted(s.choices.items()):
+                    out.append(f"{_snake(s.name)}_{_snake(str(label))} = const({int(val)})")
+        out.append("")
+    out.append("# id -> expected data length, for rejecting frames of the wrong size")
+    out.append("DLC = {" + ", ".join(dlc_items) + "}")
+    out.append("")
+    return "\n".join(out)
+
+
+def target_file() -> Path:
+    return paths.firmware_root() / "lib" / "rig_msgs.py"
+
+
+def add_subparser(sub):
+    p = sub.add_parser("gen", help="generate firmware files from their single sources",
+                       description="Generate firmware/lib/rig_msgs.py from the rig DBC.\n\n"
+                                   "examples:\n  rigloop gen msgs\n  rigloop gen msgs --check",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("what", choices=["msgs"], help="what to generate")
+    p.add_argument("--check", action="store_true", help="exit 1 if the file is out of date, write nothing")
+    p.add_argument("--dbc", type=Path, default=None, help="DBC file (default: the project's rig.dbc)")
+    p.set_defaults(func=_do_gen)
+
+
+def _do_gen(args) -> int:
+    dbc = args.dbc or paths.dbc_path()
+    text = render(dbc)
+    tgt = target_file()
+    if args.check:
+        cur = tgt.read_text() if tgt.exists() else ""
+        if cur != text:
+            print(f"{tgt} is out of date with {dbc}: run `rigloop gen msgs`", file=sys.stderr)
+            return 1
+        print(f"{tgt} matches {dbc}")
+        return 0
+    tgt.write_text(text)
+    print(f"wrote {tgt}")
+    return 0
