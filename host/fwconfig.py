@@ -49,7 +49,7 @@ def lab_rig() -> dict:
         # WOB PID: velocity command (m/s) per N of WOB error.  Scheduled on bit depth.
         "wob_pid": {
             "variable": "depth", "x": [0.0, 0.2, 0.4],
-            "kp": [1.0e-4, 0.9e-4, 0.8e-4], "ki": [6.0e-5, 5.4e-5, 4.8e-5],
+            "kp": [1.0e-4, 0.9e-4, 0.8e-4], "ki": [3.0e-5, 2.7e-5, 2.4e-5],
             "kd": [0.0, 0.0, 0.0], "tf_s": [0.05, 0.05, 0.05],
         },
         "rop_pid": {"kp": 0.2, "ki": 2.0},            # (m/s)/(m/s), 1/s

@@ -72,25 +72,34 @@ def target_file() -> Path:
 
 def add_subparser(sub):
     p = sub.add_parser("gen", help="generate firmware files from their single sources",
-                       description="Generate firmware/lib/rig_msgs.py from the rig DBC.\n\n"
-                                   "examples:\n  rigloop gen msgs\n  rigloop gen msgs --check",
+                       description="Generate firmware files from their single sources.\n\n"
+                                   "examples:\n  rigloop gen msgs\n  rigloop gen defaults --check",
                        formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("what", choices=["msgs"], help="what to generate")
+    p.add_argument("what", choices=["msgs", "defaults"],
+                   help="msgs: firmware/lib/rig_msgs.py from rig.dbc; defaults: "
+                        "firmware/rig_controller/rc_defaults.py from rigloop.fwconfig.lab_rig()")
     p.add_argument("--check", action="store_true", help="exit 1 if the file is out of date, write nothing")
     p.add_argument("--dbc", type=Path, default=None, help="DBC file (default: the project's rig.dbc)")
     p.set_defaults(func=_do_gen)
 
 
 def _do_gen(args) -> int:
-    dbc = args.dbc or paths.dbc_path()
-    text = render(dbc)
-    tgt = target_file()
+    if args.what == "defaults":
+        from . import fwconfig
+        src = "rigloop.fwconfig.lab_rig()"
+        text = fwconfig.render_defaults(fwconfig.to_firmware(fwconfig.lab_rig()))
+        tgt = fwconfig.defaults_file()
+    else:
+        dbc = args.dbc or paths.dbc_path()
+        src = str(dbc)
+        text = render(dbc)
+        tgt = target_file()
     if args.check:
         cur = tgt.read_text() if tgt.exists() else ""
         if cur != text:
-            print(f"{tgt} is out of date with {dbc}: run `rigloop gen msgs`", file=sys.stderr)
+            print(f"{tgt} is out of date with {src}: run `rigloop gen {args.what}`", file=sys.stderr)
             return 1
-        print(f"{tgt} matches {dbc}")
+        print(f"{tgt} matches {src}")
         return 0
     tgt.write_text(text)
     print(f"wrote {tgt}")

@@ -48,13 +48,15 @@ def mulsh(x, m, s):
     if s >= 15:
         r = (hi >> (s - 15)) + ((xl * m) >> s)
     else:
+        # exact saturation test without forming hi << sh when it would overflow:
+        # hi*2**sh + lo <= LIM  <=>  hi <= (LIM - lo) >> sh   (|lo| < 2**29)
         sh = 15 - s
-        lim = LIM >> sh
-        if hi > lim:
+        lo = (xl * m) >> s
+        if hi > (LIM - lo) >> sh:
             return LIM
-        if hi < -lim:
+        if hi < -((LIM + lo) >> sh):
             return -LIM
-        r = (hi << sh) + ((xl * m) >> s)
+        return (hi << sh) + lo
     if r > LIM:
         return LIM
     if r < -LIM:
@@ -96,8 +98,8 @@ def interp_frac_q14(x, x0, inv_m, inv_s):
 def seg_inverse(span):
     """Boot-time: (mantissa, shift) of 2**14/span for an integer span > 0, integers only
     so CPython and MicroPython agree bit for bit."""
-    if span <= 0:
-        raise ValueError("breakpoints must increase")
+    if span < 2:
+        raise ValueError("breakpoints must increase by at least 2 units")
     # find s so that m = (2**(14+s)) // span lands in [2**13, 2**14)
     s = 0
     while ((1 << (14 + s)) // span) < 8192 and s < 44:

@@ -154,6 +154,7 @@ class RigController:
         self.travel_primed = False
         self.block_elapsed_us = 0
         self.tag_travel = 0
+        self.tagged = False      # tag_travel valid (first tag of this run)
         self.depth_dmm = 0       # bit depth below tag
         self.hold_target = 0     # travel to lift to in HOLD / PULL_OFF
         self.wob_sp_r = 0        # ramped WOB set point
@@ -173,20 +174,20 @@ class RigController:
         bit = 1 << (code - 1)
         self.fault_mask |= bit
         self.fault_code = code
+        if bit & FAULT_MASK_HOLD:
+            if self.state == DRILLING or self.state == ARMED:
+                self._enter_hold()
+            return
         if code == F_ESTOP:
             self.state = ESTOP
         elif bit & FAULT_MASK_STOP:
             if self.state != ESTOP:
                 self.state = FAULT
         else:
-            return
-        if self.state == FAULT or self.state == ESTOP:
-            self.seq = SEQ_NONE
-            self.auto = False
-            self.selected = SEL_NONE
-        elif bit & FAULT_MASK_HOLD:
-            if self.state == DRILLING or self.state == ARMED:
-                self._enter_hold()
+            return  # warning only (F_CONFIG)
+        self.seq = SEQ_NONE
+        self.auto = False
+        self.selected = SEL_NONE
 
     def _enter_hold(self):
         self.state = HOLD
@@ -219,8 +220,17 @@ class RigController:
             if st == ARMED:
                 self.state = DRILLING
                 self.auto = True
-                self.seq = SEQ_SETTLE
                 self.seq_timer_us = 0
+                if self.wob_est.tared and self.wob_dn >= self.Q["tag_wob_dn"] and self.drpm > 0:
+                    # already drilling by hand: take over on bottom, bumpless (the loops
+                    # have been tracking the manual command; the WOB ramp starts at WOB)
+                    if not self.tagged:
+                        self.tag_travel = self.travel_dmm
+                        self.tagged = True
+                    self.wob_sp_r = self.wob_dn
+                    self.seq = SEQ_DRILL
+                else:
+                    self.seq = SEQ_SETTLE
                 return ACK_OK
             return ACK_BAD_STATE
         if cmd == CMD_HOLD:
@@ -428,7 +438,7 @@ class RigController:
                 self.vel_umps += mulsh(v - self.vel_umps, self.vel_alpha, 14)
                 self.last_travel = t
                 self.block_elapsed_us = 0
-        self.depth_dmm = self.travel_dmm - self.tag_travel if self.seq >= SEQ_DRILL else 0
+        self.depth_dmm = self.travel_dmm - self.tag_travel if self.tagged else 0
         # tachometer
         self.drpm = self.tacho.update(self.pulse_count, self.period_us, dt_us)
         # missing pulses: commanded to rotate (duty above rotate_duty_min) yet no pulse
@@ -468,9 +478,14 @@ class RigController:
         self.rpm_pid.note_limited(self.duty_q14 - ff)
         self.td_enable = 1
 
-    def _apply_vel(self, u):
+    def _apply_vel(self, u, hard_stop=False):
+        """Saturate and slew-limit the block velocity command.  ``hard_stop``: stop
+        lowering at once (HOLD) - only the lift is slew limited."""
         u = sat(u, -self.vel_max, self.vel_max)
-        u = slew(u, self.vel_cmd_umps, self.vel_slew)
+        prev = self.vel_cmd_umps
+        if hard_stop and prev > 0 and u <= 0:
+            prev = 0
+        u = slew(u, prev, self.vel_slew)
         self.vel_cmd_umps = u
         self.dw_enable = 1
         self.brake = 0
@@ -490,9 +505,9 @@ class RigController:
     def _hold(self):
         """Lift ``backoff_dmm`` at ``lift_umps``, then stop; keep rotating."""
         if self.travel_dmm > self.hold_target and not self.limit_top:
-            u = self._apply_vel(-self.S["lift_umps"])
+            u = self._apply_vel(-self.S["lift_umps"], True)
         else:
-            u = self._apply_vel(0)
+            u = self._apply_vel(0, True)
         self._track_all(u)
         self.selected = SEL_NONE
         self.wob_sp_r = self.wob_dn
@@ -527,7 +542,9 @@ class RigController:
             u = self._apply_vel(Q["approach_umps"])
             self._rpm_loop(self.rpm_sp)
             if self.wob_dn >= Q["tag_wob_dn"]:
-                self.tag_travel = self.travel_dmm
+                if not self.tagged:
+                    self.tag_travel = self.travel_dmm
+                    self.tagged = True
                 self.wob_sp_r = self.wob_dn
                 self._next(SEQ_DRILL)
         elif sq == SEQ_DRILL:

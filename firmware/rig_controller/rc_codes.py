@@ -48,7 +48,8 @@ CMD_TARE = const(8)
 CMD_MANUAL = const(9)
 
 # acknowledgement results (CtrlAck.AckResult)
-ACK_OK = const(0)
+ACK_OK = const(0)            # DBC: ACCEPTED
+ACK_ACCEPTED = ACK_OK
 ACK_OUT_OF_RANGE = const(1)
 ACK_BAD_STATE = const(2)
 ACK_UNKNOWN_COMMAND = const(3)

@@ -1,0 +1,38 @@
+"""The ``rigloop`` command line.  One module per subcommand (``add_subparser`` +
+``_do_x``), as in cantools.  Exit codes: 0 ok, 1 the thing checked failed, 2 usage or
+input error."""
+from __future__ import annotations
+
+import argparse
+import sys
+
+from . import __version__
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from . import fwcheck, gen_msgs, config_cmd, hil_cmd
+    p = argparse.ArgumentParser(
+        prog="rigloop",
+        description="Firmware and host tools for autonomous drilling.\n\n"
+                    "examples:\n  rigloop hil run            drill the default rock column with the rig controller in the loop\n"
+                    "  rigloop fw check --json    mpy-cross sizes, MicroPython/CPython parity, heap and speed\n"
+                    "  rigloop config make -o rig_config.json",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--version", action="version", version=f"rigloop {__version__}")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    for m in (hil_cmd, fwcheck, config_cmd, gen_msgs):
+        m.add_subparser(sub)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = build_parser()
+    args = p.parse_args(argv)
+    if not getattr(args, "func", None):
+        p.print_help()
+        return 2
+    return int(args.func(args) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,99 @@
+"""``rigloop config``: write or check the rig controller's ``rig_config.json``.
+
+examples::
+
+    rigloop config make -o rig_config.json           # the lab-rig defaults
+    rigloop config make --from my_rig.json -o rig_config.json
+    rigloop config check rig_config.json
+
+``--from`` takes an engineering description (SI units, the shape of
+``rigloop.fwconfig.lab_rig()``; keys left out keep the lab-rig value).  ``check``
+runs the firmware's own validator (rc_config.validate + GainSchedule) on the file.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from . import fwconfig, paths
+
+
+def _merge(base: dict, over: dict, where: str = "") -> dict:
+    for k, v in over.items():
+        if k not in base:
+            raise KeyError(f"unknown key {where}{k!r}")
+        if isinstance(base[k], dict) and isinstance(v, dict):
+            _merge(base[k], v, f"{where}{k}.")
+        else:
+            base[k] = v
+    return base
+
+
+def firmware_validate(cfg: dict) -> None:
+    """Run the firmware validator under CPython; raises ValueError with its message."""
+    import importlib
+    fw = paths.firmware_root()
+    added = [str(fw / "lib"), str(fw / "rig_controller")]
+    old = list(sys.path)
+    sys.path[:0] = added
+    try:
+        rc_config = importlib.import_module("rc_config")
+        gainsched = importlib.import_module("gainsched")
+        rc_config.validate(cfg)
+        gainsched.GainSchedule(cfg["schedule"])
+    finally:
+        sys.path[:] = old
+
+
+def add_subparser(sub):
+    p = sub.add_parser("config", help="write or check the rig controller config file",
+                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("action", choices=["make", "check"])
+    p.add_argument("file", nargs="?", type=Path, help="config file to check")
+    p.add_argument("-o", "--out", type=Path, help="where to write (make); default stdout")
+    p.add_argument("--from", dest="src", type=Path, help="engineering description (JSON) to convert")
+    p.set_defaults(func=_do_config)
+
+
+def _do_config(args) -> int:
+    if args.action == "make":
+        eng = fwconfig.lab_rig()
+        if args.src:
+            try:
+                _merge(eng, json.loads(args.src.read_text()))
+            except (OSError, ValueError, KeyError) as e:
+                print(f"{args.src}: {e}", file=sys.stderr)
+                return 2
+        try:
+            cfg = fwconfig.to_firmware(eng)
+            firmware_validate(cfg)
+        except (ValueError, KeyError) as e:
+            print(f"cannot build config: {e}", file=sys.stderr)
+            return 2
+        text = json.dumps(cfg, indent=1, sort_keys=True) + "\n"
+        if args.out:
+            args.out.write_text(text)
+            print(f"wrote {args.out}", file=sys.stderr)
+        else:
+            sys.stdout.write(text)
+        return 0
+    if not args.file:
+        print("rigloop config check: give the file to check", file=sys.stderr)
+        return 2
+    try:
+        cfg = json.loads(args.file.read_text())
+    except OSError as e:
+        print(f"{args.file}: cannot read: {e}", file=sys.stderr)
+        return 2
+    except ValueError as e:
+        print(f"{args.file}: not JSON: {e}", file=sys.stderr)
+        return 1
+    try:
+        firmware_validate(cfg)
+    except (ValueError, KeyError, TypeError) as e:
+        print(f"{args.file}: invalid: {e}", file=sys.stderr)
+        return 1
+    print(f"{args.file}: valid rig controller config (version {cfg['version']})")
+    return 0

@@ -1,0 +1,169 @@
+"""``rigloop fw check``: compile every firmware module with mpy-cross, run each target's
+conformance vectors under MicroPython and CPython, compare, and report .mpy size,
+parity, heap bytes per control step (under ``micropython.heap_lock()``) and µs/step.
+
+Exit 0 when everything holds, 1 when a check fails, 2 on a usage/setup error.
+"""
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+from . import mp, paths
+
+# target -> conformance module (a firmware module with main(steps))
+CONFORMANCE = {"rig_controller": "rc_conformance"}
+DEFAULT_STEPS = 3000
+
+
+def mpy_cross_exe() -> list[str]:
+    exe = shutil.which("mpy-cross")
+    if exe:
+        return [exe]
+    return [sys.executable, "-m", "mpy_cross"]
+
+
+def compile_module(src: Path, out_dir: Path) -> tuple[int | None, str]:
+    """Compile ``src`` to bytecode .mpy; returns (bytes or None, error text)."""
+    out = out_dir / (src.stem + ".mpy")
+    p = subprocess.run(mpy_cross_exe() + ["-o", str(out), str(src)], capture_output=True, text=True)
+    if p.returncode != 0:
+        return None, (p.stderr or p.stdout).strip()
+    return out.stat().st_size, ""
+
+
+def compile_target(target: str) -> dict:
+    mods: dict[str, int | None] = {}
+    errors: dict[str, str] = {}
+    with tempfile.TemporaryDirectory() as td:
+        for vm_path, src in firmware_sources(target).items():
+            n, err = compile_module(src, Path(td))
+            mods[vm_path] = n
+            if err:
+                errors[vm_path] = err
+    total = sum(v for v in mods.values() if v)
+    return {"modules": mods, "mpy_bytes": total, "compile_errors": errors}
+
+
+def firmware_sources(target: str) -> dict[str, Path]:
+    files = mp.firmware_files(target)
+    main = paths.firmware_root() / target / "main.py"
+    if main.exists():
+        files["/main.py"] = main
+    return files
+
+
+def _split(out: str) -> tuple[list[str], dict[str, str]]:
+    lines, summary = [], {}
+    for ln in out.splitlines():
+        head = ln.split(" ", 1)
+        if head[0] in ("HEAP", "LOCKED", "US", "DIGEST", "IMPL") and len(head) == 2:
+            summary[head[0]] = head[1]
+        else:
+            lines.append(ln)
+    return lines, summary
+
+
+def conformance(target: str, steps: int) -> dict:
+    mod = CONFORMANCE[target]
+    script = f"import {mod}\n{mod}.main({int(steps)})\n"
+    res: dict = {}
+    r_mp = mp.run_micropython(target, script)
+    r_cp = mp.run_cpython(target, script)
+    l_mp, s_mp = _split(r_mp.stdout)
+    l_cp, s_cp = _split(r_cp.stdout)
+    res["vectors_steps"] = steps
+    res["micropython_ok"] = r_mp.returncode == 0 and s_mp.get("IMPL") == "micropython"
+    res["cpython_ok"] = r_cp.returncode == 0 and s_cp.get("IMPL") == "cpython"
+    res["stream_sha256"] = hashlib.sha256("\n".join(l_mp).encode()).hexdigest()
+    res["parity_ok"] = (res["micropython_ok"] and res["cpython_ok"] and len(l_mp) == steps
+                        and l_mp == l_cp and s_mp.get("DIGEST") == s_cp.get("DIGEST"))
+    if l_mp != l_cp:
+        for i, (a, b) in enumerate(zip(l_mp, l_cp)):
+            if a != b:
+                res["first_mismatch"] = {"line": i, "micropython": a, "cpython": b}
+                break
+        else:
+            res["first_mismatch"] = {"line": min(len(l_mp), len(l_cp)), "micropython_lines": len(l_mp),
+                                     "cpython_lines": len(l_cp)}
+    res["heap_bytes_per_step"] = int(s_mp["HEAP"]) if "HEAP" in s_mp else None
+    res["heap_locked_ok"] = s_mp.get("LOCKED") == "ok"
+    res["step_us"] = int(s_mp["US"]) if "US" in s_mp else None
+    res["cpython_step_us"] = int(s_cp["US"]) if "US" in s_cp else None
+    res["frames_digest"] = s_mp.get("DIGEST")
+    if r_mp.returncode != 0:
+        res["micropython_error"] = r_mp.stderr.strip()[-2000:]
+    if r_cp.returncode != 0:
+        res["cpython_error"] = r_cp.stderr.strip()[-2000:]
+    return res
+
+
+def check(targets: list[str], steps: int) -> dict:
+    report: dict = {"targets": {}, "skipped": {}}
+    for t in paths.TARGETS:
+        if t not in targets:
+            continue
+        if t not in CONFORMANCE:
+            report["skipped"][t] = "no firmware yet (no conformance vectors)"
+            continue
+        entry = compile_target(t)
+        entry.update(conformance(t, steps))
+        entry["ok"] = bool(not entry["compile_errors"] and entry["parity_ok"]
+                           and entry["heap_bytes_per_step"] == 0 and entry["heap_locked_ok"])
+        report["targets"][t] = entry
+    report["ok"] = bool(report["targets"]) and all(v["ok"] for v in report["targets"].values())
+    return report
+
+
+def add_subparser(sub):
+    p = sub.add_parser("fw", help="firmware checks (mpy-cross, MicroPython/CPython parity, heap, speed)",
+                       description="Firmware checks.\n\nexamples:\n  rigloop fw check\n"
+                                   "  rigloop fw check --json --target rig_controller --steps 1000",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("action", choices=["check"])
+    p.add_argument("--json", action="store_true", help="machine-readable report on stdout")
+    p.add_argument("--target", action="append", choices=list(paths.TARGETS),
+                   help="only this target (repeatable; default all)")
+    p.add_argument("--steps", type=int, default=DEFAULT_STEPS, help="control steps of the vectors (default 3000)")
+    p.set_defaults(func=_do_fw)
+
+
+def _do_fw(args) -> int:
+    if args.steps < 100:
+        print("--steps must be at least 100", file=sys.stderr)
+        return 2
+    try:
+        rep = check(args.target or list(paths.TARGETS), args.steps)
+    except FileNotFoundError as e:
+        print(f"rigloop fw check: {e}", file=sys.stderr)
+        return 2
+    if args.json:
+        print(json.dumps(rep, indent=2))
+    else:
+        for t, v in rep["targets"].items():
+            print(f"{t}:")
+            for m, n in v["modules"].items():
+                print(f"  {m:34s} {n if n is not None else 'FAILED':>7} B")
+            print(f"  {'total .mpy':34s} {v['mpy_bytes']:>7} B")
+            for m, e in v["compile_errors"].items():
+                print(f"  mpy-cross error in {m}: {e}")
+            print(f"  parity MicroPython/CPython over {v['vectors_steps']} steps: "
+                  f"{'identical' if v['parity_ok'] else 'MISMATCH'}")
+            if "first_mismatch" in v:
+                print(f"    first mismatch: {v['first_mismatch']}")
+            print(f"  heap per control step (MicroPython, heap_lock): {v['heap_bytes_per_step']} B "
+                  f"({'locked run ok' if v['heap_locked_ok'] else 'ALLOCATED under heap_lock'})")
+            print(f"  step time: {v['step_us']} us MicroPython (WebAssembly), {v['cpython_step_us']} us CPython")
+            for k in ("micropython_error", "cpython_error"):
+                if k in v:
+                    print(f"  {k}: {v[k]}")
+        for t, why in rep["skipped"].items():
+            print(f"{t}: skipped - {why}")
+        print("OK" if rep["ok"] else "FAILED")
+    return 0 if rep["ok"] else 1
