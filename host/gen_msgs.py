@@ -34,7 +34,7 @@ def render(dbc: Path) -> str:
         "try:",
         "    from micropython import const",
         "except ImportError:",
-        "    def const(x):",
+        "    def const(x):  # type: ignore[misc]  # CPython shim of micropython.const",
         "        return x",
         "",
     ]

@@ -108,7 +108,10 @@ def test_rop_limit_loop_caps_block_speed(rig):
     drill_until(rig, C.SEQ_DRILL)
     rec = rig.run(15.0)
     assert rec[-1]["sel"] == C.SEL_ROP
-    assert abs(rig.ctrl.vel_umps - 200) < 30
+    # the laser's 0.1 mm steps make the speed estimate spiky: judge the mean command
+    tail = rec[-500:]
+    mean_vel = sum(r["vel"] for r in tail) / len(tail)
+    assert abs(mean_vel - 200) < 30, mean_vel
     assert rig.wob_n < 250.0
 
 

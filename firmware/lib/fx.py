@@ -16,7 +16,7 @@ Errors: none raised on the hot path; everything saturates explicitly.
 try:
     from micropython import const
 except ImportError:  # CPython
-    def const(x):
+    def const(x):  # type: ignore[misc]  # CPython shim of micropython.const
         return x
 
 # Small-int ceiling used for saturation.  2**29 - 1 leaves one bit of headroom so

@@ -22,7 +22,7 @@ from pid import check_gain
 try:
     from micropython import const
 except ImportError:
-    def const(x):
+    def const(x):  # type: ignore[misc]  # CPython shim of micropython.const
         return x
 
 MAX_POINTS = const(16)

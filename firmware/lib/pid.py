@@ -22,7 +22,7 @@ from fx import mulsh, sat, LIM
 try:
     from micropython import const
 except ImportError:
-    def const(x):
+    def const(x):  # type: ignore[misc]  # CPython shim of micropython.const
         return x
 
 OUT_MAX = const(0x1FFFFF)  # 2**21 - 1: largest |output| so that i_q8 stays < 2**29

@@ -6,7 +6,7 @@ Message ids (ID_*), lengths (DLC_*), signal specs for canpack.getsig/setsig
 try:
     from micropython import const
 except ImportError:
-    def const(x):
+    def const(x):  # type: ignore[misc]  # CPython shim of micropython.const
         return x
 
 # HookLoad (RIG_IO -> CTRL)

@@ -23,7 +23,7 @@ from crc16 import crc16
 try:
     from micropython import const
 except ImportError:
-    def const(x):
+    def const(x):  # type: ignore[misc]  # CPython shim of micropython.const
         return x
 
 MAX_RAW = const(13)      # 2 id + 1 dlc + 8 data + 2 crc

@@ -48,7 +48,7 @@ from rc_codes import (IDLE, ARMED, DRILLING, HOLD, FAULT, ESTOP,
 try:
     from micropython import const
 except ImportError:
-    def const(x):
+    def const(x):  # type: ignore[misc]  # CPython shim of micropython.const
         return x
 
 _T_MAX = const(0x1FFFFFFF)      # saturating µs timers

@@ -8,7 +8,7 @@ that they agree with ``rig_msgs``.  Fault codes are reported in CtrlStatus.Fault
 try:
     from micropython import const
 except ImportError:
-    def const(x):
+    def const(x):  # type: ignore[misc]  # CPython shim of micropython.const
         return x
 
 # supervisor states

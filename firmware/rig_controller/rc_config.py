@@ -16,7 +16,7 @@ from rc_defaults import BUILTIN
 try:
     from micropython import const
 except ImportError:
-    def const(x):
+    def const(x):  # type: ignore[misc]  # CPython shim of micropython.const
         return x
 
 SOURCE_BUILTIN = const(0)

@@ -36,10 +36,10 @@ try:
 except ImportError:
     import time
 
-    def ticks_us():
-        return time.perf_counter_ns() // 1000
+    def ticks_us():  # type: ignore[misc]  # CPython stand-in
+        return time.perf_counter_ns() // 1000  # type: ignore[attr-defined]
 
-    def ticks_diff(a, b):
+    def ticks_diff(a, b):  # type: ignore[misc]
         return a - b
 
 DT_US = 10000
@@ -148,7 +148,6 @@ def run(steps=3000, measure=True, emit=None):
     locked_ok = True
     t_us = 0
     t_n = 0
-    line = []
     for k in range(steps):
         # ---- scripted console ----
         cmd = 0

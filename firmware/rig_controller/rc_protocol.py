@@ -17,7 +17,7 @@ from rc_codes import ACK_OK, ACK_OUT_OF_RANGE, ACK_BAD_STATE, ARMED
 try:
     from micropython import const
 except ImportError:
-    def const(x):
+    def const(x):  # type: ignore[misc]  # CPython shim of micropython.const
         return x
 
 STATUS_EVERY = const(10)  # status frames every 10th step (10 Hz at 100 Hz control)

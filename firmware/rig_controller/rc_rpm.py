@@ -16,7 +16,7 @@ import array
 try:
     from micropython import const
 except ImportError:
-    def const(x):
+    def const(x):  # type: ignore[misc]  # CPython shim of micropython.const
         return x
 
 MAX_PULSES_PER_STEP = const(50)

@@ -1,0 +1,27 @@
+# Two entry points for a fresh machine (see README "Quick start"):
+#   make run    set up, then run the main job
+#   make test   set up, then run the whole test suite (what CI runs)
+VENV := .venv
+PY   := $(VENV)/bin/python
+
+.PHONY: setup run test bench
+setup: $(VENV)/.installed node_modules/.installed
+
+$(VENV)/.installed: pyproject.toml
+	python3 -m venv $(VENV)
+	$(PY) -m pip install --quiet -e '.[test]'
+	touch $@
+
+# the MicroPython WebAssembly interpreter, pinned in package.json / package-lock.json
+node_modules/.installed: package.json package-lock.json
+	npm ci --no-audit --no-fund
+	touch $@
+
+run: setup
+	$(VENV)/bin/rigloop fw check
+
+test: setup
+	$(PY) -m pytest tests
+
+bench: setup
+	$(PY) tests/benchmarks/bench_rig_controller.py

@@ -1,0 +1,84 @@
+"""Board layer of the rig controller (STM32 pyboard-class): the only module that
+touches hardware.  CAN through ``pyb.CAN`` (or UART with the serial framing when the
+board has no CAN), a timer-paced control loop at ``cfg["dt_us"]``.
+
+Everything below the board layer is pure logic (rc_app, rc_protocol), tested off
+board.  Allocation-free per step: receive buffers are preallocated and ``recv`` is
+given a list to fill.
+"""
+import pyb  # the board layer is the only module that imports hardware
+
+from rc_app import RigController
+from rc_protocol import RigProtocol
+from rc_config import load
+from serial_frame import FrameCodec
+
+CONFIG_PATH = "/rig_config.json"
+VERSION = "rigloop-rc 0.1.0"
+
+
+class Board:
+    def __init__(self, use_can=True, uart_id=2, baud=115200):
+        ld = load(CONFIG_PATH)
+        self.ctrl = RigController(ld.cfg, ld.source, ld.error)
+        self.proto = RigProtocol(self.ctrl)
+        self.dt_us = ld.cfg["dt_us"]
+        self.use_can = use_can
+        self.rx_buf = bytearray(8)
+        self.rx_msg: list = [0, 0, 0, memoryview(self.rx_buf)]  # filled in place by recv
+        self.wire = bytearray(16)
+        self.codec = FrameCodec()
+        if use_can:
+            # 500 kbit/s from the 42 MHz APB1 clock: 42e6 / 6 / (1 + 8 + 5)
+            self.can = pyb.CAN(1, pyb.CAN.NORMAL, prescaler=6, sjw=1, bs1=8, bs2=5)
+            self.can.setfilter(0, pyb.CAN.MASK16, 0, (0, 0, 0, 0))
+        else:
+            self.uart = pyb.UART(uart_id, baud, timeout=0)
+        self.tick = False
+        self.timer = pyb.Timer(4, freq=1000000 // self.dt_us, callback=self._tick)
+        self.led = pyb.LED(1)
+
+    def _tick(self, _t):
+        self.tick = True
+
+    def _receive(self):
+        p = self.proto
+        if self.use_can:
+            while self.can.any(0):
+                self.can.recv(0, self.rx_msg)
+                m = self.rx_msg
+                p.on_frame(m[0], self.rx_buf, len(m[3]))
+        else:
+            u = self.uart
+            c = self.codec
+            while u.any():
+                b = u.readchar()
+                if b >= 0 and c.feed(b):
+                    p.on_frame(c.can_id, c.data, c.dlc)
+
+    def _transmit(self):
+        p = self.proto
+        n = p.collect()
+        for i in range(n):
+            buf = p.q_buf[i]
+            if self.use_can:
+                self.can.send(buf, p.q_id[i], timeout=0)
+            else:
+                k = self.codec.encode(p.q_id[i], buf, p.q_dlc[i], self.wire)
+                self.uart.write(memoryview(self.wire)[:k])
+
+    def run(self):
+        while True:
+            if not self.tick:
+                pyb.wfi()
+                continue
+            self.tick = False
+            try:
+                self._receive()
+            except Exception:  # noqa: BLE001 - a bad driver read must not stop the loop
+                self.proto.bad_frames += 1
+            self.ctrl.step(self.dt_us)   # never raises; drives the safe state itself
+            try:
+                self._transmit()
+            except Exception:  # noqa: BLE001
+                pass

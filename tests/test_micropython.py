@@ -1,0 +1,97 @@
+"""Firmware under the real MicroPython interpreter (npm WebAssembly port, Node):
+bit-identical to CPython on the same vectors, allocation-free per step."""
+import json
+import subprocess
+import sys
+
+import pytest
+
+from rigloop import fwcheck, mp
+
+pytestmark = pytest.mark.micropython
+
+LIB_VECTORS = r"""
+import fx, crc16, canpack, pid
+seed = 7
+def rnd(n):
+    global seed
+    seed = (seed * 1103515245 + 12345) & 0x3FFFFFFF
+    return (seed >> 7) % n
+out = []
+for i in range(3000):
+    x = rnd(1 << 29) - (1 << 28)
+    m = rnd(32767) - 16383
+    s = rnd(45)
+    out.append(fx.mulsh(x, m, s))
+buf = bytearray(8)
+for i in range(500):
+    spec = rnd(40) | ((1 + rnd(24)) << 6) | (rnd(2) << 11)
+    if (spec & 63) + ((spec >> 6) & 31) > 64:
+        continue
+    canpack.setsig(buf, spec, rnd(1 << 24) - (1 << 23))
+    out.append(canpack.getsig(buf, spec))
+    out.append(crc16.crc16(buf))
+c = pid.PID(-20000, 20000)
+c.set_gains(10240, 10, 15729, 19, 300, 4, 13000)
+y = 0
+for i in range(2000):
+    u = c.step(1500, y, True)
+    y += (u - y // 3) // 50
+    out.append(u)
+print(len(out), sum(out), out[-1])
+print(" ".join(str(v) for v in out[:400]))
+"""
+
+
+def test_lib_functions_bit_identical_on_both_interpreters():
+    a = mp.run_micropython("rig_controller", LIB_VECTORS)
+    b = mp.run_cpython("rig_controller", LIB_VECTORS)
+    assert a.returncode == 0, a.stderr
+    assert b.returncode == 0, b.stderr
+    assert a.stdout == b.stdout
+    assert int(a.stdout.split()[0]) > 4000
+
+
+def test_heap_lock_check_can_fail():
+    """Control experiment: the heap check really detects an allocation."""
+    script = ("import micropython\n"
+              "def f():\n"
+              "    micropython.heap_lock()\n"
+              "    try:\n"
+              "        x = [1, 2, 3]\n"
+              "        r = 'no error'\n"
+              "    except MemoryError:\n"
+              "        r = 'caught'\n"
+              "    micropython.heap_unlock()\n"
+              "    return r\n"
+              "print(f())\n")
+    r = mp.run_micropython("rig_controller", script)
+    assert r.stdout.strip() == "caught", r.stderr
+
+
+def test_fw_check_cli_reports_parity_zero_heap_and_sizes():
+    p = subprocess.run([sys.executable, "-m", "rigloop.cli", "fw", "check", "--json", "--steps", "1500"],
+                       capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr + p.stdout[-3000:]
+    rep = json.loads(p.stdout)
+    rc = rep["targets"]["rig_controller"]
+    assert rc["parity_ok"] is True
+    assert rc["heap_bytes_per_step"] == 0 and rc["heap_locked_ok"] is True
+    assert rc["mpy_bytes"] > 5000 and not rc["compile_errors"]
+    assert all(v and v > 0 for v in rc["modules"].values())
+    assert rc["step_us"] > 0
+    assert rep["skipped"]          # shorthop targets have no firmware yet and say so
+
+
+def test_fw_check_detects_a_parity_break(monkeypatch):
+    """Control experiment: a CPython-only difference must be reported as a mismatch."""
+    real = mp.run_cpython
+
+    def skewed(target, script, timeout=600.0):
+        r = real(target, script, timeout)
+        lines = r.stdout.splitlines()
+        lines[50] = lines[50] + "0"
+        return mp.RunResult(r.returncode, "\n".join(lines) + "\n", r.stderr)
+    monkeypatch.setattr(mp, "run_cpython", skewed)
+    res = fwcheck.conformance("rig_controller", 200)
+    assert res["parity_ok"] is False and res["first_mismatch"]["line"] == 50
