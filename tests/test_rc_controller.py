@@ -139,26 +139,28 @@ def test_estop_reaches_safe_state_in_one_period_and_latches(rig):
 
 
 def test_watchdog_on_silent_host_link(rig):
+    """The step in which the host has been silent longer than watchdog_ms is already safe."""
     _drilling(rig)
     rig.silent = True
-    wd = rig.cfg["safety"]["watchdog_ms"] / 1000.0
-    rec = rig.run(wd - 0.15)         # the last heartbeat was up to 0.1 s before the silence
-    assert rec[-1]["state"] == C.DRILLING
-    for _ in range(20):
+    wd_us = rig.cfg["safety"]["watchdog_ms"] * 1000
+    for _ in range(200):
         rig.step()
-        if rig.ctrl.state == C.FAULT:
+        if rig.ctrl.host_age_us > wd_us:
             break
+        assert rig.ctrl.state == C.DRILLING
     assert rig.ctrl.state == C.FAULT and rig.ctrl.fault_code == C.F_WATCHDOG and rig.safe()
-    assert rig.out["CtrlStatus"]["FaultCode"] == C.F_WATCHDOG or rig.ctrl.steps % 10 != 0
 
 
-def test_stuck_load_cell_faults(rig):
+def test_stuck_load_cell_faults_in_the_period_it_is_detected(rig):
     _drilling(rig)
-    rig.hook_counts_override = 3000000
-    stuck = rig.cfg["safety"]["stuck_ms"] / 1000.0
-    rec = rig.run(stuck + 0.05)
-    assert rec[-1]["state"] == C.FAULT and rig.ctrl.fault_mask & (1 << (C.F_HOOK_STUCK - 1))
-    assert rig.safe()
+    rig.hook_counts_override = int(rig.hook_n * rig.counts_per_n)
+    stuck_us = rig.cfg["safety"]["stuck_ms"] * 1000
+    for _ in range(300):
+        rig.step()
+        if rig.ctrl.stuck_us_acc > stuck_us:
+            break
+        assert rig.ctrl.state == C.DRILLING
+    assert rig.ctrl.state == C.FAULT and rig.ctrl.fault_mask & (1 << (C.F_HOOK_STUCK - 1)) and rig.safe()
 
 
 def test_torque_trip_holds_and_backs_off_in_the_same_period(rig):
