@@ -168,7 +168,7 @@ def test_torque_trip_holds_and_backs_off_in_the_same_period(rig):
     rig.torque_nm = 3.2   # above the 3.0 N·m twist-off protection
     rig.step()
     assert rig.ctrl.state == C.HOLD and rig.ctrl.fault_code == C.F_TORQUE_LIMIT
-    assert rig.out["DrawworksCmd"]["VelocityCmd"] < rig.ctrl.vel_cmd_umps * 1e-6 + 1e-9 or True
+    assert rig.out["DrawworksCmd"]["VelocityCmd"] <= 0   # lowering stopped in the same period
     rec = rig.run(1.0, physics=False)
     assert all(r["vel"] <= 0 for r in rec[1:])        # never lowering while held
     assert min(r["vel"] for r in rec) < 0             # backing off
