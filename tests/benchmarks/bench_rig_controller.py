@@ -17,7 +17,7 @@ rep = fwcheck.check(["rig_controller"], a.steps)
 v = rep["targets"]["rig_controller"]
 print(f"rig_controller: {a.steps} steps")
 print(f"  MicroPython (WebAssembly/Node): {v['step_us']} us/step "
-      f"({1e6 / max(v['step_us'], 1) / 100:.1f}x the 100 Hz budget)")
+      f"({1e6 / max(v['step_us'], 1) / 100:.1f}x headroom at 100 Hz)")
 print(f"  CPython:                        {v['cpython_step_us']} us/step")
 print(f"  heap per step (MicroPython):    {v['heap_bytes_per_step']} B")
 print(f"  .mpy total:                     {v['mpy_bytes']} B over {len(v['modules'])} modules")
