@@ -23,7 +23,3 @@ def gain_from_float(k: float) -> tuple[int, int]:
         s -= 1
         m = int(round(k * (1 << s)))
     return (m, s)
-
-
-def gain_value(ms: tuple[int, int]) -> float:
-    return ms[0] / float(1 << ms[1])

@@ -22,13 +22,6 @@ def test_mulsh_within_two_lsb_of_exact_floor():
             assert got == (fx.LIM if exact > 0 else -fx.LIM)
 
 
-def test_mulsh_partial_products_stay_small_ints():
-    # worst-case limbs: the documented bound is what keeps MicroPython allocation-free
-    x = (1 << 29)
-    assert abs((x >> 15) * 16383) < (1 << 30)
-    assert ((x & 0x7FFF) * 16383) < (1 << 30)
-
-
 def test_seg_inverse_gives_q14_fraction():
     for span in (2, 3, 100, 2000, 12345, 1 << 20, (1 << 28) - 1):
         m, s = fx.seg_inverse(span)

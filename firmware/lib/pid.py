@@ -114,7 +114,7 @@ class PID:
         self.p = p
         # conditional integration: not further into a saturated side
         if integrate and not ((self.sat_hi and e > 0) or (self.sat_lo and e < 0)):
-            inc = mulsh(e, self.ki_m, self.ki_s - 8)  # Q8 increment; ki_s >= 8 by check_ki
+            inc = mulsh(e, self.ki_m, self.ki_s - 8)  # Q8 increment; ki_s >= 8 (check_gain min_shift=8)
             self.i_q8 = sat(self.i_q8 + sat(inc, -OUT_MAX << 7, OUT_MAX << 7),
                             self.out_min << 8, self.out_max << 8)
         u = p + (self.i_q8 >> 8) + d

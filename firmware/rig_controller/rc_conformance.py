@@ -107,13 +107,6 @@ class Plant:
         return hook * 839 + self.rnd(40)
 
 
-class Script:
-    """Console events by step number (bad input included)."""
-
-    def __init__(self):
-        self.b = bytearray(8)
-
-
 def _frame(codec, out, can_id, buf, dlc, rx, proto):
     n = codec.encode(can_id, buf, dlc, out)
     i = 0

@@ -53,10 +53,11 @@ def run_micropython(target: str, script: str, timeout: float = 600.0,
         json.dump(spec, fh)
         spec_path = fh.name
     try:
-        # Node resolves the package from the runner's directory upwards, so copy the
-        # runner next to node_modules' parent.
-        runner = nm.parent / ".rigloop_mp_run.mjs"
+        # Node resolves the package from the runner's directory upwards, so the runner
+        # is copied inside node_modules (never into the source tree).
+        runner = nm / ".rigloop" / "mp_run.mjs"
         if not runner.exists() or runner.read_text() != RUNNER.read_text():
+            runner.parent.mkdir(exist_ok=True)
             runner.write_text(RUNNER.read_text())
         p = subprocess.run([node_exe(), str(runner), spec_path], capture_output=True, text=True,
                            timeout=timeout)
