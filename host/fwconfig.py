@@ -61,6 +61,34 @@ def lab_rig() -> dict:
     }
 
 
+def field_rig() -> dict:
+    """Engineering config for the field-scale HIL set (8.5 in bit, 2000 m of 5 in
+    pipe, hook load ~0.9 MN): the same firmware, scaled limits and gains."""
+    e = lab_rig()
+    e["load_cell"] = {"full_scale_n": 2.5e6, "counts_full_scale": 8388607, "offset_counts": 0}
+    e["wob_correction"] = {"travel_m": [0.0, 30.0], "correction_n": [0.0, 0.0]}
+    e["limits"] = {"wob_max_n": 250e3, "rpm_max": 200.0, "rop_max_m_s": 0.02,
+                   "torque_trip_nm": 40e3, "torque_op_max_nm": 35e3, "vel_max_m_s": 0.05,
+                   "accel_max_m_s2": 0.05, "target_depth_max_m": 28.0, "duty_max": 1.0,
+                   "travel_max_m": 30.0}
+    e["safety"].update({"hook_spike_n": 100e3, "hook_min_n": -50e3, "hook_max_n": 2.4e6,
+                        "backoff_m": 0.05, "lift_m_s": 0.01, "tach_missing_s": 3.0})
+    e["sequence"].update({"tag_wob_n": 5e3, "approach_m_s": 0.005, "pulloff_m_s": 0.02,
+                          "pulloff_m": 0.1, "wob_ramp_n_s": 5e3, "rpm_ramp_rpm_s": 20.0,
+                          "stop_rpm": 3.0})
+    e["wob_pid"] = {"variable": "depth", "x": [0.0, 10.0, 20.0],
+                    "kp": [3.0e-8, 3.0e-8, 3.0e-8], "ki": [6.0e-9, 6.0e-9, 6.0e-9],
+                    "kd": [0.0, 0.0, 0.0], "tf_s": [0.05, 0.05, 0.05]}
+    e["torque_pid"] = {"kp": 2.0e-7, "ki": 4.0e-7}
+    e["rpm_pid"] = {"kp": 0.5 / 16384 * 10 * 10, "ki": 1.6 / 16384 * 10 * 10, "ff": 1.0 / 220.0}
+    e["defaults"] = {"wob_sp_n": 80e3, "rpm_sp": 120.0, "rop_limit_m_s": 0.01,
+                     "torque_limit_nm": 30e3, "wob_limit_n": 200e3, "target_depth_m": 1.0}
+    return e
+
+
+RIGS = {"lab": lab_rig, "field": field_rig}
+
+
 def _i(x: float) -> int:
     return int(round(x))
 

@@ -1,0 +1,417 @@
+"""Transports and the firmware in the loop.  Knows frames, not physics.
+
+Every link moves DBC frames ``(can_id, bytes)`` between the emulated rig (sensors,
+drives, console) and the rig controller, over a real python-can bus or a real
+pyserial port:
+
+=====================  ===========================================================
+``CanInProcess``       firmware on CPython in this process, its own python-can bus
+                       on the same channel (``virtual`` by default, any interface
+                       by name, e.g. socketcan ``vcan0``)
+``SerialInProcess``    firmware on CPython in this process behind the serial
+                       framing (COBS + CRC-16), over a pair of pyserial ``loop://``
+                       ports, stepping on HilSync ticks exactly like a board
+``VirtualBoard``       firmware on the real MicroPython interpreter (npm WebAssembly
+                       port under Node), its serial port a pty opened with pyserial
+``BoardCan/BoardSerial`` a real board (or the virtual board free-running) on its
+                       own clock: no ticks, real-time only (``rigloop hil serve``)
+=====================  ===========================================================
+
+Lockstep: :meth:`exchange` sends the step's frames, makes the firmware run exactly
+one control step, and returns that step's output frames.  Link faults
+(:class:`LinkFaults`) drop, corrupt or delay CAN frames and flip serial bits; the
+emulator's own HilSync/HilSyncDone ticks are never faulted.
+"""
+from __future__ import annotations
+
+import json
+import os
+import random
+import shutil
+import subprocess
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import can
+import serial
+
+from rigloop import paths
+from rigloop.serial_link import FrameDecoder, encode_frame
+
+from .fwimport import module
+from .rigio import M, setsig
+
+Frame = tuple[int, bytes]
+
+
+class LinkError(RuntimeError):
+    """The link to the firmware failed (board silent, port unreachable...)."""
+
+
+# ----------------------------------------------------------------------- faults
+@dataclass
+class LinkFault:
+    kind: str             # can_loss | can_corrupt | can_delay | serial_noise
+    t: float
+    duration: float = float("inf")
+    p: float = 1.0        # probability per frame (CAN) or per byte (serial)
+    delay_s: float = 0.0
+
+    def active(self, t: float) -> bool:
+        return self.t <= t < self.t + self.duration
+
+
+@dataclass
+class LinkFaults:
+    faults: list[LinkFault] = field(default_factory=list)
+    seed: int = 0
+    dropped: int = 0
+    corrupted: int = 0
+    delayed: int = 0
+    noisy_bytes: int = 0
+
+    def __post_init__(self) -> None:
+        self.rng = random.Random(self.seed ^ 0x5EED)
+        self._queue: list[tuple[float, Frame]] = []
+
+    def frames(self, t: float, frames: list[Frame]) -> list[Frame]:
+        """Apply CAN faults to the frames sent at ``t``; returns what arrives now."""
+        act = [f for f in self.faults if f.kind.startswith("can_") and f.active(t)]
+        out: list[Frame] = []
+        for fid, data in frames:
+            lost = False
+            for f in act:
+                if f.kind == "can_loss" and self.rng.random() < f.p:
+                    lost = True
+                elif f.kind == "can_corrupt" and data and self.rng.random() < f.p:
+                    b = bytearray(data)
+                    b[self.rng.randrange(len(b))] ^= 1 << self.rng.randrange(8)
+                    data = bytes(b)
+                    self.corrupted += 1
+                elif f.kind == "can_delay" and self.rng.random() < f.p:
+                    self._queue.append((t + f.delay_s, (fid, data)))
+                    self.delayed += 1
+                    lost = True
+            if lost and not any(q[1] == (fid, data) for q in self._queue[-1:]):
+                self.dropped += 1
+            if not lost:
+                out.append((fid, data))
+        due = [q for q in self._queue if q[0] <= t]
+        self._queue = [q for q in self._queue if q[0] > t]
+        return [q[1] for q in due] + out
+
+    def bytes(self, t: float, data: bytes) -> bytes:
+        act = [f for f in self.faults if f.kind == "serial_noise" and f.active(t)]
+        if not act:
+            return data
+        b = bytearray(data)
+        for f in act:
+            for i in range(len(b)):
+                if self.rng.random() < f.p:
+                    b[i] ^= 1 << self.rng.randrange(8)
+                    self.noisy_bytes += 1
+        return bytes(b)
+
+
+def _sync(step: int, dt_us: int) -> bytes:
+    b = bytearray(M.DLC_HIL_SYNC)
+    setsig(b, M.SYNC_STEP, step & 0xFFFF)
+    setsig(b, M.SYNC_DT, dt_us)
+    return encode_frame(M.ID_HIL_SYNC, bytes(b))
+
+
+def _controller(cfg: dict):
+    """RigController + RigProtocol on CPython, config validated like on a board."""
+    rc_app, rc_protocol, rc_config = module("rc_app"), module("rc_protocol"), module("rc_config")
+    try:
+        rc_config.validate(cfg)
+        module("gainsched").GainSchedule(cfg["schedule"])
+    except ValueError as e:
+        raise ValueError(f"firmware config invalid: {e}") from e
+    ctrl = rc_app.RigController(cfg, 1, None)
+    return ctrl, rc_protocol.RigProtocol(ctrl)
+
+
+class FirmwareLink:
+    name = "?"
+    lockstep = True
+
+    def __init__(self, faults: LinkFaults | None = None):
+        self.faults = faults or LinkFaults()
+        self.frames_to_ctrl = 0
+        self.frames_from_ctrl = 0
+
+    def exchange(self, step: int, t: float, dt_us: int, frames: list[Frame]) -> list[Frame]:
+        raise NotImplementedError
+
+    def poll(self, t: float, frames: list[Frame]) -> list[Frame]:
+        """Free-running boards: send ``frames``, return whatever has arrived."""
+        raise NotImplementedError
+
+    def close(self) -> None:
+        pass
+
+    def stats(self) -> dict:
+        f = self.faults
+        return {"frames_to_ctrl": self.frames_to_ctrl, "frames_from_ctrl": self.frames_from_ctrl,
+                "dropped": f.dropped, "corrupted": f.corrupted, "delayed": f.delayed,
+                "noisy_bytes": f.noisy_bytes}
+
+
+# -------------------------------------------------------------------------- CAN
+def open_bus(interface: str, channel: str | None, bitrate: int | None = None) -> can.BusABC:
+    """A python-can bus; a clear LinkError when the interface or channel is unusable."""
+    kw: dict = {"interface": interface, "channel": channel}
+    if bitrate:
+        kw["bitrate"] = bitrate
+    if interface == "virtual":
+        kw["receive_own_messages"] = False
+    try:
+        return can.Bus(**kw)
+    except (can.CanError, OSError, ValueError, ImportError, NotImplementedError) as e:
+        known = ", ".join(sorted(can.interfaces.VALID_INTERFACES))
+        raise LinkError(f"cannot open CAN interface {interface!r} channel {channel!r}: {e} "
+                        f"(python-can interfaces: {known})") from e
+
+
+class CanInProcess(FirmwareLink):
+    name = "cpython/can"
+
+    def __init__(self, cfg: dict, interface: str = "virtual", channel: str | None = None,
+                 bitrate: int | None = None, faults: LinkFaults | None = None):
+        super().__init__(faults)
+        self.ctrl, self.proto = _controller(cfg)
+        channel = channel or f"rigloop-{os.getpid()}-{id(self)}"
+        self.rig = open_bus(interface, channel, bitrate)
+        self.fw = open_bus(interface, channel, bitrate)
+
+    def exchange(self, step, t, dt_us, frames):
+        for fid, data in self.faults.frames(t, frames):
+            self.rig.send(can.Message(arbitration_id=fid, data=data, is_extended_id=False))
+            self.frames_to_ctrl += 1
+        p = self.proto
+        while True:
+            m = self.fw.recv(0)
+            if m is None:
+                break
+            p.on_frame(m.arbitration_id, bytearray(m.data), m.dlc)
+        self.ctrl.step(dt_us)
+        n = p.collect()
+        for i in range(n):
+            self.fw.send(can.Message(arbitration_id=p.q_id[i], data=bytes(p.q_buf[i][:p.q_dlc[i]]),
+                                     is_extended_id=False))
+        out: list[Frame] = []
+        deadline = time.monotonic() + 1.0
+        while len(out) < n:
+            m = self.rig.recv(max(0.0, deadline - time.monotonic()))
+            if m is None:
+                raise LinkError(f"step {step}: {len(out)}/{n} controller frames arrived on the bus")
+            out.append((m.arbitration_id, bytes(m.data)))
+        self.frames_from_ctrl += len(out)
+        return out
+
+    def close(self):
+        for b in (self.rig, self.fw):
+            try:
+                b.shutdown()
+            except Exception:  # noqa: BLE001 - closing must not mask the run's result
+                pass
+
+
+class BoardCan(FirmwareLink):
+    """A board on a real CAN interface, on its own clock."""
+    name = "board/can"
+    lockstep = False
+
+    def __init__(self, interface: str, channel: str | None, bitrate: int | None = None,
+                 faults: LinkFaults | None = None):
+        super().__init__(faults)
+        self.bus = open_bus(interface, channel, bitrate)
+
+    def poll(self, t, frames):
+        for fid, data in self.faults.frames(t, frames):
+            self.bus.send(can.Message(arbitration_id=fid, data=data, is_extended_id=False))
+            self.frames_to_ctrl += 1
+        out = []
+        while True:
+            m = self.bus.recv(0)
+            if m is None:
+                break
+            out.append((m.arbitration_id, bytes(m.data)))
+        self.frames_from_ctrl += len(out)
+        return out
+
+    def close(self):
+        self.bus.shutdown()
+
+
+# ----------------------------------------------------------------------- serial
+def open_serial(url: str, baud: int = 1_000_000) -> serial.SerialBase:
+    try:
+        return serial.serial_for_url(url, baudrate=baud, timeout=0, write_timeout=2.0)
+    except (serial.SerialException, ValueError, OSError) as e:
+        raise LinkError(f"cannot open serial port {url!r}: {e} (pyserial URLs: loop://, "
+                        f"socket://HOST:PORT, rfc2217://..., or a device such as /dev/ttyACM0)") from e
+
+
+class _SerialRig:
+    """Rig side of a serial link: write frames, read frames until HilSyncDone."""
+
+    def __init__(self, faults: LinkFaults):
+        self.dec = FrameDecoder()
+        self.faults = faults
+        self.pending: list[Frame] = []
+
+    def wire(self, t: float, frames: list[Frame]) -> bytes:
+        return self.faults.bytes(t, b"".join(encode_frame(f, d) for f, d in frames))
+
+    def read_until_done(self, port, step: int, timeout: float) -> list[Frame]:
+        out: list[Frame] = []
+        deadline = time.monotonic() + timeout
+        while True:
+            chunk = port.read(port.in_waiting or 1)
+            if chunk:
+                for fid, data in self.dec.feed(chunk):
+                    if fid == M.ID_HIL_SYNC_DONE:
+                        got = data[0] | data[1] << 8
+                        if got == step & 0xFFFF:
+                            return out
+                        continue   # an old step's echo (cannot happen in lockstep)
+                    out.append((fid, data))
+            elif time.monotonic() > deadline:
+                raise LinkError(f"step {step}: the board did not finish the step within {timeout:.1f} s "
+                                f"(silent or crashed); {len(out)} frames received")
+
+
+class SerialInProcess(FirmwareLink):
+    name = "cpython/serial"
+
+    def __init__(self, cfg: dict, faults: LinkFaults | None = None):
+        super().__init__(faults)
+        self.ctrl, self.proto = _controller(cfg)
+        self.link = module("rc_link").BoardLink(self.ctrl, self.proto)
+        self.to_fw = open_serial("loop://")
+        self.from_fw = open_serial("loop://")
+        self.side = _SerialRig(self.faults)
+
+    def exchange(self, step, t, dt_us, frames):
+        self.to_fw.write(self.side.wire(t, frames) + _sync(step, dt_us))
+        self.frames_to_ctrl += len(frames)
+        data = self.to_fw.read(self.to_fw.in_waiting)
+        lk = self.link
+        lk.feed(data, len(data))
+        self.from_fw.write(self.side.faults.bytes(t, bytes(lk.out[:lk.n_out])))
+        lk.n_out = 0
+        out = self.side.read_until_done(self.from_fw, step, 1.0)
+        self.frames_from_ctrl += len(out)
+        return out
+
+    def close(self):
+        self.to_fw.close()
+        self.from_fw.close()
+
+
+class VirtualBoard(FirmwareLink):
+    """The rig controller on the real MicroPython interpreter in a Node process.
+
+    The board's serial port is a pty: Node gets the master side as stdin/stdout,
+    this process opens the slave device with pyserial (raw mode) - the same code
+    path as a USB serial board.  ``mode="free"`` runs the board on its own 100 Hz
+    timer (a stand-in for a real board in ``rigloop hil serve``)."""
+    name = "micropython/serial"
+
+    def __init__(self, cfg: dict, faults: LinkFaults | None = None, mode: str = "lockstep",
+                 boot_timeout: float = 30.0, log_path: Path | None = None):
+        super().__init__(faults)
+        from rigloop.mp import firmware_files, node_exe
+        self.lockstep = mode == "lockstep"
+        self.tmp = Path(tempfile.mkdtemp(prefix="rigloop-vboard-"))
+        cfg_path = self.tmp / "rig_config.json"
+        cfg_path.write_text(json.dumps(cfg))
+        files = {k: str(v) for k, v in firmware_files("rig_controller").items()}
+        files["/rig_config.json"] = str(cfg_path)
+        spec = {"files": files, "mode": mode, "dt_ms": cfg["dt_us"] / 1000, "heapsize": 2 * 1024 * 1024}
+        spec_path = self.tmp / "spec.json"
+        spec_path.write_text(json.dumps(spec))
+        runner = paths.node_modules() / ".rigloop" / "vboard.mjs"
+        src_runner = Path(paths.__file__).with_name("mp") / "vboard.mjs"
+        if not runner.exists() or runner.read_text() != src_runner.read_text():
+            runner.parent.mkdir(exist_ok=True)
+            shutil.copyfile(src_runner, runner)
+        master, slave = os.openpty()
+        self.port = serial.Serial(os.ttyname(slave), baudrate=1_000_000, timeout=0)
+        os.close(slave)
+        self.log_path = log_path or (self.tmp / "vboard.log")
+        self._log = open(self.log_path, "wb")
+        self.proc = subprocess.Popen([node_exe(), str(runner), str(spec_path)], stdin=master, stdout=master,
+                                     stderr=self._log, close_fds=True)
+        os.close(master)
+        self.side = _SerialRig(self.faults)
+        deadline = time.monotonic() + boot_timeout
+        while b"vboard ready" not in self.log_path.read_bytes():
+            if self.proc.poll() is not None:
+                raise LinkError(f"virtual board exited at boot (code {self.proc.returncode}): "
+                                f"{self.log_path.read_text(errors='replace')[-2000:]}")
+            if time.monotonic() > deadline:
+                self.close()
+                raise LinkError(f"virtual board did not boot within {boot_timeout} s")
+            time.sleep(0.02)
+
+    def exchange(self, step, t, dt_us, frames):
+        try:
+            self.port.write(self.side.wire(t, frames) + _sync(step, dt_us))
+        except (serial.SerialException, OSError) as e:
+            raise LinkError(f"step {step}: writing to the virtual board failed: {e}") from e
+        self.frames_to_ctrl += len(frames)
+        out = self.side.read_until_done(self.port, step, 5.0 if step else 30.0)
+        self.frames_from_ctrl += len(out)
+        return out
+
+    def poll(self, t, frames):
+        self.port.write(self.side.wire(t, frames))
+        self.frames_to_ctrl += len(frames)
+        out = self.side.dec.feed(self.port.read(self.port.in_waiting))
+        self.frames_from_ctrl += len(out)
+        return out
+
+    def kill(self) -> None:
+        """Stop the board process (the 'board stops answering' test)."""
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait(5)
+
+    def close(self):
+        try:
+            self.port.close()
+        except Exception:  # noqa: BLE001
+            pass
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(5)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+        self._log.close()
+
+
+class BoardSerial(FirmwareLink):
+    """A board on a serial port (any pyserial URL), on its own clock."""
+    name = "board/serial"
+    lockstep = False
+
+    def __init__(self, url: str, baud: int = 1_000_000, faults: LinkFaults | None = None):
+        super().__init__(faults)
+        self.port = open_serial(url, baud)
+        self.side = _SerialRig(self.faults)
+
+    def poll(self, t, frames):
+        self.port.write(self.side.wire(t, frames))
+        self.frames_to_ctrl += len(frames)
+        out = self.side.dec.feed(self.port.read(self.port.in_waiting))
+        self.frames_from_ctrl += len(out)
+        return out
+
+    def close(self):
+        self.port.close()

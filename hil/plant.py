@@ -1,0 +1,268 @@
+"""The rig's mechanics: drawworks and travelling block, axial string, top drive,
+torsional string, bit-rock interaction and the rock column.  Knows nothing about
+sensors, frames or transports.  SI units; axial positions are measured downwards.
+
+Axial (thesis eq. 2.3, two masses): the travelling block (+ top drive) of mass M
+hangs on the drawworks line (spring-damper k_l, c_l, slack when it would push); the
+string (spring-damper k_s, c_s) carries the bit/BHA mass m; the bit bears on the hole
+bottom through a contact spring-damper (k_c, c_c) that can only push - its force is
+the WOB.  The line tension is what the load cell measures (hook load); off bottom it
+equals the hanging weight (M + m) g.  The drawworks pays the line out at the drum
+speed, a first-order follower of the velocity command with speed/acceleration
+limits and a brake.
+
+Torsion (thesis eq. 2.1-2.2): top-drive inertia I_p driven by a DC motor (duty ->
+voltage, current-limited drive), string torsional spring-damper (k_t, c_t) to the
+bit inertia I_b, which feels the torque on bit from :mod:`rigloop_hil.bitrock`;
+a stuck bit (Karnopp) stays stuck while the string torque is below the static
+torque.  Pipe torque above ``twist_off_nm`` twists the pipe off: ``twisted_off``
+latches and the string no longer transmits torque.
+
+Integration: ``plant_hz`` substeps per second.  The stiff linear parts (line,
+string, contact, torsional spring on the bit) are integrated by backward Euler -
+a 2x2 solve per substep - so the lab rig's stiff aluminium pipe and hard contact
+are stable at 1 kHz; the motor is explicit.
+"""
+from __future__ import annotations
+
+import math
+
+from .bitrock import depth_of_cut, torque_on_bit, whirl_index
+from .params import G, PlantParams
+from .rock import RockColumn
+
+TWO_PI = 2 * math.pi
+
+
+class Plant:
+    """State and one control period of the rig.  Inputs per :meth:`step`:
+    drawworks velocity command (m/s, + lowers), enable, brake; top-drive duty
+    (per unit, -2..2) and enable."""
+
+    def __init__(self, p: PlantParams, column: RockColumn):
+        self.p = p
+        self.col = column
+        self.t = 0.0
+        w0 = p.hanging_n
+        # axial state
+        self.x_blk = p.start_travel_m
+        self.v_blk = 0.0
+        self.payout = p.start_travel_m - w0 / p.line_k_n_m
+        self.v_dw = 0.0
+        e0 = p.bit_mass_kg * G / p.string_k_n_m          # static string stretch
+        self.x_bit = self.x_blk + e0
+        self.v_bit = 0.0
+        self.x_bit0 = self.x_bit
+        self.rock_top = self.x_bit + p.standoff_m        # in bit coordinates
+        self.hole = self.rock_top
+        # rotation state
+        self.w_td = 0.0
+        self.w_bit = 0.0
+        self.twist = 0.0
+        self.rev_td = 0.0
+        self.rev_bit = 0.0
+        self.twisted_off = False
+        self.stuck = False
+        # outputs of the last step (averages over the step unless noted)
+        self.wob = 0.0
+        self.tension = w0
+        self.tob = 0.0
+        self.pipe_torque = 0.0
+        self.current = 0.0
+        self.rop = 0.0
+        self.doc = 0.0
+        self.whirl = 0.0
+        self.max_pipe_torque = 0.0
+        self.ext_tob = 0.0      # extra torque on bit while on bottom (junk, ledge: fault scenarios)
+        self.layer = 0
+        self._layer_hi = column.tops[1] if len(column.tops) > 1 else column.total_m
+
+    # ------------------------------------------------------------------ helpers
+    @property
+    def depth_in_rock(self) -> float:
+        """Hole depth below the rock top (m)."""
+        return self.hole - self.rock_top
+
+    @property
+    def bit_depth(self) -> float:
+        """Bit position below the rock top (m); negative while above it."""
+        return self.x_bit - self.rock_top
+
+    @property
+    def through(self) -> bool:
+        return self.depth_in_rock >= self.col.total_m
+
+    @property
+    def rpm_td(self) -> float:
+        return self.w_td * 60 / TWO_PI
+
+    @property
+    def rpm_bit(self) -> float:
+        return self.w_bit * 60 / TWO_PI
+
+    def _layer_at(self, depth: float) -> int:
+        if depth < self._layer_hi and depth >= self.col.tops[self.layer]:
+            return self.layer
+        i = self.col.index_at(depth)
+        self.layer = i
+        self._layer_hi = self.col.tops[i + 1] if i + 1 < len(self.col.tops) else float("inf")
+        return i
+
+    # --------------------------------------------------------------------- step
+    def step(self, dt: float, vel_cmd: float, dw_enable: bool, brake: bool,
+             duty: float, td_enable: bool) -> None:
+        p = self.p
+        n = max(1, int(round(dt * p.plant_hz)))
+        h = dt / n
+        M, m = p.block_mass_kg, p.bit_mass_kg
+        kl, cl, ks, cs, kc, cc = (p.line_k_n_m, p.line_c_n_s_m, p.string_k_n_m, p.string_c_n_s_m,
+                                  p.contact_k_n_m, p.contact_c_n_s_m)
+        kt = 0.0 if self.twisted_off else p.string_kt
+        ct = 0.0 if self.twisted_off else p.string_ct
+        ip, ib, dp, db = p.td_inertia, p.bit_inertia, p.td_damping, p.bit_damping
+        ke, r, imax = p.td_ke_v_s, p.td_r_ohm, p.td_imax_a
+        vmax, amax = p.dw_vmax_m_s, p.dw_amax_m_s2
+        pmin = -p.hanging_n / kl
+        pmax = p.travel_max_m
+        v_target = vel_cmd if (dw_enable and not brake) else 0.0
+        tau = 0.005 if brake else p.dw_tau_s
+        a_lim = amax * (10.0 if brake else 1.0) * h
+        volt = duty * p.td_vmax_v if td_enable else 0.0
+        col = self.col
+        x1, v1, x2, v2 = self.x_blk, self.v_blk, self.x_bit, self.v_bit
+        pp, vp, hole = self.payout, self.v_dw, self.hole
+        wp, wb, th = self.w_td, self.w_bit, self.twist
+        s_wob = s_tob = s_tq = s_i = s_rop = s_doc = s_wh = 0.0
+        tq_max = self.max_pipe_torque
+        rev_td, rev_bit = self.rev_td, self.rev_bit
+        rock_top = self.rock_top
+        lay = col.layers[self.layer]
+        vw1 = p.vw_ratio - 1.0
+        vws = p.vw_speed_rad_s
+        stuck = self.stuck
+        tension = self.tension
+        ext = self.ext_tob
+        for _ in range(n):
+            # ---- drawworks drum ----
+            dv = (v_target - vp) * h / (tau + h)
+            if dv > a_lim:
+                dv = a_lim
+            elif dv < -a_lim:
+                dv = -a_lim
+            vp += dv
+            if vp > vmax:
+                vp = vmax
+            elif vp < -vmax:
+                vp = -vmax
+            pp += vp * h
+            if pp < pmin:
+                pp, vp = pmin, 0.0
+            elif pp > pmax:
+                pp, vp = pmax, 0.0
+            # ---- axial: backward Euler on block + bit ----
+            taut = kl * (x1 - pp) + cl * (v1 - vp) > 0.0
+            pen = x2 - hole
+            contact = pen > 0.0 and kc * pen + cc * v2 > 0.0
+            k11 = ks + (kl if taut else 0.0)
+            c11 = cs + (cl if taut else 0.0)
+            k22 = ks + (kc if contact else 0.0)
+            c22 = cs + (cc if contact else 0.0)
+            f1 = M * G + ((kl * pp + cl * vp) if taut else 0.0)
+            f2 = m * G + (kc * hole if contact else 0.0)
+            r1 = v1 + h / M * (f1 - k11 * x1 + ks * x2)
+            r2 = v2 + h / m * (f2 + ks * x1 - k22 * x2)
+            a11 = 1.0 + h / M * (k11 * h + c11)
+            a12 = -h / M * (ks * h + cs)
+            a21 = -h / m * (ks * h + cs)
+            a22 = 1.0 + h / m * (k22 * h + c22)
+            det = a11 * a22 - a12 * a21
+            v1 = (r1 * a22 - a12 * r2) / det
+            v2 = (a11 * r2 - a21 * r1) / det
+            x1 += h * v1
+            x2 += h * v2
+            if x1 < 0.0:            # block against the crown stop
+                x1 = 0.0
+                if v1 < 0.0:
+                    v1 = 0.0
+            tension = kl * (x1 - pp) + cl * (v1 - vp)
+            if tension < 0.0:
+                tension = 0.0
+            pen = x2 - hole
+            wob = kc * pen + cc * v2 if pen > 0.0 else 0.0
+            if wob < 0.0:
+                wob = 0.0
+            # ---- top drive motor (explicit) ----
+            if td_enable:
+                i = (volt - ke * wp) / r
+                if i > imax:
+                    i = imax
+                elif i < -imax:
+                    i = -imax
+            else:
+                i = 0.0
+            tpipe = kt * th + ct * (wp - wb)
+            wp += h / ip * (ke * i - tpipe - dp * wp)
+            # ---- bit: rock, torque on bit, stick/slip (backward Euler on the spring) ----
+            depth = hole - rock_top
+            if wob > 0.0 and depth >= 0.0:
+                li = self._layer_at(depth)
+                lay = col.layers[li]
+                wh = whirl_index(wob, abs(wb) * 60 / TWO_PI, p)
+                d, wc = depth_of_cut(wob, lay.ccs_pa, p, lay.founder_doc_m, wh)
+                t_base = torque_on_bit(wob, d, wc, lay.ccs_pa, lay.mu, 1e9, p) + ext
+            else:
+                wh = d = t_base = 0.0
+            drive = kt * (th + h * wp) + ct * wp
+            denom = ib / h + kt * h + ct + db
+            if stuck or (wb == 0.0):
+                if abs(drive) <= t_base * (1.0 + vw1):
+                    wb = 0.0
+                    stuck = t_base > 0.0
+                    tob = drive
+                else:
+                    stuck = False
+                    sgn = 1.0 if drive > 0 else -1.0
+                    tob = sgn * t_base * (1.0 + vw1)
+                    wb = (drive - tob) / denom
+            else:
+                sgn = 1.0 if wb > 0 else -1.0
+                tob = sgn * t_base * (1.0 + vw1 * math.exp(-abs(wb) / vws))
+                wb_new = (ib * wb / h + drive - tob) / denom
+                if wb_new * sgn <= 0.0 and t_base > 0.0:
+                    wb_new = 0.0    # the bit stops within this substep
+                wb = wb_new
+            th += h * (wp - wb)
+            tpipe = kt * th + ct * (wp - wb)
+            if abs(tpipe) > tq_max:
+                tq_max = abs(tpipe)
+            if wb > 0.0 and d > 0.0:
+                rop = d * wb / TWO_PI
+                hole += rop * h
+            else:
+                rop = 0.0
+            rev_td += wp * h / TWO_PI
+            rev_bit += wb * h / TWO_PI
+            s_wob += wob
+            s_tob += tob
+            s_tq += tpipe
+            s_i += i
+            s_rop += rop
+            s_doc += d
+            s_wh += wh
+        self.x_blk, self.v_blk, self.x_bit, self.v_bit = x1, v1, x2, v2
+        self.payout, self.v_dw, self.hole = pp, vp, hole
+        self.w_td, self.w_bit, self.twist = wp, wb, th
+        self.rev_td, self.rev_bit = rev_td, rev_bit
+        self.stuck = stuck
+        self.tension = tension
+        self.wob = s_wob / n
+        self.tob = s_tob / n
+        self.pipe_torque = s_tq / n
+        self.current = s_i / n
+        self.rop = s_rop / n
+        self.doc = s_doc / n
+        self.whirl = s_wh / n
+        self.max_pipe_torque = tq_max
+        if tq_max > p.twist_off_nm:
+            self.twisted_off = True
+        self.t += dt

@@ -1,0 +1,162 @@
+"""Run outputs: time-series CSV, summary metrics, PNG plot.
+
+Metric definitions (all over the auto-driller's DRILL step, from true plant values):
+
+- ``rop_avg_m_per_h``: hole drilled during DRILL / time in DRILL.
+- ``mse_avg_pa``: energy per volume, (sum W*ROP*dt + sum TOB*omega_bit*dt) /
+  (bit area * depth drilled) - Teale's MSE averaged the way energy adds up.
+- ``wob_iae``: integral of |WOB set point - WOB| (N*s) while the WOB loop drives.
+- ``wob_overshoot_pct`` / ``wob_settle_s``: the first WOB approach after tagging
+  bottom, i.e. from the start of DRILL to the first set-point change or layer
+  boundary: peak WOB above the set point in % of it, and the time until WOB stays
+  inside +-5 % of the set point for the rest of that segment (None if it never does).
+- ``time_per_layer_s``: time in DRILL with the hole bottom in each layer.
+"""
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import numpy as np
+
+COLUMNS = ("t_s", "hole_depth_m", "bit_depth_m", "travel_m", "layer", "wob_n", "wob_meas_n", "wob_sp_n",
+           "hook_n", "rpm_td", "rpm_bit", "rpm_sp", "torque_nm", "tob_nm", "rop_m_s", "doc_m", "mse_pa",
+           "whirl", "vel_cmd_m_s", "duty", "state", "seq", "selected", "fault_mask")
+SEQ_DRILL = 5
+SEL_WOB = 1
+
+
+class Log:
+    """Column store of per-step records (lists, appended once per control step)."""
+
+    def __init__(self) -> None:
+        self.cols: dict[str, list] = {c: [] for c in COLUMNS}
+
+    def append(self, row: tuple) -> None:
+        for c, v in zip(COLUMNS, row):
+            self.cols[c].append(v)
+
+    def __len__(self) -> int:
+        return len(self.cols["t_s"])
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return {c: np.asarray(v, dtype=float) for c, v in self.cols.items()}
+
+    def write_csv(self, path: Path) -> None:
+        with open(path, "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(COLUMNS)
+            w.writerows(zip(*(self.cols[c] for c in COLUMNS)))
+
+
+def _f(x: float | None, nd: int = 4):
+    if x is None or not math.isfinite(x):
+        return None
+    return round(float(x), nd)
+
+
+def metrics(log: Log, layer_names: list[str], boundaries_m: list[float], area_m2: float, dt: float,
+            sp_changes: list[float]) -> dict:
+    a = log.arrays()
+    if len(log) == 0:
+        return {"rop_avg_m_per_h": 0.0, "mse_avg_pa": None, "wob_iae": 0.0, "wob_overshoot_pct": None,
+                "wob_settle_s": None, "time_per_layer_s": {}}
+    drill = a["seq"] == SEQ_DRILL
+    t = a["t_s"]
+    out: dict = {}
+    if drill.any():
+        idx = np.flatnonzero(drill)
+        dh = a["hole_depth_m"][idx[-1]] - a["hole_depth_m"][idx[0]]
+        span = (idx[-1] - idx[0] + 1) * dt
+        out["rop_avg_m_per_h"] = _f(dh / span * 3600 if span > 0 else 0.0)
+        omega = a["rpm_bit"] * 2 * math.pi / 60
+        energy = float(np.sum((a["wob_n"] * a["rop_m_s"] + a["tob_nm"] * omega)[drill]) * dt)
+        out["mse_avg_pa"] = _f(energy / (area_m2 * dh), 0) if dh > 1e-6 else None
+        wsel = drill & (a["selected"] == SEL_WOB)
+        out["wob_iae"] = _f(float(np.sum(np.abs(a["wob_sp_n"] - a["wob_n"])[wsel]) * dt), 2)
+        # first approach segment
+        t0 = t[idx[0]]
+        h0 = a["hole_depth_m"][idx[0]]
+        nxt_b = min([b for b in boundaries_m if b > h0 + 1e-6], default=math.inf)
+        t_b = t[np.flatnonzero(drill & (a["hole_depth_m"] >= nxt_b))[0]] if np.any(
+            drill & (a["hole_depth_m"] >= nxt_b)) else math.inf
+        t_c = min([c for c in sp_changes if c > t0], default=math.inf)
+        seg = drill & (t >= t0) & (t < min(t_b, t_c))
+        if seg.sum() > 10:
+            sp = a["wob_sp_n"][seg]
+            w = a["wob_n"][seg]
+            out["wob_overshoot_pct"] = _f(max(0.0, float(np.max(w - sp) / sp[0] * 100)), 2)
+            inside = np.abs(w - sp) <= 0.05 * sp
+            bad = np.flatnonzero(~inside)
+            if len(bad) == 0:
+                out["wob_settle_s"] = 0.0
+            elif bad[-1] + 1 < len(w) and (len(w) - bad[-1] - 1) * dt >= 1.0:
+                out["wob_settle_s"] = _f((bad[-1] + 1) * dt, 2)
+            else:
+                out["wob_settle_s"] = None
+        else:
+            out["wob_overshoot_pct"] = None
+            out["wob_settle_s"] = None
+        per = {}
+        for i, name in enumerate(layer_names):
+            n = int(np.sum(drill & (a["layer"] == i)))
+            if n:
+                per[name] = round(n * dt, 2)
+        out["time_per_layer_s"] = per
+    else:
+        out.update({"rop_avg_m_per_h": 0.0, "mse_avg_pa": None, "wob_iae": 0.0, "wob_overshoot_pct": None,
+                    "wob_settle_s": None, "time_per_layer_s": {}})
+    return out
+
+
+def plot(log: Log, path: Path, layer_names: list[str], title: str) -> None:
+    """Depth, WOB, RPM, torque, ROP and MSE against time, layers shaded."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    a = log.arrays()
+    t = a["t_s"]
+    fig, ax = plt.subplots(6, 1, sharex=True, figsize=(10, 13))
+    colors = plt.cm.Pastel1(np.linspace(0, 1, max(len(layer_names), 2)))
+    lay = a["layer"]
+    on = a["hole_depth_m"] > 0
+    for i, name in enumerate(layer_names):
+        m = on & (lay == i)
+        if not m.any():
+            continue
+        t0, t1 = t[np.flatnonzero(m)[0]], t[np.flatnonzero(m)[-1]]
+        for x in ax:
+            x.axvspan(t0, t1, color=colors[i % len(colors)], alpha=0.6, lw=0)
+        ax[0].text(t0, 0, " " + name, fontsize=7, va="top")
+    ax[0].plot(t, a["hole_depth_m"] * 100, label="hole depth")
+    ax[0].plot(t, a["bit_depth_m"] * 100, lw=0.7, label="bit")
+    ax[0].set_ylabel("depth (cm)")
+    ax[0].invert_yaxis()
+    ax[1].plot(t, a["wob_sp_n"], "k--", lw=0.8, label="set point")
+    ax[1].plot(t, a["wob_meas_n"], lw=0.8, label="controller")
+    ax[1].plot(t, a["wob_n"], lw=0.8, label="true")
+    ax[1].set_ylabel("WOB (N)")
+    ax[2].plot(t, a["rpm_sp"], "k--", lw=0.8, label="set point")
+    ax[2].plot(t, a["rpm_td"], lw=0.8, label="top drive")
+    ax[2].plot(t, a["rpm_bit"], lw=0.6, label="bit")
+    ax[2].set_ylabel("RPM")
+    ax[3].plot(t, a["torque_nm"], lw=0.8, label="surface (pipe)")
+    ax[3].plot(t, a["tob_nm"], lw=0.6, label="on bit")
+    ax[3].set_ylabel("torque (N·m)")
+    ax[4].plot(t, a["rop_m_s"] * 3600, lw=0.6)
+    ax[4].set_ylabel("ROP (m/h)")
+    mse = a["mse_pa"] / 1e6
+    ax[5].plot(t, mse, lw=0.6)
+    finite = mse[np.isfinite(mse)]
+    if len(finite):
+        ax[5].set_ylim(0, float(np.percentile(finite, 99)) * 1.2 + 1e-9)
+    ax[5].set_ylabel("MSE (MPa)")
+    ax[5].set_xlabel("time (s)")
+    for x in ax[:4]:
+        x.legend(loc="upper right", fontsize=7)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)

@@ -1,0 +1,115 @@
+"""Rig I/O and drives on the bus: sensor readings -> DBC frames, actuator frames ->
+commands.  Layouts come from the firmware's ``rig_msgs`` (generated from rig.dbc,
+checked against cantools by tests/test_can_layout.py), so the HIL and the firmware
+cannot disagree about a bit.  Frames are ``(can_id, bytes)``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from .fwimport import module
+from .sensors import Reading
+
+M = module("rig_msgs")
+_cp = module("canpack")
+setsig, getsig = _cp.setsig, _cp.getsig
+
+
+def _frame(can_id: int, dlc: int, **sig) -> tuple[int, bytes]:
+    b = bytearray(dlc)
+    for spec, v in sig.values():
+        setsig(b, spec, v)
+    return can_id, bytes(b)
+
+
+class RigIO:
+    """Packs one control period's sensor frames (with rolling sequence counters)."""
+
+    def __init__(self) -> None:
+        self.seq = 0
+
+    def frames(self, r: Reading) -> list[tuple[int, bytes]]:
+        s = self.seq = (self.seq + 1) & 0xFF
+        out = []
+        if r.hook_ok:
+            out.append(_frame(M.ID_HOOK_LOAD, M.DLC_HOOK_LOAD, a=(M.HOOK_LOAD_COUNTS, r.hook_counts),
+                              b=(M.HOOK_LOAD_ADC_STATUS, r.hook_status), c=(M.HOOK_LOAD_SEQ, s)))
+        if r.block_ok:
+            out.append(_frame(M.ID_BLOCK_POSITION, M.DLC_BLOCK_POSITION,
+                              a=(M.BLOCK_TRAVEL, int(round(r.travel_m * 1e4))), b=(M.LIMIT_TOP, r.limit_top),
+                              c=(M.LIMIT_BOTTOM, r.limit_bottom), d=(M.LASER_VALID, r.laser_valid),
+                              e=(M.BLOCK_SEQ, s)))
+        if r.tacho_ok:
+            out.append(_frame(M.ID_TACHO, M.DLC_TACHO, a=(M.PULSE_COUNT, r.pulses),
+                              b=(M.PULSE_PERIOD, int(round(r.period_s * 1e6))), c=(M.TACHO_SEQ, s)))
+        if r.torque_ok:
+            out.append(_frame(M.ID_TOP_DRIVE_FB, M.DLC_TOP_DRIVE_FB,
+                              a=(M.SURFACE_TORQUE, int(round(r.torque_nm * 100))),
+                              b=(M.MOTOR_CURRENT, int(round(r.current_a * 100))), c=(M.TOP_DRIVE_SEQ, s)))
+        out.append(_frame(M.ID_RIG_IO, M.DLC_RIG_IO, a=(M.ESTOP, r.estop), b=(M.RIG_IOSEQ, s)))
+        return out
+
+
+@dataclass
+class Actuators:
+    """Last commands received from the controller (SI / per unit)."""
+    vel_cmd: float = 0.0
+    dw_enable: bool = False
+    brake: bool = True
+    duty: float = 0.0
+    td_enable: bool = False
+    age_s: float = 0.0        # since the last DrawworksCmd (drive-side watchdog)
+
+    def apply(self, can_id: int, data: bytes) -> bool:
+        """Take a DrawworksCmd/TopDriveCmd frame; True if it was one."""
+        if can_id == M.ID_DRAWWORKS_CMD and len(data) == M.DLC_DRAWWORKS_CMD:
+            self.vel_cmd = getsig(data, M.VELOCITY_CMD) * 1e-6
+            self.dw_enable = bool(getsig(data, M.DRAWWORKS_ENABLE))
+            self.brake = bool(getsig(data, M.BRAKE))
+            self.age_s = 0.0
+            return True
+        if can_id == M.ID_TOP_DRIVE_CMD and len(data) == M.DLC_TOP_DRIVE_CMD:
+            self.duty = getsig(data, M.DUTY_CMD) / 16384.0
+            self.td_enable = bool(getsig(data, M.TOP_DRIVE_ENABLE))
+            return True
+        return False
+
+    def safe(self) -> None:
+        """The drives' own reaction to a silent controller: brake on, top drive off."""
+        self.vel_cmd, self.dw_enable, self.brake, self.duty, self.td_enable = 0.0, False, True, 0.0, False
+
+
+@dataclass
+class CtrlView:
+    """What the controller reports about itself (CtrlStatus / CtrlMeas / CtrlDiag)."""
+    state: int = 0
+    seq: int = 0
+    mode: int = 0
+    selected: int = 0
+    fault_code: int = 0
+    fault_mask: int = 0
+    wob_n: float = 0.0
+    rpm: float = 0.0
+    depth_m: float = 0.0
+    bad_frames: int = 0
+    unknown_ids: int = 0
+    rejected: int = 0
+    status_frames: int = 0
+
+    def apply(self, can_id: int, data: bytes) -> None:
+        if can_id == M.ID_CTRL_STATUS and len(data) == M.DLC_CTRL_STATUS:
+            self.state = getsig(data, M.STATE)
+            self.seq = getsig(data, M.SEQ_STEP)
+            self.mode = getsig(data, M.MODE)
+            self.selected = getsig(data, M.SELECTED_LOOP)
+            self.fault_code = getsig(data, M.FAULT_CODE)
+            self.fault_mask = getsig(data, M.FAULT_MASK)
+            self.status_frames += 1
+        elif can_id == M.ID_CTRL_MEAS and len(data) == M.DLC_CTRL_MEAS:
+            self.wob_n = getsig(data, M.WOB) * 0.1
+            self.rpm = getsig(data, M.BIT_RPM) * 0.1
+            self.depth_m = getsig(data, M.BIT_DEPTH) * 1e-4
+        elif can_id == M.ID_CTRL_DIAG and len(data) == M.DLC_CTRL_DIAG:
+            self.bad_frames = getsig(data, M.BAD_FRAMES)
+            self.unknown_ids = getsig(data, M.UNKNOWN_IDS)
+            self.rejected = getsig(data, M.REJECTED)

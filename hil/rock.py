@@ -1,0 +1,78 @@
+"""Layered rock column: what the bit meets at each depth.
+
+Depths are measured down from the top of the rock sample (m).  A layer has a
+thickness (m), an unconfined compressive strength ``ccs_pa`` (Pa), the bit's
+sliding-friction coefficient on it ``mu`` (Pessier-Fear "aggressiveness") and an
+optional ``founder_doc_m`` (depth of cut per revolution above which cuttings are no
+longer cleared, e.g. balling in asphalt; default: the bit's cutter exposure).
+Below the last layer the column ends on the sample base: the run treats reaching it
+as "bottom of sample" (no rock left to drill).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+IN = 0.0254
+
+
+@dataclass(frozen=True)
+class Layer:
+    name: str
+    thickness_m: float
+    ccs_pa: float
+    mu: float
+    founder_doc_m: float | None = None
+
+    def __post_init__(self) -> None:
+        if not self.thickness_m > 0:
+            raise ValueError(f"layer {self.name!r}: thickness_m must be > 0")
+        if not self.ccs_pa > 0:
+            raise ValueError(f"layer {self.name!r}: ccs_pa must be > 0")
+        if not 0 < self.mu < 3:
+            raise ValueError(f"layer {self.name!r}: mu must be within 0..3")
+
+
+@dataclass
+class RockColumn:
+    layers: list[Layer]
+    tops: list[float] = field(init=False)
+
+    def __post_init__(self) -> None:
+        if not self.layers:
+            raise ValueError("rock column has no layers")
+        t, self.tops = 0.0, []
+        for lay in self.layers:
+            self.tops.append(t)
+            t += lay.thickness_m
+        self.total_m = t
+
+    def index_at(self, depth_m: float) -> int:
+        """Layer index at ``depth_m`` below the rock top (clamped to the column)."""
+        i = 0
+        for k, top in enumerate(self.tops):
+            if depth_m >= top:
+                i = k
+        return i
+
+    def boundaries(self) -> list[float]:
+        return self.tops[1:] + [self.total_m]
+
+
+def thesis_sample() -> RockColumn:
+    """The thesis lab sample (fig. 3.12), top to bottom.  Strengths are typical
+    values for these materials (the thesis does not list them)."""
+    return RockColumn([
+        Layer("soft_cement", 7 * IN, 10e6, 0.55),
+        Layer("sandstone", 2 * IN, 40e6, 0.65),
+        Layer("granular_cement", 2.5 * IN, 15e6, 0.60),
+        Layer("limestone_tiles", 1.5 * IN, 50e6, 0.50),
+        Layer("asphalt", 4 * IN, 3e6, 0.35, founder_doc_m=0.3e-3),
+    ])
+
+
+LIBRARY = {
+    # extra materials for scenarios (thesis fig. 4.10 and harder rock)
+    "soft_cement": (10e6, 0.55), "sandstone": (40e6, 0.65), "granular_cement": (15e6, 0.60),
+    "limestone_tiles": (50e6, 0.50), "asphalt": (3e6, 0.35), "porcelain": (120e6, 0.40),
+    "rubber": (2e6, 0.90), "granite": (150e6, 0.45), "shale": (30e6, 0.60),
+}

@@ -1,0 +1,297 @@
+"""The HIL loop: plant -> sensors -> frames -> firmware -> commands -> plant, in
+lockstep (one simulated clock, deterministic for a seed, as fast as possible) or in
+real time (wall-clock paced, period jitter reported).
+
+Per control period k (t = k * dt): the rig I/O samples the plant and the console
+adds its frames; the link delivers them and the firmware runs one step (lockstep)
+or runs on its own clock (real board); the drives take the controller's latest
+commands; the plant integrates the period.  The drives have their own watchdog: no
+DrawworksCmd for ``DRIVE_WATCHDOG_S`` sets the brake and switches the top drive off
+(the rig's safe behaviour when the controller goes silent).
+
+Every frame goes to the bus log (candump format, simulated timestamps) and the
+actuator commands into the SHA-256 ``command_digest``.  Whatever happens - a link
+error, a twist-off, Ctrl-C - the outputs written so far are kept.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import can
+
+from rigloop import fwconfig
+
+from . import links as L
+from .bitrock import mse_pa
+from .console import Console
+from .params import by_name
+from .plant import Plant
+from .report import Log, metrics, plot
+from .rigio import Actuators, CtrlView, M, RigIO
+from .scenario import Scenario
+from .sensors import Sensors
+
+DRIVE_WATCHDOG_S = 0.2
+FAULT_NAMES = {1: "ESTOP", 2: "WATCHDOG", 3: "SENSOR_TIMEOUT", 4: "HOOK_RANGE", 5: "HOOK_STUCK",
+               6: "HOOK_SPIKE", 7: "BLOCK_POS", 8: "TACH_MISSING", 9: "TORQUE_LIMIT", 10: "WOB_LIMIT",
+               11: "DRIVE", 12: "LIMIT_SWITCH", 13: "LOOP_EXCEPTION", 14: "CONFIG", 15: "TORQUE_RANGE",
+               16: "BAD_DT"}
+STATE_NAMES = {0: "IDLE", 1: "ARMED", 2: "DRILLING", 3: "HOLD", 4: "FAULT", 5: "ESTOP"}
+CMD_IDS = (M.ID_DRAWWORKS_CMD, M.ID_TOP_DRIVE_CMD)
+
+
+@dataclass
+class Options:
+    firmware: str = "cpython"          # cpython | micropython | board
+    transport: str | None = None       # can | serial (default: can for cpython, serial otherwise)
+    realtime: bool = False
+    out: Path | None = None
+    interface: str = "virtual"         # python-can interface for the CAN transport
+    channel: str | None = None
+    bitrate: int | None = None
+    serial_url: str | None = None      # board on serial
+    progress: bool = True
+    vboard_mode: str = "lockstep"      # micropython: lockstep | free (acts like a real board)
+    max_steps: int | None = None
+
+
+def firmware_config(sc: Scenario) -> dict:
+    return fwconfig.to_firmware(fwconfig.RIGS[sc.plant_set]())
+
+
+def make_link(sc: Scenario, opt: Options, cfg: dict) -> L.FirmwareLink:
+    lf = L.LinkFaults(sc.link_faults, sc.seed)
+    tr = opt.transport or ("can" if opt.firmware == "cpython" else "serial")
+    if opt.firmware == "cpython":
+        if tr == "can":
+            return L.CanInProcess(cfg, opt.interface, opt.channel, opt.bitrate, lf)
+        return L.SerialInProcess(cfg, lf)
+    if opt.firmware == "micropython":
+        if tr != "serial":
+            raise ValueError("the MicroPython virtual board talks over serial: use --transport serial")
+        return L.VirtualBoard(cfg, lf, mode=opt.vboard_mode)
+    if opt.firmware == "board":
+        if tr == "serial":
+            if not opt.serial_url:
+                raise ValueError("a board on serial needs --port (e.g. /dev/ttyACM0 or socket://HOST:PORT)")
+            return L.BoardSerial(opt.serial_url, faults=lf)
+        if opt.interface == "virtual" and not opt.channel:
+            raise ValueError("a board on CAN needs --interface and --channel (e.g. socketcan can0)")
+        return L.BoardCan(opt.interface, opt.channel, opt.bitrate, lf)
+    raise ValueError(f"unknown firmware {opt.firmware!r}; choose cpython, micropython or board")
+
+
+class Run:
+    def __init__(self, sc: Scenario, opt: Options, link: L.FirmwareLink | None = None):
+        self.sc, self.opt = sc, opt
+        self.params = by_name(sc.plant_set, sc.plant)
+        self.cfg = firmware_config(sc)
+        self.dt_us = self.cfg["dt_us"]
+        self.dt = self.dt_us * 1e-6
+        self.plant = Plant(self.params, sc.rock)
+        self.sensors = Sensors(sc.sensors, sc.sensor_faults, sc.seed, self.params.travel_max_m)
+        self.rigio = RigIO()
+        self.console = Console(sc.program, self.dt)
+        self.console.silent_windows = [(e.t, e.t + e.duration) for e in sc.events
+                                       if e.kind == "silence" and e.what == "console"]
+        self.all_silent = [(e.t, e.t + e.duration) for e in sc.events if e.kind == "silence" and e.what == "all"]
+        self.acts = Actuators()
+        self.view = CtrlView()
+        self.log = Log()
+        self.link = link
+        self.digest = hashlib.sha256()
+        self.faults: list[dict] = []
+        self.board_silent: list[dict] = []
+        self.end_reason = "duration"
+        self.error: str | None = None
+        self.jitter: list[float] = []
+        self.writer = None
+
+    # --------------------------------------------------------------- per step
+    def _events(self, t: float) -> None:
+        self.sensors.estop = 0
+        ext = 0.0
+        for e in self.sc.events:
+            if not (e.t <= t < e.t + e.duration):
+                continue
+            if e.kind == "estop":
+                self.sensors.estop = 1
+            elif e.kind == "torque_load":
+                ramp = 1.0 if e.ramp_s <= 0 else min(1.0, (t - e.t) / e.ramp_s)
+                ext += e.magnitude * ramp
+        self.plant.ext_tob = ext
+
+    def _log_frames(self, t: float, frames, rx: bool) -> None:
+        if self.writer is None:
+            return
+        for fid, data in frames:
+            self.writer.on_message_received(can.Message(timestamp=t, arbitration_id=fid, data=data,
+                                                        is_extended_id=False, is_rx=rx, channel="rig"))
+
+    def _receive(self, t: float, frames) -> None:
+        got_dw = False
+        for fid, data in frames:
+            if fid in CMD_IDS:
+                self.digest.update(bytes((fid & 0xFF, fid >> 8, len(data))) + data)
+            if self.acts.apply(fid, data) and fid == M.ID_DRAWWORKS_CMD:
+                got_dw = True
+            self.view.apply(fid, data)
+            self.console.on_frame(fid, data, t)
+        if not got_dw:
+            self.acts.age_s += self.dt
+            if self.acts.age_s > DRIVE_WATCHDOG_S and (self.acts.dw_enable or self.acts.td_enable
+                                                       or not self.acts.brake):
+                self.acts.safe()
+                self.board_silent.append({"t_s": round(t, 3), "what": "no DrawworksCmd for "
+                                          f"{DRIVE_WATCHDOG_S} s: drives braked and stopped"})
+
+    def _faults(self, t: float, prev_mask: int) -> None:
+        new = self.view.fault_mask & ~prev_mask
+        for b in range(16):
+            if new >> b & 1:
+                self.faults.append({"code": b + 1, "name": FAULT_NAMES[b + 1], "t_s": round(t, 2)})
+
+    def _record(self, t: float) -> None:
+        p, v, c = self.plant, self.view, self.console
+        rop = p.rop
+        self.log.append((round(t, 4), p.depth_in_rock, p.bit_depth, p.x_blk, p.layer if p.depth_in_rock > 0 else -1,
+                         p.wob, v.wob_n, c.sp.wob_n, p.tension, p.rpm_td, p.rpm_bit, c.sp.rpm, p.pipe_torque,
+                         p.tob, rop, p.doc, mse_pa(p.wob, p.tob, p.rpm_bit, rop, self.params.bit_area_m2),
+                         p.whirl, self.acts.vel_cmd, self.acts.duty, v.state, v.seq, v.selected, v.fault_mask))
+
+    # -------------------------------------------------------------------- run
+    def run(self) -> dict:
+        opt = self.opt
+        if opt.out is not None:
+            opt.out.mkdir(parents=True, exist_ok=True)
+            self.writer = can.io.CanutilsLogWriter(str(opt.out / "bus.log"), channel="rig")
+        steps = int(round(self.sc.duration_s / self.dt))
+        if opt.max_steps is not None:
+            steps = min(steps, opt.max_steps)
+        bar = None
+        if opt.progress and steps * self.dt > 5:
+            from tqdm import tqdm
+            bar = tqdm(total=int(self.sc.duration_s), unit="sim s", desc=f"hil {self.sc.name}",
+                       leave=False, disable=None)
+        wall0 = time.perf_counter()
+        k = 0
+        safe_since = None
+        was_pulling = False
+        try:
+            if self.link is None:
+                self.link = make_link(self.sc, opt, self.cfg)
+            link = self.link
+            for k in range(steps):
+                t = k * self.dt
+                if opt.realtime:
+                    due = wall0 + t
+                    now = time.perf_counter()
+                    if due > now:
+                        time.sleep(due - now)
+                    self.jitter.append(time.perf_counter() - due)
+                self._events(t)
+                r = self.sensors.read(self.plant, t, self.dt)
+                frames = self.rigio.frames(r) + self.console.frames(k, t)
+                if any(a <= t < b for a, b in self.all_silent):
+                    frames = []
+                self._log_frames(t, frames, False)
+                prev = self.view.fault_mask
+                if link.lockstep:
+                    out = link.exchange(k, t, self.dt_us, frames)
+                else:
+                    out = link.poll(t, frames)
+                self._log_frames(t + self.dt / 2, out, True)
+                self._receive(t, out)
+                self._faults(t, prev)
+                self.plant.step(self.dt, self.acts.vel_cmd, self.acts.dw_enable, self.acts.brake,
+                                self.acts.duty, self.acts.td_enable)
+                self._record(t + self.dt)
+                if bar is not None and k % 100 == 0:
+                    bar.n = int(t)
+                    bar.refresh()
+                if self.plant.twisted_off:
+                    self.end_reason = "twist_off"
+                    break
+                if self.plant.through:
+                    self.end_reason = "through_sample"
+                    break
+                st = self.view.state
+                if self.view.seq == 6:
+                    was_pulling = True
+                if self.sc.stop_on_done and was_pulling and st == 1 and self.view.seq == 0:
+                    self.end_reason = "done"
+                    break
+                if self.sc.stop_after_safe_s > 0:
+                    if st in (3, 4, 5):
+                        safe_since = t if safe_since is None else safe_since
+                        if t - safe_since >= self.sc.stop_after_safe_s:
+                            self.end_reason = "safe_state"
+                            break
+                    else:
+                        safe_since = None
+                if self.board_silent and not link.lockstep and t - self.board_silent[0]["t_s"] > 1.0:
+                    self.end_reason = "board_silent"
+                    break
+            k += 1
+        except L.LinkError as e:
+            self.error = str(e)
+            self.end_reason = "link_error"
+            self.acts.safe()
+        except KeyboardInterrupt:
+            self.end_reason = "interrupted"
+        finally:
+            wall = time.perf_counter() - wall0
+            if bar is not None:
+                bar.close()
+            if self.link is not None:
+                self.link.close()
+            if self.writer is not None:
+                self.writer.stop()
+        return self._summary(k, wall)
+
+    def _summary(self, steps: int, wall: float) -> dict:
+        sc, p = self.sc, self.plant
+        sim = steps * self.dt
+        m = metrics(self.log, [lay.name for lay in sc.rock.layers], sc.rock.boundaries(),
+                    self.params.bit_area_m2, self.dt, [float(c["t"]) for c in sc.program.changes if "wob_n" in c])
+        tgt = sc.program.target_depth_m
+        s = {
+            "scenario": sc.name, "source": sc.source, "seed": sc.seed, "plant_set": sc.plant_set,
+            "firmware": self.opt.firmware, "link": self.link.name if self.link else None,
+            "realtime": self.opt.realtime,
+            "final_depth_m": round(p.depth_in_rock, 5), "target_depth_m": tgt,
+            "reached_target": bool(p.depth_in_rock >= tgt - 0.001),
+            "twist_off": p.twisted_off, "max_pipe_torque_nm": round(p.max_pipe_torque, 3),
+            "faults": self.faults,
+            "final_state": STATE_NAMES.get(self.view.state, str(self.view.state)),
+            "end_reason": self.end_reason, "error": self.error,
+            **m,
+            "sim_time_s": round(sim, 3), "wall_time_s": round(wall, 3),
+            "realtime_factor": round(sim / wall, 2) if wall > 0 else None,
+            "command_digest": self.digest.hexdigest(),
+            "steps": steps, "nacks": self.console.nacks, "board_silent": self.board_silent,
+            "link_stats": self.link.stats() if self.link else {},
+            "controller_diag": {"bad_frames": self.view.bad_frames, "unknown_ids": self.view.unknown_ids,
+                                "rejected": self.view.rejected},
+        }
+        if self.jitter:
+            j = sorted(abs(x) for x in self.jitter)
+            s["period_jitter_ms"] = {"mean": round(sum(j) / len(j) * 1e3, 3),
+                                     "p99": round(j[int(0.99 * (len(j) - 1))] * 1e3, 3),
+                                     "max": round(j[-1] * 1e3, 3)}
+        out = self.opt.out
+        if out is not None:
+            self.log.write_csv(out / "timeseries.csv")
+            (out / "summary.json").write_text(json.dumps(s, indent=1) + "\n")
+            if len(self.log) > 1:
+                plot(self.log, out / "plot.png", [lay.name for lay in sc.rock.layers],
+                     f"{sc.name}: {s['firmware']} firmware, {s['link']}")
+        return s
+
+
+def run(sc: Scenario, opt: Options | None = None) -> dict:
+    return Run(sc, opt or Options()).run()

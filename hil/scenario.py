@@ -1,0 +1,236 @@
+"""HIL scenarios: TOML files describing one run.  Checked against a schema; every
+error names the file, the key and what is wrong.  Format (all keys optional except
+where noted; units in the key names)::
+
+    name = "default"                 # label in the summary
+    description = "..."
+    seed = 1                         # noise and fault randomness
+    plant_set = "lab"                # lab | field  (rigloop_hil.params)
+    duration_s = 900.0               # simulated time limit
+    stop_on_done = true              # end when the auto sequence is DONE
+    stop_after_safe_s = 0.0          # > 0: end this long after FAULT/ESTOP/HOLD is reached
+
+    [plant]                          # overrides of PlantParams fields by name
+    standoff_m = 0.01
+
+    [[rock]]                         # the column, top first; default: thesis sample
+    name = "sandstone"               # a LIBRARY name gives ccs_pa and mu defaults
+    thickness_m = 0.05
+    ccs_pa = 40e6
+    mu = 0.65
+    founder_doc_m = 0.3e-3
+
+    [sensors]                        # SensorParams fields (offset, noise, drift ...)
+
+    [program]                        # the console's program (rigloop_hil.console.Program)
+    wob_n = 150.0
+    rpm = 600.0
+    rop_limit_m_s = 0.003
+    torque_limit_nm = 2.5
+    wob_limit_n = 300.0
+    target_depth_m = 0.42
+    start_s = 0.5
+    changes = [{t = 120.0, wob_n = 180.0}]
+    commands = [{t = 30.0, cmd = "RESET"}]
+
+    [[faults]]                       # any number, see FAULT_KINDS
+    kind = "stuck"
+    sensor = "hook_load"
+    t = 40.0
+    duration = 5.0
+"""
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+
+from .console import COMMANDS, Program
+from .links import LinkFault
+from .params import SETS, PlantParams
+from .rock import LIBRARY, Layer, RockColumn, thesis_sample
+from .sensors import SENSORS, SensorFault, SensorParams
+
+BUNDLED = Path(__file__).with_name("scenarios")
+
+SENSOR_FAULTS = ("stuck", "dropout", "spikes", "out_of_range", "offset")
+LINK_FAULTS = ("can_loss", "can_corrupt", "can_delay", "serial_noise")
+EVENT_FAULTS = ("estop", "silence", "torque_load")
+FAULT_KINDS = SENSOR_FAULTS + LINK_FAULTS + EVENT_FAULTS
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot be run; the message names the file and key."""
+
+
+@dataclass
+class Event:
+    kind: str              # estop | silence | torque_load
+    t: float
+    duration: float = math.inf
+    magnitude: float = 0.0
+    ramp_s: float = 0.0
+    what: str = "console"  # silence: console (heartbeats/commands) | all (every frame)
+
+
+@dataclass
+class Scenario:
+    name: str = "default"
+    description: str = ""
+    source: str = "<built-in>"
+    seed: int = 1
+    plant_set: str = "lab"
+    duration_s: float = 900.0
+    stop_on_done: bool = True
+    stop_after_safe_s: float = 0.0
+    plant: dict = field(default_factory=dict)
+    rock: RockColumn = field(default_factory=thesis_sample)
+    sensors: SensorParams = field(default_factory=SensorParams)
+    program: Program = field(default_factory=Program)
+    sensor_faults: list[SensorFault] = field(default_factory=list)
+    link_faults: list[LinkFault] = field(default_factory=list)
+    events: list[Event] = field(default_factory=list)
+
+
+_TOP = {"name": str, "description": str, "seed": int, "plant_set": str, "duration_s": float,
+        "stop_on_done": bool, "stop_after_safe_s": float, "plant": dict, "rock": list, "sensors": dict,
+        "program": dict, "faults": list}
+_PROGRAM = {f.name: f.type for f in fields(Program)}
+_FAULT_KEYS = {"kind": str, "t": float, "duration": float, "sensor": str, "magnitude": float, "p": float,
+               "delay_s": float, "ramp_s": float, "what": str}
+_LAYER_KEYS = {"name": str, "thickness_m": float, "ccs_pa": float, "mu": float, "founder_doc_m": float}
+
+
+def _check(where: str, key: str, value, typ) -> object:
+    if typ is float and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    if typ is float and isinstance(value, float):
+        if not math.isfinite(value) and key != "duration":
+            raise ScenarioError(f"{where}: key '{key}' must be a finite number")
+        return value
+    if not isinstance(value, typ) or (typ is int and isinstance(value, bool)):
+        raise ScenarioError(f"{where}: key '{key}' must be {typ.__name__}, got {type(value).__name__} "
+                            f"({value!r})")
+    return value
+
+
+def _table(where: str, d: dict, schema: dict) -> dict:
+    out = {}
+    for k, v in d.items():
+        if k not in schema:
+            raise ScenarioError(f"{where}: unknown key '{k}' (allowed: {', '.join(sorted(schema))})")
+        out[k] = _check(where, k, v, schema[k])
+    return out
+
+
+def parse(doc: dict, source: str = "<string>") -> Scenario:
+    """Build a Scenario from a parsed TOML document; raises ScenarioError."""
+    top = _table(source, doc, _TOP)
+    sc = Scenario(source=source)
+    for k in ("name", "description", "seed", "plant_set", "duration_s", "stop_on_done", "stop_after_safe_s"):
+        if k in top:
+            setattr(sc, k, top[k])
+    if sc.plant_set not in SETS:
+        raise ScenarioError(f"{source}: key 'plant_set' = {sc.plant_set!r}; choose one of {', '.join(SETS)}")
+    if not sc.duration_s > 0:
+        raise ScenarioError(f"{source}: key 'duration_s' must be > 0")
+    pkeys = {f.name: (float if f.type in ("float", float) else int if f.type in ("int", int) else str)
+             for f in fields(PlantParams)}
+    pkeys.pop("name")
+    sc.plant = _table(f"{source} [plant]", top.get("plant", {}), pkeys)
+    if "rock" in top:
+        layers = []
+        for i, lay in enumerate(top["rock"]):
+            where = f"{source} [[rock]] #{i + 1}"
+            if not isinstance(lay, dict):
+                raise ScenarioError(f"{where}: must be a table")
+            d = _table(where, lay, _LAYER_KEYS)
+            if "name" not in d or "thickness_m" not in d:
+                raise ScenarioError(f"{where}: keys 'name' and 'thickness_m' are required")
+            lib = LIBRARY.get(d["name"])
+            if lib is None and ("ccs_pa" not in d or "mu" not in d):
+                raise ScenarioError(f"{where}: {d['name']!r} is not in the rock library "
+                                    f"({', '.join(sorted(LIBRARY))}); give ccs_pa and mu")
+            try:
+                layers.append(Layer(d["name"], d["thickness_m"], d.get("ccs_pa", lib[0] if lib else 0.0),
+                                    d.get("mu", lib[1] if lib else 0.0), d.get("founder_doc_m")))
+            except ValueError as e:
+                raise ScenarioError(f"{where}: {e}") from e
+        if not layers:
+            raise ScenarioError(f"{source}: key 'rock' has no layers")
+        sc.rock = RockColumn(layers)
+    skeys = {f.name: float for f in fields(SensorParams)}
+    sc.sensors = SensorParams(**_table(f"{source} [sensors]", top.get("sensors", {}), skeys))
+    prog = dict(top.get("program", {}))
+    pschema = {k: (float if t in ("float", float) else bool if t in ("bool", bool) else list)
+               for k, t in _PROGRAM.items()}
+    prog = _table(f"{source} [program]", prog, pschema)
+    for i, c in enumerate(prog.get("changes", [])):
+        where = f"{source} [program] changes #{i + 1}"
+        if not isinstance(c, dict) or "t" not in c:
+            raise ScenarioError(f"{where}: must be a table with 't'")
+        _table(where, c, {"t": float, "wob_n": float, "rpm": float, "rop_limit_m_s": float})
+    for i, c in enumerate(prog.get("commands", [])):
+        where = f"{source} [program] commands #{i + 1}"
+        if not isinstance(c, dict) or "t" not in c or "cmd" not in c:
+            raise ScenarioError(f"{where}: must be a table with 't' and 'cmd'")
+        _table(where, c, {"t": float, "cmd": str})
+        if c["cmd"] not in COMMANDS:
+            raise ScenarioError(f"{where}: cmd {c['cmd']!r} unknown; choose one of {', '.join(COMMANDS)}")
+    sc.program = Program(**prog)
+    if not 0 < sc.program.target_depth_m:
+        raise ScenarioError(f"{source} [program]: key 'target_depth_m' must be > 0")
+    for i, f in enumerate(top.get("faults", [])):
+        where = f"{source} [[faults]] #{i + 1}"
+        if not isinstance(f, dict):
+            raise ScenarioError(f"{where}: must be a table")
+        d = _table(where, f, _FAULT_KEYS)
+        kind = d.get("kind")
+        if kind not in FAULT_KINDS:
+            raise ScenarioError(f"{where}: key 'kind' = {kind!r}; choose one of {', '.join(FAULT_KINDS)}")
+        if "t" not in d:
+            raise ScenarioError(f"{where}: key 't' (start time, s) is required")
+        dur = d.get("duration", math.inf)
+        if kind in SENSOR_FAULTS:
+            if d.get("sensor") not in SENSORS:
+                raise ScenarioError(f"{where}: key 'sensor' = {d.get('sensor')!r}; choose one of "
+                                    f"{', '.join(SENSORS)}")
+            sc.sensor_faults.append(SensorFault(kind, d["sensor"], d["t"], dur, d.get("magnitude", 0.0),
+                                                d.get("p", 1.0)))
+        elif kind in LINK_FAULTS:
+            p = d.get("p", 1.0)
+            if not 0 <= p <= 1:
+                raise ScenarioError(f"{where}: key 'p' must be a probability in 0..1")
+            sc.link_faults.append(LinkFault(kind, d["t"], dur, p, d.get("delay_s", 0.0)))
+        else:
+            what = d.get("what", "console")
+            if what not in ("console", "all"):
+                raise ScenarioError(f"{where}: key 'what' must be 'console' or 'all'")
+            sc.events.append(Event(kind, d["t"], dur, d.get("magnitude", 0.0), d.get("ramp_s", 0.0), what))
+    return sc
+
+
+def load(name_or_path: str | None) -> Scenario:
+    """A bundled scenario by name (``default``, ``estop`` ...) or a TOML file."""
+    if name_or_path is None:
+        name_or_path = "default"
+    p = Path(name_or_path)
+    if not p.suffix and not p.exists():
+        p = BUNDLED / f"{name_or_path}.toml"
+        if not p.exists():
+            raise ScenarioError(f"no scenario {name_or_path!r}: not a file, and not bundled "
+                                f"({', '.join(bundled())})")
+    try:
+        doc = tomllib.loads(p.read_text())
+    except OSError as e:
+        raise ScenarioError(f"{p}: cannot read: {e}") from e
+    except tomllib.TOMLDecodeError as e:
+        raise ScenarioError(f"{p}: not valid TOML: {e}") from e
+    except UnicodeDecodeError as e:
+        raise ScenarioError(f"{p}: not a text file ({e})") from e
+    return parse(doc, str(p))
+
+
+def bundled() -> list[str]:
+    return sorted(q.stem for q in BUNDLED.glob("*.toml"))
