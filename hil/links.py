@@ -353,13 +353,21 @@ class VirtualBoard(FirmwareLink):
         while b"vboard ready" not in self.log_path.read_bytes():
             if self.proc.poll() is not None:
                 raise LinkError(f"virtual board exited at boot (code {self.proc.returncode}): "
-                                f"{self.log_path.read_text(errors='replace')[-2000:]}")
+                                f"{self.log_tail()}")
             if time.monotonic() > deadline:
                 self.close()
                 raise LinkError(f"virtual board did not boot within {boot_timeout} s")
             time.sleep(0.02)
 
+    def log_tail(self, n: int = 12) -> str:
+        """The board's last diagnostic lines (minified JS lines left out)."""
+        lines = self.log_path.read_text(errors="replace").splitlines()
+        return " | ".join(x.strip() for x in lines if x.strip() and len(x) < 300)[-1500:] or "(no output)"
+
     def exchange(self, step, t, dt_us, frames):
+        if self.proc.poll() is not None:
+            raise LinkError(f"step {step}: the virtual board exited (code {self.proc.returncode}): "
+                            f"{self.log_tail()}")
         try:
             self.port.write(self.side.wire(t, frames) + _sync(step, dt_us))
         except (serial.SerialException, OSError) as e:

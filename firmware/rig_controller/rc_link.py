@@ -18,7 +18,7 @@ per step.
 """
 import rig_msgs as M
 from canpack import getsig, setsig
-from serial_frame import FrameCodec, MAX_ENCODED
+from serial_frame import FrameCodec
 
 try:
     from micropython import const
@@ -26,7 +26,7 @@ except ImportError:
     def const(x):  # type: ignore[misc]  # CPython shim of micropython.const
         return x
 
-FRAME_MAX = const(MAX_ENCODED + 1)    # encoded frame + 0x00 delimiter
+FRAME_MAX = const(16)                 # MAX_ENCODED (15) + the 0x00 delimiter
 OUT_FRAMES = const(32)                # room for two steps of output
 
 
