@@ -93,6 +93,9 @@ class Run:
         self.dt_us = self.cfg["dt_us"]
         self.dt = self.dt_us * 1e-6
         self.plant = Plant(self.params, sc.rock)
+        if not sc.sensors.counts_per_n:
+            lc = fwconfig.RIGS[sc.plant_set]()["load_cell"]
+            sc.sensors.counts_per_n = lc["counts_full_scale"] / lc["full_scale_n"]
         self.sensors = Sensors(sc.sensors, sc.sensor_faults, sc.seed, self.params.travel_max_m)
         self.rigio = RigIO()
         self.console = Console(sc.program, self.dt)
@@ -166,6 +169,8 @@ class Run:
     # -------------------------------------------------------------------- run
     def run(self) -> dict:
         opt = self.opt
+        if self.link is None:
+            self.link = make_link(self.sc, opt, self.cfg)   # LinkError/ValueError: nothing started yet
         if opt.out is not None:
             opt.out.mkdir(parents=True, exist_ok=True)
             self.writer = can.io.CanutilsLogWriter(str(opt.out / "bus.log"), channel="rig")
@@ -182,8 +187,6 @@ class Run:
         safe_since = None
         was_pulling = False
         try:
-            if self.link is None:
-                self.link = make_link(self.sc, opt, self.cfg)
             link = self.link
             for k in range(steps):
                 t = k * self.dt

@@ -9,6 +9,9 @@ where noted; units in the key names)::
     duration_s = 900.0               # simulated time limit
     stop_on_done = true              # end when the auto sequence is DONE
     stop_after_safe_s = 0.0          # > 0: end this long after FAULT/ESTOP/HOLD is reached
+    expect = "target"                # what a good run ends in: target | safe_state | done
+                                     # (default: safe_state when the scenario has faults;
+                                     # done = the auto sequence completed, no fault)
 
     [plant]                          # overrides of PlantParams fields by name
     standoff_m = 0.01
@@ -84,6 +87,7 @@ class Scenario:
     duration_s: float = 900.0
     stop_on_done: bool = True
     stop_after_safe_s: float = 0.0
+    expect: str = ""
     plant: dict = field(default_factory=dict)
     rock: RockColumn = field(default_factory=thesis_sample)
     sensors: SensorParams = field(default_factory=SensorParams)
@@ -94,7 +98,7 @@ class Scenario:
 
 
 _TOP = {"name": str, "description": str, "seed": int, "plant_set": str, "duration_s": float,
-        "stop_on_done": bool, "stop_after_safe_s": float, "plant": dict, "rock": list, "sensors": dict,
+        "stop_on_done": bool, "stop_after_safe_s": float, "expect": str, "plant": dict, "rock": list, "sensors": dict,
         "program": dict, "faults": list}
 _PROGRAM = {f.name: f.type for f in fields(Program)}
 _FAULT_KEYS = {"kind": str, "t": float, "duration": float, "sensor": str, "magnitude": float, "p": float,
@@ -128,7 +132,8 @@ def parse(doc: dict, source: str = "<string>") -> Scenario:
     """Build a Scenario from a parsed TOML document; raises ScenarioError."""
     top = _table(source, doc, _TOP)
     sc = Scenario(source=source)
-    for k in ("name", "description", "seed", "plant_set", "duration_s", "stop_on_done", "stop_after_safe_s"):
+    for k in ("name", "description", "seed", "plant_set", "duration_s", "stop_on_done", "stop_after_safe_s",
+              "expect"):
         if k in top:
             setattr(sc, k, top[k])
     if sc.plant_set not in SETS:
@@ -208,6 +213,10 @@ def parse(doc: dict, source: str = "<string>") -> Scenario:
             if what not in ("console", "all"):
                 raise ScenarioError(f"{where}: key 'what' must be 'console' or 'all'")
             sc.events.append(Event(kind, d["t"], dur, d.get("magnitude", 0.0), d.get("ramp_s", 0.0), what))
+    if not sc.expect:
+        sc.expect = "safe_state" if (sc.sensor_faults or sc.link_faults or sc.events) else "target"
+    if sc.expect not in ("target", "safe_state", "done"):
+        raise ScenarioError(f"{source}: key 'expect' = {sc.expect!r}; choose target, safe_state or done")
     return sc
 
 

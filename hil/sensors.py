@@ -45,7 +45,7 @@ class SensorParams:
     hook_offset_n: float = 0.0
     hook_noise_n: float = 0.3
     hook_drift_n_s: float = 0.0
-    counts_per_n: float = 8388607 / 1000.0    # 24-bit ADC over the load cell's full scale
+    counts_per_n: float = 0.0    # ADC counts per N; 0 = from the rig's load-cell calibration
     laser_noise_m: float = 0.00002
     torque_noise_nm: float = 0.01
     current_noise_a: float = 0.02

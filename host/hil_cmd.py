@@ -1,19 +1,145 @@
-"""``rigloop hil``: the HIL rig emulator lands with the issue "HIL rig emulator";
-until then the subcommand says so instead of pretending."""
+"""``rigloop hil``: the HIL rig emulator with the rig controller in the loop.
+
+examples::
+
+    rigloop hil run                                  # default scenario, CPython firmware, lockstep
+    rigloop hil run --firmware micropython --json    # the same on the MicroPython virtual board
+    rigloop hil run estop --out runs/estop           # a bundled fault scenario, with outputs
+    rigloop hil run my.toml --transport serial --realtime
+    rigloop hil run --interface socketcan --channel vcan0     # firmware on CPython over a real CAN bus
+    rigloop hil serve --port /dev/ttyACM0            # a real board on serial, real time
+    rigloop hil serve --interface pcan --channel PCAN_USBBUS1 --bitrate 500000
+    rigloop hil scenarios                            # list the bundled scenarios
+    rigloop hil check my.toml                        # schema check only
+
+Exit codes: 0 the run ended as the scenario expects (target reached, or the safe
+state for a fault scenario, no twist-off); 1 it did not (twist-off, link error,
+target missed); 2 usage or input error (bad scenario, unknown interface, port).
+"""
 from __future__ import annotations
 
+import argparse
+import json
 import sys
+from pathlib import Path
 
 
 def add_subparser(sub):
-    p = sub.add_parser("hil", help="HIL rig emulator (not implemented yet)",
-                       description="The closed-loop HIL drill run is not implemented yet. "
-                                   "The end-to-end check available now: rigloop fw check")
-    p.add_argument("rest", nargs="*")
-    p.set_defaults(func=_do_hil)
+    p = sub.add_parser("hil", help="HIL rig emulator: drill a scenario with the firmware in the loop",
+                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    hs = p.add_subparsers(dest="hil_command", metavar="ACTION")
+
+    def common(q, board: bool):
+        q.add_argument("scenario", nargs="?", default=None,
+                       help="bundled scenario name or TOML file (default: default)")
+        q.add_argument("--transport", choices=("can", "serial"), default=None,
+                       help="how the firmware is attached (default: can for cpython, serial otherwise)")
+        q.add_argument("--interface", default="virtual",
+                       help="python-can interface for --transport can (virtual, socketcan, slcan, pcan, ...)")
+        q.add_argument("--channel", default=None, help="python-can channel (e.g. vcan0, /dev/ttyACM0@115200)")
+        q.add_argument("--bitrate", type=int, default=None, help="CAN bit rate for real interfaces")
+        q.add_argument("--out", type=Path, default=None,
+                       help="write timeseries.csv, bus.log (candump), summary.json and plot.png here")
+        q.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
+        q.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+        q.add_argument("--duration", type=float, default=None, help="override the scenario's duration_s")
+        q.add_argument("--seed", type=int, default=None, help="override the scenario's seed")
+        if board:
+            q.add_argument("--port", default=None,
+                           help="the board's serial port or pyserial URL (implies --transport serial)")
+        else:
+            q.add_argument("--firmware", choices=("cpython", "micropython"), default="cpython",
+                           help="cpython: in-process (default); micropython: the virtual board (Node)")
+            q.add_argument("--realtime", action="store_true", help="pace to the wall clock, report jitter")
+
+    common(hs.add_parser("run", help="run a scenario (lockstep by default)", description=__doc__,
+                         formatter_class=argparse.RawDescriptionHelpFormatter), board=False)
+    common(hs.add_parser("serve", help="real time with a real board on CAN or serial (the board runs "
+                                       "its own clock)"), board=True)
+    hs.add_parser("scenarios", help="list the bundled scenarios")
+    c = hs.add_parser("check", help="check a scenario file against the schema")
+    c.add_argument("scenario")
+    p.set_defaults(func=_do_hil, hil_parser=p)
+
+
+def _print_human(s: dict) -> None:
+    ok = "reached" if s["reached_target"] else "NOT reached"
+    print(f"scenario {s['scenario']} ({s['plant_set']} rig), firmware {s['firmware']} via {s['link']}")
+    print(f"  depth {s['final_depth_m']:.4f} m of {s['target_depth_m']} m target: {ok}; "
+          f"end: {s['end_reason']}; final state {s['final_state']}")
+    if s.get("error"):
+        print(f"  error: {s['error']}")
+    print(f"  ROP {s['rop_avg_m_per_h']} m/h, MSE {s['mse_avg_pa']} Pa, WOB IAE {s['wob_iae']} N*s, "
+          f"overshoot {s['wob_overshoot_pct']} %, settle {s['wob_settle_s']} s")
+    print(f"  twist-off: {s['twist_off']} (max pipe torque {s['max_pipe_torque_nm']} N*m)")
+    print("  faults: " + (", ".join(f"{f['name']}({f['code']})@{f['t_s']}s" for f in s["faults"]) or "none"))
+    print("  time per layer: " + ", ".join(f"{k} {v} s" for k, v in s["time_per_layer_s"].items()))
+    print(f"  {s['sim_time_s']} s simulated in {s['wall_time_s']} s: real-time factor {s['realtime_factor']}")
+    if "period_jitter_ms" in s:
+        j = s["period_jitter_ms"]
+        print(f"  period jitter: mean {j['mean']} ms, p99 {j['p99']} ms, max {j['max']} ms")
+    print(f"  command digest {s['command_digest']}")
+
+
+def expected_ok(s: dict, expect: str) -> bool:
+    """Did the run end the way its scenario expects (scenario key ``expect``)?"""
+    if s["twist_off"] or s["end_reason"] in ("link_error", "interrupted"):
+        return False
+    if expect == "safe_state":
+        return s["final_state"] in ("FAULT", "ESTOP", "HOLD", "IDLE") or s["end_reason"] == "board_silent"
+    if expect == "done":
+        return s["end_reason"] == "done" and not s["faults"]
+    return bool(s["reached_target"])
 
 
 def _do_hil(args) -> int:
-    print("rigloop hil: not implemented yet (issue 'HIL rig emulator'). "
-          "Run `rigloop fw check` for the closed-loop firmware vectors.", file=sys.stderr)
-    return 2
+    from rigloop_hil import scenario as S
+    act = args.hil_command
+    if act is None:
+        args.hil_parser.print_help()
+        return 2
+    if act == "scenarios":
+        for name in S.bundled():
+            sc = S.load(name)
+            print(f"{name:18s} {sc.description}")
+        return 0
+    try:
+        sc = S.load(args.scenario)
+    except S.ScenarioError as e:
+        print(f"rigloop hil: {e}", file=sys.stderr)
+        return 2
+    if act == "check":
+        n = len(sc.sensor_faults) + len(sc.link_faults) + len(sc.events)
+        print(f"{sc.source}: ok ({len(sc.rock.layers)} layers, {n} faults)")
+        return 0
+    from rigloop_hil import links, runner
+    if args.duration is not None:
+        sc.duration_s = args.duration
+    if args.seed is not None:
+        sc.seed = args.seed
+    opt = runner.Options(transport=args.transport, out=args.out, interface=args.interface,
+                         channel=args.channel, bitrate=args.bitrate, progress=not args.no_progress)
+    if act == "serve":
+        opt.firmware = "board"
+        opt.realtime = True
+        opt.serial_url = args.port
+        if args.port:
+            opt.transport = "serial"
+        elif opt.transport is None:
+            opt.transport = "can"
+    else:
+        opt.firmware = args.firmware
+        opt.realtime = args.realtime
+    try:
+        s = runner.run(sc, opt)
+    except (ValueError, links.LinkError) as e:
+        print(f"rigloop hil: {e}", file=sys.stderr)
+        return 2
+    if args.json:
+        print(json.dumps(s, indent=1))
+    else:
+        _print_human(s)
+    if s["end_reason"] == "link_error":
+        print(f"rigloop hil: link error: {s['error']}" + (f" (outputs so far kept in {args.out})" if args.out
+                                                          else ""), file=sys.stderr)
+    return 0 if expected_ok(s, sc.expect) else 1
