@@ -19,8 +19,9 @@ pyserial port:
 
 Lockstep: :meth:`exchange` sends the step's frames, makes the firmware run exactly
 one control step, and returns that step's output frames.  Link faults
-(:class:`LinkFaults`) drop, corrupt or delay CAN frames and flip serial bits; the
-emulator's own HilSync/HilSyncDone ticks are never faulted.
+(:class:`LinkFaults`) drop, corrupt or delay CAN frames and flip serial bits on the
+way to the controller; the emulator's own HilSync/HilSyncDone ticks are never
+faulted (they stand for the passage of time, not for rig traffic).
 """
 from __future__ import annotations
 
@@ -142,6 +143,8 @@ class FirmwareLink:
         self.faults = faults or LinkFaults()
         self.frames_to_ctrl = 0
         self.frames_from_ctrl = 0
+        self.io_errors = 0
+        self.last_io_error: str | None = None
 
     def exchange(self, step: int, t: float, dt_us: int, frames: list[Frame]) -> list[Frame]:
         raise NotImplementedError
@@ -157,7 +160,7 @@ class FirmwareLink:
         f = self.faults
         return {"frames_to_ctrl": self.frames_to_ctrl, "frames_from_ctrl": self.frames_from_ctrl,
                 "dropped": f.dropped, "corrupted": f.corrupted, "delayed": f.delayed,
-                "noisy_bytes": f.noisy_bytes}
+                "noisy_bytes": f.noisy_bytes, "io_errors": self.io_errors, "last_io_error": self.last_io_error}
 
 
 # -------------------------------------------------------------------------- CAN
@@ -285,6 +288,22 @@ class _SerialRig:
                                 f"(silent or crashed); {len(out)} frames received")
 
 
+def _poll_serial(link, t: float, frames: list[Frame]) -> list[Frame]:
+    """Free-running board on a serial port.  A port that fails (board unplugged, pty
+    closed) is not an exception: nothing arrives, the drives' watchdog reacts, and
+    the error is counted in ``io_errors``."""
+    try:
+        link.port.write(link.side.wire(t, frames))
+        link.frames_to_ctrl += len(frames)
+        out = link.side.dec.feed(link.port.read(link.port.in_waiting))
+    except (serial.SerialException, OSError) as e:
+        link.io_errors += 1
+        link.last_io_error = str(e)
+        return []
+    link.frames_from_ctrl += len(out)
+    return out
+
+
 class SerialInProcess(FirmwareLink):
     name = "cpython/serial"
 
@@ -302,7 +321,7 @@ class SerialInProcess(FirmwareLink):
         data = self.to_fw.read(self.to_fw.in_waiting)
         lk = self.link
         lk.feed(data, len(data))
-        self.from_fw.write(self.side.faults.bytes(t, bytes(lk.out[:lk.n_out])))
+        self.from_fw.write(bytes(lk.out[:lk.n_out]))
         lk.n_out = 0
         out = self.side.read_until_done(self.from_fw, step, 1.0)
         self.frames_from_ctrl += len(out)
@@ -378,11 +397,7 @@ class VirtualBoard(FirmwareLink):
         return out
 
     def poll(self, t, frames):
-        self.port.write(self.side.wire(t, frames))
-        self.frames_to_ctrl += len(frames)
-        out = self.side.dec.feed(self.port.read(self.port.in_waiting))
-        self.frames_from_ctrl += len(out)
-        return out
+        return _poll_serial(self, t, frames)
 
     def kill(self) -> None:
         """Stop the board process (the 'board stops answering' test)."""
@@ -415,11 +430,7 @@ class BoardSerial(FirmwareLink):
         self.side = _SerialRig(self.faults)
 
     def poll(self, t, frames):
-        self.port.write(self.side.wire(t, frames))
-        self.frames_to_ctrl += len(frames)
-        out = self.side.dec.feed(self.port.read(self.port.in_waiting))
-        self.frames_from_ctrl += len(out)
-        return out
+        return _poll_serial(self, t, frames)
 
     def close(self):
         self.port.close()

@@ -36,7 +36,7 @@ class VirtualBoard:
         if n == 0:
             return ""
         link.n_out = 0
-        return binascii.hexlify(memoryview(link.out)[:n]).decode()
+        return binascii.hexlify(bytes(link.out[:n])).decode()  # I/O path, not the control step
 
     def feed(self, chunk):
         data = bytes(chunk)

@@ -1,0 +1,205 @@
+"""Closed-loop HIL runs: the rig controller in the loop over python-can and
+pyserial, on CPython and on the MicroPython virtual board; outputs, bus log decoded
+by the cantools CLI, fault scenarios ending in the safe state, bad input."""
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+import threading
+from pathlib import Path
+
+import pytest
+
+from rigloop.cli import main as cli
+from rigloop_hil import links, runner, scenario
+from rigloop_hil.report import COLUMNS
+
+HERE = Path(__file__).parent
+SHORT = HERE / "scenarios" / "short.toml"
+DBC = Path(__file__).resolve().parents[1] / "firmware" / "lib" / "rig.dbc"
+SUMMARY_KEYS = ("final_depth_m", "target_depth_m", "reached_target", "twist_off", "faults", "rop_avg_m_per_h",
+                "mse_avg_pa", "wob_iae", "wob_overshoot_pct", "wob_settle_s", "time_per_layer_s",
+                "realtime_factor", "command_digest")
+
+
+def _run(sc, **kw):
+    kw.setdefault("progress", False)
+    return runner.run(sc, runner.Options(**kw))
+
+
+@pytest.fixture(scope="module")
+def short_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("short")
+    s = _run(scenario.load(str(SHORT)), out=out)
+    return s, out
+
+
+def test_short_run_reaches_target_with_no_fault(short_run):
+    s, _ = short_run
+    for k in SUMMARY_KEYS:
+        assert k in s, k
+    assert s["reached_target"] and s["end_reason"] == "done"
+    assert not s["twist_off"] and s["faults"] == []
+    assert s["final_state"] == "ARMED"
+    assert 0.012 <= s["final_depth_m"] < 0.02
+    # both layers were drilled, and the harder one is slower
+    per = s["time_per_layer_s"]
+    assert set(per) == {"soft_cement", "sandstone"}
+    assert s["rop_avg_m_per_h"] > 0 and s["mse_avg_pa"] > 10e6
+    assert s["wob_overshoot_pct"] is not None and s["wob_overshoot_pct"] < 10
+
+
+def test_outputs_written(short_run):
+    s, out = short_run
+    assert json.loads((out / "summary.json").read_text())["command_digest"] == s["command_digest"]
+    with open(out / "timeseries.csv") as fh:
+        rows = list(csv.reader(fh))
+    assert tuple(rows[0]) == COLUMNS
+    assert len(rows) - 1 == s["steps"]
+    assert (out / "plot.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_bus_log_decodes_with_the_cantools_cli(short_run):
+    _, out = short_run
+    log = (out / "bus.log").read_text().splitlines()
+    assert len(log) > 1000
+    p = subprocess.run([sys.executable, "-m", "cantools", "decode", "--single-line", str(DBC)],
+                       input="\n".join(log) + "\n", capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    decoded = [x for x in p.stdout.splitlines() if "::" in x]
+    assert len(decoded) == len(log)
+    assert not any("Unknown frame id" in x for x in p.stdout.splitlines())
+    names = {x.split(":: ")[1].split("(")[0] for x in decoded}
+    assert {"HookLoad", "DrawworksCmd", "TopDriveCmd", "CtrlStatus", "SetPoints", "Command"} <= names
+
+
+def test_same_seed_same_digest_other_seed_differs(short_run):
+    s, _ = short_run
+    sc = scenario.load(str(SHORT))
+    assert _run(sc)["command_digest"] == s["command_digest"]
+    sc.seed = 12
+    assert _run(sc)["command_digest"] != s["command_digest"]
+
+
+def test_can_serial_and_micropython_give_the_same_command_stream():
+    sc = scenario.load(str(SHORT))
+    a = _run(sc, max_steps=1800)
+    b = _run(scenario.load(str(SHORT)), transport="serial", max_steps=1800)
+    c = _run(scenario.load(str(SHORT)), firmware="micropython", max_steps=1800)
+    assert a["link"] == "cpython/can" and b["link"] == "cpython/serial" and c["link"] == "micropython/serial"
+    assert a["steps"] == b["steps"] == c["steps"] == 1800
+    assert a["final_depth_m"] > 0.002          # drilling had started: the stream is not trivial
+    assert a["command_digest"] == b["command_digest"] == c["command_digest"]
+
+
+@pytest.mark.parametrize("name, state, code", [
+    ("estop", "ESTOP", 1), ("watchdog", "FAULT", 2), ("stuck_loadcell", "FAULT", 5),
+    ("corrupt_frames", "FAULT", None), ("torque_limit", "HOLD", 9)])
+def test_fault_scenarios_end_in_the_safe_state(name, state, code, tmp_path):
+    sc = scenario.load(name)
+    s = _run(sc, out=tmp_path)
+    assert s["end_reason"] == "safe_state"
+    assert s["final_state"] == state
+    codes = [f["code"] for f in s["faults"]]
+    if code is not None:
+        assert code in codes
+    else:
+        assert codes, "corrupted frames went unnoticed"
+    fault_t = min(f["t_s"] for f in s["faults"])
+    assert fault_t >= 20.0                     # nothing tripped before the fault was injected
+    assert not s["twist_off"]
+    with open(tmp_path / "timeseries.csv") as fh:
+        rows = [dict(zip(COLUMNS, r)) for r in list(csv.reader(fh))[1:]]
+    last = rows[-50:]
+    if state in ("ESTOP", "FAULT"):
+        # top drive off, drawworks not lowering, the bit stopped
+        assert all(float(r["duty"]) == 0.0 and float(r["vel_cmd_m_s"]) <= 0.0 for r in last)
+        assert float(last[-1]["rpm_td"]) < 100.0
+    else:
+        # HOLD: off bottom, torque relieved, pipe intact
+        assert float(last[-1]["wob_n"]) == 0.0 and abs(float(last[-1]["torque_nm"])) < 1.0
+
+
+def test_link_faults_are_ridden_through():
+    s = _run(scenario.load("link_faults"))
+    assert s["reached_target"] and s["faults"] == []
+    st = s["link_stats"]
+    assert st["dropped"] > 0 and st["delayed"] > 0
+
+
+def test_serial_noise_is_caught_by_the_frame_crc():
+    sc = scenario.load(str(SHORT))
+    sc.link_faults.append(links.LinkFault("serial_noise", 16.0, 4.0, 0.002))
+    s = _run(sc, transport="serial")
+    assert s["link_stats"]["noisy_bytes"] > 0
+    assert s["controller_diag"]["bad_frames"] == 0      # bad CRC frames never reach the protocol
+    assert s["reached_target"]
+
+
+def test_sudden_torque_twists_the_pipe_off_and_fails_the_run(tmp_path, capsys):
+    p = tmp_path / "junk.toml"
+    p.write_text(SHORT.read_text() + '\n[[faults]]\nkind = "torque_load"\nt = 18.0\nmagnitude = 4.0\n'
+                 'expect = "target"\n'.replace('expect = "target"\n', ""))
+    rc = cli(["hil", "run", str(p), "--json", "--no-progress"])
+    s = json.loads(capsys.readouterr().out)
+    assert s["twist_off"] and s["end_reason"] == "twist_off" and s["max_pipe_torque_nm"] > 3.6
+    assert rc == 1
+
+
+def test_field_scale_runs_the_same_firmware():
+    s = _run(scenario.load("field"))
+    assert s["end_reason"] == "done" and s["faults"] == [] and not s["twist_off"]
+    assert s["final_depth_m"] > 0.2
+    assert s["rop_avg_m_per_h"] > 5            # field ROP in m/h, not lab cm/min
+    assert s["max_pipe_torque_nm"] > 1000      # field torques
+
+
+def test_realtime_mode_reports_jitter():
+    s = _run(scenario.load(str(SHORT)), realtime=True, max_steps=150)
+    assert s["realtime"] and "period_jitter_ms" in s
+    assert s["realtime_factor"] < 1.5          # paced to the wall clock, not lockstep speed
+
+
+def test_silent_board_triggers_the_rigs_safe_behaviour_and_keeps_the_log(tmp_path):
+    """A board on its own clock (the virtual board free-running) that stops
+    answering: the drives brake and stop, the run ends and says so, the log stays."""
+    sc = scenario.load(str(SHORT))
+    cfg = runner.firmware_config(sc)
+    link = links.VirtualBoard(cfg, mode="free")
+    killer = threading.Timer(4.0, link.kill)
+    killer.start()
+    try:
+        s = runner.Run(sc, runner.Options(firmware="board", realtime=True, out=tmp_path, progress=False),
+                       link=link).run()
+    finally:
+        killer.cancel()
+    assert s["end_reason"] == "board_silent" and s["board_silent"]
+    assert s["sim_time_s"] < 10
+    with open(tmp_path / "timeseries.csv") as fh:
+        rows = list(csv.reader(fh))
+    assert len(rows) > 300                     # the log written so far is kept
+    last = dict(zip(COLUMNS, rows[-1]))
+    assert float(last["duty"]) == 0.0 and float(last["vel_cmd_m_s"]) == 0.0
+
+
+def test_cli_bad_input_exit_2(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('seed = 1\n[program]\nwob = 3\n')
+    assert cli(["hil", "run", str(bad)]) == 2
+    assert "unknown key 'wob'" in capsys.readouterr().err
+    assert cli(["hil", "run", "no_such_scenario"]) == 2
+    assert cli(["hil", "run", str(SHORT), "--interface", "nosuch"]) == 2
+    assert "nosuch" in capsys.readouterr().err
+    assert cli(["hil", "serve", str(SHORT), "--port", str(tmp_path / "ttyNONE")]) == 2
+    assert "cannot open serial port" in capsys.readouterr().err
+    assert cli(["hil", "run", str(SHORT), "--firmware", "micropython", "--transport", "can"]) == 2
+
+
+def test_cli_scenarios_and_check(capsys):
+    assert cli(["hil", "scenarios"]) == 0
+    out = capsys.readouterr().out
+    for name in ("default", "estop", "watchdog", "stuck_loadcell", "torque_limit", "field"):
+        assert name in out
+    assert cli(["hil", "check", str(SHORT)]) == 0
