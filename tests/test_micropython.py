@@ -95,3 +95,73 @@ def test_fw_check_detects_a_parity_break(monkeypatch):
     monkeypatch.setattr(mp, "run_cpython", skewed)
     res = fwcheck.conformance("rig_controller", 200)
     assert res["parity_ok"] is False and res["first_mismatch"]["line"] == 50
+
+
+BOARD_LINK = r"""
+import gc, sys
+import rig_msgs as M
+from canpack import setsig
+from serial_frame import FrameCodec
+from rc_app import RigController
+from rc_protocol import RigProtocol
+from rc_defaults import BUILTIN
+from rc_link import BoardLink
+ctrl = RigController(BUILTIN)
+link = BoardLink(ctrl, RigProtocol(ctrl))
+enc = FrameCodec()
+wire = bytearray(16)
+inbuf = bytearray(256)
+def put(n, can_id, b):
+    k = enc.encode(can_id, b, len(b), wire)
+    inbuf[n:n + k] = wire[:k]
+    return n + k
+hl = bytearray(8); bp = bytearray(8); ta = bytearray(8); td = bytearray(8); io = bytearray(2); sy = bytearray(4)
+cm = bytearray(2); hb = bytearray(1)
+MP = sys.implementation.name == "micropython"
+if MP:
+    import micropython
+def locked_feed(n):
+    micropython.heap_lock()
+    try:
+        link.feed(inbuf, n)
+    finally:
+        micropython.heap_unlock()
+alloc = 0
+out = []
+for k in range(400):
+    setsig(hl, M.HOOK_LOAD_COUNTS, 3155000 + (k * 37) % 200)
+    setsig(bp, M.BLOCK_TRAVEL, 500 + k // 10); setsig(bp, M.LASER_VALID, 1)
+    setsig(ta, M.PULSE_COUNT, k // 10); setsig(ta, M.PULSE_PERIOD, 100000)
+    setsig(td, M.SURFACE_TORQUE, 20)
+    setsig(sy, M.SYNC_STEP, k); setsig(sy, M.SYNC_DT, 10000)
+    n = put(0, M.ID_HOOK_LOAD, hl); n = put(n, M.ID_BLOCK_POSITION, bp); n = put(n, M.ID_TACHO, ta)
+    n = put(n, M.ID_TOP_DRIVE_FB, td); n = put(n, M.ID_RIG_IO, io)
+    if k % 10 == 0:
+        n = put(n, M.ID_HEARTBEAT, hb)
+    if k in (5, 10):
+        setsig(cm, M.CMD, 1 if k == 5 else 3); n = put(n, M.ID_COMMAND, cm)
+    n = put(n, M.ID_HIL_SYNC, sy)
+    if MP:
+        gc.collect(); gc.disable(); a0 = gc.mem_alloc()
+        locked_feed(n)
+        alloc += gc.mem_alloc() - a0; gc.enable()
+    else:
+        link.feed(inbuf, n)
+    out.append("".join("%02x" % b for b in link.out[:link.n_out]))
+    link.n_out = 0
+print("TICKS", link.ticks, "DROPPED", link.tx_dropped, "STATE", ctrl.state, ctrl.seq)
+print("\n".join(out))
+print("ALLOC", alloc if MP else 0)
+"""
+
+
+def test_board_link_lockstep_bit_identical_and_allocation_free():
+    """The virtual board's link (rc_link): HilSync ticks step the controller; the
+    serial output is byte-identical on both interpreters and allocates nothing."""
+    a = mp.run_micropython("rig_controller", BOARD_LINK)
+    b = mp.run_cpython("rig_controller", BOARD_LINK)
+    assert a.returncode == 0, a.stderr
+    assert b.returncode == 0, b.stderr
+    assert a.stdout.splitlines()[:-1] == b.stdout.splitlines()[:-1]
+    assert a.stdout.splitlines()[0] == "TICKS 400 DROPPED 0 STATE 2 4"  # auto sequence: spun up, lowering
+    assert a.stdout.splitlines()[-1] == "ALLOC 0"

@@ -41,6 +41,7 @@ class BoardLink:
         self.n_out = 0
         self.tx_dropped = 0
         self.ticks = 0
+        self.last_frames = 0          # frames queued by the last step
         self.b_done = bytearray(M.DLC_HIL_SYNC_DONE)
 
     def feed(self, buf, n):
@@ -70,8 +71,6 @@ class BoardLink:
             self._send(p.q_id[q], p.q_buf[q], p.q_dlc[q])
             q += 1
         self.last_frames = nq
-
-    last_frames = 0
 
     def _send(self, can_id, buf, dlc):
         k = self.tx.encode(can_id, buf, dlc, self.wire)
