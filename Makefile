@@ -19,9 +19,11 @@ node_modules/.installed: package.json package-lock.json
 
 run: setup
 	$(VENV)/bin/rigloop fw check
+	$(VENV)/bin/rigloop hil run
 
 test: setup
 	$(PY) -m pytest tests
 
 bench: setup
 	$(PY) tests/benchmarks/bench_rig_controller.py
+	$(PY) tests/benchmarks/bench_hil.py
