@@ -110,8 +110,9 @@ def _check(where: str, key: str, value, typ) -> object:
     if typ is float and isinstance(value, int) and not isinstance(value, bool):
         return float(value)
     if typ is float and isinstance(value, float):
-        if not math.isfinite(value) and key != "duration":
-            raise ScenarioError(f"{where}: key '{key}' must be a finite number")
+        if math.isnan(value) or (math.isinf(value) and not (key == "duration" and value > 0)):
+            raise ScenarioError(f"{where}: key '{key}' must be a finite number"
+                                + (" (or inf for 'until the end')" if key == "duration" else ""))
         return value
     if not isinstance(value, typ) or (typ is int and isinstance(value, bool)):
         raise ScenarioError(f"{where}: key '{key}' must be {typ.__name__}, got {type(value).__name__} "
@@ -144,6 +145,10 @@ def parse(doc: dict, source: str = "<string>") -> Scenario:
              for f in fields(PlantParams)}
     pkeys.pop("name")
     sc.plant = _table(f"{source} [plant]", top.get("plant", {}), pkeys)
+    for k, v in sc.plant.items():
+        lo = {"plant_hz": 100.0, "vw_ratio": 1.0, "blades": 1}.get(k, 0.0)
+        if v < lo:
+            raise ScenarioError(f"{source} [plant]: key '{k}' = {v} must be >= {lo}")
     if "rock" in top:
         layers = []
         for i, lay in enumerate(top["rock"]):
@@ -197,6 +202,10 @@ def parse(doc: dict, source: str = "<string>") -> Scenario:
         if "t" not in d:
             raise ScenarioError(f"{where}: key 't' (start time, s) is required")
         dur = d.get("duration", math.inf)
+        if not dur > 0:
+            raise ScenarioError(f"{where}: key 'duration' must be > 0 s (or inf)")
+        if not 0 <= d.get("p", 1.0) <= 1:
+            raise ScenarioError(f"{where}: key 'p' must be a probability in 0..1")
         if kind in SENSOR_FAULTS:
             if d.get("sensor") not in SENSORS:
                 raise ScenarioError(f"{where}: key 'sensor' = {d.get('sensor')!r}; choose one of "
@@ -204,10 +213,7 @@ def parse(doc: dict, source: str = "<string>") -> Scenario:
             sc.sensor_faults.append(SensorFault(kind, d["sensor"], d["t"], dur, d.get("magnitude", 0.0),
                                                 d.get("p", 1.0)))
         elif kind in LINK_FAULTS:
-            p = d.get("p", 1.0)
-            if not 0 <= p <= 1:
-                raise ScenarioError(f"{where}: key 'p' must be a probability in 0..1")
-            sc.link_faults.append(LinkFault(kind, d["t"], dur, p, d.get("delay_s", 0.0)))
+            sc.link_faults.append(LinkFault(kind, d["t"], dur, d.get("p", 1.0), d.get("delay_s", 0.0)))
         else:
             what = d.get("what", "console")
             if what not in ("console", "all"):
@@ -231,7 +237,7 @@ def load(name_or_path: str | None) -> Scenario:
             raise ScenarioError(f"no scenario {name_or_path!r}: not a file, and not bundled "
                                 f"({', '.join(bundled())})")
     try:
-        doc = tomllib.loads(p.read_text())
+        doc = tomllib.loads(p.read_text(encoding="utf-8"))
     except OSError as e:
         raise ScenarioError(f"{p}: cannot read: {e}") from e
     except tomllib.TOMLDecodeError as e:

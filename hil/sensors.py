@@ -72,6 +72,8 @@ class Reading:
 
 class Sensors:
     def __init__(self, params: SensorParams, faults: list[SensorFault], seed: int, travel_max_m: float):
+        if not params.counts_per_n > 0:
+            raise ValueError("SensorParams.counts_per_n must be > 0 (the load cell's ADC counts per N)")
         self.p = params
         self.faults = faults
         self.rng = random.Random(seed)

@@ -11,8 +11,7 @@ firmware or the transports:
 - ``sensors``: ADC quantisation and rails, injected faults, tachometer pulses;
 - ``scenario``: the bundled files load and schema errors name the offending key.
 
-Everything is lockstep (fixed ``dt``) and seeded; nothing reads a clock.  Tests
-marked ``xfail(strict=True)`` document bugs found in ``hil/`` (see their reasons).
+Everything is lockstep (fixed ``dt``) and seeded; nothing reads a clock.
 """
 from __future__ import annotations
 
@@ -526,8 +525,6 @@ def test_unknown_rock_with_properties_is_accepted():
     assert sc.rock.total_m == pytest.approx(0.3)
 
 
-@pytest.mark.xfail(strict=True, reason="BUG hil/scenario.py: 'p' is range-checked only for link faults; "
-                                       "a sensor fault (spikes) with p = 1.5 or -0.5 is accepted")
 @pytest.mark.parametrize("p", [1.5, -0.5])
 def test_sensor_fault_probability_checked(p):
     with pytest.raises(ScenarioError, match=r"key 'p'"):
@@ -535,8 +532,6 @@ def test_sensor_fault_probability_checked(p):
                                     "p": p}]})
 
 
-@pytest.mark.xfail(strict=True, reason="BUG hil/scenario.py: _check exempts 'duration' from the finite check "
-                                       "(meant for inf) so nan and negatives pass and the fault never fires")
 @pytest.mark.parametrize("duration", [float("nan"), -5.0])
 def test_fault_duration_checked(duration):
     with pytest.raises(ScenarioError, match=r"key 'duration'"):
