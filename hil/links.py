@@ -332,20 +332,21 @@ class SerialInProcess(FirmwareLink):
         self.from_fw.close()
 
 
-class VirtualBoard(FirmwareLink):
-    """The rig controller on the real MicroPython interpreter in a Node process.
+class VBoardProcess:
+    """A Node process running the rig controller on the real MicroPython interpreter
+    (``host/mp/vboard.mjs`` + ``rc_virtual_board``), its serial port a pty.
 
-    The board's serial port is a pty: Node gets the master side as stdin/stdout,
-    this process opens the slave device with pyserial (raw mode) - the same code
-    path as a USB serial board.  ``mode="free"`` runs the board on its own 100 Hz
-    timer (a stand-in for a real board in ``rigloop hil serve``)."""
-    name = "micropython/serial"
+    Node holds the pty master as stdin/stdout; ``port_path`` is the slave device
+    (``/dev/pts/N``) that any serial tool - pyserial, ``rigloop hil serve --port`` -
+    opens like a USB serial board.  The slave is put in raw mode here so nothing is
+    echoed before a client configures it.  ``mode="free"``: the board runs on its own
+    100 Hz timer; ``"lockstep"``: it steps on HilSync ticks."""
 
-    def __init__(self, cfg: dict, faults: LinkFaults | None = None, mode: str = "lockstep",
-                 boot_timeout: float = 30.0, log_path: Path | None = None):
-        super().__init__(faults)
+    def __init__(self, cfg: dict, mode: str = "lockstep", boot_timeout: float = 30.0,
+                 log_path: Path | None = None):
+        import termios
+        import tty
         from rigloop.mp import firmware_files, node_exe
-        self.lockstep = mode == "lockstep"
         self.tmp = Path(tempfile.mkdtemp(prefix="rigloop-vboard-"))
         cfg_path = self.tmp / "rig_config.json"
         cfg_path.write_text(json.dumps(cfg))
@@ -360,14 +361,14 @@ class VirtualBoard(FirmwareLink):
             runner.parent.mkdir(exist_ok=True)
             shutil.copyfile(src_runner, runner)
         master, slave = os.openpty()
-        self.port = serial.Serial(os.ttyname(slave), baudrate=1_000_000, timeout=0)
-        os.close(slave)
+        tty.setraw(slave, termios.TCSANOW)
+        self.port_path = os.ttyname(slave)
+        self._slave = slave          # kept open so the pty survives until a client opens it
         self.log_path = log_path or (self.tmp / "vboard.log")
         self._log = open(self.log_path, "wb")
         self.proc = subprocess.Popen([node_exe(), str(runner), str(spec_path)], stdin=master, stdout=master,
                                      stderr=self._log, close_fds=True)
         os.close(master)
-        self.side = _SerialRig(self.faults)
         deadline = time.monotonic() + boot_timeout
         while b"vboard ready" not in self.log_path.read_bytes():
             if self.proc.poll() is not None:
@@ -378,10 +379,48 @@ class VirtualBoard(FirmwareLink):
                 raise LinkError(f"virtual board did not boot within {boot_timeout} s")
             time.sleep(0.02)
 
-    def log_tail(self, n: int = 12) -> str:
+    def log_tail(self) -> str:
         """The board's last diagnostic lines (minified JS lines left out)."""
         lines = self.log_path.read_text(errors="replace").splitlines()
         return " | ".join(x.strip() for x in lines if x.strip() and len(x) < 300)[-1500:] or "(no output)"
+
+    def kill(self) -> None:
+        """Stop the board process abruptly (a board that stops answering)."""
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait(5)
+
+    def close(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(5)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+        if self._slave is not None:
+            os.close(self._slave)
+            self._slave = None
+        self._log.close()
+
+
+class VirtualBoard(FirmwareLink):
+    """The rig controller on the real MicroPython interpreter (:class:`VBoardProcess`),
+    reached through pyserial on the pty's slave device - the same code path as a USB
+    serial board.  ``mode="free"`` runs the board on its own timer (a stand-in for a
+    real board in ``rigloop hil serve``)."""
+    name = "micropython/serial"
+
+    def __init__(self, cfg: dict, faults: LinkFaults | None = None, mode: str = "lockstep",
+                 boot_timeout: float = 30.0, log_path: Path | None = None):
+        super().__init__(faults)
+        self.lockstep = mode == "lockstep"
+        self.board = VBoardProcess(cfg, mode, boot_timeout, log_path)
+        self.proc = self.board.proc
+        self.port = serial.Serial(self.board.port_path, baudrate=1_000_000, timeout=0)
+        self.side = _SerialRig(self.faults)
+
+    def log_tail(self) -> str:
+        return self.board.log_tail()
 
     def exchange(self, step, t, dt_us, frames):
         if self.proc.poll() is not None:
@@ -401,22 +440,14 @@ class VirtualBoard(FirmwareLink):
 
     def kill(self) -> None:
         """Stop the board process (the 'board stops answering' test)."""
-        if self.proc.poll() is None:
-            self.proc.kill()
-            self.proc.wait(5)
+        self.board.kill()
 
     def close(self):
         try:
             self.port.close()
         except Exception:  # noqa: BLE001
             pass
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(5)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-        self._log.close()
+        self.board.close()
 
 
 class BoardSerial(FirmwareLink):

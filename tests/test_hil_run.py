@@ -203,3 +203,22 @@ def test_cli_scenarios_and_check(capsys):
     for name in ("default", "estop", "watchdog", "stuck_loadcell", "torque_limit", "field"):
         assert name in out
     assert cli(["hil", "check", str(SHORT)]) == 0
+
+
+def test_serve_drives_a_board_on_its_own_clock_over_a_serial_port(capsys):
+    """`rigloop hil serve --port` with a board that runs on its own timer: the
+    MicroPython virtual board free-running behind a pty (/dev/pts/N)."""
+    sc = scenario.load(str(SHORT))
+    board = links.VBoardProcess(runner.firmware_config(sc), mode="free")
+    try:
+        rc = cli(["hil", "serve", str(SHORT), "--port", board.port_path, "--duration", "4", "--json",
+                  "--no-progress"])
+    finally:
+        board.close()
+    s = json.loads(capsys.readouterr().out)
+    assert s["link"] == "board/serial" and s["realtime"]
+    assert s["link_stats"]["frames_from_ctrl"] > 300        # ~100 Hz of commands and status
+    assert s["faults"] == [] and not s["board_silent"]
+    assert s["final_state"] == "DRILLING"                   # armed and started by the console
+    assert "period_jitter_ms" in s
+    assert rc == 1                                          # 4 s is not enough to reach the target
