@@ -11,6 +11,9 @@ Metric definitions (all over the auto-driller's DRILL step, from true plant valu
   boundary: peak WOB above the set point in % of it, and the time until WOB stays
   inside +-5 % of the set point for the rest of that segment (None if it never does).
 - ``time_per_layer_s``: time in DRILL with the hole bottom in each layer.
+- ``stick_slip_index_max``: the largest stick-slip severity over 5 s windows of DRILL,
+  SSI = (max - min) / (2 * mean) of bit RPM (the half-amplitude convention; some
+  vendors use (max - min) / mean, twice as large).  < 0.5 mild, >= 1 the bit stops.
 """
 from __future__ import annotations
 
@@ -61,7 +64,7 @@ def metrics(log: Log, layer_names: list[str], boundaries_m: list[float], area_m2
     a = log.arrays()
     if len(log) == 0:
         return {"rop_avg_m_per_h": 0.0, "mse_avg_pa": None, "wob_iae": 0.0, "wob_overshoot_pct": None,
-                "wob_settle_s": None, "time_per_layer_s": {}}
+                "wob_settle_s": None, "time_per_layer_s": {}, "stick_slip_index_max": None}
     drill = a["seq"] == SEQ_DRILL
     t = a["t_s"]
     out: dict = {}
@@ -104,9 +107,18 @@ def metrics(log: Log, layer_names: list[str], boundaries_m: list[float], area_m2
             if n:
                 per[name] = round(n * dt, 2)
         out["time_per_layer_s"] = per
+        ssi = []
+        w = max(1, int(round(5.0 / dt)))
+        rb = a["rpm_bit"][idx]
+        for i in range(0, len(rb) - w + 1, w):
+            seg_rpm = rb[i:i + w]
+            mean = float(np.mean(seg_rpm))
+            if mean > 1.0:
+                ssi.append((float(np.max(seg_rpm)) - float(np.min(seg_rpm))) / (2 * mean))
+        out["stick_slip_index_max"] = _f(max(ssi), 3) if ssi else None
     else:
         out.update({"rop_avg_m_per_h": 0.0, "mse_avg_pa": None, "wob_iae": 0.0, "wob_overshoot_pct": None,
-                    "wob_settle_s": None, "time_per_layer_s": {}})
+                    "wob_settle_s": None, "time_per_layer_s": {}, "stick_slip_index_max": None})
     return out
 
 

@@ -154,6 +154,15 @@ def test_field_scale_runs_the_same_firmware():
     assert s["final_depth_m"] > 0.2
     assert s["rop_avg_m_per_h"] > 5            # field ROP in m/h, not lab cm/min
     assert s["max_pipe_torque_nm"] > 1000      # field torques
+    assert s["stick_slip_index_max"] < 0.3     # 120 rpm: the bit turns smoothly
+
+
+def test_field_string_stick_slips_at_low_rpm():
+    """Velocity-weakening bit torque on a torsionally soft 2000 m string: at 30 rpm
+    and high WOB the bit stops and spins up again while the top drive turns on."""
+    s = _run(scenario.load("field_stickslip"), max_steps=12000)
+    assert s["faults"] == [] and not s["twist_off"]
+    assert s["stick_slip_index_max"] >= 1.0
 
 
 def test_realtime_mode_reports_jitter():
