@@ -57,6 +57,7 @@ class Options:
     progress: bool = True
     vboard_mode: str = "lockstep"      # micropython: lockstep | free (acts like a real board)
     max_steps: int | None = None
+    board_wait_s: float = 30.0         # boards on their own clock: wait this long for a first command
 
 
 def firmware_config(sc: Scenario) -> dict:
@@ -166,11 +167,33 @@ class Run:
                          p.tob, rop, p.doc, mse_pa(p.wob, p.tob, p.rpm_bit, rop, self.params.bit_area_m2),
                          p.whirl, self.acts.vel_cmd, self.acts.duty, v.state, v.seq, v.selected, v.fault_mask))
 
+    def _wait_for_board(self) -> None:
+        """A board on its own clock: send the rig's idle sensor frames at the control
+        rate until the board answers with a DrawworksCmd, so the scenario clock starts
+        with the board alive.  Raises LinkError after ``board_wait_s``."""
+        deadline = time.perf_counter() + self.opt.board_wait_s
+        while True:
+            r = self.sensors.read(self.plant, 0.0, self.dt)
+            for fid, _ in self.link.poll(0.0, self.rigio.frames(r)):
+                if fid == M.ID_DRAWWORKS_CMD:
+                    return
+            if time.perf_counter() > deadline:
+                raise L.LinkError(f"the board did not answer within {self.opt.board_wait_s:.0f} s on "
+                                  f"{self.link.name} ({self.link.last_io_error or 'no frames'}): check the "
+                                  "port or CAN channel, the bit rate, and that the rig controller firmware runs")
+            time.sleep(self.dt)
+
     # -------------------------------------------------------------------- run
     def run(self) -> dict:
         opt = self.opt
         if self.link is None:
             self.link = make_link(self.sc, opt, self.cfg)   # LinkError/ValueError: nothing started yet
+        if not self.link.lockstep:
+            try:
+                self._wait_for_board()
+            except L.LinkError:
+                self.link.close()
+                raise
         if opt.out is not None:
             opt.out.mkdir(parents=True, exist_ok=True)
             self.writer = can.io.CanutilsLogWriter(str(opt.out / "bus.log"), channel="rig")

@@ -39,7 +39,7 @@ def lab_rig() -> dict:
             "watchdog_s": 0.5, "sensor_timeout_s": 0.1, "stuck_s": 1.0,
             "hook_spike_n": 100.0, "hook_spike_samples": 3, "tach_missing_s": 1.5,
             "hook_min_n": -50.0, "hook_max_n": 990.0, "backoff_m": 0.005,
-            "lift_m_s": 0.002, "rotate_duty_min": 0.05,
+            "lift_m_s": 0.01, "rotate_duty_min": 0.05,
         },
         "sequence": {
             "settle_s": 1.0, "tag_wob_n": 10.0, "approach_m_s": 0.001,

@@ -47,6 +47,8 @@ def add_subparser(sub):
         if board:
             q.add_argument("--port", default=None,
                            help="the board's serial port or pyserial URL (implies --transport serial)")
+            q.add_argument("--wait", type=float, default=30.0,
+                           help="seconds to wait for the board's first command before giving up (default 30)")
         else:
             q.add_argument("--firmware", choices=("cpython", "micropython"), default="cpython",
                            help="cpython: in-process (default); micropython: the virtual board (Node)")
@@ -123,6 +125,7 @@ def _do_hil(args) -> int:
         opt.firmware = "board"
         opt.realtime = True
         opt.serial_url = args.port
+        opt.board_wait_s = args.wait
         if args.port:
             opt.transport = "serial"
         elif opt.transport is None:

@@ -231,3 +231,16 @@ def test_serve_drives_a_board_on_its_own_clock_over_a_serial_port(capsys):
     assert s["final_state"] == "DRILLING"                   # armed and started by the console
     assert "period_jitter_ms" in s
     assert rc == 1                                          # 4 s is not enough to reach the target
+
+
+def test_serve_reports_a_board_that_never_answers(tmp_path, capsys):
+    """A port that opens but where no firmware answers: a clear error, exit 2."""
+    import os
+    master, slave = os.openpty()
+    try:
+        rc = cli(["hil", "serve", str(SHORT), "--port", os.ttyname(slave), "--wait", "0.5", "--no-progress"])
+    finally:
+        os.close(master)
+        os.close(slave)
+    assert rc == 2
+    assert "did not answer within" in capsys.readouterr().err

@@ -66,7 +66,7 @@ BUILTIN = {
   "hook_min_dn": -500,
   "hook_spike_dn": 1000,
   "hook_spike_samples": 3,
-  "lift_umps": 2000,
+  "lift_umps": 10000,
   "rotate_duty_min_q14": 819,
   "sensor_timeout_ms": 100,
   "stuck_ms": 1000,
