@@ -63,6 +63,7 @@ class PlantParams:
     td_ke_v_s: float           # back-emf = torque constant (N*m/A) at the output shaft
     td_r_ohm: float
     td_imax_a: float
+    td_brake_ohm: float        # dynamic-braking resistor across the motor when the drive is disabled
     td_inertia: float          # kg*m^2 (motor + gearbox + top of string)
     td_damping: float          # N*m*s/rad
     # torsion (eq. 2.1-2.2)
@@ -102,7 +103,7 @@ def lab() -> PlantParams:
         string_k_n_m=ka, string_c_n_s_m=0.2 * math.sqrt(ka * mb),
         contact_k_n_m=5.0e6, contact_c_n_s_m=1.0 * math.sqrt(5.0e6 * mb),
         dw_tau_s=0.03, dw_vmax_m_s=0.03, dw_amax_m_s2=0.5, travel_max_m=1.0,
-        td_vmax_v=90.0, td_ke_v_s=90.0 / (1500 * 2 * math.pi / 60), td_r_ohm=1.0, td_imax_a=25.0,
+        td_vmax_v=90.0, td_ke_v_s=90.0 / (1500 * 2 * math.pi / 60), td_r_ohm=1.0, td_imax_a=25.0, td_brake_ohm=10.0,
         td_inertia=5e-3, td_damping=2e-4,
         string_kt=kt, string_ct=2 * 0.05 * math.sqrt(kt * ib), bit_inertia=ib, bit_damping=2e-5,
         twist_off_nm=3.6,
@@ -124,7 +125,7 @@ def field() -> PlantParams:
         string_k_n_m=ka, string_c_n_s_m=0.3 * math.sqrt(ka * mb),
         contact_k_n_m=2.0e8, contact_c_n_s_m=1.0 * math.sqrt(2.0e8 * mb),
         dw_tau_s=0.2, dw_vmax_m_s=0.5, dw_amax_m_s2=0.5, travel_max_m=30.0,
-        td_vmax_v=700.0, td_ke_v_s=700.0 / (220 * 2 * math.pi / 60), td_r_ohm=0.05, td_imax_a=1500.0,
+        td_vmax_v=700.0, td_ke_v_s=700.0 / (220 * 2 * math.pi / 60), td_r_ohm=0.05, td_imax_a=1500.0, td_brake_ohm=1.0,
         td_inertia=930.0, td_damping=20.0,
         string_kt=kt, string_ct=2 * 0.05 * math.sqrt(kt * ib), bit_inertia=ib, bit_damping=15.0,
         twist_off_nm=60e3,

@@ -12,7 +12,8 @@ speed, a first-order follower of the velocity command with speed/acceleration
 limits and a brake.
 
 Torsion (thesis eq. 2.1-2.2): top-drive inertia I_p driven by a DC motor (duty ->
-voltage, current-limited drive), string torsional spring-damper (k_t, c_t) to the
+voltage, current-limited drive; a disabled drive brakes dynamically through
+``td_brake_ohm``), string torsional spring-damper (k_t, c_t) to the
 bit inertia I_b, which feels the torque on bit from :mod:`rigloop_hil.bitrock`;
 a stuck bit (Karnopp) stays stuck while the string torque is below the static
 torque.  Pipe torque above ``twist_off_nm`` twists the pipe off: ``twisted_off``
@@ -121,6 +122,7 @@ class Plant:
         ct = 0.0 if self.twisted_off else p.string_ct
         ip, ib, dp, db = p.td_inertia, p.bit_inertia, p.td_damping, p.bit_damping
         ke, r, imax = p.td_ke_v_s, p.td_r_ohm, p.td_imax_a
+        rb_total = r + p.td_brake_ohm
         vmax, amax = p.dw_vmax_m_s, p.dw_amax_m_s2
         pmin = -p.hanging_n / kl
         pmax = p.travel_max_m
@@ -199,7 +201,7 @@ class Plant:
                 elif i < -imax:
                     i = -imax
             else:
-                i = 0.0
+                i = -ke * wp / rb_total      # dynamic braking: the disabled drive stops the motor
             tpipe = kt * th + ct * (wp - wb)
             wp += h / ip * (ke * i - tpipe - dp * wp)
             # ---- bit: rock, torque on bit, stick/slip (backward Euler on the spring) ----
