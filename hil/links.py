@@ -82,22 +82,23 @@ class LinkFaults:
         act = [f for f in self.faults if f.kind.startswith("can_") and f.active(t)]
         out: list[Frame] = []
         for fid, data in frames:
-            lost = False
+            fate = "send"         # send | lose | delay
             for f in act:
                 if f.kind == "can_loss" and self.rng.random() < f.p:
-                    lost = True
+                    fate = "lose"
                 elif f.kind == "can_corrupt" and data and self.rng.random() < f.p:
                     b = bytearray(data)
                     b[self.rng.randrange(len(b))] ^= 1 << self.rng.randrange(8)
                     data = bytes(b)
                     self.corrupted += 1
-                elif f.kind == "can_delay" and self.rng.random() < f.p:
-                    self._queue.append((t + f.delay_s, (fid, data)))
-                    self.delayed += 1
-                    lost = True
-            if lost and not any(q[1] == (fid, data) for q in self._queue[-1:]):
+                elif f.kind == "can_delay" and fate == "send" and self.rng.random() < f.p:
+                    fate = "delay"
+            if fate == "lose":
                 self.dropped += 1
-            if not lost:
+            elif fate == "delay":
+                self._queue.append((t + next(f.delay_s for f in act if f.kind == "can_delay"), (fid, data)))
+                self.delayed += 1
+            else:
                 out.append((fid, data))
         due = [q for q in self._queue if q[0] <= t]
         self._queue = [q for q in self._queue if q[0] > t]

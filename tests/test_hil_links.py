@@ -1,0 +1,58 @@
+"""Link faults and transport errors of the HIL (rigloop_hil.links), seeded."""
+import pytest
+
+from rigloop_hil import links
+
+
+def _frames(n):
+    return [(0x100, bytes([i & 0xFF] * 8)) for i in range(n)]
+
+
+def test_can_loss_rate_and_window():
+    lf = links.LinkFaults([links.LinkFault("can_loss", 1.0, 1.0, 0.2)], seed=3)
+    assert lf.frames(0.5, _frames(100)) == _frames(100)          # before the window
+    got = lf.frames(1.5, _frames(5000))
+    assert lf.dropped == 5000 - len(got)
+    assert 0.17 < lf.dropped / 5000 < 0.23                        # binomial(5000, 0.2): +-5 sigma
+    assert lf.frames(2.0, _frames(10)) == _frames(10)             # window is [t, t + duration)
+
+
+def test_can_delay_releases_frames_later_in_order():
+    lf = links.LinkFaults([links.LinkFault("can_delay", 0.0, 0.05, 1.0, delay_s=0.03)], seed=1)
+    first = lf.frames(0.0, [(0x101, b"\x01"), (0x102, b"\x02")])
+    assert first == [] and lf.delayed == 2
+    assert lf.frames(0.02, []) == []
+    assert lf.frames(0.03, [(0x103, b"\x03")]) == [(0x101, b"\x01"), (0x102, b"\x02")]  # 0x103 is delayed too
+    assert lf.frames(0.1, []) == [(0x103, b"\x03")]
+
+
+def test_can_corrupt_flips_exactly_one_bit():
+    lf = links.LinkFaults([links.LinkFault("can_corrupt", 0.0, 1.0, 1.0)], seed=5)
+    sent = _frames(50)
+    got = lf.frames(0.0, sent)
+    assert len(got) == 50 and lf.corrupted == 50
+    for (fid, data), (fid0, data0) in zip(got, sent):
+        assert fid == fid0
+        assert sum(bin(a ^ b).count("1") for a, b in zip(data, data0)) == 1
+
+
+def test_serial_noise_flips_bits_at_rate():
+    lf = links.LinkFaults([links.LinkFault("serial_noise", 0.0, 1.0, 0.01)], seed=2)
+    data = bytes(20000)
+    noisy = lf.bytes(0.5, data)
+    flipped = sum(1 for b in noisy if b)
+    assert flipped == lf.noisy_bytes and 140 < flipped < 260
+    assert lf.bytes(2.0, data) == data
+
+
+def test_same_seed_same_faults():
+    a = links.LinkFaults([links.LinkFault("can_loss", 0.0, 9.0, 0.3)], seed=9)
+    b = links.LinkFaults([links.LinkFault("can_loss", 0.0, 9.0, 0.3)], seed=9)
+    assert a.frames(1.0, _frames(300)) == b.frames(1.0, _frames(300))
+
+
+def test_unusable_transports_are_clear_errors():
+    with pytest.raises(links.LinkError, match="python-can interfaces"):
+        links.open_bus("no_such_interface", "x")
+    with pytest.raises(links.LinkError, match="pyserial URLs"):
+        links.open_serial("nosuchscheme://x")
