@@ -19,9 +19,11 @@ pyserial port:
 
 Lockstep: :meth:`exchange` sends the step's frames, makes the firmware run exactly
 one control step, and returns that step's output frames.  Link faults
-(:class:`LinkFaults`) drop, corrupt or delay CAN frames and flip serial bits on the
-way to the controller; the emulator's own HilSync/HilSyncDone ticks are never
-faulted (they stand for the passage of time, not for rig traffic).
+(:class:`LinkFaults`) lose, corrupt or delay frames on their way to the controller -
+applied by the runner to the frame list, so they act the same on every transport -
+and flip bits on serial lines (byte level, serial links only).  The emulator's own
+HilSync/HilSyncDone ticks are never faulted (they stand for the passage of time,
+not for rig traffic).
 """
 from __future__ import annotations
 
@@ -75,34 +77,35 @@ class LinkFaults:
 
     def __post_init__(self) -> None:
         self.rng = random.Random(self.seed ^ 0x5EED)
-        self._queue: list[tuple[float, Frame]] = []
+        self._queue: list[tuple[float, int, Frame]] = []   # (due time, order, frame)
+        self._n = 0
 
     def frames(self, t: float, frames: list[Frame]) -> list[Frame]:
-        """Apply CAN faults to the frames sent at ``t``; returns what arrives now."""
+        """Apply the frame faults active at ``t`` to the frames sent then; returns what
+        arrives now (frames delayed earlier and now due first, in due order)."""
         act = [f for f in self.faults if f.kind.startswith("can_") and f.active(t)]
         out: list[Frame] = []
         for fid, data in frames:
-            fate = "send"         # send | lose | delay
+            if any(f.kind == "can_loss" and self.rng.random() < f.p for f in act):
+                self.dropped += 1
+                continue
             for f in act:
-                if f.kind == "can_loss" and self.rng.random() < f.p:
-                    fate = "lose"
-                elif f.kind == "can_corrupt" and data and self.rng.random() < f.p:
+                if f.kind == "can_corrupt" and data and self.rng.random() < f.p:
                     b = bytearray(data)
                     b[self.rng.randrange(len(b))] ^= 1 << self.rng.randrange(8)
                     data = bytes(b)
                     self.corrupted += 1
-                elif f.kind == "can_delay" and fate == "send" and self.rng.random() < f.p:
-                    fate = "delay"
-            if fate == "lose":
-                self.dropped += 1
-            elif fate == "delay":
-                self._queue.append((t + next(f.delay_s for f in act if f.kind == "can_delay"), (fid, data)))
+            delay = next((f.delay_s for f in act if f.kind == "can_delay" and self.rng.random() < f.p), None)
+            if delay is not None:
+                self._n += 1
+                self._queue.append((t + delay, self._n, (fid, data)))
                 self.delayed += 1
             else:
                 out.append((fid, data))
-        due = [q for q in self._queue if q[0] <= t]
-        self._queue = [q for q in self._queue if q[0] > t]
-        return [q[1] for q in due] + out
+        self._queue.sort()
+        due = [q[2] for q in self._queue if q[0] <= t + 1e-12]
+        self._queue = [q for q in self._queue if q[0] > t + 1e-12]
+        return due + out
 
     def bytes(self, t: float, data: bytes) -> bytes:
         act = [f for f in self.faults if f.kind == "serial_noise" and f.active(t)]
@@ -117,11 +120,17 @@ class LinkFaults:
         return bytes(b)
 
 
+def _from_ctrl(can_id: int) -> bool:
+    """Frames the rig controller sends (commands 0x2xx, status 0x4xx)."""
+    return 0x200 <= can_id < 0x300 or 0x400 <= can_id < 0x500
+
+
 def _sync(step: int, dt_us: int) -> bytes:
     b = bytearray(M.DLC_HIL_SYNC)
     setsig(b, M.SYNC_STEP, step & 0xFFFF)
     setsig(b, M.SYNC_DT, dt_us)
-    return encode_frame(M.ID_HIL_SYNC, bytes(b))
+    # a leading delimiter: a bit error in the previous frame's delimiter cannot swallow the tick
+    return b"\x00" + encode_frame(M.ID_HIL_SYNC, bytes(b))
 
 
 def _controller(cfg: dict):
@@ -189,12 +198,19 @@ class CanInProcess(FirmwareLink):
         self.ctrl, self.proto = _controller(cfg)
         channel = channel or f"rigloop-{os.getpid()}-{id(self)}"
         self.rig = open_bus(interface, channel, bitrate)
-        self.fw = open_bus(interface, channel, bitrate)
+        try:
+            self.fw = open_bus(interface, channel, bitrate)
+        except LinkError:
+            self.rig.shutdown()
+            raise
 
     def exchange(self, step, t, dt_us, frames):
-        for fid, data in self.faults.frames(t, frames):
-            self.rig.send(can.Message(arbitration_id=fid, data=data, is_extended_id=False))
-            self.frames_to_ctrl += 1
+        try:
+            for fid, data in frames:
+                self.rig.send(can.Message(arbitration_id=fid, data=data, is_extended_id=False))
+                self.frames_to_ctrl += 1
+        except can.CanError as e:
+            raise LinkError(f"step {step}: CAN send failed: {e}") from e
         p = self.proto
         while True:
             m = self.fw.recv(0)
@@ -209,10 +225,14 @@ class CanInProcess(FirmwareLink):
         out: list[Frame] = []
         deadline = time.monotonic() + 1.0
         while len(out) < n:
-            m = self.rig.recv(max(0.0, deadline - time.monotonic()))
+            try:
+                m = self.rig.recv(max(0.0, deadline - time.monotonic()))
+            except can.CanError as e:
+                raise LinkError(f"step {step}: CAN receive failed: {e}") from e
             if m is None:
                 raise LinkError(f"step {step}: {len(out)}/{n} controller frames arrived on the bus")
-            out.append((m.arbitration_id, bytes(m.data)))
+            if _from_ctrl(m.arbitration_id):     # other nodes on a real bus are not ours to count
+                out.append((m.arbitration_id, bytes(m.data)))
         self.frames_from_ctrl += len(out)
         return out
 
@@ -235,15 +255,20 @@ class BoardCan(FirmwareLink):
         self.bus = open_bus(interface, channel, bitrate)
 
     def poll(self, t, frames):
-        for fid, data in self.faults.frames(t, frames):
-            self.bus.send(can.Message(arbitration_id=fid, data=data, is_extended_id=False))
-            self.frames_to_ctrl += 1
         out = []
-        while True:
-            m = self.bus.recv(0)
-            if m is None:
-                break
-            out.append((m.arbitration_id, bytes(m.data)))
+        try:
+            for fid, data in frames:
+                self.bus.send(can.Message(arbitration_id=fid, data=data, is_extended_id=False))
+                self.frames_to_ctrl += 1
+            while True:
+                m = self.bus.recv(0)
+                if m is None:
+                    break
+                if _from_ctrl(m.arbitration_id):
+                    out.append((m.arbitration_id, bytes(m.data)))
+        except (can.CanError, OSError) as e:     # a bus that fails is a silent board: the drives react
+            self.io_errors += 1
+            self.last_io_error = str(e)
         self.frames_from_ctrl += len(out)
         return out
 
@@ -275,7 +300,10 @@ class _SerialRig:
         out: list[Frame] = []
         deadline = time.monotonic() + timeout
         while True:
-            chunk = port.read(port.in_waiting or 1)
+            try:
+                chunk = port.read(port.in_waiting or 1)
+            except (serial.SerialException, OSError) as e:
+                raise LinkError(f"step {step}: reading from the board failed: {e}") from e
             if chunk:
                 for fid, data in self.dec.feed(chunk):
                     if fid == M.ID_HIL_SYNC_DONE:
@@ -373,10 +401,13 @@ class VBoardProcess:
         deadline = time.monotonic() + boot_timeout
         while b"vboard ready" not in self.log_path.read_bytes():
             if self.proc.poll() is not None:
-                raise LinkError(f"virtual board exited at boot (code {self.proc.returncode}): "
-                                f"{self.log_tail()}")
+                msg = f"virtual board exited at boot (code {self.proc.returncode}): {self.log_tail()}"
+                self.close()
+                self.cleanup()
+                raise LinkError(msg)
             if time.monotonic() > deadline:
                 self.close()
+                self.cleanup()
                 raise LinkError(f"virtual board did not boot within {boot_timeout} s")
             time.sleep(0.02)
 
@@ -384,6 +415,10 @@ class VBoardProcess:
         """The board's last diagnostic lines (minified JS lines left out)."""
         lines = self.log_path.read_text(errors="replace").splitlines()
         return " | ".join(x.strip() for x in lines if x.strip() and len(x) < 300)[-1500:] or "(no output)"
+
+    def cleanup(self) -> None:
+        """Remove the board's temporary files (after close; copy vboard.log first if wanted)."""
+        shutil.rmtree(self.tmp, ignore_errors=True)
 
     def kill(self) -> None:
         """Stop the board process abruptly (a board that stops answering)."""
@@ -401,7 +436,8 @@ class VBoardProcess:
         if self._slave is not None:
             os.close(self._slave)
             self._slave = None
-        self._log.close()
+        if not self._log.closed:
+            self._log.close()
 
 
 class VirtualBoard(FirmwareLink):
@@ -417,7 +453,12 @@ class VirtualBoard(FirmwareLink):
         self.lockstep = mode == "lockstep"
         self.board = VBoardProcess(cfg, mode, boot_timeout, log_path)
         self.proc = self.board.proc
-        self.port = serial.Serial(self.board.port_path, baudrate=1_000_000, timeout=0)
+        try:
+            self.port = serial.Serial(self.board.port_path, baudrate=1_000_000, timeout=0)
+        except (serial.SerialException, OSError) as e:
+            self.board.close()
+            self.board.cleanup()
+            raise LinkError(f"cannot open the virtual board's port {self.board.port_path}: {e}") from e
         self.side = _SerialRig(self.faults)
 
     def log_tail(self) -> str:
@@ -449,6 +490,39 @@ class VirtualBoard(FirmwareLink):
         except Exception:  # noqa: BLE001
             pass
         self.board.close()
+
+
+class SerialLockstep(FirmwareLink):
+    """A virtual board that is already running and flashed (``rigloop vboard`` +
+    ``rigloop flash``), driven in lockstep over its UART, any pyserial URL
+    (``socket://127.0.0.1:PORT``).  The board steps on HilSync ticks."""
+    name = "micropython/serial(port)"
+
+    def __init__(self, url: str, faults: LinkFaults | None = None, step_timeout: float = 5.0):
+        super().__init__(faults)
+        self.url = url
+        self.port = open_serial(url)
+        self.side = _SerialRig(self.faults)
+        self.step_timeout = step_timeout
+
+    def exchange(self, step, t, dt_us, frames):
+        try:
+            self.port.write(self.side.wire(t, frames) + _sync(step, dt_us))
+        except (serial.SerialException, OSError) as e:
+            raise LinkError(f"step {step}: writing to {self.url} failed: {e}") from e
+        self.frames_to_ctrl += len(frames)
+        try:
+            out = self.side.read_until_done(self.port, step, self.step_timeout)
+        except LinkError as e:
+            raise LinkError(f"{e}. Is the rig controller flashed and booted on {self.url} "
+                            "(rigloop flash rig_controller --port <REPL port>)?") from e
+        except (serial.SerialException, OSError) as e:
+            raise LinkError(f"step {step}: reading from {self.url} failed: {e}") from e
+        self.frames_from_ctrl += len(out)
+        return out
+
+    def close(self):
+        self.port.close()
 
 
 class BoardSerial(FirmwareLink):

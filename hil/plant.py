@@ -22,7 +22,7 @@ latches and the string no longer transmits torque.
 Integration: ``plant_hz`` substeps per second.  The stiff linear parts (line,
 string, contact, torsional spring on the bit) are integrated by backward Euler -
 a 2x2 solve per substep - so the lab rig's stiff aluminium pipe and hard contact
-are stable at 1 kHz; the motor is explicit.
+are stable at the lab set's 2 kHz (and would be at 1 kHz); the motor is explicit.
 """
 from __future__ import annotations
 

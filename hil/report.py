@@ -2,14 +2,17 @@
 
 Metric definitions (all over the auto-driller's DRILL step, from true plant values):
 
-- ``rop_avg_m_per_h``: hole drilled during DRILL / time in DRILL.
+- ``rop_avg_m_per_h``: hole drilled during DRILL / time in DRILL (DRILL = the
+  sequencer's DRILL step in state DRILLING; HOLD, which keeps the step, is excluded).
 - ``mse_avg_pa``: energy per volume, (sum W*ROP*dt + sum TOB*omega_bit*dt) /
   (bit area * depth drilled) - Teale's MSE averaged the way energy adds up.
 - ``wob_iae``: integral of |WOB set point - WOB| (N*s) while the WOB loop drives.
 - ``wob_overshoot_pct`` / ``wob_settle_s``: the first WOB approach after tagging
   bottom, i.e. from the start of DRILL to the first set-point change or layer
   boundary: peak WOB above the set point in % of it, and the time until WOB stays
-  inside +-5 % of the set point for the rest of that segment (None if it never does).
+  inside +-5 % of the set point for the rest of that segment - None if it never
+  does, or if it enters the band less than 1 s before the segment ends (too short
+  to call it settled).
 - ``time_per_layer_s``: time in DRILL with the hole bottom in each layer.
 - ``stick_slip_index_max``: the largest stick-slip severity over 5 s windows of DRILL,
   SSI = (max - min) / (2 * mean) of bit RPM (the half-amplitude convention; some
@@ -27,6 +30,7 @@ COLUMNS = ("t_s", "hole_depth_m", "bit_depth_m", "travel_m", "layer", "wob_n", "
            "hook_n", "rpm_td", "rpm_bit", "rpm_sp", "torque_nm", "tob_nm", "rop_m_s", "doc_m", "mse_pa",
            "whirl", "vel_cmd_m_s", "duty", "state", "seq", "selected", "fault_mask")
 SEQ_DRILL = 5
+STATE_DRILLING = 2
 SEL_WOB = 1
 
 
@@ -65,13 +69,13 @@ def metrics(log: Log, layer_names: list[str], boundaries_m: list[float], area_m2
     if len(log) == 0:
         return {"rop_avg_m_per_h": 0.0, "mse_avg_pa": None, "wob_iae": 0.0, "wob_overshoot_pct": None,
                 "wob_settle_s": None, "time_per_layer_s": {}, "stick_slip_index_max": None}
-    drill = a["seq"] == SEQ_DRILL
+    drill = (a["seq"] == SEQ_DRILL) & (a["state"] == STATE_DRILLING)   # HOLD keeps seq = DRILL
     t = a["t_s"]
     out: dict = {}
     if drill.any():
         idx = np.flatnonzero(drill)
-        dh = a["hole_depth_m"][idx[-1]] - a["hole_depth_m"][idx[0]]
-        span = (idx[-1] - idx[0] + 1) * dt
+        dh = float(np.sum(a["rop_m_s"][drill]) * dt)        # depth drilled while in DRILL
+        span = len(idx) * dt
         out["rop_avg_m_per_h"] = _f(dh / span * 3600 if span > 0 else 0.0)
         omega = a["rpm_bit"] * 2 * math.pi / 60
         energy = float(np.sum((a["wob_n"] * a["rop_m_s"] + a["tob_nm"] * omega)[drill]) * dt)

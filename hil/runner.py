@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -64,9 +65,13 @@ def firmware_config(sc: Scenario) -> dict:
     return fwconfig.to_firmware(fwconfig.RIGS[sc.plant_set]())
 
 
-def make_link(sc: Scenario, opt: Options, cfg: dict) -> L.FirmwareLink:
-    lf = L.LinkFaults(sc.link_faults, sc.seed)
-    tr = opt.transport or ("can" if opt.firmware == "cpython" else "serial")
+def transport_of(opt: Options) -> str:
+    return opt.transport or ("can" if opt.firmware == "cpython" else "serial")
+
+
+def make_link(sc: Scenario, opt: Options, cfg: dict, lf: L.LinkFaults | None = None) -> L.FirmwareLink:
+    lf = lf if lf is not None else L.LinkFaults(sc.link_faults, sc.seed)
+    tr = transport_of(opt)
     if opt.firmware == "cpython":
         if tr == "can":
             return L.CanInProcess(cfg, opt.interface, opt.channel, opt.bitrate, lf)
@@ -74,6 +79,8 @@ def make_link(sc: Scenario, opt: Options, cfg: dict) -> L.FirmwareLink:
     if opt.firmware == "micropython":
         if tr != "serial":
             raise ValueError("the MicroPython virtual board talks over serial: use --transport serial")
+        if opt.serial_url:       # a running, flashed virtual board (rigloop vboard + rigloop flash)
+            return L.SerialLockstep(opt.serial_url, lf)
         return L.VirtualBoard(cfg, lf, mode=opt.vboard_mode)
     if opt.firmware == "board":
         if tr == "serial":
@@ -114,6 +121,10 @@ class Run:
         self.error: str | None = None
         self.jitter: list[float] = []
         self.writer = None
+        self.lf = link.faults if link is not None else L.LinkFaults(sc.link_faults, sc.seed)
+        self.warnings: list[str] = []
+        if transport_of(opt) == "can" and any(f.kind == "serial_noise" for f in sc.link_faults):
+            self.warnings.append("serial_noise faults act on serial links only; ignored on CAN")
 
     # --------------------------------------------------------------- per step
     def _events(self, t: float) -> None:
@@ -187,16 +198,20 @@ class Run:
     def run(self) -> dict:
         opt = self.opt
         if self.link is None:
-            self.link = make_link(self.sc, opt, self.cfg)   # LinkError/ValueError: nothing started yet
+            self.link = make_link(self.sc, opt, self.cfg, self.lf)   # LinkError/ValueError: nothing started yet
         if not self.link.lockstep:
             try:
                 self._wait_for_board()
             except L.LinkError:
                 self.link.close()
                 raise
-        if opt.out is not None:
-            opt.out.mkdir(parents=True, exist_ok=True)
-            self.writer = can.io.CanutilsLogWriter(str(opt.out / "bus.log"), channel="rig")
+        try:
+            if opt.out is not None:
+                opt.out.mkdir(parents=True, exist_ok=True)
+                self.writer = can.io.CanutilsLogWriter(str(opt.out / "bus.log"), channel="rig")
+        except OSError:
+            self.link.close()
+            raise
         steps = int(round(self.sc.duration_s / self.dt))
         if opt.max_steps is not None:
             steps = min(steps, opt.max_steps)
@@ -206,7 +221,7 @@ class Run:
             bar = tqdm(total=int(self.sc.duration_s), unit="sim s", desc=f"hil {self.sc.name}",
                        leave=False, disable=None)
         wall0 = time.perf_counter()
-        k = 0
+        done = 0                      # control steps completed
         safe_since = None
         was_pulling = False
         try:
@@ -222,20 +237,25 @@ class Run:
                 self._events(t)
                 r = self.sensors.read(self.plant, t, self.dt)
                 frames = self.rigio.frames(r) + self.console.frames(k, t)
-                if any(a <= t < b for a, b in self.all_silent):
+                silent = any(a <= t < b for a, b in self.all_silent)
+                if silent:
                     frames = []
-                self._log_frames(t, frames, False)
+                frames = self.lf.frames(t, frames)      # loss/corruption/delay, any transport
+                self._log_frames(t, frames, False)      # what reaches the controller
                 prev = self.view.fault_mask
                 if link.lockstep:
                     out = link.exchange(k, t, self.dt_us, frames)
                 else:
                     out = link.poll(t, frames)
+                if silent:
+                    out = []                            # the whole bus is dead: nothing reaches the drives
                 self._log_frames(t + self.dt / 2, out, True)
                 self._receive(t, out)
                 self._faults(t, prev)
                 self.plant.step(self.dt, self.acts.vel_cmd, self.acts.dw_enable, self.acts.brake,
                                 self.acts.duty, self.acts.td_enable)
                 self._record(t + self.dt)
+                done += 1
                 if bar is not None and k % 100 == 0:
                     bar.n = int(t)
                     bar.refresh()
@@ -259,25 +279,33 @@ class Run:
                             break
                     else:
                         safe_since = None
-                if self.board_silent and not link.lockstep and t - self.board_silent[0]["t_s"] > 1.0:
-                    self.end_reason = "board_silent"
+                if not link.lockstep and self.acts.age_s > DRIVE_WATCHDOG_S + 1.0:
+                    self.end_reason = "board_silent"     # silent for a second past the drives' watchdog
                     break
-            k += 1
         except L.LinkError as e:
             self.error = str(e)
             self.end_reason = "link_error"
             self.acts.safe()
         except KeyboardInterrupt:
             self.end_reason = "interrupted"
+        except Exception as e:  # noqa: BLE001 - keep the outputs of any failed run, then report it
+            self.error = f"{type(e).__name__}: {e}"
+            self.end_reason = "error"
+            self.acts.safe()
         finally:
             wall = time.perf_counter() - wall0
             if bar is not None:
                 bar.close()
             if self.link is not None:
                 self.link.close()
+                board = getattr(self.link, "board", None)
+                if opt.out is not None and board is not None and board.log_path.exists():
+                    shutil.copyfile(board.log_path, opt.out / "vboard.log")   # the board's own diagnostics
+                if board is not None:
+                    board.cleanup()
             if self.writer is not None:
                 self.writer.stop()
-        return self._summary(k, wall)
+        return self._summary(done, wall)
 
     def _summary(self, steps: int, wall: float) -> dict:
         sc, p = self.sc, self.plant
@@ -294,7 +322,7 @@ class Run:
             "twist_off": p.twisted_off, "max_pipe_torque_nm": round(p.max_pipe_torque, 3),
             "faults": self.faults,
             "final_state": STATE_NAMES.get(self.view.state, str(self.view.state)),
-            "end_reason": self.end_reason, "error": self.error,
+            "end_reason": self.end_reason, "error": self.error, "warnings": self.warnings,
             **m,
             "sim_time_s": round(sim, 3), "wall_time_s": round(wall, 3),
             "realtime_factor": round(sim / wall, 2) if wall > 0 else None,

@@ -58,6 +58,11 @@ from .sensors import SENSORS, SensorFault, SensorParams
 BUNDLED = Path(__file__).with_name("scenarios")
 
 SENSOR_FAULTS = ("stuck", "dropout", "spikes", "out_of_range", "offset")
+# which sensor supports which fault (sensors.py)
+SENSOR_FAULT_SUPPORT = {
+    "hook_load": SENSOR_FAULTS, "block": SENSOR_FAULTS, "torque": SENSOR_FAULTS,
+    "tacho": ("stuck", "dropout", "out_of_range"),
+}
 LINK_FAULTS = ("can_loss", "can_corrupt", "can_delay", "serial_noise")
 EVENT_FAULTS = ("estop", "silence", "torque_load")
 FAULT_KINDS = SENSOR_FAULTS + LINK_FAULTS + EVENT_FAULTS
@@ -145,10 +150,13 @@ def parse(doc: dict, source: str = "<string>") -> Scenario:
              for f in fields(PlantParams)}
     pkeys.pop("name")
     sc.plant = _table(f"{source} [plant]", top.get("plant", {}), pkeys)
+    may_be_zero = {"founder_slope", "standoff_m", "start_travel_m", "td_damping", "bit_damping",
+                   "line_c_n_s_m", "string_c_n_s_m", "contact_c_n_s_m", "string_ct", "wear_flat_m"}
     for k, v in sc.plant.items():
         lo = {"plant_hz": 100.0, "vw_ratio": 1.0, "blades": 1}.get(k, 0.0)
-        if v < lo:
-            raise ScenarioError(f"{source} [plant]: key '{k}' = {v} must be >= {lo}")
+        if v < lo or (v == lo and k not in may_be_zero and k not in ("vw_ratio", "plant_hz", "blades")):
+            raise ScenarioError(f"{source} [plant]: key '{k}' = {v} must be "
+                                f"{'>=' if k in may_be_zero or lo else '>'} {lo}")
     if "rock" in top:
         layers = []
         for i, lay in enumerate(top["rock"]):
@@ -158,6 +166,8 @@ def parse(doc: dict, source: str = "<string>") -> Scenario:
             d = _table(where, lay, _LAYER_KEYS)
             if "name" not in d or "thickness_m" not in d:
                 raise ScenarioError(f"{where}: keys 'name' and 'thickness_m' are required")
+            if "founder_doc_m" in d and not d["founder_doc_m"] > 0:
+                raise ScenarioError(f"{where}: key 'founder_doc_m' must be > 0 m")
             lib = LIBRARY.get(d["name"])
             if lib is None and ("ccs_pa" not in d or "mu" not in d):
                 raise ScenarioError(f"{where}: {d['name']!r} is not in the rock library "
@@ -210,6 +220,9 @@ def parse(doc: dict, source: str = "<string>") -> Scenario:
             if d.get("sensor") not in SENSORS:
                 raise ScenarioError(f"{where}: key 'sensor' = {d.get('sensor')!r}; choose one of "
                                     f"{', '.join(SENSORS)}")
+            if kind not in SENSOR_FAULT_SUPPORT[d["sensor"]]:
+                raise ScenarioError(f"{where}: the {d['sensor']} sensor has no '{kind}' fault; it has "
+                                    f"{', '.join(SENSOR_FAULT_SUPPORT[d['sensor']])}")
             sc.sensor_faults.append(SensorFault(kind, d["sensor"], d["t"], dur, d.get("magnitude", 0.0),
                                                 d.get("p", 1.0)))
         elif kind in LINK_FAULTS:

@@ -14,7 +14,9 @@ units of the DBC (rig.dbc); packing into frames is :mod:`rigloop_hil.rigio`'s jo
 Sensor faults (``SensorFault`` from the scenario, active for ``t..t+duration``):
 ``stuck`` (holds the value), ``dropout`` (no frame), ``spikes`` (adds
 ``magnitude`` with probability ``p`` per sample), ``out_of_range`` (the ADC's fault
-code / invalid laser), ``offset`` (adds ``magnitude``).  Deterministic for a seed.
+code, an invalid laser, a torque at the sensor's rail, the tachometer's top period
+code), ``offset`` (adds ``magnitude``).  The tachometer has stuck, dropout and
+out_of_range only (scenario.SENSOR_FAULT_SUPPORT).  Deterministic for a seed.
 """
 from __future__ import annotations
 
@@ -128,6 +130,8 @@ class Sensors:
                 r.laser_valid = 0
             elif f.kind == "spikes" and rng.random() < f.p:
                 travel += f.magnitude
+            elif f.kind == "offset":
+                travel += f.magnitude
         r.travel_m = min(max(travel, 0.0), 1677.0)
         r.limit_top = 1 if plant.x_blk <= 0.001 else 0
         r.limit_bottom = 1 if plant.x_blk >= self.travel_max - 0.001 else 0
@@ -145,12 +149,16 @@ class Sensors:
         r.tacho_ok = True
         pulses, period = self.pulses, self.period
         for f in self._active("tacho", t):
-            if f.kind in ("stuck", "out_of_range"):
+            if f.kind == "stuck":
                 h = self._held.setdefault("tacho", Reading(pulses=pulses, period_s=period))
                 pulses, period = h.pulses, h.period_s
+            elif f.kind == "out_of_range":
+                period = 16.777215          # the PulsePeriod field's top code: no valid period
             elif f.kind == "dropout":
                 r.tacho_ok = False
-        r.pulses, r.period_s = pulses, min(period, 16.0)
+        if not any(f.kind == "stuck" for f in self._active("tacho", t)):
+            self._held.pop("tacho", None)
+        r.pulses, r.period_s = pulses, min(period, 16.777215)
         # ---- top drive ----
         r.torque_nm = plant.pipe_torque + rng.gauss(0.0, p.torque_noise_nm)
         r.current_a = plant.current + rng.gauss(0.0, p.current_noise_a)

@@ -4,6 +4,7 @@ examples::
 
     rigloop hil run                                  # default scenario, CPython firmware, lockstep
     rigloop hil run --firmware micropython --json    # the same on the MicroPython virtual board
+    rigloop hil run --firmware micropython --port socket://127.0.0.1:PORT   # on a flashed `rigloop vboard`
     rigloop hil run estop --out runs/estop           # a bundled fault scenario, with outputs
     rigloop hil run my.toml --transport serial --realtime
     rigloop hil run --interface socketcan --channel vcan0     # firmware on CPython over a real CAN bus
@@ -12,14 +13,17 @@ examples::
     rigloop hil scenarios                            # list the bundled scenarios
     rigloop hil check my.toml                        # schema check only
 
-Exit codes: 0 the run ended as the scenario expects (target reached, or the safe
-state for a fault scenario, no twist-off); 1 it did not (twist-off, link error,
-target missed); 2 usage or input error (bad scenario, unknown interface, port).
+Exit codes: 0 the run ended as the scenario expects (target reached, or a fault
+detected and the safe state reached for a fault scenario, no twist-off); 1 it did
+not (twist-off, a link error during the run, target missed); 2 usage or input error
+(bad scenario or option, unknown interface, unreachable port, a board that never
+answers or a virtual board that does not boot - nothing was run).
 """
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -53,6 +57,9 @@ def add_subparser(sub):
             q.add_argument("--firmware", choices=("cpython", "micropython"), default="cpython",
                            help="cpython: in-process (default); micropython: the virtual board (Node)")
             q.add_argument("--realtime", action="store_true", help="pace to the wall clock, report jitter")
+            q.add_argument("--port", default=None,
+                           help="with --firmware micropython: the UART of a running, flashed virtual board "
+                                "(rigloop vboard prints it), instead of starting one")
 
     common(hs.add_parser("run", help="run a scenario (lockstep by default)", description=__doc__,
                          formatter_class=argparse.RawDescriptionHelpFormatter), board=False)
@@ -85,10 +92,12 @@ def _print_human(s: dict) -> None:
 
 def expected_ok(s: dict, expect: str) -> bool:
     """Did the run end the way its scenario expects (scenario key ``expect``)?"""
-    if s["twist_off"] or s["end_reason"] in ("link_error", "interrupted"):
+    if s["twist_off"] or s["end_reason"] in ("link_error", "interrupted", "error"):
         return False
     if expect == "safe_state":
-        return s["final_state"] in ("FAULT", "ESTOP", "HOLD", "IDLE") or s["end_reason"] == "board_silent"
+        # a fault was detected and the rig ended safe (or the drives made it safe)
+        return bool(s["faults"]) and s["final_state"] in ("FAULT", "ESTOP", "HOLD", "IDLE") or \
+            s["end_reason"] == "board_silent"
     if expect == "done":
         return s["end_reason"] == "done" and not s["faults"]
     return bool(s["reached_target"])
@@ -116,7 +125,14 @@ def _do_hil(args) -> int:
         return 0
     from rigloop_hil import links, runner
     if args.duration is not None:
+        if not (args.duration > 0 and math.isfinite(args.duration)):
+            print(f"rigloop hil: --duration must be a positive number of seconds, got {args.duration}",
+                  file=sys.stderr)
+            return 2
         sc.duration_s = args.duration
+    if args.out is not None and args.out.exists() and not args.out.is_dir():
+        print(f"rigloop hil: --out {args.out} exists and is not a directory", file=sys.stderr)
+        return 2
     if args.seed is not None:
         sc.seed = args.seed
     opt = runner.Options(transport=args.transport, out=args.out, interface=args.interface,
@@ -133,6 +149,12 @@ def _do_hil(args) -> int:
     else:
         opt.firmware = args.firmware
         opt.realtime = args.realtime
+        if args.port:
+            if args.firmware != "micropython":
+                print("rigloop hil: --port needs --firmware micropython (a board on its own clock: "
+                      "rigloop hil serve --port)", file=sys.stderr)
+                return 2
+            opt.serial_url = args.port
     try:
         s = runner.run(sc, opt)
     except (ValueError, links.LinkError) as e:
@@ -142,7 +164,7 @@ def _do_hil(args) -> int:
         print(json.dumps(s, indent=1))
     else:
         _print_human(s)
-    if s["end_reason"] == "link_error":
-        print(f"rigloop hil: link error: {s['error']}" + (f" (outputs so far kept in {args.out})" if args.out
+    if s["end_reason"] in ("link_error", "error"):
+        print(f"rigloop hil: {s['end_reason'].replace('_', ' ')}: {s['error']}" + (f" (outputs so far kept in {args.out})" if args.out
                                                           else ""), file=sys.stderr)
     return 0 if expected_ok(s, sc.expect) else 1

@@ -244,3 +244,92 @@ def test_serve_reports_a_board_that_never_answers(tmp_path, capsys):
         os.close(slave)
     assert rc == 2
     assert "did not answer within" in capsys.readouterr().err
+
+
+# ---- review findings: link faults on every transport, outputs kept, input checks ----
+
+def test_frame_faults_act_the_same_on_can_and_serial():
+    a = _run(scenario.load("corrupt_frames"))
+    b = _run(scenario.load("corrupt_frames"), transport="serial")
+    assert a["faults"] and a["faults"] == b["faults"]
+    assert a["command_digest"] == b["command_digest"]
+    assert a["link_stats"]["corrupted"] == b["link_stats"]["corrupted"] > 0
+
+
+def test_heavy_serial_noise_never_loses_the_lockstep_tick():
+    sc = scenario.load(str(SHORT))
+    sc.link_faults.append(links.LinkFault("serial_noise", 15.0, 3.0, 0.01))
+    s = _run(sc, transport="serial", max_steps=2000)
+    assert s["end_reason"] != "link_error", s["error"]
+    assert s["steps"] == 2000 and s["link_stats"]["noisy_bytes"] > 100
+
+
+def test_a_crashed_virtual_board_keeps_the_outputs(tmp_path):
+    sc = scenario.load(str(SHORT))
+    link = links.VirtualBoard(runner.firmware_config(sc))
+    real = link.exchange
+
+    def exchange(step, *a):
+        if step == 300:
+            link.kill()
+        return real(step, *a)
+
+    link.exchange = exchange
+    s = runner.Run(sc, runner.Options(firmware="micropython", out=tmp_path, progress=False), link=link).run()
+    assert s["end_reason"] == "link_error" and "exited" in s["error"]
+    assert json.loads((tmp_path / "summary.json").read_text())["end_reason"] == "link_error"
+    with open(tmp_path / "timeseries.csv") as fh:
+        assert len(list(csv.reader(fh))) - 1 == 300
+    assert (tmp_path / "vboard.log").exists() and (tmp_path / "bus.log").stat().st_size > 0
+    last = s["steps"]
+    assert last == 300
+
+
+def test_dead_bus_makes_the_drives_safe_on_their_own(tmp_path):
+    sc = scenario.load(str(SHORT))
+    sc.events.append(scenario.Event("silence", 16.0, what="all"))
+    sc.duration_s = 19.0
+    s = _run(sc, out=tmp_path)
+    assert s["board_silent"] and s["board_silent"][0]["t_s"] >= 16.0
+    with open(tmp_path / "timeseries.csv") as fh:
+        last = dict(zip(COLUMNS, list(csv.reader(fh))[-1]))
+    assert float(last["duty"]) == 0.0 and float(last["vel_cmd_m_s"]) == 0.0
+
+
+def test_drill_metrics_exclude_hold(tmp_path):
+    s = _run(scenario.load("torque_limit"), out=tmp_path)
+    with open(tmp_path / "timeseries.csv") as fh:
+        rows = [dict(zip(COLUMNS, r)) for r in list(csv.reader(fh))[1:]]
+    drilling = sum(1 for r in rows if r["seq"] == "5" and r["state"] == "2" and r["layer"] != "-1") * 0.01
+    held = sum(1 for r in rows if r["seq"] == "5" and r["state"] == "3")
+    assert held > 100                                       # the scenario does hold
+    assert sum(s["time_per_layer_s"].values()) == pytest.approx(drilling, abs=0.02)
+
+
+def test_safe_state_expectation_needs_a_detected_fault():
+    from rigloop.hil_cmd import expected_ok
+    base = {"twist_off": False, "end_reason": "safe_state", "final_state": "IDLE", "faults": [],
+            "reached_target": False}
+    assert not expected_ok(base, "safe_state")
+    assert expected_ok(dict(base, faults=[{"code": 2}]), "safe_state")
+
+
+@pytest.mark.parametrize("extra", [["--duration", "-5"], ["--duration", "nan"], ["--duration", "inf"]])
+def test_cli_rejects_bad_duration(extra, capsys):
+    assert cli(["hil", "run", str(SHORT), "--no-progress"] + extra) == 2
+    assert "--duration" in capsys.readouterr().err
+
+
+def test_cli_rejects_out_that_is_a_file(tmp_path, capsys):
+    f = tmp_path / "afile"
+    f.write_text("x")
+    assert cli(["hil", "run", str(SHORT), "--out", str(f)]) == 2
+    assert "not a directory" in capsys.readouterr().err
+
+
+def test_schema_rejects_values_that_would_break_the_plant():
+    for bad in ({"plant": {"td_r_ohm": 0.0}}, {"plant": {"bit_mass_kg": 0.0}},
+                {"rock": [{"name": "shale", "thickness_m": 0.1, "founder_doc_m": -1.0}]},
+                {"faults": [{"kind": "spikes", "sensor": "tacho", "t": 1.0}]}):
+        with pytest.raises(scenario.ScenarioError):
+            scenario.parse(bad)

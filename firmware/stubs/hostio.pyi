@@ -1,0 +1,3 @@
+# Type stub of `hostio`, the JS module the virtual board's Node host registers in the
+# MicroPython WebAssembly interpreter (host/mp/vboard_device.mjs).
+def attach(board: object) -> None: ...
