@@ -12,7 +12,9 @@ pyserial port:
                        framing (COBS + CRC-16), over a pair of pyserial ``loop://``
                        ports, stepping on HilSync ticks exactly like a board
 ``VirtualBoard``       firmware on the real MicroPython interpreter (npm WebAssembly
-                       port under Node), its serial port a pty opened with pyserial
+                       port under Node: the ``rigloop vboard`` board, flashed with the
+                       rig controller), its UART a loopback socket opened with pyserial
+``SerialLockstep``     an already running, flashed virtual board, by its UART URL
 ``BoardCan/BoardSerial`` a real board (or the virtual board free-running) on its
                        own clock: no ticks, real-time only (``rigloop hil serve``)
 =====================  ===========================================================
@@ -277,6 +279,19 @@ class BoardCan(FirmwareLink):
 
 
 # ----------------------------------------------------------------------- serial
+def read_available(port) -> bytes:
+    """Everything the port has received so far, without waiting.  (pyserial's
+    ``in_waiting`` is a byte count on a serial device but only 0/1 on ``socket://``,
+    so read in large non-blocking chunks until nothing is left.)"""
+    out = b""
+    while port.in_waiting:
+        chunk = port.read(4096)
+        if not chunk:
+            break
+        out += chunk
+    return out
+
+
 def open_serial(url: str, baud: int = 1_000_000) -> serial.SerialBase:
     try:
         return serial.serial_for_url(url, baudrate=baud, timeout=0, write_timeout=2.0)
@@ -301,7 +316,9 @@ class _SerialRig:
         deadline = time.monotonic() + timeout
         while True:
             try:
-                chunk = port.read(port.in_waiting or 1)
+                chunk = read_available(port)
+                if not chunk:
+                    chunk = port.read(1)     # timeout 0: returns at once when nothing came
             except (serial.SerialException, OSError) as e:
                 raise LinkError(f"step {step}: reading from the board failed: {e}") from e
             if chunk:
@@ -324,7 +341,7 @@ def _poll_serial(link, t: float, frames: list[Frame]) -> list[Frame]:
     try:
         link.port.write(link.side.wire(t, frames))
         link.frames_to_ctrl += len(frames)
-        out = link.side.dec.feed(link.port.read(link.port.in_waiting))
+        out = link.side.dec.feed(read_available(link.port))
     except (serial.SerialException, OSError) as e:
         link.io_errors += 1
         link.last_io_error = str(e)
@@ -347,7 +364,7 @@ class SerialInProcess(FirmwareLink):
     def exchange(self, step, t, dt_us, frames):
         self.to_fw.write(self.side.wire(t, frames) + _sync(step, dt_us))
         self.frames_to_ctrl += len(frames)
-        data = self.to_fw.read(self.to_fw.in_waiting)
+        data = read_available(self.to_fw)
         lk = self.link
         lk.feed(data, len(data))
         self.from_fw.write(bytes(lk.out[:lk.n_out]))
@@ -362,58 +379,52 @@ class SerialInProcess(FirmwareLink):
 
 
 class VBoardProcess:
-    """A Node process running the rig controller on the real MicroPython interpreter
-    (``host/mp/vboard.mjs`` + ``rc_virtual_board``), its serial port a pty.
+    """The virtual board (``rigloop vboard``: the real MicroPython interpreter, npm
+    WebAssembly port, under Node) with the rig controller flashed and booted.
 
-    Node holds the pty master as stdin/stdout; ``port_path`` is the slave device
-    (``/dev/pts/N``) that any serial tool - pyserial, ``rigloop hil serve --port`` -
-    opens like a USB serial board.  The slave is put in raw mode here so nothing is
-    echoed before a client configures it.  ``mode="free"``: the board runs on its own
-    100 Hz timer; ``"lockstep"``: it steps on HilSync ticks."""
+    Its filesystem is laid out by ``rigloop build rig_controller --board vboard``
+    with ``cfg`` as ``/rig_config.json`` - exactly what ``rigloop flash`` leaves on
+    it - and its ``main.py`` attaches the controller to the board's UART, a loopback
+    socket (``uart``, a pyserial URL).  ``clock="lockstep"``: the firmware steps on
+    HilSync ticks only; ``"free"``: also on its own timer, like a real board."""
 
-    def __init__(self, cfg: dict, mode: str = "lockstep", boot_timeout: float = 30.0,
-                 log_path: Path | None = None):
-        import termios
-        import tty
-        from rigloop.mp import firmware_files, node_exe
+    def __init__(self, cfg: dict, clock: str = "lockstep", log_path: Path | None = None):
+        from rigloop import build as B
+        from rigloop import vboard_cmd
         self.tmp = Path(tempfile.mkdtemp(prefix="rigloop-vboard-"))
         cfg_path = self.tmp / "rig_config.json"
         cfg_path.write_text(json.dumps(cfg))
-        files = {k: str(v) for k, v in firmware_files("rig_controller").items()}
-        files["/rig_config.json"] = str(cfg_path)
-        spec = {"files": files, "mode": mode, "dt_ms": cfg["dt_us"] / 1000, "heapsize": 2 * 1024 * 1024}
-        spec_path = self.tmp / "spec.json"
-        spec_path.write_text(json.dumps(spec))
-        runner = paths.node_modules() / ".rigloop" / "vboard.mjs"
-        src_runner = Path(paths.__file__).with_name("mp") / "vboard.mjs"
-        if not runner.exists() or runner.read_text() != src_runner.read_text():
-            runner.parent.mkdir(exist_ok=True)
-            shutil.copyfile(src_runner, runner)
-        master, slave = os.openpty()
-        tty.setraw(slave, termios.TCSANOW)
-        self.port_path = os.ttyname(slave)
-        self._slave = slave          # kept open so the pty survives until a client opens it
+        self.flash_dir = self.tmp / "flash"
+        B.build("rig_controller", "vboard", self.flash_dir, [cfg_path])
         self.log_path = log_path or (self.tmp / "vboard.log")
         self._log = open(self.log_path, "wb")
-        self.proc = subprocess.Popen([node_exe(), str(runner), str(spec_path)], stdin=master, stdout=master,
-                                     stderr=self._log, close_fds=True)
-        os.close(master)
-        deadline = time.monotonic() + boot_timeout
-        while b"vboard ready" not in self.log_path.read_bytes():
-            if self.proc.poll() is not None:
-                msg = f"virtual board exited at boot (code {self.proc.returncode}): {self.log_tail()}"
-                self.close()
-                self.cleanup()
-                raise LinkError(msg)
-            if time.monotonic() > deadline:
-                self.close()
-                self.cleanup()
-                raise LinkError(f"virtual board did not boot within {boot_timeout} s")
+        try:
+            self.proc, self.repl, self.uart = vboard_cmd.start(self.flash_dir, log=self._log, clock=clock,
+                                                               dt_ms=cfg["dt_us"] / 1000)
+        except (RuntimeError, OSError) as e:
+            self._log.close()
+            msg = f"virtual board did not start: {e}: {self.log_tail()}"
+            self.cleanup()
+            raise LinkError(msg) from e
+        deadline = time.monotonic() + 5.0
+        while b"vboard ready" not in self.log_path.read_bytes() and time.monotonic() < deadline:
             time.sleep(0.02)
+        if b"firmware attached" not in self.log_path.read_bytes():
+            msg = f"the rig controller did not boot on the virtual board: {self.log_tail()}"
+            self.close()
+            self.cleanup()
+            raise LinkError(msg)
+
+    @property
+    def port_path(self) -> str:
+        return self.uart
 
     def log_tail(self) -> str:
         """The board's last diagnostic lines (minified JS lines left out)."""
-        lines = self.log_path.read_text(errors="replace").splitlines()
+        try:
+            lines = self.log_path.read_text(errors="replace").splitlines()
+        except OSError:
+            return "(no log)"
         return " | ".join(x.strip() for x in lines if x.strip() and len(x) < 300)[-1500:] or "(no output)"
 
     def cleanup(self) -> None:
@@ -433,63 +444,8 @@ class VBoardProcess:
                 self.proc.wait(5)
             except subprocess.TimeoutExpired:
                 self.proc.kill()
-        if self._slave is not None:
-            os.close(self._slave)
-            self._slave = None
         if not self._log.closed:
             self._log.close()
-
-
-class VirtualBoard(FirmwareLink):
-    """The rig controller on the real MicroPython interpreter (:class:`VBoardProcess`),
-    reached through pyserial on the pty's slave device - the same code path as a USB
-    serial board.  ``mode="free"`` runs the board on its own timer (a stand-in for a
-    real board in ``rigloop hil serve``)."""
-    name = "micropython/serial"
-
-    def __init__(self, cfg: dict, faults: LinkFaults | None = None, mode: str = "lockstep",
-                 boot_timeout: float = 30.0, log_path: Path | None = None):
-        super().__init__(faults)
-        self.lockstep = mode == "lockstep"
-        self.board = VBoardProcess(cfg, mode, boot_timeout, log_path)
-        self.proc = self.board.proc
-        try:
-            self.port = serial.Serial(self.board.port_path, baudrate=1_000_000, timeout=0)
-        except (serial.SerialException, OSError) as e:
-            self.board.close()
-            self.board.cleanup()
-            raise LinkError(f"cannot open the virtual board's port {self.board.port_path}: {e}") from e
-        self.side = _SerialRig(self.faults)
-
-    def log_tail(self) -> str:
-        return self.board.log_tail()
-
-    def exchange(self, step, t, dt_us, frames):
-        if self.proc.poll() is not None:
-            raise LinkError(f"step {step}: the virtual board exited (code {self.proc.returncode}): "
-                            f"{self.log_tail()}")
-        try:
-            self.port.write(self.side.wire(t, frames) + _sync(step, dt_us))
-        except (serial.SerialException, OSError) as e:
-            raise LinkError(f"step {step}: writing to the virtual board failed: {e}") from e
-        self.frames_to_ctrl += len(frames)
-        out = self.side.read_until_done(self.port, step, 5.0 if step else 30.0)
-        self.frames_from_ctrl += len(out)
-        return out
-
-    def poll(self, t, frames):
-        return _poll_serial(self, t, frames)
-
-    def kill(self) -> None:
-        """Stop the board process (the 'board stops answering' test)."""
-        self.board.kill()
-
-    def close(self):
-        try:
-            self.port.close()
-        except Exception:  # noqa: BLE001
-            pass
-        self.board.close()
 
 
 class SerialLockstep(FirmwareLink):
@@ -523,6 +479,48 @@ class SerialLockstep(FirmwareLink):
 
     def close(self):
         self.port.close()
+
+
+class VirtualBoard(SerialLockstep):
+    """The rig controller on the real MicroPython interpreter: a fresh
+    :class:`VBoardProcess`, driven over its UART in lockstep (``mode="free"``: the
+    board on its own timer, polled in real time like a real board)."""
+    name = "micropython/serial"
+
+    def __init__(self, cfg: dict, faults: LinkFaults | None = None, mode: str = "lockstep",
+                 log_path: Path | None = None):
+        self.board = VBoardProcess(cfg, "free" if mode == "free" else "lockstep", log_path)
+        self.proc = self.board.proc
+        try:
+            super().__init__(self.board.uart, faults, step_timeout=5.0)
+        except LinkError:
+            self.board.close()
+            self.board.cleanup()
+            raise
+        self.lockstep = mode == "lockstep"
+
+    def log_tail(self) -> str:
+        return self.board.log_tail()
+
+    def exchange(self, step, t, dt_us, frames):
+        if self.proc.poll() is not None:
+            raise LinkError(f"step {step}: the virtual board exited (code {self.proc.returncode}): "
+                            f"{self.log_tail()}")
+        return super().exchange(step, t, dt_us, frames)
+
+    def poll(self, t, frames):
+        return _poll_serial(self, t, frames)
+
+    def kill(self) -> None:
+        """Stop the board process (the 'board stops answering' test)."""
+        self.board.kill()
+
+    def close(self):
+        try:
+            self.port.close()
+        except Exception:  # noqa: BLE001
+            pass
+        self.board.close()
 
 
 class BoardSerial(FirmwareLink):

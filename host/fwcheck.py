@@ -29,6 +29,12 @@ def mpy_cross_exe() -> list[str]:
     return [sys.executable, "-m", "mpy_cross"]
 
 
+def mpy_cross_version() -> str:
+    """mpy-cross's version line, e.g. 'MicroPython v1.27.0 ...; mpy-cross emitting mpy v6.3'."""
+    p = subprocess.run(mpy_cross_exe() + ["--version"], capture_output=True, text=True)
+    return (p.stdout or p.stderr).strip()
+
+
 def compile_module(src: Path, out_dir: Path) -> tuple[int | None, str]:
     """Compile ``src`` to bytecode .mpy; returns (bytes or None, error text)."""
     out = out_dir / (src.stem + ".mpy")

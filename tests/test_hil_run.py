@@ -216,9 +216,9 @@ def test_cli_scenarios_and_check(capsys):
 
 def test_serve_drives_a_board_on_its_own_clock_over_a_serial_port(capsys):
     """`rigloop hil serve --port` with a board that runs on its own timer: the
-    MicroPython virtual board free-running behind a pty (/dev/pts/N)."""
+    MicroPython virtual board free-running, its UART a loopback socket."""
     sc = scenario.load(str(SHORT))
-    board = links.VBoardProcess(runner.firmware_config(sc), mode="free")
+    board = links.VBoardProcess(runner.firmware_config(sc), clock="free")
     try:
         rc = cli(["hil", "serve", str(SHORT), "--port", board.port_path, "--duration", "4", "--json",
                   "--no-progress"])

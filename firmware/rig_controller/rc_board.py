@@ -68,6 +68,7 @@ class Board:
                 self.uart.write(memoryview(self.wire)[:k])
 
     def run(self):
+        print("%s ready, config %s" % (VERSION, ("builtin", "file", "invalid file, builtin used")[self.ctrl.config_source]))
         while True:
             if not self.tick:
                 pyb.wfi()

@@ -1,11 +1,13 @@
 """Board layer of the virtual board: the rig controller under the real MicroPython
-interpreter (npm WebAssembly port) inside a Node process, its serial port being the
-process's stdin/stdout (a pty the HIL opens with pyserial).
+interpreter (npm WebAssembly port) inside a Node process (``rigloop vboard``), its
+UART a loopback socket.
 
-The Node host (``host/mp/vboard.mjs``) plays the board's interrupt side: it calls
-:meth:`VirtualBoard.feed` with every chunk of received bytes, and in free-running
-mode :meth:`VirtualBoard.tick` from its own timer every control period.  Both return
-the bytes to transmit as a hex string (the JS boundary passes text, not buffers).
+``main.py`` calls :func:`start`, which hands the board to the Node host
+(``host/mp/vboard_device.mjs``) with ``hostio.attach`` and returns - the host plays
+the board's interrupt side: it calls :meth:`VirtualBoard.feed` with every chunk of
+received UART bytes, and on a free-running clock :meth:`VirtualBoard.tick` from its
+own timer every control period.  Both return the bytes to transmit as a hex string
+(the JS boundary passes text, not buffers).
 
 Lockstep mode: steps run only on HilSync ticks (see rc_link).  Free-running mode:
 the board runs on its timer like a real board, HilSync is not used.
@@ -50,3 +52,13 @@ class VirtualBoard:
 
 def make(config_path=CONFIG_PATH):
     return VirtualBoard(config_path)
+
+
+def start(config_path=CONFIG_PATH):
+    """Boot entry of a flashed virtual board (``main.py``): attach the controller to
+    the host's UART and announce the firmware version on the console."""
+    import hostio  # provided by the Node host (host/mp/vboard_device.mjs)
+    b = make(config_path)
+    hostio.attach(b)
+    print("%s ready, config %s" % (VERSION, ("builtin", "file", "invalid file, builtin used")[b.config_source]))
+    return b

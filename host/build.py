@@ -1,0 +1,208 @@
+"""``rigloop build``: compile a firmware target with mpy-cross and lay out the board's
+filesystem, with a manifest and the flash budget.
+
+examples::
+
+    rigloop build rig_controller                      # STM32 profile, into build/rig_controller-stm32
+    rigloop build rig_controller --board vboard --out /tmp/bundle --json
+    rigloop build rig_controller --config rig_config.json
+
+Layout on the board::
+
+    /main.py            thin entry point (source: MicroPython runs main.py, never main.mpy)
+    /lib/<module>.mpy   the target's modules and the firmware/lib modules it imports
+    /rig_config.json    configuration files given with --config
+    /manifest.json      what was built: per file SHA-256 and size, .mpy version,
+                        firmware version and git commit
+
+Bytecode only: no module uses ``@micropython.native``/``viper`` yet, so no ``-march``
+is passed (a native module would need its pure-Python fallback beside it).  Exit
+codes: 0 built, 1 over the board's flash budget, 2 bad input (unknown target/board,
+compile error, missing config file).
+"""
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import re
+import shutil
+import subprocess
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+from . import __version__, fwcheck, paths
+
+MPY_MAJOR = 6          # mpy-cross 1.27 emits .mpy v6.3 (bytecode: major version must match)
+MPY_MINOR = 3
+
+
+@dataclass(frozen=True)
+class BoardProfile:
+    name: str
+    flash_budget: int      # bytes of filesystem the firmware may use
+    main: str              # main.py source
+    platforms: tuple       # sys.platform values that identify this board
+
+
+_MAIN_HW = '"""Thin entry point: boot the rig controller board layer and run the control loop."""\n' \
+           "from rc_board import Board\n\nBoard().run()\n"
+_MAIN_VBOARD = ('"""Thin entry point of the virtual board: attach the rig controller to the host\'s\n'
+                'UART (the Node host drives it; it does not loop here)."""\n'
+                "import rc_virtual_board\n\nrc_virtual_board.start()\n")
+
+BOARDS = {
+    "stm32": BoardProfile("stm32", 100 * 1024, _MAIN_HW, ("pyboard",)),    # pyboard internal flash FS
+    "rp2": BoardProfile("rp2", 1024 * 1024, _MAIN_HW, ("rp2",)),
+    "vboard": BoardProfile("vboard", 1000 * 4096, _MAIN_VBOARD, ("webassembly",)),
+}
+MAINS = {"rig_controller": {"stm32": _MAIN_HW, "rp2": _MAIN_HW, "vboard": _MAIN_VBOARD}}
+_IMPORT = re.compile(r"^\s*(?:from\s+([A-Za-z_][A-Za-z0-9_]*)\s+import|import\s+([A-Za-z_][A-Za-z0-9_, ]*))", re.M)
+
+
+class BuildError(ValueError):
+    """A build that cannot be made; the message says what to do."""
+
+
+def board_for_platform(platform: str) -> str | None:
+    for name, b in BOARDS.items():
+        if platform in b.platforms:
+            return name
+    return None
+
+
+def _imports(src: str) -> set[str]:
+    out = set()
+    for m in _IMPORT.finditer(src):
+        if m.group(1):
+            out.add(m.group(1))
+        else:
+            out.update(x.strip().split(" ")[0] for x in m.group(2).split(","))
+    return out
+
+
+def dependencies(target: str, main_src: str) -> list[Path]:
+    """The firmware modules reachable from ``main_src`` by imports (target first,
+    then firmware/lib), so a board gets only what it runs."""
+    avail: dict[str, Path] = {}
+    for d in reversed(paths.target_dirs(target)):
+        for f in d.glob("*.py"):
+            if f.name != "main.py":
+                avail[f.stem] = f
+    todo, seen = list(_imports(main_src)), set()
+    while todo:
+        name = todo.pop()
+        if name in seen or name not in avail:
+            continue
+        seen.add(name)
+        todo.extend(_imports(avail[name].read_text()))
+    return sorted((avail[n] for n in seen), key=lambda p: (p.parent.name != target, p.name))
+
+
+def git_commit() -> str | None:
+    root = paths.repo_root()
+    if root is None:
+        return None
+    try:
+        p = subprocess.run(["git", "-C", str(root), "rev-parse", "--short=12", "HEAD"], capture_output=True,
+                           text=True, timeout=10)
+        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--", "firmware"],
+                               capture_output=True, text=True, timeout=10).stdout.strip()
+    except (OSError, subprocess.TimeoutExpired):
+        return None
+    return (p.stdout.strip() + ("-dirty" if dirty else "")) if p.returncode == 0 else None
+
+
+def mpy_header(path: Path) -> tuple[int, int, int]:
+    """(major version, arch/minor byte, small-int bits) of a .mpy file."""
+    h = path.read_bytes()[:4]
+    if len(h) < 4 or h[0] != ord("M"):
+        raise BuildError(f"{path}: not a .mpy file")
+    return h[1], h[2], h[3]
+
+
+def sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def build(target: str, board: str = "stm32", out: Path | None = None, configs: list[Path] | None = None) -> dict:
+    """Build ``target`` for ``board`` into ``out``; returns the manifest (+ budget)."""
+    if target not in paths.TARGETS:
+        raise BuildError(f"unknown target {target!r}; choose one of {', '.join(paths.TARGETS)}")
+    if board not in BOARDS:
+        raise BuildError(f"unknown board {board!r}; choose one of {', '.join(BOARDS)}")
+    if target not in MAINS:
+        raise BuildError(f"{target}: no firmware to build yet (only a README); build rig_controller")
+    prof = BOARDS[board]
+    out = out or Path("build") / f"{target}-{board}"
+    if out.exists():
+        shutil.rmtree(out)
+    (out / "lib").mkdir(parents=True)
+    main_src = MAINS[target][board]
+    (out / "main.py").write_text(main_src)
+    for src in dependencies(target, main_src):
+        n, err = fwcheck.compile_module(src, out / "lib")
+        if err:
+            raise BuildError(f"{src}: mpy-cross failed: {err}")
+    for c in configs or []:
+        if not c.is_file():
+            raise BuildError(f"config file {c} not found")
+        if c.suffix == ".json":
+            try:
+                json.loads(c.read_text())
+            except (ValueError, UnicodeDecodeError) as e:
+                raise BuildError(f"config file {c} is not valid JSON: {e}") from e
+        shutil.copyfile(c, out / c.name)
+    files = []
+    for f in sorted(p for p in out.rglob("*") if p.is_file() and p.name != "manifest.json"):
+        rel = "/" + f.relative_to(out).as_posix()
+        e = {"path": rel, "sha256": sha256(f), "bytes": f.stat().st_size}
+        if f.suffix == ".mpy":
+            major, arch, bits = mpy_header(f)
+            if major != MPY_MAJOR:
+                raise BuildError(f"{f}: .mpy version {major}, expected {MPY_MAJOR}: install mpy-cross 1.27 "
+                                 "(pip install -e .)")
+            e.update({"mpy_major": major, "mpy_arch": arch >> 2, "small_int_bits": bits})
+        files.append(e)
+    total = sum(e["bytes"] for e in files)
+    man = {"target": target, "board": board, "firmware_version": __version__, "commit": git_commit(),
+           "mpy_version": f"{MPY_MAJOR}.{MPY_MINOR}", "mpy_cross": fwcheck.mpy_cross_version(),
+           "files": files, "total_bytes": total, "budget_bytes": prof.flash_budget,
+           "budget_used_pct": round(100.0 * total / prof.flash_budget, 1), "over_budget": total > prof.flash_budget,
+           "out": str(out)}
+    (out / "manifest.json").write_text(json.dumps(man, indent=1) + "\n")
+    return man
+
+
+def add_subparser(sub):
+    p = sub.add_parser("build", help="compile a firmware target with mpy-cross into a board filesystem",
+                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("target", help=", ".join(paths.TARGETS))
+    p.add_argument("--board", default="stm32", help=f"board profile: {', '.join(BOARDS)} (default stm32)")
+    p.add_argument("--out", type=Path, default=None, help="output directory (default build/TARGET-BOARD)")
+    p.add_argument("--config", type=Path, action="append", default=[], help="config file to include (repeatable)")
+    p.add_argument("--json", action="store_true", help="print the manifest as JSON")
+    p.set_defaults(func=_do_build)
+
+
+def _do_build(args) -> int:
+    try:
+        man = build(args.target, args.board, args.out, args.config)
+    except BuildError as e:
+        print(f"rigloop build: {e}", file=sys.stderr)
+        return 2
+    if args.json:
+        print(json.dumps(man, indent=1))
+    else:
+        for e in man["files"]:
+            print(f"  {e['path']:32s} {e['bytes']:7d} B  {e['sha256'][:12]}" + (f"  mpy v{e['mpy_major']}"
+                                                                                if "mpy_major" in e else ""))
+        print(f"{man['target']} for {man['board']}: {man['total_bytes']} B of {man['budget_bytes']} B "
+              f"({man['budget_used_pct']} %) in {man['out']}, firmware {man['firmware_version']} "
+              f"commit {man['commit']}")
+    if man["over_budget"]:
+        print(f"rigloop build: {man['total_bytes']} B exceeds the {man['board']} budget of "
+              f"{man['budget_bytes']} B", file=sys.stderr)
+        return 1
+    return 0

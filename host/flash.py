@@ -1,0 +1,274 @@
+"""``rigloop flash``: put a firmware build on a MicroPython board with mpremote.
+
+examples::
+
+    rigloop flash rig_controller --port /dev/ttyACM0
+    rigloop flash rig_controller --port socket://127.0.0.1:PORT --json     # the virtual board
+    rigloop flash rig_controller --port /dev/ttyACM0 --config rig_config.json --config-only
+    rigloop flash rig_controller --port /dev/ttyACM0 --dry-run
+
+What it does, in order:
+
+1. Connects with mpremote's transport (raw REPL, no reset) and reads the device's
+   MicroPython version, ``.mpy`` version and platform; a device whose .mpy major
+   version is not the build's (6) is refused before anything is written.
+2. Builds the target for the device's board profile (``rigloop build``; the platform
+   picks the profile unless ``--board`` is given).
+3. Compares every file's SHA-256 on the device with the build; only files that differ
+   are copied (a second flash with nothing changed copies nothing).
+4. Copies each file under a temporary name (``NAME.new``) and checks its hash, then
+   renames them into place, ``main.py`` last - an interrupted copy leaves the previous
+   firmware bootable.  Config files keep the previous version as ``NAME.bak``.
+   ``--config-only`` touches config files only.
+5. Verifies every file's hash on the device, soft-resets the board and waits for the
+   firmware to announce its version.
+
+Before writing it removes ``*.new`` files an interrupted flash left behind and
+checks the free space (``os.statvfs``) against what the changed files need.
+
+Exit codes: 0 flashed and verified (and booted); 1 verification or boot failed;
+2 no device / wrong port / incompatible MicroPython / bad input.
+"""
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from . import build as B
+
+BOOT_MARK = b"rigloop-rc"          # the rig controller prints its VERSION when it boots
+
+
+class FlashError(RuntimeError):
+    """Flashing cannot proceed; the message says what to do."""
+
+
+def _transport(port: str, baud: int):
+    from mpremote.transport import TransportError
+    from mpremote.transport_serial import SerialTransport
+    try:
+        return SerialTransport(port, baudrate=baud)
+    except (TransportError, OSError, ValueError) as e:
+        raise FlashError(f"cannot open {port!r}: {e}. Check the port (e.g. /dev/ttyACM0, "
+                         f"socket://127.0.0.1:PORT for the virtual board) and that no other program holds it") from e
+
+
+def device_info(t) -> dict:
+    t.exec("import sys, os")
+    v = t.eval("sys.implementation.version")
+    mpy = t.eval("getattr(sys.implementation, '_mpy', 0)")
+    return {"micropython": ".".join(str(x) for x in v[:3]), "mpy": mpy, "mpy_major": mpy & 0xFF,
+            "mpy_minor": (mpy >> 8) & 3, "platform": t.eval("sys.platform"),
+            "machine": t.eval("getattr(sys.implementation, '_machine', '')")}
+
+
+_HASH_ALL = """
+import hashlib, binascii
+def _rl_h(p):
+    try:
+        f = open(p, 'rb')
+    except OSError:
+        return None
+    h = hashlib.sha256()
+    while True:
+        b = f.read(1024)
+        if not b:
+            break
+        h.update(b)
+    f.close()
+    return binascii.hexlify(h.digest()).decode()
+print(repr([_rl_h(p) for p in %r]))
+"""
+
+
+def remote_hashes(t, paths_: list[str]) -> dict[str, str | None]:
+    """SHA-256 (hex) of each path on the device, None when missing - one round trip."""
+    import ast
+    if not paths_:
+        return {}
+    out = t.exec(_HASH_ALL % (list(paths_),)).decode().strip()
+    return dict(zip(paths_, ast.literal_eval(out.splitlines()[-1])))
+
+
+CHUNK = 3072   # raw bytes per command (4 KB of base64): few round trips, small device buffers
+
+
+def write_file(t, path: str, data: bytes) -> None:
+    """Write ``data`` to ``path`` on the device (base64 chunks through the raw REPL)."""
+    import base64
+    chunks = [data[i:i + CHUNK] for i in range(0, len(data), CHUNK)] or [b""]
+    for i, c in enumerate(chunks):
+        mode = "wb" if i == 0 else "ab"
+        t.exec("import binascii\nwith open(%r, %r) as f:\n f.write(binascii.a2b_base64(%r))"
+               % (path, mode, base64.b64encode(c).decode()))
+
+
+def free_bytes(t) -> int:
+    """Free space on the device's filesystem (os.statvfs('/'))."""
+    out = t.exec("import os\ns = os.statvfs('/')\nprint(s[0] * s[4])").decode().strip()
+    return int(out.splitlines()[-1])
+
+
+def remove_leftovers(t) -> list[str]:
+    """Delete ``*.new`` files an interrupted flash left behind; returns their paths."""
+    import ast
+    out = t.exec("import os\nr = []\nfor d in ('', 'lib'):\n try:\n  names = os.listdir(d or '/')\n"
+                 " except OSError:\n  continue\n for n in names:\n  if n.endswith('.new'):\n"
+                 "   p = (d + '/' if d else '/') + n\n   os.remove(p if p.startswith('/') else '/' + p)\n"
+                 "   r.append(p if p.startswith('/') else '/' + p)\nprint(repr(r))").decode().strip()
+    return ast.literal_eval(out.splitlines()[-1])
+
+
+def _ensure_dirs(t, files: list[str]) -> None:
+    dirs = sorted({"/".join(p.split("/")[:-1]) for p in files} - {""})
+    if dirs:
+        t.exec("import os\nfor d in %r:\n try:\n  os.mkdir(d)\n except OSError:\n  pass" % (dirs,))
+
+
+def _replace_all(t, moves: list[tuple[str, str, str | None]]) -> None:
+    """Rename each (tmp, final, backup) in one command; backup keeps the previous file."""
+    t.exec("import os\n"
+           "def _rl_rm(p):\n try:\n  os.remove(p)\n except OSError:\n  pass\n"
+           "for src, dst, bak in %r:\n"
+           " if bak:\n  _rl_rm(bak)\n  try:\n   os.rename(dst, bak)\n  except OSError:\n   pass\n"
+           " else:\n  _rl_rm(dst)\n"
+           " os.rename(src, dst)\n" % (moves,))
+
+
+def _soft_reset_and_wait(t, timeout: float) -> tuple[bool, str]:
+    """Soft reset from the friendly REPL (so main.py runs) and wait for the firmware's
+    boot line (it starts with BOOT_MARK); returns (booted, that line)."""
+    t.exit_raw_repl()
+    t.serial.write(b"\x04")
+    t.serial.timeout = 0.2
+    got = b""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        got += t.serial.read(t.serial.in_waiting or 1)
+        i = got.find(BOOT_MARK)
+        if i >= 0 and b"\n" in got[i:]:
+            line = got[i:got.index(b"\n", i)].decode(errors="replace").strip()
+            return True, line
+    return False, ""
+
+
+def flash(target: str, port: str, configs: list[Path] | None = None, dry_run: bool = False,
+          board: str | None = None, config_only: bool = False, baud: int = 115200,
+          boot_timeout: float = 15.0, raw_repl_timeout: float = 5.0) -> dict:
+    configs = configs or []
+    t = _transport(port, baud)
+    try:
+        try:
+            t.enter_raw_repl(soft_reset=False, timeout_overall=raw_repl_timeout)
+        except Exception as e:  # noqa: BLE001 - mpremote raises its own TransportError types
+            raise FlashError(f"{port}: no MicroPython raw REPL answered ({e}); is it a MicroPython board, "
+                             "and is the firmware's loop interruptible with Ctrl-C?") from e
+        dev = device_info(t)
+        if dev["mpy_major"] != B.MPY_MAJOR:
+            raise FlashError(f"{port}: the device runs MicroPython {dev['micropython']} with .mpy v"
+                             f"{dev['mpy_major']}, this build is .mpy v{B.MPY_MAJOR} (mpy-cross 1.27): "
+                             "update the board's MicroPython to 1.27, or build with a matching mpy-cross")
+        prof = board or B.board_for_platform(dev["platform"])
+        if prof is None:
+            raise FlashError(f"{port}: unknown platform {dev['platform']!r}; pass --board "
+                             f"({', '.join(B.BOARDS)})")
+        with tempfile.TemporaryDirectory() as td:
+            man = B.build(target, prof, Path(td) / "bundle", configs)
+            bundle = Path(man["out"])
+            on_dev = dict(man)
+            on_dev.pop("out")
+            (bundle / "manifest.json").write_text(json.dumps(on_dev, indent=1) + "\n")
+            if man["over_budget"]:
+                raise FlashError(f"the build ({man['total_bytes']} B) exceeds the {prof} budget "
+                                 f"({man['budget_bytes']} B)")
+            cfg_names = {"/" + c.name for c in configs}
+            files = [(e["path"], e["sha256"]) for e in man["files"]]
+            files.append(("/manifest.json", hashlib.sha256((bundle / "manifest.json").read_bytes()).hexdigest()))
+            if config_only:
+                if not configs:
+                    raise FlashError("--config-only needs at least one --config FILE")
+                files = [f for f in files if f[0] in cfg_names]
+            have = remote_hashes(t, [p for p, _ in files])
+            todo = [(p, h) for p, h in files if have[p] != h]
+            skipped = [(p, h) for p, h in files if have[p] == h]
+            # main.py last: the board boots the old firmware until everything else is in place
+            todo.sort(key=lambda f: f[0] == "/main.py")
+            res = {"target": target, "board": prof, "port": port, "device": dev, "dry_run": dry_run,
+                   "firmware_version": man["firmware_version"], "commit": man["commit"],
+                   "copied": [p for p, _ in todo], "skipped": [p for p, _ in skipped],
+                   "total_bytes": man["total_bytes"], "budget_bytes": man["budget_bytes"]}
+            if dry_run:
+                res.update({"verified": None, "booted": None})
+                return res
+            res["removed_leftovers"] = remove_leftovers(t)
+            need = sum((bundle / p.lstrip("/")).stat().st_size for p, _ in todo)
+            free = free_bytes(t)
+            if need > free:
+                raise FlashError(f"{port}: filesystem full: {free} B free, the changed files need {need} B "
+                                 "(the .new copies sit beside the old files until they are swapped in); "
+                                 "delete files on the board (mpremote fs rm) or build a smaller bundle")
+            _ensure_dirs(t, [p for p, _ in todo])
+            for path, _ in todo:
+                write_file(t, path + ".new", (bundle / path.lstrip("/")).read_bytes())
+            got = remote_hashes(t, [p + ".new" for p, _ in todo])
+            bad_tmp = [p for p, h in todo if got[p + ".new"] != h]
+            if bad_tmp:
+                raise FlashError(f"{port}: {', '.join(bad_tmp)} arrived corrupted (hash mismatch); the "
+                                 "previous firmware is untouched - flash again")
+            if todo:
+                _replace_all(t, [(p + ".new", p, p + ".bak" if p in cfg_names else None) for p, _ in todo])
+            final = remote_hashes(t, [p for p, _ in files])
+            bad = [p for p, h in files if final[p] != h]
+            res["verified"] = not bad
+            res["mismatched"] = bad
+        booted, banner = _soft_reset_and_wait(t, boot_timeout)
+        res["booted"] = booted
+        res["boot_banner"] = banner
+        return res
+    finally:
+        try:
+            t.close()
+        except Exception:  # noqa: BLE001
+            pass
+
+
+def add_subparser(sub):
+    p = sub.add_parser("flash", help="copy a firmware build to a MicroPython board with mpremote",
+                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("target", help="rig_controller (shorthop targets have no firmware yet)")
+    p.add_argument("--port", required=True, help="serial device or pyserial URL of the board")
+    p.add_argument("--config", type=Path, action="append", default=[], help="config file to push (repeatable)")
+    p.add_argument("--config-only", action="store_true", help="push the config files only, no code")
+    p.add_argument("--board", default=None, help=f"board profile ({', '.join(B.BOARDS)}); default: from the device")
+    p.add_argument("--baud", type=int, default=115200)
+    p.add_argument("--dry-run", action="store_true", help="report what would be copied, write nothing")
+    p.add_argument("--json", action="store_true", help="machine-readable report on stdout")
+    p.set_defaults(func=_do_flash)
+
+
+def _do_flash(args) -> int:
+    try:
+        r = flash(args.target, args.port, args.config, args.dry_run, args.board, args.config_only, args.baud)
+    except (FlashError, B.BuildError) as e:
+        print(f"rigloop flash: {e}", file=sys.stderr)
+        return 2
+    if args.json:
+        print(json.dumps(r, indent=1))
+    else:
+        d = r["device"]
+        print(f"device: MicroPython {d['micropython']} (.mpy v{d['mpy_major']}.{d['mpy_minor']}), "
+              f"{d['platform']} -> board profile {r['board']}")
+        print(f"{'would copy' if r['dry_run'] else 'copied'} {len(r['copied'])} file(s), "
+              f"{len(r['skipped'])} up to date" + (": " + ", ".join(r["copied"]) if r["copied"] else ""))
+        if not r["dry_run"]:
+            print(f"verified: {r['verified']}" + (f" (mismatched: {', '.join(r['mismatched'])})"
+                                                  if r.get("mismatched") else ""))
+            print(f"booted: {r['booted']} {r.get('boot_banner', '')}")
+    if r["dry_run"]:
+        return 0
+    return 0 if r["verified"] and r["booted"] else 1
