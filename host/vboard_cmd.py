@@ -85,12 +85,21 @@ def add_subparser(sub):
 def _do_vboard(args) -> int:
     flash_dir = args.flash_dir or Path(tempfile.mkdtemp(prefix="rigloop-vboard-flash-"))
     try:
-        proc, repl, uart = start(flash_dir, args.repl_port, args.uart_port, log=sys.stderr, clock=args.clock)
+        # the board's diagnostics are held back until the ports are printed: the first
+        # stdout line must be the port, even with 2>&1
+        proc, repl, uart = start(flash_dir, args.repl_port, args.uart_port, log=subprocess.PIPE, clock=args.clock)
     except (RuntimeError, FileNotFoundError) as e:
         print(f"rigloop vboard: {e}", file=sys.stderr)
         return 2
     print(repl, flush=True)
     print(f"uart {uart}", flush=True)
+    import threading
+
+    def relay():
+        for line in proc.stderr:          # text mode (start() opens the pipes as text)
+            sys.stderr.write(line)
+            sys.stderr.flush()
+    threading.Thread(target=relay, daemon=True).start()
     print(f"rigloop vboard: {args.target} board, filesystem in {flash_dir}; stop with Ctrl-C", file=sys.stderr)
 
     def stop(*_a):
