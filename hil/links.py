@@ -388,14 +388,20 @@ class VBoardProcess:
     socket (``uart``, a pyserial URL).  ``clock="lockstep"``: the firmware steps on
     HilSync ticks only; ``"free"``: also on its own timer, like a real board."""
 
-    def __init__(self, cfg: dict, clock: str = "lockstep", log_path: Path | None = None):
+    def __init__(self, cfg: dict, clock: str = "lockstep", log_path: Path | None = None,
+                 files: dict[str, Path] | None = None):
         from rigloop import build as B
         from rigloop import vboard_cmd
         self.tmp = Path(tempfile.mkdtemp(prefix="rigloop-vboard-"))
         cfg_path = self.tmp / "rig_config.json"
         cfg_path.write_text(json.dumps(cfg))
+        extra = []
+        for name, src in (files or {}).items():      # e.g. wob_schedule.json
+            dst = self.tmp / name
+            shutil.copyfile(src, dst)
+            extra.append(dst)
         self.flash_dir = self.tmp / "flash"
-        B.build("rig_controller", "vboard", self.flash_dir, [cfg_path])
+        B.build("rig_controller", "vboard", self.flash_dir, [cfg_path] + extra)
         self.log_path = log_path or (self.tmp / "vboard.log")
         self._log = open(self.log_path, "wb")
         try:
@@ -488,8 +494,8 @@ class VirtualBoard(SerialLockstep):
     name = "micropython/serial"
 
     def __init__(self, cfg: dict, faults: LinkFaults | None = None, mode: str = "lockstep",
-                 log_path: Path | None = None):
-        self.board = VBoardProcess(cfg, "free" if mode == "free" else "lockstep", log_path)
+                 log_path: Path | None = None, files: dict[str, Path] | None = None):
+        self.board = VBoardProcess(cfg, "free" if mode == "free" else "lockstep", log_path, files)
         self.proc = self.board.proc
         try:
             super().__init__(self.board.uart, faults, step_timeout=5.0)

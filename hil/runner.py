@@ -62,7 +62,22 @@ class Options:
 
 
 def firmware_config(sc: Scenario) -> dict:
-    return fwconfig.to_firmware(fwconfig.RIGS[sc.plant_set]())
+    """The firmware config of the scenario's rig; with its ``schedule_file`` applied
+    by the firmware's own loader (rc_schedule), which refuses a bad file here with
+    the reason (ValueError) rather than falling back silently as a board does."""
+    cfg = fwconfig.to_firmware(fwconfig.RIGS[sc.plant_set]())
+    if sc.schedule_file:
+        from .fwimport import module
+        out, err = module("rc_schedule").apply(cfg, sc.schedule_file)
+        if err:
+            raise ValueError(f"schedule file refused by the firmware: {err}")
+        cfg = out
+    return cfg
+
+
+def board_files(sc: Scenario) -> dict:
+    """Extra files for a virtual board's filesystem (name on the board -> host path)."""
+    return {"wob_schedule.json": Path(sc.schedule_file)} if sc.schedule_file else {}
 
 
 def transport_of(opt: Options) -> str:
@@ -81,7 +96,7 @@ def make_link(sc: Scenario, opt: Options, cfg: dict, lf: L.LinkFaults | None = N
             raise ValueError("the MicroPython virtual board talks over serial: use --transport serial")
         if opt.serial_url:       # a running, flashed virtual board (rigloop vboard + rigloop flash)
             return L.SerialLockstep(opt.serial_url, lf)
-        return L.VirtualBoard(cfg, lf, mode=opt.vboard_mode)
+        return L.VirtualBoard(cfg, lf, mode=opt.vboard_mode, files=board_files(sc))
     if opt.firmware == "board":
         if tr == "serial":
             if not opt.serial_url:
@@ -98,6 +113,8 @@ class Run:
         self.sc, self.opt = sc, opt
         self.params = by_name(sc.plant_set, sc.plant)
         self.cfg = firmware_config(sc)
+        # a board loads the schedule file itself (board_files): it gets the plain config
+        self.board_cfg = fwconfig.to_firmware(fwconfig.RIGS[sc.plant_set]()) if sc.schedule_file else self.cfg
         self.dt_us = self.cfg["dt_us"]
         self.dt = self.dt_us * 1e-6
         self.plant = Plant(self.params, sc.rock)
@@ -198,7 +215,8 @@ class Run:
     def run(self) -> dict:
         opt = self.opt
         if self.link is None:
-            self.link = make_link(self.sc, opt, self.cfg, self.lf)   # LinkError/ValueError: nothing started yet
+            cfg = self.board_cfg if opt.firmware == "micropython" else self.cfg
+            self.link = make_link(self.sc, opt, cfg, self.lf)   # LinkError/ValueError: nothing started yet
         if not self.link.lockstep:
             try:
                 self._wait_for_board()

@@ -9,6 +9,8 @@ where noted; units in the key names)::
     duration_s = 900.0               # simulated time limit
     stop_on_done = true              # end when the auto sequence is DONE
     stop_after_safe_s = 0.0          # > 0: end this long after FAULT/ESTOP/HOLD is reached
+    schedule_file = "wob.json"       # a WOB gain schedule from rigloop tune (path relative to
+                                     # this file) loaded by the firmware instead of the config's
     expect = "target"                # what a good run ends in: target | safe_state | done
                                      # (default: safe_state when the scenario has faults;
                                      # done = the auto sequence completed, no fault)
@@ -45,7 +47,10 @@ where noted; units in the key names)::
 from __future__ import annotations
 
 import math
-import tomllib
+try:
+    import tomllib
+except ImportError:  # Python 3.10
+    import tomli as tomllib  # type: ignore[no-redef]
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
@@ -93,6 +98,7 @@ class Scenario:
     stop_on_done: bool = True
     stop_after_safe_s: float = 0.0
     expect: str = ""
+    schedule_file: str | None = None
     plant: dict = field(default_factory=dict)
     rock: RockColumn = field(default_factory=thesis_sample)
     sensors: SensorParams = field(default_factory=SensorParams)
@@ -103,7 +109,7 @@ class Scenario:
 
 
 _TOP = {"name": str, "description": str, "seed": int, "plant_set": str, "duration_s": float,
-        "stop_on_done": bool, "stop_after_safe_s": float, "expect": str, "plant": dict, "rock": list, "sensors": dict,
+        "stop_on_done": bool, "stop_after_safe_s": float, "expect": str, "schedule_file": str, "plant": dict, "rock": list, "sensors": dict,
         "program": dict, "faults": list}
 _PROGRAM = {f.name: f.type for f in fields(Program)}
 _FAULT_KEYS = {"kind": str, "t": float, "duration": float, "sensor": str, "magnitude": float, "p": float,
@@ -142,6 +148,12 @@ def parse(doc: dict, source: str = "<string>") -> Scenario:
               "expect"):
         if k in top:
             setattr(sc, k, top[k])
+    if "schedule_file" in top:
+        base = Path(source).parent if source not in ("<string>", "<built-in>") else Path.cwd()
+        f = (base / top["schedule_file"]).resolve()
+        if not f.is_file():
+            raise ScenarioError(f"{source}: key 'schedule_file': {f} not found")
+        sc.schedule_file = str(f)
     if sc.plant_set not in SETS:
         raise ScenarioError(f"{source}: key 'plant_set' = {sc.plant_set!r}; choose one of {', '.join(SETS)}")
     if not sc.duration_s > 0:

@@ -98,22 +98,22 @@ def _alpha_q14(tau: float, dt: float) -> int:
     return max(1, min(16384, _i(16384 * dt / (tau + dt))))
 
 
-def to_firmware(eng: dict) -> dict:
-    """Convert an engineering description to the firmware config dict.
+def schedule_to_firmware(sched: dict, dt: float) -> dict:
+    """WOB PID gain schedule, engineering -> firmware integers.
 
-    Raises ValueError naming the key when a value cannot be represented."""
-    e = copy.deepcopy(eng)
-    dt = float(e["dt_s"])
-    if not (0.0005 <= dt <= 0.1):
-        raise ValueError("dt_s must be within 0.0005..0.1 s")
-    lc = e["load_cell"]
-    dn_per_count = lc["full_scale_n"] * 10.0 / lc["counts_full_scale"]
-    gm, gs = gain_from_float(dn_per_count)
-    L, S, Q = e["limits"], e["safety"], e["sequence"]
-    steps = lambda s: max(1, _i(s / dt))  # noqa: E731
-    ms = lambda s: _i(s * 1000)  # noqa: E731
-    sched = e["wob_pid"]
-    # per-step WOB gains: input 0.1 N, output µm/s
+    ``sched``: ``variable`` ("depth" m or "wob" N set point), breakpoints ``x``, and per
+    breakpoint parallel-form gains ``kp`` ((m/s)/N), ``ki`` ((m/s)/(N*s)), ``kd``
+    ((m/s)*s/N) and derivative filter ``tf_s``.  Firmware: per-step gains from 0.1 N
+    error to µm/s as mantissas with one shift per column (Q format 2**-shift),
+    breakpoints in 0.1 mm or 0.1 N, derivative filter weight Q14.  Raises ValueError
+    when a gain cannot be represented."""
+    if sched.get("variable") not in ("depth", "wob"):
+        raise ValueError("wob_pid.variable must be 'depth' or 'wob'")
+    n = len(sched["x"])
+    if n < 2 or any(len(sched[k]) != n for k in ("kp", "ki", "kd", "tf_s")):
+        raise ValueError("wob_pid: x, kp, ki, kd, tf_s need the same length >= 2")
+    if any(b <= a for a, b in zip(sched["x"], sched["x"][1:])):
+        raise ValueError("wob_pid.x must increase")
     kp = [k * 1e6 / 10 for k in sched["kp"]]
     ki = [k * 1e6 / 10 * dt for k in sched["ki"]]
     kd = [k * 1e6 / 10 / (tf + dt) for k, tf in zip(sched["kd"], sched["tf_s"])]
@@ -134,6 +134,26 @@ def to_firmware(eng: dict) -> dict:
     kp_m, kp_s = column(kp, "kp")
     ki_m, ki_s = column(ki, "ki", 8)
     kd_m, kd_s = column(kd, "kd")
+    return {"variable": sched["variable"], "x": [_i(x * xunit) for x in sched["x"]],
+            "kp": kp_m, "kp_shift": kp_s, "ki": ki_m, "ki_shift": ki_s,
+            "kd": kd_m, "kd_shift": kd_s, "d_alpha_q14": da}
+
+
+def to_firmware(eng: dict) -> dict:
+    """Convert an engineering description to the firmware config dict.
+
+    Raises ValueError naming the key when a value cannot be represented."""
+    e = copy.deepcopy(eng)
+    dt = float(e["dt_s"])
+    if not (0.0005 <= dt <= 0.1):
+        raise ValueError("dt_s must be within 0.0005..0.1 s")
+    lc = e["load_cell"]
+    dn_per_count = lc["full_scale_n"] * 10.0 / lc["counts_full_scale"]
+    gm, gs = gain_from_float(dn_per_count)
+    L, S, Q = e["limits"], e["safety"], e["sequence"]
+    steps = lambda s: max(1, _i(s / dt))  # noqa: E731
+    ms = lambda s: _i(s * 1000)  # noqa: E731
+    fw_sched = schedule_to_firmware(e["wob_pid"], dt)
 
     def pid2(p, kin, kout, name):
         """kp/ki scaled from (out unit / in unit) with unit factors kin -> kout."""
@@ -179,11 +199,7 @@ def to_firmware(eng: dict) -> dict:
             "rpm_ramp_drpm": max(1, _i(Q["rpm_ramp_rpm_s"] * 10 * dt)), "rpm_ok_pct": _i(Q["rpm_ok_frac"] * 100),
             "stop_drpm": _i(Q["stop_rpm"] * 10),
         },
-        "schedule": {
-            "variable": sched["variable"], "x": [_i(x * xunit) for x in sched["x"]],
-            "kp": kp_m, "kp_shift": kp_s, "ki": ki_m, "ki_shift": ki_s,
-            "kd": kd_m, "kd_shift": kd_s, "d_alpha_q14": da,
-        },
+        "schedule": fw_sched,
         "rop_pid": rop, "torque_pid": tq, "rpm_pid": rpm,
         "defaults": {
             "wob_sp_dn": _i(D["wob_sp_n"] * 10), "rpm_sp_drpm": _i(D["rpm_sp"] * 10),

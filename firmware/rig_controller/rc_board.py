@@ -11,7 +11,9 @@ import pyb  # the board layer is the only module that imports hardware
 from rc_app import RigController
 from rc_protocol import RigProtocol
 from rc_config import load
+from rc_codes import F_CONFIG
 from serial_frame import FrameCodec
+import rc_schedule
 
 CONFIG_PATH = "/rig_config.json"
 VERSION = "rigloop-rc 0.1.0"
@@ -20,7 +22,10 @@ VERSION = "rigloop-rc 0.1.0"
 class Board:
     def __init__(self, use_can=True, uart_id=2, baud=115200):
         ld = load(CONFIG_PATH)
-        self.ctrl = RigController(ld.cfg, ld.source, ld.error)
+        cfg, self.schedule_error = rc_schedule.apply(ld.cfg)
+        self.ctrl = RigController(cfg, ld.source, ld.error)
+        if self.schedule_error:
+            self.ctrl.raise_fault(F_CONFIG)    # warning: the config's own schedule is used
         self.proto = RigProtocol(self.ctrl)
         self.dt_us = ld.cfg["dt_us"]
         self.use_can = use_can
@@ -68,7 +73,8 @@ class Board:
                 self.uart.write(memoryview(self.wire)[:k])
 
     def run(self):
-        print("%s ready, config %s" % (VERSION, ("builtin", "file", "invalid file, builtin used")[self.ctrl.config_source]))
+        print("%s ready, config %s%s" % (VERSION, ("builtin", "file", "invalid file, builtin used")[self.ctrl.config_source],
+                                         ", schedule REFUSED: " + self.schedule_error if self.schedule_error else ""))
         while True:
             if not self.tick:
                 pyb.wfi()

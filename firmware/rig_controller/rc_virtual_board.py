@@ -18,6 +18,8 @@ from rc_app import RigController
 from rc_protocol import RigProtocol
 from rc_config import load
 from rc_link import BoardLink
+from rc_codes import F_CONFIG
+import rc_schedule
 
 CONFIG_PATH = "/rig_config.json"
 VERSION = "rigloop-rc 0.1.0 (virtual board)"
@@ -26,7 +28,11 @@ VERSION = "rigloop-rc 0.1.0 (virtual board)"
 class VirtualBoard:
     def __init__(self, config_path=CONFIG_PATH):
         ld = load(config_path)
-        self.ctrl = RigController(ld.cfg, ld.source, ld.error)
+        cfg, self.schedule_error = rc_schedule.apply(ld.cfg)
+        self.ctrl = RigController(cfg, ld.source, ld.error)
+        if self.schedule_error:
+            self.ctrl.raise_fault(F_CONFIG)    # warning: the config's own schedule is used
+        self.schedule = cfg is not ld.cfg
         self.proto = RigProtocol(self.ctrl)
         self.link = BoardLink(self.ctrl, self.proto)
         self.dt_us = ld.cfg["dt_us"]
@@ -60,5 +66,7 @@ def start(config_path=CONFIG_PATH):
     import hostio  # provided by the Node host (host/mp/vboard_device.mjs)
     b = make(config_path)
     hostio.attach(b)
-    print("%s ready, config %s" % (VERSION, ("builtin", "file", "invalid file, builtin used")[b.config_source]))
+    print("%s ready, config %s, schedule %s" % (VERSION, ("builtin", "file", "invalid file, builtin used")[b.config_source],
+                                              "file" if b.schedule else ("REFUSED: " + b.schedule_error
+                                                                         if b.schedule_error else "config")))
     return b
