@@ -10,7 +10,12 @@ from dataclasses import dataclass, field
 from .rigio import M, getsig, setsig
 
 COMMANDS = {"NONE": 0, "ARM": 1, "DISARM": 2, "START_AUTO": 3, "HOLD": 4, "RESUME": 5, "ABORT": 6,
-            "RESET": 7, "TARE": 8, "MANUAL": 9}
+            "RESET": 7, "TARE": 8, "MANUAL": 9, "IDENT": 10, "IDENT_STOP": 11}
+# an identification run: IdentConfig at t - 0.1 s, then Command IDENT at t
+IDENT_KEYS = {"t": float, "signal": str, "loop": str, "amp_m_s": float, "duration_s": float, "param": int,
+              "kp": float}
+IDENT_SIGNALS = {"step": 0, "prbs": 1, "chirp": 2}
+IDENT_LOOPS = {"open": 0, "p": 1}
 ACK_NAMES = {0: "ACCEPTED", 1: "OUT_OF_RANGE", 2: "BAD_STATE", 3: "UNKNOWN_COMMAND", 4: "BAD_LENGTH"}
 
 
@@ -33,6 +38,7 @@ class Program:
     auto: bool = True
     changes: list[dict] = field(default_factory=list)     # {t, wob_n?, rpm?, rop_limit_m_s?}
     commands: list[dict] = field(default_factory=list)    # {t, cmd}
+    ident: list[dict] = field(default_factory=list)       # identification runs, see IDENT_KEYS
 
 
 class Console:
@@ -52,6 +58,9 @@ class Console:
             self.events.append((float(c["t"]), "setpoints", c))
         for c in prog.commands:
             self.events.append((float(c["t"]), "cmd", c))
+        for c in prog.ident:
+            self.events.append((float(c["t"]) - 0.1, "ident", c))
+            self.events.append((float(c["t"]), "cmd", {"cmd": "IDENT"}))
         self.events.sort(key=lambda e: e[0])
         self.next_ev = 0
         self.silent_windows: list[tuple[float, float]] = []
@@ -94,6 +103,15 @@ class Console:
                 b = bytearray(M.DLC_DRILL_PLAN)
                 setsig(b, M.TARGET_DEPTH, int(round(self.prog.target_depth_m * 1e4)))
                 out.append((M.ID_DRILL_PLAN, bytes(b)))
+            elif kind == "ident":
+                b = bytearray(M.DLC_IDENT_CONFIG)
+                setsig(b, M.IDENT_SIGNAL, IDENT_SIGNALS[arg.get("signal", "prbs")])
+                setsig(b, M.IDENT_LOOP, IDENT_LOOPS[arg.get("loop", "p")])
+                setsig(b, M.IDENT_AMP, int(round(float(arg.get("amp_m_s", 0.0005)) * 1e6)))
+                setsig(b, M.IDENT_DURATION, int(round(float(arg.get("duration_s", 60.0)) * 100)))
+                setsig(b, M.IDENT_PARAM, int(arg.get("param", 5)))
+                setsig(b, M.IDENT_KP, int(round(float(arg.get("kp", 1e-4)) / 3.90625e-08)))
+                out.append((M.ID_IDENT_CONFIG, bytes(b)))
             elif kind == "cmd":
                 self.cmd_seq = (self.cmd_seq + 1) & 0xFF
                 b = bytearray(M.DLC_COMMAND)

@@ -32,7 +32,7 @@ from .console import Console
 from .params import by_name
 from .plant import Plant
 from .report import Log, metrics, plot
-from .rigio import Actuators, CtrlView, M, RigIO
+from .rigio import Actuators, CtrlView, M, RigIO, getsig
 from .scenario import Scenario
 from .sensors import Sensors
 
@@ -137,6 +137,7 @@ class Run:
         self.end_reason = "duration"
         self.error: str | None = None
         self.jitter: list[float] = []
+        self.ident: list[tuple] = []      # IdentLog samples: (t_s, u_m_s, wob_n, step)
         self.writer = None
         self.lf = link.faults if link is not None else L.LinkFaults(sc.link_faults, sc.seed)
         self.warnings: list[str] = []
@@ -173,6 +174,9 @@ class Run:
                 got_dw = True
             self.view.apply(fid, data)
             self.console.on_frame(fid, data, t)
+            if fid == M.ID_IDENT_LOG and len(data) == M.DLC_IDENT_LOG:
+                self.ident.append((round(t, 4), getsig(data, M.IDENT_U) * 1e-6, getsig(data, M.IDENT_Y) * 0.1,
+                                   getsig(data, M.IDENT_STEP)))
         if not got_dw:
             self.acts.age_s += self.dt
             if self.acts.age_s > DRIVE_WATCHDOG_S and (self.acts.dw_enable or self.acts.td_enable
@@ -350,6 +354,8 @@ class Run:
             "controller_diag": {"bad_frames": self.view.bad_frames, "unknown_ids": self.view.unknown_ids,
                                 "rejected": self.view.rejected},
         }
+        if self.ident:
+            s["ident_samples"] = len(self.ident)
         if self.jitter:
             j = sorted(abs(x) for x in self.jitter)
             s["period_jitter_ms"] = {"mean": round(sum(j) / len(j) * 1e3, 3),
@@ -358,6 +364,12 @@ class Run:
         out = self.opt.out
         if out is not None:
             self.log.write_csv(out / "timeseries.csv")
+            if self.ident:
+                # what the controller logged during its identification run(s), at the control rate
+                with open(out / "ident.csv", "w") as fh:
+                    fh.write("t_s,vel_cmd_m_s,wob_n,step\n")
+                    for r in self.ident:
+                        fh.write("%.4f,%.6f,%.1f,%d\n" % r)
             (out / "summary.json").write_text(json.dumps(s, indent=1) + "\n")
             if len(self.log) > 1:
                 plot(self.log, out / "plot.png", [lay.name for lay in sc.rock.layers],

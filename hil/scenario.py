@@ -37,6 +37,10 @@ where noted; units in the key names)::
     start_s = 0.5
     changes = [{t = 120.0, wob_n = 180.0}]
     commands = [{t = 30.0, cmd = "RESET"}]
+    ident = [{t = 40.0, signal = "prbs", loop = "p", amp_m_s = 0.0005, duration_s = 60.0,
+              param = 5, kp = 1e-4}]   # identification run: PRBS (param = steps per bit),
+                                       # step (param = steps before it) or chirp (param = f1 in 0.1 Hz),
+                                       # open loop or added to a P WOB loop of gain kp ((m/s)/N)
 
     [[faults]]                       # any number, see FAULT_KINDS
     kind = "stuck"
@@ -54,7 +58,7 @@ except ImportError:  # Python 3.10
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
-from .console import COMMANDS, Program
+from .console import COMMANDS, IDENT_KEYS, IDENT_LOOPS, IDENT_SIGNALS, Program
 from .links import LinkFault
 from .params import SETS, PlantParams
 from .rock import LIBRARY, Layer, RockColumn, thesis_sample
@@ -210,6 +214,18 @@ def parse(doc: dict, source: str = "<string>") -> Scenario:
         _table(where, c, {"t": float, "cmd": str})
         if c["cmd"] not in COMMANDS:
             raise ScenarioError(f"{where}: cmd {c['cmd']!r} unknown; choose one of {', '.join(COMMANDS)}")
+    for i, c in enumerate(prog.get("ident", [])):
+        where = f"{source} [program] ident #{i + 1}"
+        if not isinstance(c, dict) or "t" not in c:
+            raise ScenarioError(f"{where}: must be a table with 't'")
+        _table(where, c, IDENT_KEYS)
+        if c.get("signal", "prbs") not in IDENT_SIGNALS:
+            raise ScenarioError(f"{where}: signal {c['signal']!r}; choose one of {', '.join(IDENT_SIGNALS)}")
+        if c.get("loop", "p") not in IDENT_LOOPS:
+            raise ScenarioError(f"{where}: loop {c['loop']!r}; choose one of {', '.join(IDENT_LOOPS)}")
+        for k in ("amp_m_s", "duration_s", "kp"):
+            if k in c and not c[k] > 0:
+                raise ScenarioError(f"{where}: key '{k}' must be > 0")
     sc.program = Program(**prog)
     if not 0 < sc.program.target_depth_m:
         raise ScenarioError(f"{source} [program]: key 'target_depth_m' must be > 0")

@@ -95,6 +95,8 @@ CMD_ABORT = const(6)
 CMD_RESET = const(7)
 CMD_TARE = const(8)
 CMD_MANUAL = const(9)
+CMD_IDENT = const(10)
+CMD_IDENT_STOP = const(11)
 CMD_SEQ = const(520)  # bits 8+8, unsigned, scale 1
 
 # ManualCmd (HMI -> CTRL)
@@ -107,6 +109,21 @@ MANUAL_RPM = const(1048)  # bits 24+16, unsigned, scale 0.1 rpm
 ID_HEARTBEAT = const(0x305)
 DLC_HEARTBEAT = const(1)
 HEARTBEAT_COUNTER = const(512)  # bits 0+8, unsigned, scale 1
+
+# IdentConfig (HMI -> CTRL)
+ID_IDENT_CONFIG = const(0x306)
+DLC_IDENT_CONFIG = const(8)
+IDENT_SIGNAL = const(128)  # bits 0+2, unsigned, scale 1
+IDENT_SIGNAL_STEP = const(0)
+IDENT_SIGNAL_PRBS = const(1)
+IDENT_SIGNAL_CHIRP = const(2)
+IDENT_LOOP = const(66)  # bits 2+1, unsigned, scale 1
+IDENT_LOOP_OPEN = const(0)
+IDENT_LOOP_P_WOB = const(1)
+IDENT_AMP = const(1032)  # bits 8+16, unsigned, scale 1e-06 m/s
+IDENT_DURATION = const(1048)  # bits 24+16, unsigned, scale 0.01 s
+IDENT_PARAM = const(552)  # bits 40+8, unsigned, scale 1
+IDENT_KP = const(1072)  # bits 48+16, unsigned, scale 3.90625e-08 m/s/N
 
 # CtrlStatus (CTRL -> HMI)
 ID_CTRL_STATUS = const(0x400)
@@ -127,6 +144,7 @@ SEQ_STEP_LOWER = const(4)
 SEQ_STEP_DRILL = const(5)
 SEQ_STEP_PULL_OFF = const(6)
 SEQ_STEP_DONE = const(7)
+SEQ_STEP_IDENT = const(8)
 MODE = const(136)  # bits 8+2, unsigned, scale 1
 MODE_MANUAL = const(0)
 MODE_AUTO = const(1)
@@ -178,6 +196,13 @@ REJECTED = const(1056)  # bits 32+16, unsigned, scale 1
 LOOP_EXCEPTIONS = const(560)  # bits 48+8, unsigned, scale 1
 STALE_INPUTS = const(568)  # bits 56+8, unsigned, scale 1
 
+# IdentLog (CTRL -> HMI)
+ID_IDENT_LOG = const(0x405)
+DLC_IDENT_LOG = const(8)
+IDENT_U = const(3584)  # bits 0+24, signed, scale 1e-06 m/s
+IDENT_Y = const(3608)  # bits 24+24, signed, scale 0.1 N
+IDENT_STEP = const(1072)  # bits 48+16, unsigned, scale 1
+
 # HilSync (HIL -> CTRL)
 ID_HIL_SYNC = const(0x700)
 DLC_HIL_SYNC = const(4)
@@ -191,4 +216,4 @@ DONE_STEP = const(1024)  # bits 0+16, unsigned, scale 1
 DONE_FRAMES = const(528)  # bits 16+8, unsigned, scale 1
 
 # id -> expected data length, for rejecting frames of the wrong size
-DLC = {ID_HOOK_LOAD: DLC_HOOK_LOAD, ID_BLOCK_POSITION: DLC_BLOCK_POSITION, ID_TACHO: DLC_TACHO, ID_TOP_DRIVE_FB: DLC_TOP_DRIVE_FB, ID_RIG_IO: DLC_RIG_IO, ID_DRAWWORKS_CMD: DLC_DRAWWORKS_CMD, ID_TOP_DRIVE_CMD: DLC_TOP_DRIVE_CMD, ID_SET_POINTS: DLC_SET_POINTS, ID_LIMITS: DLC_LIMITS, ID_DRILL_PLAN: DLC_DRILL_PLAN, ID_COMMAND: DLC_COMMAND, ID_MANUAL_CMD: DLC_MANUAL_CMD, ID_HEARTBEAT: DLC_HEARTBEAT, ID_CTRL_STATUS: DLC_CTRL_STATUS, ID_CTRL_MEAS: DLC_CTRL_MEAS, ID_CTRL_MEAS2: DLC_CTRL_MEAS2, ID_CTRL_ACK: DLC_CTRL_ACK, ID_CTRL_DIAG: DLC_CTRL_DIAG, ID_HIL_SYNC: DLC_HIL_SYNC, ID_HIL_SYNC_DONE: DLC_HIL_SYNC_DONE}
+DLC = {ID_HOOK_LOAD: DLC_HOOK_LOAD, ID_BLOCK_POSITION: DLC_BLOCK_POSITION, ID_TACHO: DLC_TACHO, ID_TOP_DRIVE_FB: DLC_TOP_DRIVE_FB, ID_RIG_IO: DLC_RIG_IO, ID_DRAWWORKS_CMD: DLC_DRAWWORKS_CMD, ID_TOP_DRIVE_CMD: DLC_TOP_DRIVE_CMD, ID_SET_POINTS: DLC_SET_POINTS, ID_LIMITS: DLC_LIMITS, ID_DRILL_PLAN: DLC_DRILL_PLAN, ID_COMMAND: DLC_COMMAND, ID_MANUAL_CMD: DLC_MANUAL_CMD, ID_HEARTBEAT: DLC_HEARTBEAT, ID_IDENT_CONFIG: DLC_IDENT_CONFIG, ID_CTRL_STATUS: DLC_CTRL_STATUS, ID_CTRL_MEAS: DLC_CTRL_MEAS, ID_CTRL_MEAS2: DLC_CTRL_MEAS2, ID_CTRL_ACK: DLC_CTRL_ACK, ID_CTRL_DIAG: DLC_CTRL_DIAG, ID_IDENT_LOG: DLC_IDENT_LOG, ID_HIL_SYNC: DLC_HIL_SYNC, ID_HIL_SYNC_DONE: DLC_HIL_SYNC_DONE}

@@ -31,11 +31,13 @@ Supervisor transitions (anything else is refused with ACK_BAD_STATE)::
 """
 from fx import mulsh, sat, slew, ramp
 from pid import PID
+from siggen import SigGen
 from gainsched import GainSchedule, VAR_DEPTH
 from rc_wob import WobEstimator
 from rc_rpm import Tacho
 from rc_codes import (IDLE, ARMED, DRILLING, HOLD, FAULT, ESTOP,
                       SEQ_NONE, SEQ_SETTLE, SEQ_TARE, SEQ_SPIN_UP, SEQ_LOWER, SEQ_DRILL, SEQ_PULL_OFF, SEQ_DONE,
+                      SEQ_IDENT, CMD_IDENT, CMD_IDENT_STOP, ACK_OUT_OF_RANGE,
                       SEL_NONE, SEL_WOB, SEL_ROP, SEL_TORQUE,
                       CMD_NONE, CMD_ARM, CMD_DISARM, CMD_START_AUTO, CMD_HOLD, CMD_RESUME, CMD_ABORT,
                       CMD_RESET, CMD_TARE, CMD_MANUAL,
@@ -160,6 +162,20 @@ class RigController:
         self.wob_sp_r = 0        # ramped WOB set point
         self.rpm_sp_r = 0        # ramped RPM set point
         self.no_pulse_us = 0
+        # --- identification run (IdentConfig + CMD_IDENT) ---
+        self.gen = SigGen()
+        self.id_cfg = False
+        self.id_sig = 0
+        self.id_loop = 0
+        self.id_amp = 0          # µm/s
+        self.id_n = 0            # steps
+        self.id_param = 0
+        self.id_kp = 0           # Q8, µm/s per 0.1 N
+        self.id_u0 = 0
+        self.id_ref = 0
+        self.id_u = 0
+        self.id_step = 0
+        self.id_log = False      # a sample for IdentLog was taken this step
         # --- outputs ---
         self.vel_cmd_umps = 0
         self.duty_q14 = 0
@@ -289,7 +305,62 @@ class RigController:
                 self.wob_est.tare()
                 return ACK_OK
             return ACK_BAD_STATE
+        if cmd == CMD_IDENT:
+            if st == DRILLING and self.seq == SEQ_DRILL and self.id_cfg:
+                try:
+                    self.gen.start(self.id_sig, self.id_n, self.id_param, self.dt_nom)
+                except ValueError:
+                    return ACK_OUT_OF_RANGE
+                self.seq = SEQ_IDENT
+                self.id_u0 = self.vel_cmd_umps
+                self.id_ref = self.wob_sp_r
+                self.id_step = 0
+                self.selected = SEL_NONE
+                return ACK_OK
+            return ACK_BAD_STATE
+        if cmd == CMD_IDENT_STOP:
+            if self.seq == SEQ_IDENT:
+                self._end_ident()
+                return ACK_OK
+            return ACK_BAD_STATE
         return ACK_UNKNOWN_COMMAND
+
+    def set_ident(self, sig, loop, amp_umps, n_steps, param, kp_q8):
+        """IdentConfig: validate and keep the settings for the next CMD_IDENT; returns
+        an ACK code (out of range: nothing kept)."""
+        if sig > 2 or amp_umps <= 0 or amp_umps > self.vel_max or n_steps < 10 or (loop and kp_q8 <= 0):
+            return ACK_OUT_OF_RANGE
+        if sig != 0 and param < 1:
+            return ACK_OUT_OF_RANGE
+        self.id_sig = sig
+        self.id_loop = loop
+        self.id_amp = amp_umps
+        self.id_n = n_steps
+        self.id_param = param
+        self.id_kp = kp_q8
+        self.id_cfg = True
+        return ACK_OK
+
+    def _end_ident(self):
+        self.seq = SEQ_DRILL
+        self.wob_sp_r = self.wob_dn      # the WOB ramp restarts from here: bumpless back to drilling
+
+    def _ident(self):
+        """One step of the identification run: the excitation on the drawworks command,
+        open loop (added to the command at the start) or added to a proportional WOB
+        loop around the set point at the start.  The supervisor stays in charge."""
+        e = mulsh(self.id_amp, self.gen.next(), 14)
+        if self.id_loop:
+            u = mulsh(self.id_ref - self.wob_dn, self.id_kp, 8) + e
+        else:
+            u = self.id_u0 + e
+        applied = self._apply_vel(u)
+        self.id_u = applied
+        self.id_step += 1
+        self.id_log = True
+        if self.gen.k >= self.gen.n:
+            self._end_ident()
+        return applied
 
     def _clear_sensor_checks(self):
         self.stuck_us_acc = 0
@@ -550,6 +621,14 @@ class RigController:
         elif sq == SEQ_DRILL:
             self._rpm_loop(self.rpm_sp)
             u = self._drill()
+            if self.travel_dmm - self.tag_travel >= self.target_depth:
+                self.hold_target = self.travel_dmm - Q["pulloff_dmm"]
+                if self.hold_target < 0:
+                    self.hold_target = 0
+                self._next(SEQ_PULL_OFF)
+        elif sq == SEQ_IDENT:
+            self._rpm_loop(self.rpm_sp)
+            u = self._ident()
             if self.travel_dmm - self.tag_travel >= self.target_depth:
                 self.hold_target = self.travel_dmm - Q["pulloff_dmm"]
                 if self.hold_target < 0:

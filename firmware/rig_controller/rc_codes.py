@@ -28,6 +28,7 @@ SEQ_LOWER = const(4)
 SEQ_DRILL = const(5)
 SEQ_PULL_OFF = const(6)
 SEQ_DONE = const(7)
+SEQ_IDENT = const(8)         # identification run (on bottom, replaces DRILL until it ends)
 
 # auto-driller loop selection
 SEL_NONE = const(0)
@@ -46,6 +47,8 @@ CMD_ABORT = const(6)
 CMD_RESET = const(7)
 CMD_TARE = const(8)
 CMD_MANUAL = const(9)
+CMD_IDENT = const(10)        # start the identification run configured by IdentConfig
+CMD_IDENT_STOP = const(11)   # end it early
 
 # acknowledgement results (CtrlAck.AckResult)
 ACK_OK = const(0)            # DBC: ACCEPTED

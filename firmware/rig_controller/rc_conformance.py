@@ -134,6 +134,7 @@ def run(steps=3000, measure=True, emit=None):
     b_lim = bytearray(M.DLC_LIMITS)
     b_hb = bytearray(M.DLC_HEARTBEAT)
     b_dp = bytearray(M.DLC_DRILL_PLAN)
+    b_id = bytearray(M.DLC_IDENT_CONFIG)
     garbage = bytearray(b"\x11\x00\x22\x00\x7f\x00\x05\x00")
     digest = 0xFFFF
     heap_bytes = 0
@@ -159,6 +160,25 @@ def run(steps=3000, measure=True, emit=None):
         elif k == 900:
             setsig(b_sp, M.WOB_SP, 2000)
             _frame(tx, out, M.ID_SET_POINTS, b_sp, M.DLC_SET_POINTS, rx, proto)
+        elif k == 636:
+            # identification runs while drilling: chirp added to a P WOB loop (1 s), then PRBS open loop
+            setsig(b_id, M.IDENT_SIGNAL, 2)
+            setsig(b_id, M.IDENT_LOOP, 1)
+            setsig(b_id, M.IDENT_AMP, 400)
+            setsig(b_id, M.IDENT_DURATION, 100)
+            setsig(b_id, M.IDENT_PARAM, 100)
+            setsig(b_id, M.IDENT_KP, 2560)
+            _frame(tx, out, M.ID_IDENT_CONFIG, b_id, M.DLC_IDENT_CONFIG, rx, proto)
+        elif k == 640:
+            cmd = C.CMD_IDENT
+        elif k == 750:
+            setsig(b_id, M.IDENT_SIGNAL, 1)
+            setsig(b_id, M.IDENT_LOOP, 0)
+            setsig(b_id, M.IDENT_DURATION, 50)
+            setsig(b_id, M.IDENT_PARAM, 7)
+            _frame(tx, out, M.ID_IDENT_CONFIG, b_id, M.DLC_IDENT_CONFIG, rx, proto)
+        elif k == 752:
+            cmd = C.CMD_IDENT
         elif k == 1300:
             setsig(b_lim, M.TORQUE_LIMIT, 90)      # operating torque limit below the WOB demand
             setsig(b_lim, M.WOB_LIMIT, 3000)

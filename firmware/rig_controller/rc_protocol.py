@@ -22,7 +22,7 @@ except ImportError:
 
 STATUS_EVERY = const(10)  # status frames every 10th step (10 Hz at 100 Hz control)
 ACK_SLOTS = const(4)
-MAX_TX = const(2 + 4 + ACK_SLOTS)
+MAX_TX = const(2 + 4 + 1 + ACK_SLOTS)
 
 
 class RigProtocol:
@@ -38,6 +38,7 @@ class RigProtocol:
         self.b_m1 = bytearray(M.DLC_CTRL_MEAS)
         self.b_m2 = bytearray(M.DLC_CTRL_MEAS2)
         self.b_dg = bytearray(M.DLC_CTRL_DIAG)
+        self.b_il = bytearray(M.DLC_IDENT_LOG)
         self.b_ack = [bytearray(M.DLC_CTRL_ACK) for _ in range(ACK_SLOTS)]
         self.n_ack = 0
         self.ack_count = 0
@@ -115,6 +116,15 @@ class RigProtocol:
             else:
                 c.target_depth = t
                 self._ack(can_id, ACK_OK)
+        elif can_id == M.ID_IDENT_CONFIG:
+            c.host_seen()
+            r = c.set_ident(getsig(d, M.IDENT_SIGNAL), getsig(d, M.IDENT_LOOP), getsig(d, M.IDENT_AMP),
+                            getsig(d, M.IDENT_DURATION) * 10000 // c.dt_nom, getsig(d, M.IDENT_PARAM),
+                            getsig(d, M.IDENT_KP))
+            if r == ACK_OUT_OF_RANGE:
+                self._reject(can_id)
+            else:
+                self._ack(can_id, r)
         elif can_id == M.ID_MANUAL_CMD:
             c.host_seen()
             v = getsig(d, M.MANUAL_VELOCITY)
@@ -167,6 +177,13 @@ class RigProtocol:
             n = self._q(n, M.ID_CTRL_ACK, self.b_ack[i])
             i += 1
         self.n_ack = 0
+        if c.id_log:                       # an identification sample was taken this step
+            c.id_log = False
+            b = self.b_il
+            setsig(b, M.IDENT_U, c.id_u)
+            setsig(b, M.IDENT_Y, c.wob_dn)
+            setsig(b, M.IDENT_STEP, c.id_step & 0xFFFF)
+            n = self._q(n, M.ID_IDENT_LOG, b)
         if c.steps % STATUS_EVERY == 0:
             self.status_counter = (self.status_counter + 1) & 0xFF
             b = self.b_st
