@@ -47,8 +47,10 @@ class PlantParams:
     # axial (eq. 2.3): block mass on the line, string spring-damper, bit mass, contact
     block_mass_kg: float
     bit_mass_kg: float
-    line_k_n_m: float
+    line_k_n_m: float          # line stiffness when line_ea_n == 0
     line_c_n_s_m: float
+    line_ea_n: float           # > 0: the line's EA (N); stiffness EA / (line_free_m + travel)
+    line_free_m: float         # free line length with the block at the top
     string_k_n_m: float
     string_c_n_s_m: float
     contact_k_n_m: float
@@ -99,7 +101,10 @@ def lab() -> PlantParams:
         bit_diameter_m=1.125 * IN, blades=3, wear_flat_m=0.1e-3, zeta=0.8, efficiency=0.25,
         cutter_exposure_m=0.5e-3, founder_slope=0.15, vw_ratio=1.15, vw_speed_rad_s=2.0,
         whirl_wob_n=60.0, whirl_rpm=400.0,
+        # the line lengthens as the block lowers, so its stiffness falls with depth:
+        # 20 kN/m at the start (travel 0.05 m) to ~8 kN/m at the bottom of the sample
         block_mass_kg=38.0, bit_mass_kg=mb, line_k_n_m=2.0e4, line_c_n_s_m=170.0,
+        line_ea_n=6000.0, line_free_m=0.25,
         string_k_n_m=ka, string_c_n_s_m=0.2 * math.sqrt(ka * mb),
         contact_k_n_m=5.0e6, contact_c_n_s_m=1.0 * math.sqrt(5.0e6 * mb),
         dw_tau_s=0.03, dw_vmax_m_s=0.03, dw_amax_m_s2=0.5, travel_max_m=1.0,
@@ -122,6 +127,7 @@ def field() -> PlantParams:
         cutter_exposure_m=6e-3, founder_slope=0.15, vw_ratio=1.8, vw_speed_rad_s=1.0,
         whirl_wob_n=20e3, whirl_rpm=150.0,
         block_mass_kg=30e3, bit_mass_kg=mb, line_k_n_m=2.0e7, line_c_n_s_m=2.0e5,
+        line_ea_n=0.0, line_free_m=30.0,
         string_k_n_m=ka, string_c_n_s_m=0.3 * math.sqrt(ka * mb),
         contact_k_n_m=2.0e8, contact_c_n_s_m=1.0 * math.sqrt(2.0e8 * mb),
         dw_tau_s=0.2, dw_vmax_m_s=0.5, dw_amax_m_s2=0.5, travel_max_m=30.0,

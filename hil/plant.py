@@ -48,7 +48,7 @@ class Plant:
         # axial state
         self.x_blk = p.start_travel_m
         self.v_blk = 0.0
-        self.payout = p.start_travel_m - w0 / p.line_k_n_m
+        self.payout = p.start_travel_m - w0 / self.line_k(p.start_travel_m)
         self.v_dw = 0.0
         e0 = p.bit_mass_kg * G / p.string_k_n_m          # static string stretch
         self.x_bit = self.x_blk + e0
@@ -79,6 +79,14 @@ class Plant:
         self._layer_hi = column.tops[1] if len(column.tops) > 1 else column.total_m
 
     # ------------------------------------------------------------------ helpers
+    def line_k(self, travel: float) -> float:
+        """Line stiffness (N/m) with the block at ``travel``: EA / free length when the
+        line's EA is given (a longer line is softer), else the constant line_k_n_m."""
+        p = self.p
+        if p.line_ea_n > 0:
+            return p.line_ea_n / (p.line_free_m + max(travel, 0.0))
+        return p.line_k_n_m
+
     @property
     def depth_in_rock(self) -> float:
         """Hole depth below the rock top (m)."""
@@ -116,7 +124,7 @@ class Plant:
         n = max(1, int(round(dt * p.plant_hz)))
         h = dt / n
         M, m = p.block_mass_kg, p.bit_mass_kg
-        kl, cl, ks, cs, kc, cc = (p.line_k_n_m, p.line_c_n_s_m, p.string_k_n_m, p.string_c_n_s_m,
+        kl, cl, ks, cs, kc, cc = (self.line_k(self.x_blk), p.line_c_n_s_m, p.string_k_n_m, p.string_c_n_s_m,
                                   p.contact_k_n_m, p.contact_c_n_s_m)
         kt = 0.0 if self.twisted_off else p.string_kt
         ct = 0.0 if self.twisted_off else p.string_ct
@@ -124,7 +132,7 @@ class Plant:
         ke, r, imax = p.td_ke_v_s, p.td_r_ohm, p.td_imax_a
         rb_total = r + p.td_brake_ohm
         vmax, amax = p.dw_vmax_m_s, p.dw_amax_m_s2
-        pmin = -p.hanging_n / kl
+        pmin = -p.hanging_n / self.line_k(0.0)
         pmax = p.travel_max_m
         v_target = vel_cmd if (dw_enable and not brake) else 0.0
         tau = 0.005 if brake else p.dw_tau_s

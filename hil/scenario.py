@@ -166,7 +166,7 @@ def parse(doc: dict, source: str = "<string>") -> Scenario:
              for f in fields(PlantParams)}
     pkeys.pop("name")
     sc.plant = _table(f"{source} [plant]", top.get("plant", {}), pkeys)
-    may_be_zero = {"founder_slope", "standoff_m", "start_travel_m", "td_damping", "bit_damping",
+    may_be_zero = {"founder_slope", "standoff_m", "start_travel_m", "td_damping", "bit_damping", "line_ea_n",
                    "line_c_n_s_m", "string_c_n_s_m", "contact_c_n_s_m", "string_ct", "wear_flat_m"}
     for k, v in sc.plant.items():
         lo = {"plant_hz": 100.0, "vw_ratio": 1.0, "blades": 1}.get(k, 0.0)

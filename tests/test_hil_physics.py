@@ -194,6 +194,18 @@ def test_no_load_rpm_follows_duty(duty):
     assert pl.wob == 0.0 and pl.rop == 0.0
 
 
+def test_elastic_line_softens_with_depth_and_stretches_the_feed():
+    """An elastic line (EA given): stiffness EA / (free length + travel), and the block
+    moves faster than the drum pays out by 1 / (1 - T/EA) (the paid-out line is
+    stretched too)."""
+    p = lab()
+    pl = lab_plant(standoff_m=0.002)
+    assert pl.line_k(0.05) == pytest.approx(p.line_ea_n / (p.line_free_m + 0.05))
+    assert pl.line_k(0.5) < 0.5 * pl.line_k(0.0)
+    run(pl, 30.0, vel=0.001, duty=0.4, td=True)
+    assert pl.rop == pytest.approx(0.001 / (1 - pl.tension / p.line_ea_n), rel=0.01)
+
+
 def test_wob_relieves_hook_load():
     p = lab()
     pl = lab_plant()
@@ -209,7 +221,7 @@ def test_wob_relieves_hook_load():
 
 def test_steady_rop_equals_feed_rate():
     p = lab()
-    pl = lab_plant(standoff_m=0.002)
+    pl = lab_plant(standoff_m=0.002, line_ea_n=0.0)    # a line of constant stiffness
     feed = 0.001
     run(pl, 25.0, vel=feed, duty=0.4, td=True)
     hole0 = pl.hole
