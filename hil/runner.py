@@ -61,11 +61,17 @@ class Options:
     board_wait_s: float = 30.0         # boards on their own clock: wait this long for a first command
 
 
+def engineering_config(sc: Scenario) -> dict:
+    """The rig's engineering firmware config with the scenario's [firmware] overrides."""
+    from .scenario import engineering_config as eng
+    return eng(sc.plant_set, sc.firmware)
+
+
 def firmware_config(sc: Scenario) -> dict:
     """The firmware config of the scenario's rig; with its ``schedule_file`` applied
     by the firmware's own loader (rc_schedule), which refuses a bad file here with
     the reason (ValueError) rather than falling back silently as a board does."""
-    cfg = fwconfig.to_firmware(fwconfig.RIGS[sc.plant_set]())
+    cfg = fwconfig.to_firmware(engineering_config(sc))
     if sc.schedule_file:
         from .fwimport import module
         out, err = module("rc_schedule").apply(cfg, sc.schedule_file)
@@ -114,12 +120,12 @@ class Run:
         self.params = by_name(sc.plant_set, sc.plant)
         self.cfg = firmware_config(sc)
         # a board loads the schedule file itself (board_files): it gets the plain config
-        self.board_cfg = fwconfig.to_firmware(fwconfig.RIGS[sc.plant_set]()) if sc.schedule_file else self.cfg
+        self.board_cfg = fwconfig.to_firmware(engineering_config(sc)) if sc.schedule_file else self.cfg
         self.dt_us = self.cfg["dt_us"]
         self.dt = self.dt_us * 1e-6
         self.plant = Plant(self.params, sc.rock)
         if not sc.sensors.counts_per_n:
-            lc = fwconfig.RIGS[sc.plant_set]()["load_cell"]
+            lc = engineering_config(sc)["load_cell"]
             sc.sensors.counts_per_n = lc["counts_full_scale"] / lc["full_scale_n"]
         self.sensors = Sensors(sc.sensors, sc.sensor_faults, sc.seed, self.params.travel_max_m)
         self.rigio = RigIO()

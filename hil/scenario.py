@@ -9,6 +9,9 @@ where noted; units in the key names)::
     duration_s = 900.0               # simulated time limit
     stop_on_done = true              # end when the auto sequence is DONE
     stop_after_safe_s = 0.0          # > 0: end this long after FAULT/ESTOP/HOLD is reached
+    [firmware]                       # overrides of the rig's engineering firmware config
+    "sequence.wob_ramp_n_s" = 1e4    # (rigloop.fwconfig.lab_rig() keys, dotted)
+
     schedule_file = "wob.json"       # a WOB gain schedule from rigloop tune (path relative to
                                      # this file) loaded by the firmware instead of the config's
     expect = "target"                # what a good run ends in: target | safe_state | done
@@ -103,6 +106,7 @@ class Scenario:
     stop_after_safe_s: float = 0.0
     expect: str = ""
     schedule_file: str | None = None
+    firmware: dict = field(default_factory=dict)
     plant: dict = field(default_factory=dict)
     rock: RockColumn = field(default_factory=thesis_sample)
     sensors: SensorParams = field(default_factory=SensorParams)
@@ -113,7 +117,7 @@ class Scenario:
 
 
 _TOP = {"name": str, "description": str, "seed": int, "plant_set": str, "duration_s": float,
-        "stop_on_done": bool, "stop_after_safe_s": float, "expect": str, "schedule_file": str, "plant": dict, "rock": list, "sensors": dict,
+        "stop_on_done": bool, "stop_after_safe_s": float, "expect": str, "schedule_file": str, "firmware": dict, "plant": dict, "rock": list, "sensors": dict,
         "program": dict, "faults": list}
 _PROGRAM = {f.name: f.type for f in fields(Program)}
 _FAULT_KEYS = {"kind": str, "t": float, "duration": float, "sensor": str, "magnitude": float, "p": float,
@@ -144,6 +148,25 @@ def _table(where: str, d: dict, schema: dict) -> dict:
     return out
 
 
+def engineering_config(plant_set: str, firmware: dict) -> dict:
+    """The rig's engineering firmware config (``rigloop.fwconfig.RIGS``) with dotted
+    ``firmware`` overrides applied; KeyError names an unknown key."""
+    from rigloop import fwconfig
+    from rigloop.config_cmd import _merge
+    if plant_set not in fwconfig.RIGS:
+        raise KeyError(f"no firmware config for plant set {plant_set!r}")
+    eng = fwconfig.RIGS[plant_set]()
+    for k, v in firmware.items():
+        over: dict = {}
+        cur = over
+        parts = k.split(".")
+        for part in parts[:-1]:
+            cur = cur.setdefault(part, {})
+        cur[parts[-1]] = v
+        _merge(eng, over)
+    return eng
+
+
 def parse(doc: dict, source: str = "<string>") -> Scenario:
     """Build a Scenario from a parsed TOML document; raises ScenarioError."""
     top = _table(source, doc, _TOP)
@@ -152,6 +175,15 @@ def parse(doc: dict, source: str = "<string>") -> Scenario:
               "expect"):
         if k in top:
             setattr(sc, k, top[k])
+    if "firmware" in top:
+        from rigloop import fwconfig
+        try:
+            fwconfig.to_firmware(engineering_config(top.get("plant_set", "lab"), top["firmware"]))
+        except KeyError as e:
+            raise ScenarioError(f"{source} [firmware]: {e.args[0]}") from e
+        except (ValueError, TypeError) as e:
+            raise ScenarioError(f"{source} [firmware]: {e}") from e
+        sc.firmware = dict(top["firmware"])
     if "schedule_file" in top:
         base = Path(source).parent if source not in ("<string>", "<built-in>") else Path.cwd()
         f = (base / top["schedule_file"]).resolve()
