@@ -1,0 +1,151 @@
+"""Close the thesis's identification loop on the HIL (section 4.1.4), end to end:
+
+1. identification runs: ``rigloop hil run ident_<layer>`` for every layer of the
+   default column (PRBS on a proportional WOB loop, at the layer's depth);
+2. ``rigloop sysid`` per run: an FOPDT from the drawworks command to the WOB the
+   controller measures, tagged with its operating point (depth in the column);
+3. ``rigloop tune`` (SIMC) over all models -> ``wob_schedule.json`` for the firmware;
+4. HIL runs of the default column: the scheduled controller against every single
+   fixed gain the models suggest (and the hand-tuned default), compared on WOB IAE;
+5. a set-point step (150 -> 180 N) on the HIL in one layer with the scheduled gains:
+   measured overshoot against the overshoot tune predicted on that layer's model.
+
+usage::
+
+    python examples/gain_schedule.py OUT_DIR [--json]
+
+Prints a report (and OUT_DIR/report.json): models, gains, IAE of each controller,
+the improvement of the schedule over the best fixed gain, predicted vs measured
+overshoot.  Everything runs lockstep with the CPython firmware; about 2-3 minutes.
+"""
+from __future__ import annotations
+
+import argparse
+import contextlib
+import csv
+import io
+import json
+import sys
+from pathlib import Path
+
+from rigloop import schedule
+from rigloop.cli import main as cli
+from rigloop_hil import runner, scenario
+
+LAYERS = ("soft_cement", "sandstone", "granular_cement", "limestone_tiles", "asphalt")
+ROCK_TOP_TRAVEL_M = 0.06        # block travel where the bit tags the rock in the default scenario
+MIN_FIT = 90.0                  # models below this validation fit are left out of the schedule
+
+
+def _cli_json(args: list[str]) -> tuple[int, dict]:
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        rc = cli(args)
+    return rc, json.loads(buf.getvalue()) if buf.getvalue().strip() else {}
+
+
+def _rows(path: Path) -> list[dict]:
+    with open(path) as fh:
+        return list(csv.DictReader(fh))
+
+
+def identify(out: Path) -> list[Path]:
+    models = []
+    for layer in LAYERS:
+        d = out / f"ident_{layer}"
+        s = runner.run(scenario.load(f"ident_{layer}"), runner.Options(out=d, progress=False))
+        rows = [r for r in _rows(d / "timeseries.csv") if r["seq"] == "8"]
+        depth = sum(float(r["travel_m"]) for r in rows) / len(rows) - ROCK_TOP_TRAVEL_M
+        n = s["ident_samples"]
+        model = out / f"model_{layer}.json"
+        rc, m = _cli_json(["sysid", str(d / "ident.csv"), "--time", "t_s", "--input", "vel_cmd_m_s",
+                           "--output", "wob_n", "--model", "fopdt", "--detrend", "mean",
+                           "--estimate", f"0:{n // 2}", "--validate", f"{n // 2}:",
+                           "--operating-point", f"depth={depth:.4f}", "--out", str(model), "--json"])
+        fit = m.get("fit_percent", 0.0)
+        print(f"  {layer:16s} depth {depth:.3f} m: K {m.get('params', {}).get('K', 0):.4g} N/(m/s), "
+              f"tau {m.get('params', {}).get('tau', 0):.3f} s, theta {m.get('params', {}).get('theta', 0):.3f} s,"
+              f" validation fit {fit:.1f} %" + ("" if fit >= MIN_FIT else "  -> left out (poor fit)"),
+              file=sys.stderr)
+        if rc == 0 and fit >= MIN_FIT:
+            models.append(model)
+    return models
+
+
+def run_column(sched_file: Path | None, out: Path, name: str) -> dict:
+    sc = scenario.load("default")
+    sc.schedule_file = str(sched_file) if sched_file else None
+    return runner.run(sc, runner.Options(out=out / name, progress=False))
+
+
+def fixed_schedule(point: dict, path: Path, tf_s: float = 0.05) -> Path:
+    """A 'schedule' with the same gains everywhere: one fixed gain."""
+    schedule.write(path, {"variable": "depth", "x": [0.0, 0.5], "kp": [point["kp"]] * 2,
+                          "ki": [point["ki"]] * 2, "kd": [point["kd"]] * 2, "tf_s": [tf_s] * 2}, 0.01,
+                   {"fixed_from": point["at"]})
+    return path
+
+
+def step_test(sched_file: Path, layer: str, out: Path) -> float:
+    """Measured overshoot (% of the step) of a 150 -> 180 N set-point step in ``layer``."""
+    sc = scenario.load(f"ident_{layer}")
+    sc.program.ident = []
+    sc.program.changes = [{"t": 30.0, "wob_n": 180.0}]
+    sc.duration_s = 45.0
+    sc.schedule_file = str(sched_file)
+    sc.firmware = {"sequence.wob_ramp_n_s": 1e5}         # a true step, as tune predicts it
+    runner.run(sc, runner.Options(out=out / f"step_{layer}", progress=False))
+    rows = _rows(out / f"step_{layer}" / "timeseries.csv")
+    w = [float(r["wob_meas_n"]) for r in rows if 30.0 <= float(r["t_s"]) < 45.0]
+    return max(0.0, (max(w) - 180.0) / 30.0 * 100.0)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("out", type=Path)
+    ap.add_argument("--json", action="store_true")
+    a = ap.parse_args(argv)
+    out = a.out
+    out.mkdir(parents=True, exist_ok=True)
+    print("1-2. identification runs and sysid per layer", file=sys.stderr)
+    models = identify(out)
+    print("3. tune (SIMC) -> wob_schedule.json", file=sys.stderr)
+    sched = out / "wob_schedule.json"
+    rc, tune = _cli_json(["tune", *map(str, models), "--rule", "simc", "--schedule-out", str(sched), "--json"])
+    if not sched.exists():
+        print(f"tune wrote no schedule (exit {rc}): {json.dumps(tune)[:400]}", file=sys.stderr)
+        return 1
+    print("4. HIL runs of the default column", file=sys.stderr)
+    results = {"scheduled": run_column(sched, out, "scheduled")}
+    results["default_gains"] = run_column(None, out, "default_gains")
+    for p in tune["points"]:
+        f = fixed_schedule(p, out / f"fixed_{p['at']:.3f}.json")
+        results[f"fixed_from_{p['at']:.3f}m"] = run_column(f, out, f"fixed_{p['at']:.3f}")
+    table = {k: {"wob_iae": v["wob_iae"], "reached_target": v["reached_target"], "faults": v["faults"],
+                 "twist_off": v["twist_off"], "time_s": v["sim_time_s"]} for k, v in results.items()}
+    fixed = {k: v for k, v in table.items() if k != "scheduled" and v["reached_target"] and not v["faults"]}
+    best = min(fixed, key=lambda k: fixed[k]["wob_iae"])
+    sched_iae = table["scheduled"]["wob_iae"]
+    gain = 100.0 * (1 - sched_iae / fixed[best]["wob_iae"])
+    for k, v in table.items():
+        print(f"  {k:24s} WOB IAE {v['wob_iae']:9.1f} N*s, reached {v['reached_target']}, faults "
+              f"{[f['code'] for f in v['faults']]}", file=sys.stderr)
+    print(f"  schedule vs best fixed ({best}): {gain:.1f} % lower IAE", file=sys.stderr)
+    print("5. set-point step on the HIL vs tune's prediction", file=sys.stderr)
+    soft = min(tune["points"], key=lambda p: p["at"])
+    measured = step_test(sched, "soft_cement", out)
+    rep = {"models": [str(m) for m in models], "tune": tune, "runs": table, "best_fixed": best,
+           "scheduled_wob_iae": sched_iae, "best_fixed_wob_iae": fixed[best]["wob_iae"],
+           "iae_improvement_pct": round(gain, 1),
+           "step": {"layer": "soft_cement", "at": soft["at"], "predicted_overshoot_pct": soft["overshoot_pct"],
+                    "measured_overshoot_pct": round(measured, 2)}}
+    print(f"  soft cement: predicted overshoot {soft['overshoot_pct']:.1f} %, measured {measured:.1f} %",
+          file=sys.stderr)
+    (out / "report.json").write_text(json.dumps(rep, indent=1) + "\n")
+    if a.json:
+        print(json.dumps(rep, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
