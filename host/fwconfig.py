@@ -134,7 +134,9 @@ def schedule_to_firmware(sched: dict, dt: float) -> dict:
     kp_m, kp_s = column(kp, "kp")
     ki_m, ki_s = column(ki, "ki", 8)
     kd_m, kd_s = column(kd, "kd")
-    return {"variable": sched["variable"], "x": [_i(x * xunit) for x in sched["x"]],
+    # the firmware's name of the WOB-set-point variable is "wob_sp" (gainsched)
+    var = "depth" if sched["variable"] == "depth" else "wob_sp"
+    return {"variable": var, "x": [_i(x * xunit) for x in sched["x"]],
             "kp": kp_m, "kp_shift": kp_s, "ki": ki_m, "ki_shift": ki_s,
             "kd": kd_m, "kd_shift": kd_s, "d_alpha_q14": da}
 

@@ -6,7 +6,7 @@ and tests it against this module)::
 
     {"format": "rigloop-wob-schedule", "version": 1,
      "dt_us": 10000,                  # control period the gains were computed for
-     "variable": "depth" | "wob",     # scheduling variable
+     "variable": "depth" | "wob_sp",  # scheduling variable (bit depth / WOB set point)
      "x": [...],                      # breakpoints, 0.1 mm (depth) or 0.1 N (WOB set point)
      "kp": [...], "kp_shift": s,      # per-step gains, mantissa * 2**-shift, 0.1 N -> µm/s
      "ki": [...], "ki_shift": s,
@@ -15,7 +15,7 @@ and tests it against this module)::
      "crc16": c,                      # CRC-16/CCITT-FALSE of the canonical bytes below
      ...}                             # other keys (e.g. "source") are informational
 
-Canonical bytes: version, dt_us, variable (0 depth, 1 wob), n, then x, kp, kp_shift,
+Canonical bytes: version, dt_us, variable (0 depth, 1 wob_sp), n, then x, kp, kp_shift,
 ki, ki_shift, kd, kd_shift, d_alpha_q14 - each integer as 4 bytes little-endian
 two's complement.  A file that fails any check is refused with the reason; the board
 then keeps the config's own schedule and raises the F_CONFIG warning.
@@ -24,7 +24,7 @@ from crc16 import crc16
 
 SCHEDULE_PATH = "/wob_schedule.json"
 FORMAT = "rigloop-wob-schedule"
-_VARS = ("depth", "wob")
+_VARS = ("depth", "wob_sp")     # gainsched's names
 
 
 def _ints(s):
@@ -65,7 +65,7 @@ def validate(s, dt_us):
         raise ValueError("schedule computed for dt_us=%r, the controller runs %d: re-run rigloop tune"
                          % (s.get("dt_us"), dt_us))
     if s.get("variable") not in _VARS:
-        raise ValueError("variable must be 'depth' or 'wob'")
+        raise ValueError("variable must be 'depth' or 'wob_sp'")
     n = len(s.get("x", ()))
     for k in ("x", "kp", "ki", "kd", "d_alpha_q14"):
         col = s.get(k)

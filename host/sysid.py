@@ -1,0 +1,1744 @@
+"""``rigloop sysid``: system identification from a logged input and output.
+
+Fits a process model with dead time (FOPDT, SOPDT), an ARX model (MATLAB's
+convention) or a continuous transfer function to one input and one output column
+of a CSV/Parquet file, the HIL's time-series log or a python-can log decoded through
+the rig DBC; validates it on a separate sample range by *simulation* fit and residual
+correlation tests, and writes the model as JSON for ``rigloop tune``.
+
+examples::
+
+    # HIL time-series log: drawworks velocity command -> WOB
+    rigloop sysid runs/ident/timeseries.csv --time t_s --input vel_cmd_m_s --output wob_n \\
+        --model fopdt --detrend mean --estimate 0:6000 --validate 6000: --plot fopdt.png
+
+    # the same run's CAN log (candump), signals named Message.Signal from the DBC
+    rigloop sysid runs/ident/bus.log --input DrawworksCmd.VelocityCmd --output CtrlMeas.Wob \\
+        --model sopdt --detrend mean --out wob_sopdt.json --operating-point depth=0.15 layer=sandstone
+
+    # ARX [2 2 3] on uniformly sampled rows (9 s apart), and an order search
+    rigloop sysid furnace.csv --ts 9 --input gas --output co2 --model arx:2,2,3 --detrend mean --json
+    rigloop sysid furnace.csv --ts 9 --input gas --output co2 --order-search arx:1-4,1-4,1-6 \\
+        --estimate 0:200 --validate 200:
+
+Ranges (``--estimate``/``--validate``) are sample indices A:B with Python slice
+semantics, counted after resampling.  Methods, conventions (fit %, initial conditions,
+residual tests) and the JSON schema: docs/sysid.md.
+
+Exit codes: 0 fitted, 1 validation fit below ``--min-fit``, 2 bad input or a fit that
+cannot be trusted (the message names the file/column and says what to do).
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import re
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__, paths
+
+Z99 = 2.5758293035489004   # two-sided 99 % normal quantile: per-lag band +-Z99/sqrt(N)
+ALPHA = 0.01               # level of the portmanteau pass/fail decisions (99 % confidence)
+DEFAULT_LAGS = 25          # lags of the residual tests (MATLAB's resid default)
+UNIFORM_RTOL = 1e-3        # time steps within 0.1 % of their median count as uniform
+GAP_FACTOR = 5.0           # a time step over 5x the median is reported as a gap
+TAU_LO_FRAC = 0.01         # time constants are bounded below by ts/100 ...
+TAU_HI_FRAC = 10.0         # ... and above by 10x the estimation record's duration
+MAX_DELAY_FRAC = 0.25      # default delay search bound: a quarter of the estimation record
+MIN_SAMPLES = 20           # the least samples in any range, and >= 10 per parameter
+MAX_TF_POLES = 6
+MAX_ORDER_CANDIDATES = 2000
+CAN_SUFFIXES = (".log", ".asc", ".blf")
+PARQUET_SUFFIXES = (".parquet", ".pq")
+MODEL_STRUCTURE = {
+    "fopdt": "K*exp(-theta*s)/(tau*s + 1)",
+    "sopdt": "K*exp(-theta*s)/((tau1*s + 1)*(tau2*s + 1))",
+    "tf": "exp(-theta*s)*num(s)/den(s), den monic, descending powers of s",
+    "arx": "A(q) y(k) = B(q) u(k) + e(k), A = 1 + a1 q^-1 + ..., B = q^-nk (b1 + b2 q^-1 + ...)",
+}
+
+
+class SysidError(ValueError):
+    """Input that cannot be identified from, or a fit that cannot be trusted.
+
+    The message names the file, column or flag at fault and says what to do.
+    """
+
+
+# --------------------------------------------------------------------------- data
+
+@dataclass
+class Table:
+    """Columns read from a file.
+
+    ``data`` maps each requested column to a float array (NaN where a cell is empty
+    or null); ``rows`` gives, per sample, the file line (CSV), row (Parquet) or grid
+    sample (CAN) used in messages.  A CAN log arrives already on a uniform grid
+    (``ts``, ``resampling`` set).
+    """
+    path: Path
+    kind: str
+    available: list
+    data: dict
+    rows: np.ndarray
+    row_word: str
+    units: dict = field(default_factory=dict)
+    ts: float | None = None
+    resampling: dict | None = None
+    warnings: list = field(default_factory=list)
+
+
+def detect_format(path: Path, fmt: str | None = None) -> str:
+    """``csv``, ``parquet`` or ``can`` from ``fmt`` or the file name (Parquet magic as fallback)."""
+    if fmt:
+        return fmt
+    suf = path.suffix.lower()
+    if suf in PARQUET_SUFFIXES:
+        return "parquet"
+    if suf in CAN_SUFFIXES:
+        return "can"
+    if suf not in (".csv", ".tsv", ".txt", ""):
+        try:
+            with open(path, "rb") as fh:
+                if fh.read(4) == b"PAR1":
+                    return "parquet"
+        except OSError:
+            pass
+    return "csv"
+
+
+def _list_names(names: list, limit: int = 80) -> str:
+    shown = ", ".join(names[:limit])
+    return shown + (f", ... ({len(names)} in all)" if len(names) > limit else "")
+
+
+def _missing(path: Path, name: str, available: list, what: str = "column") -> SysidError:
+    return SysidError(f"{path}: no {what} {name!r}; available: {_list_names(list(available)) or '(none)'}")
+
+
+def read_csv(path: Path, names: list) -> Table:
+    """Read ``names`` from a CSV file with a header row.
+
+    The delimiter is the most frequent of ``,``, tab and ``;`` in the header.  Empty
+    cells and ``nan``/``na``/``null``/``none`` become NaN; any other non-number is an
+    error naming its line and column.
+
+    Raises
+    ------
+    SysidError
+        File unreadable or not text, no header, a column missing (lists the available
+        ones), a ragged line, a non-numeric cell, no data rows.
+    """
+    try:
+        text = path.read_text(encoding="utf-8-sig")
+    except UnicodeDecodeError:
+        raise SysidError(f"{path}: not a text CSV file (binary content); give a CSV with a header row, "
+                         "a Parquet file or a CAN log (.log/.asc/.blf)") from None
+    except OSError as e:
+        raise SysidError(f"{path}: cannot read: {e.strerror}") from None
+    lines = text.splitlines()
+    start = next((i for i, ln in enumerate(lines) if ln.strip()), None)
+    if start is None:
+        raise SysidError(f"{path}: empty file; a CSV needs a header row and data rows")
+    head = lines[start]
+    delim = max((",", "\t", ";"), key=head.count) if any(c in head for c in ",\t;") else ","
+    reader = csv.reader(lines[start:], delimiter=delim)
+    header = [h.strip() for h in next(reader)]
+    for n in names:
+        if n not in header:
+            raise SysidError(f"{path}: no column {n!r} in the header row (line {start + 1}); available: "
+                             f"{_list_names(header)}")
+    idx = [header.index(n) for n in names]
+    cols: list = [[] for _ in names]
+    rows = []
+    for k, row in enumerate(reader):
+        lineno = start + 2 + k
+        if not row or all(not c.strip() for c in row):
+            continue
+        if len(row) != len(header):
+            raise SysidError(f"{path}: line {lineno} has {len(row)} fields, the header has {len(header)}: "
+                             "fix or delete that line (a truncated last line?)")
+        for j, i in enumerate(idx):
+            c = row[i].strip()
+            if c == "" or c.lower() in ("nan", "na", "null", "none"):
+                cols[j].append(math.nan)
+                continue
+            try:
+                cols[j].append(float(c))
+            except ValueError:
+                raise SysidError(f"{path}: line {lineno}, column {names[j]!r}: {c!r} is not a number") from None
+        rows.append(lineno)
+    if not rows:
+        raise SysidError(f"{path}: header row but no data rows")
+    return Table(path, "csv", header, {n: np.asarray(c, float) for n, c in zip(names, cols)},
+                 np.asarray(rows), "line")
+
+
+def read_parquet(path: Path, names: list) -> Table:
+    """Read ``names`` from a Parquet file (pyarrow); nulls become NaN, timestamps seconds.
+
+    Raises
+    ------
+    SysidError
+        Not a Parquet file, a column missing (lists the available ones), a non-numeric column.
+    """
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    try:
+        schema = pq.read_schema(path)
+        table = pq.read_table(path, columns=list(dict.fromkeys(n for n in names if n in schema.names)))
+    except (pa.ArrowException, OSError) as e:
+        raise SysidError(f"{path}: not a readable Parquet file ({e}); give a Parquet file, a CSV with a "
+                         "header row or a CAN log") from None
+    for n in names:
+        if n not in schema.names:
+            raise _missing(path, n, schema.names)
+    data = {}
+    for n in names:
+        col = table.column(n)
+        typ = col.type
+        if pa.types.is_timestamp(typ) or pa.types.is_duration(typ):
+            scale = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}[typ.unit]
+            data[n] = col.cast(pa.int64()).cast(pa.float64()).to_numpy(zero_copy_only=False) * scale
+        elif pa.types.is_integer(typ) or pa.types.is_floating(typ) or pa.types.is_boolean(typ) \
+                or pa.types.is_decimal(typ):
+            data[n] = np.asarray(col.cast(pa.float64()).to_numpy(zero_copy_only=False), float)
+        else:
+            raise SysidError(f"{path}: column {n!r} has type {typ}, not numbers; choose a numeric column")
+    return Table(path, "parquet", list(schema.names), data, np.arange(table.num_rows), "row")
+
+
+def read_can(path: Path, names: list, dbc: Path | None = None, ts: float | None = None) -> Table:
+    """Decode ``Message.Signal`` columns from a python-can log and hold them onto a grid.
+
+    Every frame of a wanted message is decoded with cantools through the DBC; each
+    signal is then sampled onto the uniform grid ``t0 + k*ts`` by zero-order hold
+    (the latest frame at or before each instant; a frame within 0.1 % of a period
+    before an instant counts as at it).  ``t0`` is the latest first frame of the
+    signals, the grid ends at the earliest last frame; ``ts`` defaults to the slowest
+    median frame period of the signals.
+
+    Raises
+    ------
+    SysidError
+        Unreadable log, unknown DBC signal (lists the log's signals), a message absent
+        from the log, timestamps going backwards or not advancing.
+    """
+    import can
+    import cantools
+    dbc = Path(dbc) if dbc else paths.dbc_path()
+    try:
+        db = cantools.database.load_file(str(dbc))
+    except Exception as e:   # cantools raises several parser-specific types
+        raise SysidError(f"{dbc}: cannot load the DBC ({e}); pass a valid one with --dbc") from None
+    wanted, unknown = {}, []
+    for n in names:
+        mname, _, sname = n.partition(".")
+        try:
+            msg = db.get_message_by_name(mname)
+            wanted[n] = (msg, msg.get_signal_by_name(sname))
+        except KeyError:
+            unknown.append(n)
+    frames: dict = {m.frame_id: ([], []) for m, _ in wanted.values()}
+    seen, n_frames = set(), 0
+    try:
+        with can.LogReader(str(path)) as reader:
+            for m in reader:
+                if m.is_error_frame or m.is_remote_frame:
+                    continue
+                n_frames += 1
+                seen.add(m.arbitration_id)
+                if m.arbitration_id in frames:
+                    frames[m.arbitration_id][0].append(float(m.timestamp))
+                    frames[m.arbitration_id][1].append(bytes(m.data))
+    except Exception as e:   # python-can's readers raise ValueError, UnicodeDecodeError, BLFParseError...
+        raise SysidError(f"{path}: not a readable CAN log ({type(e).__name__}: {e}); python-can reads candump "
+                         ".log, Vector .asc and .blf files (for a CSV with this name pass --format csv)") from None
+    if n_frames == 0:
+        raise SysidError(f"{path}: no CAN frames read: is it a candump (.log), Vector ASCII (.asc) or BLF (.blf) "
+                         "log with data frames?")
+    available = [f"{m.name}.{s.name}" for m in db.messages if m.frame_id in seen for s in m.signals]
+    if unknown:
+        raise SysidError(f"{path}: no signal {unknown[0]!r} (columns of a CAN log are Message.Signal from "
+                         f"{dbc.name}); available in this log: {_list_names(available) or '(none)'}")
+    series, units, periods, warnings = {}, {}, {}, []
+    decoded: dict = {}
+    for n, (msg, sig) in wanted.items():
+        t_list, d_list = frames[msg.frame_id]
+        if not t_list:
+            raise SysidError(f"{path}: the log has no {msg.name} frames (id 0x{msg.frame_id:X}) for {n!r}; "
+                             f"available in this log: {_list_names(available)}")
+        if msg.frame_id not in decoded:
+            vals = []
+            for d in d_list:
+                try:
+                    vals.append(msg.decode(d, decode_choices=False))
+                except Exception:   # a short or garbled frame is not a sample
+                    vals.append(None)
+            decoded[msg.frame_id] = vals
+        vals = decoded[msg.frame_id]
+        ok = np.array([v is not None for v in vals])
+        if not ok.any():
+            raise SysidError(f"{path}: no {msg.name} frame decodes with {dbc.name} (wrong DBC or DLC?)")
+        if not ok.all():
+            warnings.append(f"{(~ok).sum()} {msg.name} frames did not decode and were skipped")
+        t = np.asarray(t_list)[ok]
+        v = np.array([vals[i][sig.name] for i in np.flatnonzero(ok)], float)
+        d = np.diff(t)
+        if (d < 0).any():
+            i = int(np.flatnonzero(d < 0)[0])
+            raise SysidError(f"{path}: timestamps of {msg.name} frames go backwards at frame {i + 1} "
+                             f"(t = {t[i]:.6f} then {t[i + 1]:.6f} s): sort the log by time")
+        # candump stores microseconds, BLF nanoseconds: 9 significant digits drop the float noise
+        per = float(f"{np.median(d):.9g}") if len(d) else 0.0
+        if not per > 0:
+            raise SysidError(f"{path}: {msg.name} frames do not advance in time (median period {per} s): the log "
+                             "carries no usable timestamps")
+        if d.max() > GAP_FACTOR * per:
+            i = int(np.argmax(d))
+            warnings.append(f"{n}: no frames for {d[i]:.3g} s after t = {t[i]:.6f} s (median period {per:.3g} s); "
+                            "the gap is held by zero-order hold")
+        series[n], units[n], periods[n] = (t, v), sig.unit or None, per
+    grid_ts = float(ts) if ts else max(periods.values())
+    t0 = max(s[0][0] for s in series.values())
+    t1 = min(s[0][-1] for s in series.values())
+    if t1 - t0 < grid_ts:
+        raise SysidError(f"{path}: the signals overlap for {max(t1 - t0, 0.0):.3g} s only: nothing to sample")
+    n_grid = int(math.floor((t1 - t0) / grid_ts + 1e-9)) + 1
+    grid = t0 + grid_ts * np.arange(n_grid)
+    data = {}
+    for n, (t, v) in series.items():
+        i = np.searchsorted(t, grid + 1e-3 * grid_ts, side="right") - 1
+        data[n] = v[np.clip(i, 0, None)]
+    resampling = {"method": "zero-order hold of each CAN signal onto a uniform grid", "source": "CAN frame timestamps",
+                  "ts": grid_ts, "ts_from": "--ts" if ts else "slowest median frame period",
+                  "frame_period_s": periods, "t0_s": t0, "n_frames": n_frames, "n": n_grid}
+    return Table(path, "can", available, data, np.arange(n_grid), "sample", units, grid_ts, resampling, warnings)
+
+
+@dataclass
+class Record:
+    """Uniformly sampled input ``u`` and output ``y`` (shape (N,)) at period ``ts`` s."""
+    u: np.ndarray
+    y: np.ndarray
+    ts: float
+    t0: float
+    resampling: dict
+    warnings: list
+    units: dict
+
+
+def zoh_resample(t: np.ndarray, x: np.ndarray, grid: np.ndarray) -> np.ndarray:
+    """Zero-order hold of samples ``x`` at times ``t`` onto ``grid`` (latest sample at or before)."""
+    i = np.searchsorted(t, grid + 1e-9 * (grid[1] - grid[0] if len(grid) > 1 else 1.0), side="right") - 1
+    return x[np.clip(i, 0, None)]
+
+
+def prepare(table: Table, input: str, output: str, time: str | None, ts: float | None,
+            dropna: bool = False) -> Record:
+    """Check the samples and put them on a uniform grid.
+
+    Without ``time`` the rows are taken as uniform at ``ts``.  With ``time`` the time
+    column must increase strictly; steps within 0.1 % of their median are uniform
+    (period = mean step), otherwise -- or when ``ts`` asks for another period -- the
+    record is resampled onto ``t[0] + k*ts`` (``ts`` defaults to the median step):
+    the input by zero-order hold (a command holds between updates), the output by
+    linear interpolation (a sampled continuous signal).
+
+    Raises
+    ------
+    SysidError
+        No time base, NaNs without ``dropna`` (lists the lines), time not increasing.
+    """
+    path = table.path
+    warnings = list(table.warnings)
+    units = {"input": table.units.get(input), "output": table.units.get(output)}
+    u, y = table.data[input], table.data[output]
+    if table.resampling is not None:            # CAN: already on its grid
+        return Record(u, y, float(table.ts), 0.0, dict(table.resampling), warnings, units)
+    if time is None:
+        if ts is None:
+            hint = " (the file has a t_s column: pass --time t_s)" if "t_s" in table.available else ""
+            raise SysidError(f"{path}: give --time COL (a time column in s) or --ts SECONDS (the period of "
+                             f"uniformly sampled rows){hint}")
+        t = np.arange(len(u)) * float(ts)
+    else:
+        t = table.data[time]
+    bad = ~(np.isfinite(u) & np.isfinite(y) & np.isfinite(t))
+    if bad.any():
+        where = ", ".join(str(r) for r in table.rows[bad][:10]) + (", ..." if bad.sum() > 10 else "")
+        cols = ", ".join(repr(c) for c in ([input, output] + ([time] if time else [])))
+        if not dropna:
+            raise SysidError(f"{path}: {int(bad.sum())} samples with NaN/empty values in {cols} at "
+                             f"{table.row_word}s {where}: fix the file or pass --dropna to drop them "
+                             "(the gaps are then resampled)")
+        warnings.append(f"--dropna: dropped {int(bad.sum())} samples with NaN/empty values ({table.row_word}s {where})")
+        keep = ~bad
+        u, y, t, rows = u[keep], y[keep], t[keep], table.rows[keep]
+    else:
+        rows = table.rows
+    if len(t) < 2:
+        raise SysidError(f"{path}: fewer than 2 usable samples")
+    d = np.diff(t)
+    if (d <= 0).any():
+        i = int(np.flatnonzero(d <= 0)[0])
+        raise SysidError(f"{path}: time column {time or '(rows at --ts)'!r} does not increase at {table.row_word} "
+                         f"{rows[i + 1]} (t = {t[i]:.9g} then {t[i + 1]:.9g}): sort the rows by time and remove "
+                         "duplicate time stamps")
+    step = float(np.median(d))
+    uniform = float(np.max(np.abs(d - step))) <= UNIFORM_RTOL * step
+    want = float(ts) if (ts is not None and time is not None) else step
+    if uniform and abs(want - step) <= UNIFORM_RTOL * step:
+        ts_used = float(f"{(t[-1] - t[0]) / (len(t) - 1):.12g}")     # the mean step, without float noise
+        resampling = {"method": "none", "uniform": True, "ts": ts_used,
+                      "source": f"time column {time!r}" if time else "--ts (rows taken as uniform)", "n": len(t)}
+        return Record(u, y, ts_used, float(t[0]), resampling, warnings, units)
+    n_grid = int(math.floor((t[-1] - t[0]) / want + 1e-9)) + 1
+    grid = t[0] + want * np.arange(n_grid)
+    u_r = zoh_resample(t, u, grid)
+    y_r = np.interp(grid, t, y)
+    if d.max() > GAP_FACTOR * step:
+        i = int(np.argmax(d))
+        warnings.append(f"{path}: a gap of {d[i]:.4g} s in {time or 'the rows'} after {table.row_word} {rows[i]} "
+                        f"(median step {step:.4g} s) was bridged by resampling")
+    if want > 1.5 * step:
+        warnings.append(f"resampling to ts = {want:g} s from a {step:g} s step without an anti-alias filter: "
+                        "frequencies above 1/(2 ts) fold into the band")
+    resampling = {"method": "input zero-order hold, output linear interpolation", "uniform": bool(uniform),
+                  "ts": want, "ts_from": "--ts" if (ts is not None and time is not None) else "median time step",
+                  "source": f"time column {time!r}" if time else "--ts", "n_in": int(len(t)), "n": n_grid,
+                  "median_step_s": step, "max_step_s": float(d.max()), "min_step_s": float(d.min())}
+    return Record(u_r, y_r, want, float(t[0]), resampling, warnings, units)
+
+
+def load(path, input: str, output: str, time: str | None = None, ts: float | None = None, dropna: bool = False,
+         dbc=None, fmt: str | None = None) -> Record:
+    """Read and prepare one input/output pair from ``path`` (format from its name or ``fmt``)."""
+    path = Path(path)
+    if not path.is_file():
+        raise SysidError(f"{path}: no such file")
+    kind = detect_format(path, fmt)
+    names = list(dict.fromkeys([input, output] + ([time] if time else [])))
+    if kind == "can":
+        if time is not None:
+            raise SysidError(f"{path}: a CAN log's time comes from its frame timestamps; drop --time "
+                             "(--ts sets the grid period)")
+        table = read_can(path, names, dbc, ts)
+    elif kind == "parquet":
+        table = read_parquet(path, names)
+    else:
+        table = read_csv(path, names)
+    return prepare(table, input, output, time, ts, dropna)
+
+
+def parse_range(text: str | None, n: int, flag: str, ts: float | None = None) -> tuple:
+    """Sample range ``A:B`` (Python slice semantics, ends optional/negative) as ``(start, stop)``."""
+    if text is None:
+        return 0, n
+    m = re.fullmatch(r"\s*(-?\d+)?\s*:\s*(-?\d+)?\s*", text)
+    if not m:
+        raise SysidError(f"{flag} {text!r}: give sample indices A:B (e.g. 0:5000, 5000:, -2000:)")
+    a = int(m.group(1)) if m.group(1) else None
+    b = int(m.group(2)) if m.group(2) else None
+    start, stop, _ = slice(a, b).indices(n)
+    if stop <= start:
+        at = f" (ts = {ts:g} s, {n * ts:g} s of data)" if ts else ""
+        raise SysidError(f"{flag} {text!r} selects no samples of the {n} in the record{at}; ranges count samples "
+                         "after resampling")
+    return start, stop
+
+
+def detrend(u: np.ndarray, y: np.ndarray, ts: float, method: str, est: tuple) -> tuple:
+    """Remove the mean or a straight line, computed on the estimation range, from the whole record.
+
+    One offset for the whole record keeps the estimation and validation data at the
+    same operating point (MATLAB's getTrend/detrend with the estimation trend).
+
+    Returns
+    -------
+    (u, y, trend) with ``trend`` the removed offsets (and slopes per second, time
+    measured from the first sample of the record).
+    """
+    a, b = est
+    if method == "none":
+        return u, y, {"method": "none"}
+    if method == "mean":
+        u0, y0 = float(np.mean(u[a:b])), float(np.mean(y[a:b]))
+        return u - u0, y - y0, {"method": "mean", "computed_on": [a, b], "input_offset": u0, "output_offset": y0}
+    if method == "linear":
+        t = np.arange(len(u)) * ts
+        pu = np.polyfit(t[a:b], u[a:b], 1)
+        py = np.polyfit(t[a:b], y[a:b], 1)
+        return (u - np.polyval(pu, t), y - np.polyval(py, t),
+                {"method": "linear", "computed_on": [a, b], "input_offset": float(pu[1]),
+                 "input_slope_per_s": float(pu[0]), "output_offset": float(py[1]),
+                 "output_slope_per_s": float(py[0]), "time_origin": "first sample of the record"})
+    raise SysidError(f"--detrend {method!r}: choose none, mean or linear")
+
+
+# --------------------------------------------------------------------- simulation
+
+def _history(u: np.ndarray, start: int, n_hist: int, init: str) -> tuple:
+    """The ``n_hist`` inputs before ``start`` and how many of them precede the record.
+
+    ``zero``: all zero.  ``estimate``: the recorded inputs; those before the record
+    starts are returned as zeros and counted in ``missing`` (``simulate`` estimates
+    their common level).
+    """
+    if n_hist <= 0:
+        return np.zeros(0), 0
+    if init == "zero":
+        return np.zeros(n_hist), 0
+    lo = start - n_hist
+    missing = max(0, -lo)
+    return np.concatenate([np.zeros(missing), u[max(lo, 0):start]]), missing
+
+
+def forced_response(b: np.ndarray, a: np.ndarray, u: np.ndarray, start: int, stop: int, init: str) -> tuple:
+    """Output of ``B(q)/A(q)`` over ``u[start:stop]`` with zero output memory at ``start``.
+
+    ``b``/``a`` are polynomials in q^-1 (``a[0] = 1``, ``b[j]`` multiplies u(k-j)).
+    The input memory (``len(b) - 1`` samples before ``start``) is zero for
+    ``init='zero'`` and the recorded input for ``init='estimate'``.
+
+    Returns
+    -------
+    (y_forced, pre): ``pre`` is the response to a unit input over the memory samples
+    that precede the record (None if there are none), so a constant pre-record input
+    level c adds ``c * pre``.
+    """
+    from scipy.signal import lfilter
+    nh = len(b) - 1
+    n = stop - start
+    hist, missing = _history(u, start, nh, init)
+    v = _fir(np.concatenate([hist, u[start:stop]]), b, nh, n)
+    pre = None
+    if missing:
+        ind = np.zeros(nh + n)
+        ind[:missing] = 1.0
+        pre = lfilter([1.0], a, _fir(ind, b, nh, n))
+    return lfilter([1.0], a, v), pre
+
+
+def _fir(x: np.ndarray, b: np.ndarray, off: int, n: int) -> np.ndarray:
+    """v[k] = sum_j b[j] x[off + k - j], k < n; the leading zeros of b (the dead time) become a shift."""
+    nz = np.flatnonzero(b)
+    if len(nz) == 0:
+        return np.zeros(n)
+    lead = int(nz[0])
+    return np.convolve(x, b[lead:])[off - lead:off - lead + n]
+
+
+def free_basis(a: np.ndarray, n: int) -> np.ndarray:
+    """Basis (n, len(a)-1) of the free responses of ``1/A(q)``: every initial state's response lies in its span."""
+    from scipy.signal import lfilter
+    na = len(a) - 1
+    f = np.zeros((n, na))
+    for j in range(min(na, n)):
+        e = np.zeros(n)
+        e[j] = 1.0
+        f[:, j] = lfilter([1.0], a, e)
+    return f
+
+
+def init_basis(b: np.ndarray, a: np.ndarray, u: np.ndarray, start: int, stop: int) -> tuple:
+    """``(y_forced, F)`` for ``init='estimate'``: the output is y_forced + F c for some c.
+
+    F's columns are the free responses of 1/A(q) (the initial state) and, when the
+    model's input memory reaches before the record, the response to a constant
+    pre-record input (its level is unknown, so it is estimated with the state).
+    """
+    yf, pre = forced_response(b, a, u, start, stop, "estimate")
+    f = free_basis(a, stop - start)
+    if pre is not None:
+        f = np.column_stack([f, pre])
+    return yf, f
+
+
+def simulate(b: np.ndarray, a: np.ndarray, u: np.ndarray, start: int, stop: int, init: str,
+             y: np.ndarray | None = None, offset: float = 0.0) -> np.ndarray:
+    """Simulated output (shape (stop-start,)) of ``B(q)/A(q)`` over ``u[start:stop]``, plus ``offset``.
+
+    ``init='zero'``: the model at rest (zero state, zero past inputs).
+    ``init='estimate'``: past inputs from the record, and the initial state plus the
+    (constant) input level before the record fitted by linear least squares to
+    ``y[start:stop]`` (the output is linear in them).
+    """
+    if init == "zero":
+        return forced_response(b, a, u, start, stop, "zero")[0] + offset
+    yf, f = init_basis(b, a, u, start, stop)
+    yf = yf + offset
+    if f.shape[1]:
+        c, *_ = np.linalg.lstsq(f, y[start:stop] - yf, rcond=None)
+        yf = yf + f @ c
+    return yf
+
+
+def simulate_fit(b: np.ndarray, a: np.ndarray, u: np.ndarray, y: np.ndarray, start: int, stop: int,
+                 init: str) -> tuple:
+    """``simulate`` with a constant output offset fitted too (estimation of the output-error models).
+
+    Returns
+    -------
+    (yhat, offset): the offset (output units) is the least-squares constant, estimated
+    jointly with the initial conditions of ``init='estimate'``.
+    """
+    if init == "zero":
+        yf, f = forced_response(b, a, u, start, stop, "zero")[0], np.zeros((stop - start, 0))
+    else:
+        yf, f = init_basis(b, a, u, start, stop)
+    f = np.column_stack([np.ones(stop - start), f])
+    c, *_ = np.linalg.lstsq(f, y[start:stop] - yf, rcond=None)
+    return yf + f @ c, float(c[0])
+
+
+def fit_percent(y: np.ndarray, yhat: np.ndarray) -> float:
+    """MATLAB's fit, 100*(1 - ||y - yhat|| / ||y - mean(y)||), in %; 100 is perfect, can be negative."""
+    y = np.asarray(y, float)
+    den = float(np.linalg.norm(y - y.mean()))
+    if den == 0.0:
+        raise SysidError("the output is constant on the validation range: the fit % is undefined; choose a range "
+                         "where the output moves")
+    return float(100.0 * (1.0 - np.linalg.norm(y - np.asarray(yhat, float)) / den))
+
+
+# ------------------------------------------------- continuous models, discretised
+
+def _split_delay(theta: float, ts: float) -> tuple:
+    r = theta / ts
+    m = int(math.floor(r + 1e-9))
+    f = r - m
+    if f < 1e-9:
+        f = 0.0
+    return m, f
+
+
+def _zoh(a_c: np.ndarray, b_c: np.ndarray, h: float) -> tuple:
+    """(exp(A h), int_0^h exp(A s) ds B) from one augmented matrix exponential."""
+    from scipy.linalg import expm
+    n = a_c.shape[0]
+    m = np.zeros((n + 1, n + 1))
+    m[:n, :n] = a_c * h
+    m[:n, n:] = b_c * h
+    e = expm(m)
+    return e[:n, :n], e[:n, n:]
+
+
+def c2d_delay(a_c: np.ndarray, b_c: np.ndarray, c_c: np.ndarray, ts: float, theta: float, zoh=None) -> tuple:
+    """Exact zero-order-hold discretisation of ``e^(-theta s) C (sI - A)^-1 B`` with a fractional delay.
+
+    With theta = (m + f) ts (integer m, 0 <= f < 1) the delayed ZOH input is u(k-m-1)
+    for the first f*ts of each period and u(k-m) for the rest, so
+    x(k+1) = Phi x(k) + G1 u(k-m-1) + G0 u(k-m), G0 = int_0^{(1-f)ts} e^{As} ds B,
+    G1 = e^{A(1-f)ts} int_0^{f ts} e^{As} ds B, y(k) = C x(k) (Astrom & Wittenmark).
+    Exact at the sampling instants for inputs held over each period; continuous in theta.
+    ``zoh(h) -> (Phi(h), Psi(h))`` may supply a closed form (default: matrix exponential).
+
+    Returns
+    -------
+    (b, a): polynomials in q^-1, ``a`` monic of degree n, ``b`` of length m + n + 2.
+    """
+    n = a_c.shape[0]
+    zoh = zoh or (lambda h: _zoh(a_c, b_c, h))
+    m, f = _split_delay(theta, ts)
+    phi, g = zoh(ts)
+    if f == 0.0:
+        g0, g1 = g, np.zeros_like(g)
+    else:
+        phi_a, g0 = zoh((1.0 - f) * ts)
+        _, g_b = zoh(f * ts)
+        g1 = phi_a @ g_b
+    a = np.real(np.poly(phi))
+    b = np.zeros(m + n + 2)
+    b[m:m + n + 1] += _numerator(phi, g0, c_c, a)
+    b[m + 1:m + n + 2] += _numerator(phi, g1, c_c, a)
+    return b, a
+
+
+def _numerator(phi: np.ndarray, g: np.ndarray, c: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """Numerator (q^-1, length n+1, leading 0) of C (zI - Phi)^-1 G from its Markov parameters:
+    N = A(q) H(q) truncated, h_k = C Phi^(k-1) G (no cancellation of near-equal polynomials)."""
+    n = phi.shape[0]
+    h = np.zeros(n + 1)
+    x = g[:, 0].copy()
+    for k in range(1, n + 1):
+        h[k] = float(c[0] @ x)
+        x = phi @ x
+    num = np.zeros(n + 1)
+    for k in range(1, n + 1):
+        num[k] = sum(a[i] * h[k - i] for i in range(k))
+    return num
+
+
+def fopdt_ss(k: float, tau: float) -> tuple:
+    return np.array([[-1.0 / tau]]), np.array([[k / tau]]), np.array([[1.0]])
+
+
+def sopdt_ss(k: float, tau1: float, tau2: float) -> tuple:
+    # two first-order lags in cascade: valid for tau1 == tau2 too (no partial fractions)
+    return (np.array([[-1.0 / tau1, 0.0], [1.0 / tau2, -1.0 / tau2]]), np.array([[k / tau1], [0.0]]),
+            np.array([[0.0, 1.0]]))
+
+
+def fopdt_zoh(k: float, tau: float):
+    """Closed-form (Phi(h), Psi(h)) of ``fopdt_ss`` (no matrix exponential in the inner loop)."""
+    def zoh(h: float) -> tuple:
+        e = math.exp(-h / tau)
+        return np.array([[e]]), np.array([[-k * math.expm1(-h / tau)]])
+    return zoh
+
+
+def sopdt_zoh(k: float, tau1: float, tau2: float):
+    """Closed-form (Phi(h), Psi(h)) of ``sopdt_ss``, stable for tau1 -> tau2.
+
+    The second lag's response to the first state is
+    tau1/(tau1 - tau2) (e^(-h/tau1) - e^(-h/tau2)) = (h/tau2) e^(-h/tau2) expm1(d)/d,
+    d = h (tau1 - tau2)/(tau1 tau2), written so that equal lags do not divide by zero.
+    """
+    def zoh(h: float) -> tuple:
+        e1, e2 = math.exp(-h / tau1), math.exp(-h / tau2)
+        d = h * (tau1 - tau2) / (tau1 * tau2)
+        g = (h / tau2) * e2 * (math.expm1(d) / d if d != 0.0 else 1.0)
+        return (np.array([[e1, 0.0], [g, e2]]),
+                np.array([[-k * math.expm1(-h / tau1)], [k * (-math.expm1(-h / tau2) - g)]]))
+    return zoh
+
+
+def process_c2d(kind: str, k: float, lags: tuple, ts: float, theta: float) -> tuple:
+    """ZOH (b, a) in q^-1 of an FOPDT (lags = (tau,)) or SOPDT (lags = (tau1, tau2)), delay theta s."""
+    if kind == "fopdt":
+        return c2d_delay(*fopdt_ss(k, *lags), ts, theta, fopdt_zoh(k, *lags))
+    return c2d_delay(*sopdt_ss(k, *lags), ts, theta, sopdt_zoh(k, *lags))
+
+
+def tf_ss(num: np.ndarray, den: np.ndarray) -> tuple:
+    """Controllable canonical form of a strictly proper num(s)/den(s) (den monic, descending powers)."""
+    n = len(den) - 1
+    a_c = np.zeros((n, n))
+    a_c[0, :] = -np.asarray(den[1:], float)
+    if n > 1:
+        a_c[1:, :-1] = np.eye(n - 1)
+    b_c = np.zeros((n, 1))
+    b_c[0, 0] = 1.0
+    c_c = np.zeros((1, n))
+    c_c[0, n - len(num):] = num
+    return a_c, b_c, c_c
+
+
+def step_response(b: np.ndarray, a: np.ndarray, n: int) -> np.ndarray:
+    """Unit-step response (n samples) of B(q)/A(q) from rest: exact at the sampling instants for a ZOH model."""
+    from scipy.signal import lfilter
+    return lfilter(b, a, np.ones(n))
+
+
+# --------------------------------------------------------------------- model fits
+
+@dataclass
+class ModelSpec:
+    """Parsed ``--model``: kind in MODELS and its orders."""
+    kind: str
+    na: int = 0
+    nb: int = 0
+    nk: int = 0
+    npoles: int = 0
+    nzeros: int = 0
+
+    @property
+    def n_params(self) -> int:
+        return {"fopdt": 3, "sopdt": 4, "arx": self.na + self.nb,
+                "tf": self.npoles + self.nzeros + 2}[self.kind]
+
+    @property
+    def label(self) -> str:
+        if self.kind == "arx":
+            return f"arx:{self.na},{self.nb},{self.nk}"
+        if self.kind == "tf":
+            return f"tf:{self.npoles},{self.nzeros}"
+        return self.kind
+
+
+def parse_model(text: str) -> ModelSpec:
+    """``fopdt``, ``sopdt``, ``arx:NA,NB,NK`` or ``tf:NP,NZ``."""
+    t = text.strip().lower()
+    if t in ("fopdt", "sopdt"):
+        return ModelSpec(t)
+    m = re.fullmatch(r"arx:(\d+),(\d+),(\d+)", t)
+    if m:
+        na, nb, nk = map(int, m.groups())
+        if nb < 1:
+            raise SysidError(f"--model {text!r}: nb must be >= 1 (nb = 0 leaves no input term)")
+        return ModelSpec("arx", na=na, nb=nb, nk=nk)
+    m = re.fullmatch(r"tf:(\d+),(\d+)", t)
+    if m:
+        npl, nz = map(int, m.groups())
+        if not 1 <= npl <= MAX_TF_POLES:
+            raise SysidError(f"--model {text!r}: give 1 <= NP <= {MAX_TF_POLES} poles")
+        if nz >= npl:
+            raise SysidError(f"--model {text!r}: give NZ < NP (strictly proper: the plant has no direct feedthrough)")
+        return ModelSpec("tf", npoles=npl, nzeros=nz)
+    raise SysidError(f"--model {text!r}: choose fopdt, sopdt, arx:NA,NB,NK (e.g. arx:2,2,3) or tf:NP,NZ (e.g. tf:2,0)")
+
+
+@dataclass
+class Fit:
+    """A fitted model: parameters, their standard errors and its ZOH discrete form.
+
+    ``b``/``a`` are q^-1 polynomials at the record's ts (delay zeros included in ``b``);
+    ``residual`` is ``"simulation"`` for the output-error models and ``"prediction"`` for ARX;
+    ``offset`` is the output-error models' fitted output offset (ARX has none, as in MATLAB).
+    """
+    spec: ModelSpec
+    params: dict
+    stderr: dict
+    b: np.ndarray
+    a: np.ndarray
+    est_errors: np.ndarray
+    method: dict
+    residual: str = "simulation"
+    extra: dict = field(default_factory=dict)
+    warnings: list = field(default_factory=list)
+    offset: float = 0.0
+
+
+def _stderr(jac: np.ndarray, resid: np.ndarray) -> tuple:
+    """Standard errors sqrt(diag(s^2 (J^T J)^-1)), s^2 = ||r||^2/(N - p), and the condition of J."""
+    n, p = jac.shape
+    s2 = float(resid @ resid) / max(n - p, 1)
+    _, sv, vt = np.linalg.svd(jac, full_matrices=False)
+    cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else math.inf
+    inv = np.where(sv > sv[0] * 1e-14, 1.0 / np.where(sv > 0, sv, 1.0) ** 2, 0.0)
+    cov = (vt.T * inv) @ vt * s2
+    return np.sqrt(np.clip(np.diag(cov), 0.0, None)), cov, cond
+
+
+def _project(y: np.ndarray, q: np.ndarray | None) -> np.ndarray:
+    return y if q is None else y - q @ (q.T @ y)
+
+
+def _orth(f: np.ndarray) -> np.ndarray | None:
+    if f.shape[1] == 0:
+        return None
+    uu, sv, _ = np.linalg.svd(f, full_matrices=False)
+    return uu[:, sv > sv[0] * 1e-10]
+
+
+def _grid_start(kind: str, cands: list, u, y, ts, est, init, dmax: int, theta_fixed: float | None) -> tuple:
+    """Best (gain, lags, delay) over candidate lags x integer delays 0..dmax.
+
+    For each candidate (unit gain) the model's output is filtered once; a delay of d
+    samples is a shift of it, and the gain is linear, so every delay's least-squares
+    gain and error follow from correlations (free responses projected out for
+    ``init='estimate'``).  With ``theta_fixed`` only that delay is tried.
+    """
+    from scipy.signal import correlate, lfilter
+    a0, b0 = est
+    n = b0 - a0
+    yv = y[a0:b0]
+    best = (math.inf, None, None, None)
+    for cand in cands:
+        b, a = process_c2d(kind, 1.0, cand, ts, theta_fixed if theta_fixed is not None else 0.0)
+        d_hi = 0 if theta_fixed is not None else dmax
+        p = d_hi + len(b)
+        w = lfilter(b, a, np.concatenate([_history(u, a0, p, init)[0], u[a0:b0]]))
+        # the offset (and, for 'estimate', the free responses) are projected out: they are linear too
+        q = _orth(np.column_stack([np.ones(n)] + ([free_basis(a, n)] if init == "estimate" else [])))
+        yp = _project(yv, q)
+        seg = w[p - d_hi:p + n]
+        c = correlate(seg, yp, mode="valid", method="fft")[::-1]
+        sq = np.concatenate([[0.0], np.cumsum(seg * seg)])
+        s = (sq[n:n + d_hi + 1] - sq[:d_hi + 1])[::-1]
+        if q is not None:
+            for j in range(q.shape[1]):
+                s = s - correlate(seg, q[:, j], mode="valid", method="fft")[::-1] ** 2
+        ok = s > 1e-300
+        sse = np.where(ok, float(yp @ yp) - np.where(ok, c * c / np.where(ok, s, 1.0), 0.0), math.inf)
+        d = int(np.argmin(sse))
+        if sse[d] < best[0]:
+            best = (float(sse[d]), float(c[d] / s[d]), cand, d)
+    if best[1] is None:
+        raise SysidError("no starting point for the fit: the simulated responses are all zero (no excitation "
+                         "in the estimation range?)")
+    theta0 = theta_fixed if theta_fixed is not None else best[3] * ts
+    return best[1], best[2], theta0
+
+
+def _delay_and_conditioning_warnings(free_theta: bool, theta: float, theta_max: float, ts: float,
+                                     cond: float) -> list[str]:
+    out = []
+    if free_theta and theta >= theta_max - 0.5 * ts:
+        out.append(f"theta = {theta:.4g} s is at the delay search bound {theta_max:.4g} s: the true delay may be "
+                   "longer; raise --max-delay or check that the input and output are aligned")
+    if cond > 1e10:
+        out.append(f"the Jacobian is ill-conditioned (condition {cond:.2g}): some parameters are not determined "
+                   "by these data and their standard errors are unreliable")
+    return out
+
+
+def _solve(resid, x0, lb, ub, max_nfev, label):
+    """Bounded simulation-error least squares (trust-region reflective); raises
+    SysidError when it stops on the evaluation limit or diverges."""
+    from scipy.optimize import least_squares
+    max_nfev = max_nfev or 100 * len(x0)
+    res = least_squares(resid, np.asarray(x0, float), bounds=(lb, ub), method="trf", x_scale="jac",
+                        max_nfev=max_nfev)
+    if res.status == 0:
+        raise _nfev_error(label, res, max_nfev)
+    if not np.isfinite(res.cost) or res.cost >= 1e299:
+        raise SysidError(f"{label}: the fit diverged (non-finite error); check the data and ranges")
+    return res
+
+
+def _nfev_error(label: str, res, max_nfev: int) -> SysidError:
+    return SysidError(f"{label}: the fit did not converge in {res.nfev} evaluations (limit {max_nfev}; "
+                      f"{res.message}): fix the delay with --delay, try a simpler model, or use data with more "
+                      "excitation")
+
+
+def fit_process(spec: ModelSpec, u, y, ts: float, est: tuple, init: str, delay: float | None,
+                max_delay: float | None, max_nfev: int | None = None) -> Fit:
+    """FOPDT/SOPDT by simulation-error least squares with the delay estimated.
+
+    1. Start: grid over time constants (log-spaced ts/4 .. 2x record; SOPDT with
+       tau2/tau1 in 0.03..1) and every integer sample delay 0..max_delay/ts, gain by
+       linear least squares (see ``_grid_start``).
+    2. Refine K, tau(s) and theta together with ``scipy.optimize.least_squares``
+       (trust-region reflective, bounds tau in [ts/100, 10x record], theta in
+       [0, max_delay]) on the simulation error, theta continuous through the
+       fractional-delay discretisation ``c2d_delay``.  The linear terms -- the output
+       offset and, for ``init='estimate'``, the initial conditions -- are eliminated by
+       least squares at every step (variable projection, ``simulate_fit``).
+
+    Standard errors: sqrt(diag(s^2 (J^T J)^-1)) with J the finite-difference Jacobian of
+    the residual at the optimum and s^2 = SSE/(N - p).
+
+    Raises
+    ------
+    SysidError
+        The optimiser stops without converging, or the residual is not finite.
+    """
+    from scipy.optimize import least_squares
+    a0, b0 = est
+    n = b0 - a0
+    dur = n * ts
+    tau_lo, tau_hi = TAU_LO_FRAC * ts, TAU_HI_FRAC * dur
+    theta_max = float(max_delay) if max_delay is not None else MAX_DELAY_FRAC * dur
+    dmax = int(min(math.floor(theta_max / ts + 1e-9), n // 2))
+    taus = np.geomspace(max(tau_lo, ts / 4), max(2.0 * dur, ts), 40)
+    if spec.kind == "fopdt":
+        cands = [(t,) for t in taus]
+    else:
+        cands = [(t, max(r * t, tau_lo)) for t in taus for r in (0.03, 0.1, 0.25, 0.5, 1.0)]
+    k0, lags0, theta0 = _grid_start(spec.kind, cands, u, y, ts, est, init, dmax, delay)
+    free_theta = delay is None
+    yv = y[a0:b0]
+
+    def unpack(x):
+        return x[0], tuple(x[1:1 + len(lags0)]), (x[-1] if free_theta else delay)
+
+    def resid(x):
+        k, lags, th = unpack(x)
+        b, a = process_c2d(spec.kind, k, lags, ts, th)
+        r = yv - simulate_fit(b, a, u, y, a0, b0, init)[0]
+        return r if np.all(np.isfinite(r)) else np.full(n, 1e150)
+
+    x0 = [k0, *[min(max(t, tau_lo), tau_hi) for t in lags0]] + ([min(theta0, theta_max)] if free_theta else [])
+    lb = [-np.inf] + [tau_lo] * len(lags0) + ([0.0] if free_theta else [])
+    ub = [np.inf] + [tau_hi] * len(lags0) + ([theta_max] if free_theta else [])
+    res = _solve(resid, x0, lb, ub, max_nfev, spec.label)
+    se, _, cond = _stderr(res.jac, res.fun)
+    k, lags, th = unpack(res.x)
+    se_k, se_lags = float(se[0]), list(map(float, se[1:1 + len(lags)]))
+    se_th = float(se[-1]) if free_theta else None
+    if spec.kind == "sopdt" and lags[1] > lags[0]:          # report tau1 as the slower lag
+        lags, se_lags = (lags[1], lags[0]), [se_lags[1], se_lags[0]]
+    names = ["K"] + (["tau"] if spec.kind == "fopdt" else ["tau1", "tau2"])
+    params = dict(zip(names, [float(k), *map(float, lags)]))
+    params["theta"] = float(th)
+    stderr = dict(zip(names, [se_k, *se_lags]))
+    stderr["theta"] = se_th
+    b, a = process_c2d(spec.kind, k, lags, ts, th)
+    offset = simulate_fit(b, a, u, y, a0, b0, init)[1]
+    warnings = _bound_warnings(params, names[1:], tau_lo, tau_hi, th, theta_max, free_theta, ts, cond)
+    if spec.kind == "sopdt" and abs(lags[0] - lags[1]) < 0.05 * lags[0]:
+        warnings.append("tau1 and tau2 are within 5 % of each other: they are poorly separated (large, correlated "
+                        "standard errors); an FOPDT may describe the data as well")
+    method = {"estimator": "simulation-error least squares (scipy.optimize.least_squares, trust-region "
+                           "reflective, finite-difference Jacobian)",
+              "start": "grid over time constants and integer sample delays, gain by linear least squares",
+              "linear_terms": "output offset" + (" and initial conditions" if init == "estimate" else "")
+                              + " by least squares at every step (variable projection)",
+              "delay": "estimated (continuous, fractional-delay ZOH discretisation)" if free_theta else "fixed by --delay",
+              "max_delay_s": theta_max if free_theta else None, "tau_bounds_s": [tau_lo, tau_hi],
+              "nfev": int(res.nfev), "converged": True, "optimizer_status": int(res.status),
+              "jacobian_condition": cond, "stderr": "sqrt(diag(s^2 (J^T J)^-1)), s^2 = SSE/(N - p)"}
+    return Fit(spec, params, stderr, b, a, res.fun, method, "simulation", {}, warnings, offset)
+
+
+def _bound_warnings(params: dict, tau_names: list, tau_lo, tau_hi, theta, theta_max, free_theta, ts, cond) -> list:
+    out = []
+    for nm in tau_names:
+        v = params[nm]
+        if tau_lo * 1.01 < v < 0.5 * ts:
+            out.append(f"{nm} = {v:.3g} s is shorter than half the sampling period: these data do not resolve it "
+                       "(the delay absorbs it); a model with one lag fewer describes them as well")
+        if v <= tau_lo * 1.01:
+            out.append(f"{nm} = {v:.3g} s is at its lower bound ts/100: the lag is faster than the sampling resolves "
+                       "(the data look static or the model has too many lags); use a simpler model or sample faster")
+        elif v >= tau_hi * 0.99:
+            out.append(f"{nm} = {v:.3g} s is at its upper bound (10x the record): the response looks integrating "
+                       "or slower than the record; record longer or use an ARX model")
+    out.extend(_delay_and_conditioning_warnings(free_theta, theta, theta_max, ts, cond))
+    return out
+
+
+def _factor_den(fp: np.ndarray, npoles: int) -> np.ndarray:
+    """Monic den(s) from factor parameters: [tau0] if NP odd, then (omega, zeta) per pole pair."""
+    den = np.array([1.0])
+    i = 0
+    if npoles % 2:
+        den = np.polymul(den, [1.0, 1.0 / fp[0]])
+        i = 1
+    while i < len(fp):
+        w, z = fp[i], fp[i + 1]
+        den = np.polymul(den, [1.0, 2.0 * z * w, w * w])
+        i += 2
+    return den
+
+
+def _factors_from_taus(taus: list, npoles: int) -> list:
+    taus = sorted(taus, reverse=True)
+    out = []
+    if npoles % 2:
+        out.append(taus.pop(0))
+    while taus:
+        ta, tb = taus.pop(0), taus.pop(0)
+        w = 1.0 / math.sqrt(ta * tb)
+        out += [w, (ta + tb) / (2.0 * math.sqrt(ta * tb))]
+    return out
+
+
+def fit_tf(spec: ModelSpec, u, y, ts: float, est: tuple, init: str, delay: float | None,
+           max_delay: float | None, max_nfev: int | None = None) -> Fit:
+    """Continuous num(s)/den(s) e^(-theta s), NP poles and NZ < NP zeros, by simulation error.
+
+    The denominator is parameterised by stable factors -- a real pole 1/tau0 if NP is
+    odd, then (s^2 + 2 zeta omega s + omega^2) per pair with omega, zeta > 0 -- so no
+    iterate is unstable.  Start: delay and lags from the FOPDT (NP = 1) or SOPDT
+    (NP >= 2) grid search, further poles at tau2/3, tau2/9, ...; numerator by linear
+    least squares given those poles.  Then all parameters (numerator, factors, theta)
+    by ``least_squares`` as for the process models.  Standard errors of ``den`` by the
+    delta method through the factor parameters (leading 1: 0).
+    """
+    from scipy.optimize import least_squares
+    a0, b0 = est
+    n = b0 - a0
+    dur = n * ts
+    tau_lo, tau_hi = TAU_LO_FRAC * ts, TAU_HI_FRAC * dur
+    theta_max = float(max_delay) if max_delay is not None else MAX_DELAY_FRAC * dur
+    npl, nz = spec.npoles, spec.nzeros
+    start = fit_process(ModelSpec("fopdt" if npl == 1 else "sopdt"), u, y, ts, est, init, delay, max_delay, max_nfev)
+    lag_names = ["tau"] if npl == 1 else ["tau1", "tau2"]
+    taus = [start.params[nm] for nm in lag_names]
+    while len(taus) < npl:
+        taus.append(max(taus[-1] / 3.0, tau_lo * 2))
+    fp0 = _factors_from_taus(taus, npl)
+    theta0 = start.params["theta"]
+    free_theta = delay is None
+    yv = y[a0:b0]
+    den0 = _factor_den(np.array(fp0), npl)
+    # numerator start: the response is linear in the numerator coefficients
+    cols = []
+    for j in range(nz + 1):
+        e = np.zeros(nz + 1)
+        e[j] = 1.0
+        b, a = c2d_delay(*tf_ss(e, den0), ts, theta0)
+        cols.append(forced_response(b, a, u, a0, b0, init)[0])
+    mat = np.column_stack(cols + [np.ones(n)])
+    if init == "estimate":
+        mat = np.column_stack([mat, init_basis(b, a, u, a0, b0)[1]])
+    num0 = np.linalg.lstsq(mat, yv, rcond=None)[0][:nz + 1]
+    nn = nz + 1
+
+    def unpack(x):
+        return x[:nn], x[nn:nn + len(fp0)], (x[-1] if free_theta else delay)
+
+    def resid(x):
+        num, fp, th = unpack(x)
+        b, a = c2d_delay(*tf_ss(num, _factor_den(fp, npl)), ts, th)
+        r = yv - simulate_fit(b, a, u, y, a0, b0, init)[0]
+        return r if np.all(np.isfinite(r)) else np.full(n, 1e150)
+
+    fp_lb, fp_ub = [], []
+    if npl % 2:
+        fp_lb.append(tau_lo)
+        fp_ub.append(tau_hi)
+    for _ in range(npl // 2):
+        fp_lb += [1.0 / tau_hi, 1e-3]
+        fp_ub += [1.0 / tau_lo, 1e3]
+    x0 = np.concatenate([num0, np.clip(fp0, fp_lb, fp_ub), [min(theta0, theta_max)] if free_theta else []])
+    lb = [-np.inf] * nn + fp_lb + ([0.0] if free_theta else [])
+    ub = [np.inf] * nn + fp_ub + ([theta_max] if free_theta else [])
+    res = _solve(resid, x0, lb, ub, max_nfev, spec.label)
+    se, cov, cond = _stderr(res.jac, res.fun)
+    num, fp, th = unpack(res.x)
+    den = _factor_den(fp, npl)
+    # delta method: d den / d factor parameters, numerically
+    jd = np.zeros((npl, len(fp)))
+    for i in range(len(fp)):
+        h = 1e-7 * max(abs(fp[i]), 1e-12)
+        fq = fp.copy()
+        fq[i] += h
+        jd[:, i] = (_factor_den(fq, npl)[1:] - den[1:]) / h
+    cfp = cov[nn:nn + len(fp), nn:nn + len(fp)]
+    se_den = [0.0] + list(map(float, np.sqrt(np.clip(np.diag(jd @ cfp @ jd.T), 0.0, None))))
+    b, a = c2d_delay(*tf_ss(num, den), ts, th)
+    offset = simulate_fit(b, a, u, y, a0, b0, init)[1]
+    params = {"num": [float(v) for v in num], "den": [float(v) for v in den], "theta": float(th)}
+    stderr = {"num": [float(v) for v in se[:nn]], "den": se_den, "theta": float(se[-1]) if free_theta else None}
+    poles = np.roots(den)
+    warnings = []
+    for p in poles:
+        if abs(p) >= 0.99 / tau_lo:
+            warnings.append(f"a pole at {p:.4g} rad/s is at the fast bound (100/ts): more poles than the data support")
+        if abs(p) <= 1.01 / tau_hi:
+            warnings.append(f"a pole at {p:.4g} rad/s is at the slow bound: the response looks integrating")
+    for i in range(npl // 2):
+        if fp[(npl % 2) + 2 * i + 1] <= 1.01e-3:
+            warnings.append("a pole pair is at the damping bound zeta = 0.001 (nearly undamped)")
+    warnings.extend(_delay_and_conditioning_warnings(free_theta, th, theta_max, ts, cond))
+    extra = {"gain": float(num[-1] / den[-1]) if den[-1] != 0 else None,
+             "poles": [[float(p.real), float(p.imag)] for p in poles],
+             "zeros": [[float(z.real), float(z.imag)] for z in np.roots(num)] if nz else [],
+             "np": npl, "nz": nz}
+    method = {"estimator": "simulation-error least squares (scipy.optimize.least_squares, trust-region "
+                           "reflective, finite-difference Jacobian)",
+              "parameterisation": "numerator coefficients; denominator as stable factors (real pole 1/tau0, pairs "
+                                  "s^2 + 2 zeta omega s + omega^2)",
+              "start": f"{start.spec.kind.upper()} grid search for delay and lags; numerator by linear least squares",
+              "delay": "estimated (continuous, fractional-delay ZOH discretisation)" if free_theta else "fixed by --delay",
+              "max_delay_s": theta_max if free_theta else None, "nfev": int(res.nfev) + int(start.method["nfev"]),
+              "converged": True, "optimizer_status": int(res.status), "jacobian_condition": cond,
+              "stderr": "sqrt(diag(s^2 (J^T J)^-1)), s^2 = SSE/(N - p); den by the delta method"}
+    return Fit(spec, params, stderr, b, a, res.fun, method, "simulation", extra, warnings, offset)
+
+
+def arx_regressors(u: np.ndarray, y: np.ndarray, start: int, stop: int, na: int, nb: int, nk: int,
+                   first: int | None = None) -> tuple:
+    """ARX regression rows k = first..stop-1 (default first = start + max(na, nk+nb-1)).
+
+    Row k is [-y(k-1) ... -y(k-na), u(k-nk) ... u(k-nk-nb+1)]; only samples inside
+    [start, stop) are used (as MATLAB's arx, the first rows serve as initial conditions).
+
+    Returns
+    -------
+    (phi, target): shapes (rows, na+nb) and (rows,).
+    """
+    lag = max(na, nk + nb - 1)
+    first = start + lag if first is None else first
+    k = np.arange(first, stop)
+    cols = [-y[k - i] for i in range(1, na + 1)] + [u[k - nk - j] for j in range(nb)]
+    phi = np.column_stack(cols) if cols else np.zeros((len(k), 0))
+    return phi, y[k]
+
+
+def fit_arx(spec: ModelSpec, u, y, est: tuple, first: int | None = None) -> Fit:
+    """ARX [na nb nk] by ordinary least squares (numpy lstsq, SVD) on the estimation range.
+
+    Convention (MATLAB): y(k) + a1 y(k-1) + ... + a_na y(k-na) = b1 u(k-nk) + ... +
+    b_nb u(k-nk-nb+1) + e(k).  Standard errors sqrt(diag(s^2 (Phi^T Phi)^-1)),
+    s^2 = ||e||^2/(rows - p).
+
+    Raises
+    ------
+    SysidError
+        Too few rows, or a rank-deficient regressor (input not persistently exciting).
+    """
+    na, nb, nk = spec.na, spec.nb, spec.nk
+    phi, tgt = arx_regressors(u, y, est[0], est[1], na, nb, nk, first)
+    p = na + nb
+    need = max(MIN_SAMPLES, 10 * p)
+    if len(tgt) < need:
+        raise SysidError(f"{spec.label}: the estimation range leaves {len(tgt)} regression rows; {p} parameters need "
+                         f"at least {need}: give a longer --estimate range or lower orders")
+    theta, _, rank, sv = np.linalg.lstsq(phi, tgt, rcond=None)
+    if rank < p:
+        raise SysidError(f"{spec.label}: the regressor has rank {rank} < {p}: the input does not excite the model "
+                         "(not persistently exciting); use data with richer excitation or lower orders")
+    e = tgt - phi @ theta
+    se, _, cond = _stderr(phi, e)
+    a_poly = np.concatenate([[1.0], theta[:na]])
+    b_poly = np.concatenate([np.zeros(nk), theta[na:]])
+    names = [f"a{i}" for i in range(1, na + 1)] + [f"b{j}" for j in range(1, nb + 1)]
+    warnings = []
+    if na and np.max(np.abs(np.roots(a_poly))) >= 1.0:
+        warnings.append("the ARX model is unstable (a root of A outside the unit circle): its simulation diverges "
+                        "and the simulation fit is meaningless; try other orders or detrend the data")
+    if cond > 1e10:
+        warnings.append(f"the regressor is ill-conditioned (condition {cond:.2g}): standard errors are unreliable")
+    sb, sa = float(np.sum(b_poly)), float(np.sum(a_poly))
+    extra = {"A": a_poly.tolist(), "B": b_poly.tolist(), "na": na, "nb": nb, "nk": nk,
+             "static_gain": sb / sa if sa != 0 else None, "n_regression_rows": int(len(tgt))}
+    method = {"estimator": "ordinary least squares (numpy.linalg.lstsq, SVD) on the estimation range",
+              "rows": "k = start + max(na, nk+nb-1) .. stop-1 (earlier samples are initial conditions)",
+              "converged": True, "regressor_condition": cond,
+              "stderr": "sqrt(diag(s^2 (Phi^T Phi)^-1)), s^2 = ||e||^2/(rows - p)"}
+    return Fit(spec, dict(zip(names, map(float, theta))), dict(zip(names, map(float, se))), b_poly, a_poly, e,
+               method, "prediction", extra, warnings)
+
+
+def arx_prediction_errors(fit: Fit, u, y, start: int, stop: int) -> np.ndarray:
+    """One-step prediction errors of an ARX fit on [start, stop) (its first max-lag samples are history)."""
+    s = fit.spec
+    phi, tgt = arx_regressors(u, y, start, stop, s.na, s.nb, s.nk)
+    theta = np.array(list(fit.params.values()))
+    return tgt - phi @ theta
+
+
+def parse_order_search(text: str) -> list:
+    """``arx:NA1-NA2,NB1-NB2,NK1-NK2`` (a single value for a range is allowed) -> list of ModelSpec."""
+    m = re.fullmatch(r"\s*arx:(\d+)(?:-(\d+))?,(\d+)(?:-(\d+))?,(\d+)(?:-(\d+))?\s*", text.lower())
+    if not m:
+        raise SysidError(f"--order-search {text!r}: give arx:NA1-NA2,NB1-NB2,NK1-NK2 (e.g. arx:1-4,1-4,0-10)")
+    g = m.groups()
+    rng = []
+    for lo, hi in ((g[0], g[1]), (g[2], g[3]), (g[4], g[5])):
+        lo_i, hi_i = int(lo), int(hi) if hi else int(lo)
+        if hi_i < lo_i:
+            raise SysidError(f"--order-search {text!r}: range {lo}-{hi} runs backwards")
+        rng.append(range(lo_i, hi_i + 1))
+    if rng[1].start < 1:
+        raise SysidError(f"--order-search {text!r}: nb must start at >= 1")
+    specs = [ModelSpec("arx", na=a, nb=b, nk=k) for a in rng[0] for b in rng[1] for k in rng[2]]
+    if len(specs) > MAX_ORDER_CANDIDATES:
+        raise SysidError(f"--order-search {text!r}: {len(specs)} candidates (limit {MAX_ORDER_CANDIDATES}); "
+                         "narrow the ranges")
+    return specs
+
+
+def order_search(specs: list, u, y, est: tuple, val: tuple, init: str) -> dict:
+    """Fit every ARX candidate on the same regression rows and rank by AIC.
+
+    Per candidate: simulation fit % on the validation range, AIC = N ln(V) + 2p and
+    MDL = N ln(V) + p ln(N) with V = ||e||^2/N the mean squared one-step prediction
+    error on the N common estimation rows (rows start after the largest lag of all
+    candidates, so every criterion sees the same data).
+    """
+    first = est[0] + max(max(s.na, s.nk + s.nb - 1) for s in specs)
+    n = est[1] - first
+    out, failed = [], []
+    for s in specs:
+        try:
+            f = fit_arx(s, u, y, est, first)
+        except SysidError as e:            # e.g. rank-deficient for this order: report it, rank the others
+            failed.append({"na": s.na, "nb": s.nb, "nk": s.nk, "error": str(e)})
+            continue
+        v = float(f.est_errors @ f.est_errors) / n
+        p = s.na + s.nb
+        yh = simulate(f.b, f.a, u, val[0], val[1], init, y)
+        fp = fit_percent(y[val[0]:val[1]], yh) if np.all(np.isfinite(yh)) else None
+        out.append({"na": s.na, "nb": s.nb, "nk": s.nk, "n_params": p, "fit_percent": fp,
+                    "aic": n * math.log(v) + 2 * p if v > 0 else -math.inf,
+                    "mdl": n * math.log(v) + p * math.log(n) if v > 0 else -math.inf,
+                    "stable": not any("unstable" in w for w in f.warnings)})
+    if not out:
+        raise SysidError(f"--order-search: no candidate could be fitted ({failed[0]['error']})")
+    out.sort(key=lambda c: c["aic"])
+    best_mdl = min(out, key=lambda c: c["mdl"])
+    return {"criterion": "aic", "definition": "AIC = N ln(V) + 2p, MDL = N ln(V) + p ln(N); V = mean squared one-step "
+                                             "prediction error on the common estimation rows",
+            "n_rows": n, "best": {k: out[0][k] for k in ("na", "nb", "nk")},
+            "best_mdl": {k: best_mdl[k] for k in ("na", "nb", "nk")}, "candidates": out, "failed": failed}
+
+
+# ------------------------------------------------------------------ residual tests
+
+def _xcorr(x: np.ndarray, z: np.ndarray, lag: int) -> float:
+    """sum_k x(k) z(k - lag) over the overlap."""
+    n = len(x)
+    return float(x[lag:] @ z[:n - lag]) if lag >= 0 else float(x[:n + lag] @ z[-lag:])
+
+
+def residual_tests(e: np.ndarray, u: np.ndarray, lags: int = DEFAULT_LAGS) -> dict:
+    """Whiteness and input-independence of residuals, with 99 % bands.
+
+    ACF r_e(tau), tau = 1..M, and CCF r_eu(tau) = corr(e(k), u(k - tau)), tau = -M..M
+    (biased estimates normalised by the zero-lag powers).  The band drawn per lag is
+    +-2.58/sqrt(N).  Pass/fail is decided at 1 % over all lags jointly (a per-lag 99 %
+    band crossed somewhere among 25-51 lags by a right model 20-40 % of the time):
+    whiteness by the Ljung-Box Q = N(N+2) sum r_e^2/(N - tau) ~ chi2(M); independence
+    over tau = 0..M (present and past inputs) by N r^T R_u^-1 r ~ chi2(M+1), R_u the
+    input's normalised autocorrelation matrix (Ljung 1999, sec. 16.6).  Negative lags
+    (input following the residual) indicate feedback and are reported, not tested.
+    ``band_pass`` is the per-lag criterion (every lag inside the band), MATLAB-style.
+    """
+    from scipy.linalg import eigh, toeplitz
+    from scipy.stats import chi2
+    e = np.asarray(e, float)
+    u = np.asarray(u, float)
+    n = len(e)
+    m = int(max(1, min(lags, n // 4)))
+    band = Z99 / math.sqrt(n)
+    e0, u0 = e - e.mean(), u - u.mean()
+    see, suu = float(e0 @ e0), float(u0 @ u0)
+    out = {"n": n, "lags": m, "confidence": 0.99, "band": band}
+    if see == 0.0:
+        out["whiteness"] = out["independence"] = {"pass": True, "note": "the residual is exactly zero"}
+        out["pass"] = True
+        return out
+    acf = np.array([_xcorr(e0, e0, k) for k in range(m + 1)]) / see
+    r = acf[1:]
+    q = float(n * (n + 2) * np.sum(r * r / (n - np.arange(1, m + 1))))
+    p_w = float(chi2.sf(q, m))
+    iw = int(np.argmax(np.abs(r)))
+    out["whiteness"] = {"pass": p_w >= ALPHA, "test": "Ljung-Box Q ~ chi2(M)", "statistic": q, "dof": m,
+                        "p_value": p_w, "worst_lag": iw + 1, "worst_value": float(r[iw]),
+                        "n_outside_band": int(np.sum(np.abs(r) > band)), "band_pass": bool(np.all(np.abs(r) <= band)),
+                        "values": [float(v) for v in r]}
+    if suu == 0.0:
+        out["independence"] = {"pass": None, "note": "the input is constant on the validation range: no "
+                                                     "cross-correlation test"}
+        out["pass"] = bool(out["whiteness"]["pass"])
+        return out
+    norm = math.sqrt(see * suu)
+    ccf = np.array([_xcorr(e0, u0, k) for k in range(-m, m + 1)]) / norm
+    pos, neg = ccf[m:], ccf[:m]
+    ru = np.array([_xcorr(u0, u0, k) for k in range(m + 1)]) / suu
+    w, v = eigh(toeplitz(ru))
+    keep = w > w.max() * 1e-8
+    z = v[:, keep].T @ pos
+    stat = float(n * np.sum(z * z / w[keep]))
+    dof = int(keep.sum())
+    p_i = float(chi2.sf(stat, dof))
+    ip, ineg = int(np.argmax(np.abs(pos))), int(np.argmax(np.abs(neg)))
+    out["independence"] = {"pass": p_i >= ALPHA, "test": "N r^T R_u^-1 r ~ chi2(M+1) over lags 0..M",
+                           "statistic": stat, "dof": dof, "p_value": p_i, "worst_lag": ip, "worst_value": float(pos[ip]),
+                           "n_outside_band": int(np.sum(np.abs(pos) > band)),
+                           "band_pass": bool(np.all(np.abs(pos) <= band)), "values": [float(x) for x in pos],
+                           "negative_lags": {"worst_lag": ineg - m, "worst_value": float(neg[ineg]),
+                                             "n_outside_band": int(np.sum(np.abs(neg) > band)),
+                                             "values": [float(x) for x in neg],
+                                             "note": "input correlated with earlier residuals = feedback in the data"}}
+    out["pass"] = bool(out["whiteness"]["pass"] and out["independence"]["pass"])
+    return out
+
+
+# ---------------------------------------------------------------------- pipeline
+
+@dataclass
+class Result:
+    """What ``identify`` found: the JSON document and the arrays for the plot."""
+    doc: dict
+    t_val: np.ndarray
+    y_val: np.ndarray
+    yhat_val: np.ndarray
+    resid_val: np.ndarray
+    step_t: np.ndarray
+    step_y: np.ndarray
+
+
+def parse_operating_point(items: list | None) -> dict:
+    """``KEY=VALUE`` strings -> dict (numbers as floats, else strings)."""
+    out: dict = {}
+    for it in items or []:
+        key, eq, val = it.partition("=")
+        key = key.strip()
+        if not eq or not key:
+            raise SysidError(f"--operating-point {it!r}: give KEY=VALUE (e.g. depth=0.15 layer=sandstone)")
+        if key in out:
+            raise SysidError(f"--operating-point: {key!r} given twice")
+        try:
+            out[key] = float(val)
+        except ValueError:
+            out[key] = val
+    return out
+
+
+def _parse_delay(delay, kind: str):
+    if delay is None or (isinstance(delay, str) and delay.strip().lower() == "auto"):
+        return None
+    try:
+        d = float(delay)
+    except (TypeError, ValueError):
+        raise SysidError(f"--delay {delay!r}: give seconds (e.g. 0.12) or auto") from None
+    if not (math.isfinite(d) and d >= 0):
+        raise SysidError(f"--delay {delay!r}: the delay must be >= 0 s")
+    if kind == "arx":
+        raise SysidError("--delay does not apply to ARX: its delay is nk samples in arx:NA,NB,NK")
+    return d
+
+
+def _settle_samples(b, a, ts, n_max: int) -> int:
+    """Samples to show of a step response: delay + 6x the slowest time constant (bounded)."""
+    poles = np.roots(a) if len(a) > 1 else np.array([0.0])
+    r = float(np.max(np.abs(poles))) if len(poles) else 0.0
+    nz = int(np.argmax(np.abs(b) > 0)) if np.any(b) else 0
+    if r >= 1.0:
+        return min(n_max, 2000)
+    tc = -1.0 / math.log(r) if r > 0 else 1.0
+    return int(min(max(nz + 6 * tc, 20), n_max, 20000))
+
+
+def identify(path, input: str, output: str, model: str | None = None, *, time: str | None = None,
+             ts: float | None = None, delay="auto", max_delay: float | None = None, estimate: str | None = None,
+             validate: str | None = None, detrend_method: str = "none", order: str | None = None,
+             init: str = "estimate", operating_point=None, dropna: bool = False, lags: int = DEFAULT_LAGS,
+             dbc=None, fmt: str | None = None, max_nfev: int | None = None) -> Result:
+    """Read, check, fit and validate one model; see the module docstring and docs/sysid.md.
+
+    Parameters
+    ----------
+    path : file (CSV, Parquet, or a .log/.asc/.blf CAN log)
+    input, output : column names (``Message.Signal`` for CAN logs)
+    model : ``fopdt``, ``sopdt``, ``arx:NA,NB,NK``, ``tf:NP,NZ``; may be None with ``order``
+        (the best-AIC candidate is then fitted)
+    time, ts : time column (s) and/or sampling period (s)
+    delay : ``auto`` (estimated) or seconds (fixed); not for ARX
+    estimate, validate : ``A:B`` sample ranges after resampling (default: whole record;
+        validation defaults to the estimation range, with a warning)
+    init : ``zero`` or ``estimate`` initial conditions for simulation (see ``simulate``)
+
+    Raises
+    ------
+    SysidError
+        Bad input or an untrustworthy fit (message names the problem).
+    """
+    if init not in ("zero", "estimate"):
+        raise SysidError(f"--init {init!r}: choose zero or estimate")
+    if ts is not None and not (math.isfinite(ts) and ts > 0):
+        raise SysidError(f"--ts {ts!r}: the sampling period must be > 0 s")
+    if model is None and order is None:
+        raise SysidError("give --model (fopdt, sopdt, arx:NA,NB,NK, tf:NP,NZ) or --order-search arx:...")
+    specs = parse_order_search(order) if order else None
+    spec = parse_model(model) if model else None
+    op = parse_operating_point(operating_point)
+    theta_fixed = _parse_delay(delay, spec.kind if spec else "arx")
+    if max_delay is not None and not (math.isfinite(max_delay) and max_delay > 0):
+        raise SysidError(f"--max-delay {max_delay!r}: give a positive number of seconds")
+    rec = load(path, input, output, time, ts, dropna, dbc, fmt)
+    n = len(rec.u)
+    warnings = list(rec.warnings)
+    est = parse_range(estimate, n, "--estimate", rec.ts)
+    val = parse_range(validate, n, "--validate", rec.ts) if validate is not None else est
+    if validate is None:
+        warnings.append("no --validate range: the fit is computed on the estimation data (not an independent check)")
+    elif val[0] < est[1] and est[0] < val[1]:
+        warnings.append(f"the validation range {val[0]}:{val[1]} overlaps the estimation range {est[0]}:{est[1]}: "
+                        "the fit % is not an independent check")
+    p_need = spec.n_params if spec else max(s.n_params for s in specs)
+    warnings += _check_record(rec, Path(path), input, output, est, val, p_need,
+                              spec.label if spec else "the order search", detrend_method,
+                              spec is not None and spec.kind != "arx")
+    u, y, trend = detrend(rec.u, rec.y, rec.ts, detrend_method, est)
+    search = None
+    if specs:
+        search = order_search(specs, u, y, est, val, init)
+        if spec is None:
+            b = search["best"]
+            spec = ModelSpec("arx", na=b["na"], nb=b["nb"], nk=b["nk"])
+    if spec.kind == "arx":
+        if theta_fixed is not None:
+            raise SysidError("--delay does not apply to ARX: its delay is nk samples in arx:NA,NB,NK")
+        fit = fit_arx(spec, u, y, est)
+    elif spec.kind == "tf":
+        fit = fit_tf(spec, u, y, rec.ts, est, init, theta_fixed, max_delay, max_nfev)
+    else:
+        fit = fit_process(spec, u, y, rec.ts, est, init, theta_fixed, max_delay, max_nfev)
+    warnings += fit.warnings
+    yhat, fitp, e_val, tests, more = _validate(fit, u, y, val, init, lags)
+    warnings += more
+    yhat_e = simulate(fit.b, fit.a, u, est[0], est[1], init, y, fit.offset)
+    fit_e = fit_percent(y[est[0]:est[1]], yhat_e) if np.all(np.isfinite(yhat_e)) else None
+    n_e = len(fit.est_errors)
+    v_e = float(fit.est_errors @ fit.est_errors) / max(n_e, 1)
+    n_par = spec.n_params - (1 if (spec.kind != "arx" and theta_fixed is not None) else 0)
+    doc = {
+        "model": spec.kind, "order": spec.label, "structure": MODEL_STRUCTURE[spec.kind],
+        "params": fit.params, "stderr": fit.stderr, "fit_percent": fitp, "fit_percent_estimate": fit_e,
+        "ts": rec.ts, "resampling": rec.resampling, "detrend": detrend_method, "trend": trend, "init": init,
+        "output_offset": fit.offset,
+        "n_samples": n, "estimate_range": list(est), "validate_range": list(val),
+        "n_estimate": est[1] - est[0], "n_validate": val[1] - val[0], "residual_tests": tests,
+        "operating_point": op, "input": input, "output": output, "units": rec.units,
+        "file": str(path), "format": detect_format(Path(path), fmt),
+        "loss": {"mse_estimate": v_e, "aic": n_e * math.log(v_e) + 2 * n_par if v_e > 0 else None,
+                 "n": n_e, "n_params": n_par, "residual": tests["residual"],
+                 "definition": "AIC = N ln(V) + 2p, V = mean squared residual on the estimation range"},
+        "discrete": {"b": fit.b.tolist(), "a": fit.a.tolist(),
+                     "form": "B(q)/A(q) in q^-1 at ts, zero-order hold, delay zeros in b"},
+        "estimation": fit.method, "warnings": warnings, "rigloop_version": __version__,
+    }
+    doc.update(fit.extra)
+    if search is not None:
+        doc["order_search"] = search
+    nstep = _settle_samples(fit.b, fit.a, rec.ts, max(n, 200))
+    t_val = rec.t0 + rec.ts * np.arange(val[0], val[1])
+    return Result(_clean(doc), t_val, y[val[0]:val[1]], yhat, e_val, rec.ts * np.arange(nstep),
+                  step_response(fit.b, fit.a, nstep))
+
+
+def _check_record(rec: Record, path: Path, input: str, output: str, est: tuple, val: tuple, p_need: int,
+                  label: str, detrend_method: str, process: bool) -> list:
+    """Refuse data a fit cannot be trusted on; return warnings about data that merely look suspicious.
+
+    Raises
+    ------
+    SysidError
+        Constant input (no excitation) or output on the estimation range; too few
+        samples for the model (``max(20, 10 * parameters)``) or for the validation.
+    """
+    ue, ye = rec.u[est[0]:est[1]], rec.y[est[0]:est[1]]
+    if float(np.ptp(ue)) <= 1e-9 * max(float(np.max(np.abs(ue))), 1e-300):
+        raise SysidError(f"{path}: input {input!r} is constant ({ue[0]:g}) over the estimation range "
+                         f"{est[0]}:{est[1]}: no excitation; choose a range with the step/PRBS/chirp excitation")
+    if float(np.ptp(ye)) <= 1e-9 * max(float(np.max(np.abs(ye))), 1e-300):
+        raise SysidError(f"{path}: output {output!r} is constant ({ye[0]:g}) over the estimation range "
+                         f"{est[0]}:{est[1]}: nothing to identify; check the column and range")
+    need = max(MIN_SAMPLES, 10 * p_need)
+    if est[1] - est[0] < need:
+        raise SysidError(f"{path}: the estimation range {est[0]}:{est[1]} has {est[1] - est[0]} samples; "
+                         f"{label} with {p_need} parameters needs at least {need}: give a longer --estimate range "
+                         "or a lower order")
+    if val[1] - val[0] < MIN_SAMPLES:
+        raise SysidError(f"{path}: the validation range {val[0]}:{val[1]} has {val[1] - val[0]} samples; the fit and "
+                         f"the residual tests need at least {MIN_SAMPLES}")
+    warnings = []
+    if detrend_method == "none" and not process and abs(float(np.mean(ye))) > 3.0 * float(np.std(ye)):
+        warnings.append(f"--detrend none: the output's mean ({np.mean(ye):.4g}) is large against its variation "
+                        f"(std {np.std(ye):.4g}) and ARX has no offset term; consider --detrend mean")
+    return warnings
+
+
+def _validate(fit: Fit, u, y, val: tuple, init: str, lags: int) -> tuple:
+    """Simulate on the validation range: (yhat, fit %, residuals, residual tests, warnings).
+
+    Residuals are the simulation errors for the output-error models and the one-step
+    prediction errors for ARX (its noise model is 1/A).
+    """
+    warnings = []
+    yv = y[val[0]:val[1]]
+    yhat = simulate(fit.b, fit.a, u, val[0], val[1], init, y, fit.offset)
+    kind = "one-step prediction error" if fit.residual == "prediction" else "simulation error"
+    if not np.all(np.isfinite(yhat)) or float(np.max(np.abs(yhat))) > 1e100:
+        warnings.append("the simulated output diverges on the validation range: no fit %")
+        fitp = None
+    else:
+        fitp = fit_percent(yv, yhat)
+        if fitp < 50.0:
+            warnings.append(f"validation fit {fitp:.1f} % is poor: the model explains little of the output")
+    if fit.residual == "prediction":
+        e_val = arx_prediction_errors(fit, u, y, val[0], val[1])
+        u_res = u[val[1] - len(e_val):val[1]]
+    else:
+        e_val = yv - yhat
+        u_res = u[val[0]:val[1]]
+    if len(e_val) < MIN_SAMPLES or not np.all(np.isfinite(e_val)):
+        tests = {"pass": None, "note": f"no residual tests: {len(e_val)} usable residuals on the validation range"}
+        warnings.append(tests["note"])
+    else:
+        tests = residual_tests(e_val, u_res, lags)
+    tests["residual"] = kind
+    return yhat, fitp, e_val, tests, warnings
+
+
+def _clean(x):
+    """JSON-safe copy: numpy scalars to Python, non-finite floats to None."""
+    if isinstance(x, dict):
+        return {str(k): _clean(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_clean(v) for v in x]
+    if isinstance(x, (np.floating, float)):
+        v = float(x)
+        return v if math.isfinite(v) else None
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    if isinstance(x, np.bool_):
+        return bool(x)
+    return x
+
+
+# ------------------------------------------------------------------------ output
+
+def plot(res: Result, out: Path) -> None:
+    """PNG: measured vs simulated (validation), residuals, ACF and CCF with 99 % bands, step response."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    d = res.doc
+    fig = Figure(figsize=(12, 10), layout="constrained")
+    FigureCanvasAgg(fig)
+    ax = fig.subplots(3, 2)
+    fp = d["fit_percent"]
+    ax[0, 0].plot(res.t_val, res.y_val, lw=0.8, label="measured")
+    ax[0, 0].plot(res.t_val, res.yhat_val, lw=0.8, label=f"simulated (fit {fp:.1f} %)" if fp is not None else "simulated")
+    ax[0, 0].set(title=f"validation {d['validate_range'][0]}:{d['validate_range'][1]}, init {d['init']}",
+                 xlabel="t [s]", ylabel=d["output"])
+    ax[0, 0].legend(loc="best", fontsize=8)
+    ax[0, 1].plot(np.arange(len(res.resid_val)), res.resid_val, lw=0.6)
+    ax[0, 1].set(title=f"residuals ({d['residual_tests']['residual']})", xlabel="validation sample")
+    rt = d["residual_tests"]
+    band = rt.get("band", 0.0)
+    w = rt.get("whiteness", {})
+    if "values" in w:
+        lg = np.arange(1, len(w["values"]) + 1)
+        ax[1, 0].stem(lg, w["values"], basefmt=" ")
+        ax[1, 0].axhspan(-band, band, color="0.85")
+        ax[1, 0].set(title=f"residual ACF ({'pass' if w['pass'] else 'FAIL'}, p = {w['p_value']:.3g})",
+                     xlabel="lag [samples]")
+    ind = rt.get("independence", {})
+    if "values" in ind:
+        vals = ind["negative_lags"]["values"] + ind["values"]
+        m = len(ind["values"]) - 1
+        ax[1, 1].stem(np.arange(-len(ind["negative_lags"]["values"]), m + 1), vals, basefmt=" ")
+        ax[1, 1].axhspan(-band, band, color="0.85")
+        ax[1, 1].set(title=f"input-residual CCF ({'pass' if ind['pass'] else 'FAIL'}, p = {ind['p_value']:.3g})",
+                     xlabel="lag [samples] (> 0: past inputs)")
+    ax[2, 0].plot(res.step_t, res.step_y)
+    ax[2, 0].set(title="unit step response of the model", xlabel="t [s]", ylabel=f"{d['output']} per unit input")
+    ax[2, 0].grid(True, alpha=0.3)
+    ax[2, 1].axis("off")
+    ax[2, 1].text(0.0, 1.0, "\n".join(_summary_lines(d)[:24]), va="top", family="monospace", fontsize=8)
+    fig.savefig(out, dpi=90)
+
+
+def _fmt(v) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, list):
+        return "[" + ", ".join(_fmt(x) for x in v) + "]"
+    return f"{v:.6g}"
+
+
+def _summary_lines(d: dict) -> list:
+    rs = d["resampling"]
+    lines = [f"model {d['order']}: {d['structure']}",
+             f"data: {d['n_samples']} samples, ts = {d['ts']:.6g} s, resampling: {rs['method']}",
+             f"detrend: {d['detrend']}, init: {d['init']}"]
+    for k, v in d["params"].items():
+        lines.append(f"  {k:6s} = {_fmt(v)}  +- {_fmt(d['stderr'].get(k))}")
+    if d["model"] == "arx":
+        lines.append(f"  A = {_fmt(d['A'])}")
+        lines.append(f"  B = {_fmt(d['B'])}")
+    fp = d["fit_percent"]
+    lines.append(f"fit (validation {d['validate_range'][0]}:{d['validate_range'][1]}): "
+                 + (f"{fp:.2f} %" if fp is not None else "none (diverges)")
+                 + (f"   estimation: {d['fit_percent_estimate']:.2f} %" if d["fit_percent_estimate"] is not None else ""))
+    rt = d["residual_tests"]
+    if "band" not in rt:
+        return lines + [f"residual tests: {rt.get('note', 'none')}"]
+    lines.append(f"residual tests ({rt['residual']}, N = {rt['n']}, {rt['lags']} lags, 99 %, band +-{rt['band']:.3g}):")
+    for key, label in (("whiteness", "whiteness (ACF)"), ("independence", "input-residual (CCF)")):
+        t = rt[key]
+        if "p_value" in t:
+            lines.append(f"  {label:22s} {'pass' if t['pass'] else 'FAIL'}  p = {t['p_value']:.3g}, worst lag "
+                         f"{t['worst_lag']}: {t['worst_value']:+.3f}, {t['n_outside_band']} outside the band")
+        else:
+            lines.append(f"  {label:22s} {t.get('note', '')}")
+    return lines
+
+
+def print_human(d: dict, out=None) -> None:
+    out = out or sys.stdout
+    print(f"rigloop sysid: {d['file']}  ({d['input']} -> {d['output']})", file=out)
+    for ln in _summary_lines(d):
+        print("  " + ln, file=out)
+    if "order_search" in d:
+        s = d["order_search"]
+        print(f"  order search ({len(s['candidates'])} candidates, ranked by AIC; best by MDL "
+              f"[{s['best_mdl']['na']} {s['best_mdl']['nb']} {s['best_mdl']['nk']}]):", file=out)
+        print("    na nb nk      fit %          AIC", file=out)
+        for c in s["candidates"][:10]:
+            fp = f"{c['fit_percent']:9.2f}" if c["fit_percent"] is not None else "        -"
+            print(f"    {c['na']:2d} {c['nb']:2d} {c['nk']:2d}  {fp}  {c['aic']:11.2f}", file=out)
+    for w in d["warnings"]:
+        print(f"  warning: {w}", file=out)
+
+
+# --------------------------------------------------------------------------- CLI
+
+def _positive(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"{text!r}: must be > 0")
+    return v
+
+
+def add_subparser(sub):
+    p = sub.add_parser("sysid", help="system identification: FOPDT/SOPDT/ARX/TF from logged input and output",
+                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("file", type=Path, help="CSV, Parquet, HIL timeseries.csv, or a CAN log (.log/.asc/.blf)")
+    p.add_argument("--input", required=True, help="input column (CAN: Message.Signal, e.g. DrawworksCmd.VelocityCmd)")
+    p.add_argument("--output", required=True, help="output column (CAN: e.g. CtrlMeas.Wob)")
+    p.add_argument("--time", default=None, help="time column in s (e.g. t_s of the HIL log)")
+    p.add_argument("--ts", type=_positive, default=None,
+                   help="sampling period in s: of uniform rows without --time, else the resampling period")
+    p.add_argument("--model", default=None, help="fopdt | sopdt | arx:NA,NB,NK | tf:NP,NZ")
+    p.add_argument("--delay", default="auto", help="dead time in s (fixed) or auto (estimated; default)")
+    p.add_argument("--max-delay", type=_positive, default=None,
+                   help="delay search bound in s (default a quarter of the estimation record)")
+    p.add_argument("--estimate", default=None, metavar="A:B", help="estimation samples (default all)")
+    p.add_argument("--validate", default=None, metavar="A:B", help="validation samples (default the estimation ones)")
+    p.add_argument("--detrend", default="none", choices=("none", "mean", "linear"),
+                   help="remove the estimation range's mean or line from the record (default none)")
+    p.add_argument("--order-search", default=None, metavar="arx:NA1-NA2,NB1-NB2,NK1-NK2",
+                   help="rank ARX orders by AIC (fits the best one unless --model is given)")
+    p.add_argument("--init", default="estimate", choices=("zero", "estimate"),
+                   help="simulation initial conditions: zero (at rest) or estimate (default)")
+    p.add_argument("--operating-point", nargs="+", action="extend", default=[], metavar="KEY=VALUE",
+                   help="tags stored in the model JSON, e.g. depth=0.15 (or wob=150, as rigloop tune "
+                        "schedules on) layer=sandstone")
+    p.add_argument("--lags", type=int, default=DEFAULT_LAGS, help=f"lags of the residual tests (default {DEFAULT_LAGS})")
+    p.add_argument("--min-fit", type=float, default=None, metavar="PERCENT", help="exit 1 if the validation fit is below")
+    p.add_argument("--dropna", action="store_true", help="drop samples with NaN/empty values instead of failing")
+    p.add_argument("--dbc", type=Path, default=None, help="DBC for CAN logs (default the rig's firmware/lib/rig.dbc)")
+    p.add_argument("--format", default=None, choices=("csv", "parquet", "can"), help="override detection by file name")
+    p.add_argument("--max-nfev", type=int, default=None, help="evaluation budget of the nonlinear fit")
+    p.add_argument("--plot", type=Path, default=None, metavar="OUT.png", help="write the validation plots")
+    p.add_argument("--json", action="store_true", help="print the model as JSON on stdout")
+    p.add_argument("--out", type=Path, default=None, metavar="MODEL.json", help="write the model JSON to a file")
+    p.set_defaults(func=_do_sysid)
+
+
+def _do_sysid(args) -> int:
+    try:
+        if args.lags < 1:
+            raise SysidError(f"--lags {args.lags}: give at least 1")
+        res = identify(args.file, args.input, args.output, args.model, time=args.time, ts=args.ts, delay=args.delay,
+                       max_delay=args.max_delay, estimate=args.estimate, validate=args.validate,
+                       detrend_method=args.detrend, order=args.order_search, init=args.init,
+                       operating_point=args.operating_point, dropna=args.dropna, lags=args.lags, dbc=args.dbc,
+                       fmt=args.format, max_nfev=args.max_nfev)
+        text = json.dumps(res.doc, indent=1)
+        if args.out:
+            try:
+                args.out.write_text(text + "\n")
+            except OSError as e:
+                raise SysidError(f"--out {args.out}: cannot write: {e.strerror}") from None
+        if args.plot:
+            try:
+                plot(res, args.plot)
+            except OSError as e:
+                raise SysidError(f"--plot {args.plot}: cannot write: {e.strerror}") from None
+    except SysidError as e:
+        print(f"rigloop sysid: {e}", file=sys.stderr)
+        return 2
+    if args.json:
+        print(text)
+    else:
+        print_human(res.doc)
+    for w in res.doc["warnings"]:
+        if args.json:
+            print(f"rigloop sysid: warning: {w}", file=sys.stderr)
+    fp = res.doc["fit_percent"]
+    if args.min_fit is not None and (fp is None or fp < args.min_fit):
+        print(f"rigloop sysid: validation fit {'none' if fp is None else f'{fp:.2f} %'} is below --min-fit "
+              f"{args.min_fit:g} %", file=sys.stderr)
+        return 1
+    return 0

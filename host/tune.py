@@ -1,0 +1,928 @@
+"""``rigloop tune``: PID tuning from identified process models, robustness checks on
+the model, and the WOB gain-schedule file the rig controller loads at boot.
+
+examples::
+
+    rigloop tune runs/id/depth_0.05.json                       # SIMC PI, tau_c = theta, table
+    rigloop tune m1.json m2.json m3.json --schedule-out wob_schedule.json
+    rigloop tune m1.json m2.json --rule imc --controller pid --json
+    rigloop tune m1.json --tau-c-factor 2 --plot tune.png
+    rigloop tune a.json b.json --at wob=100 --at wob=200       # operating points given here
+
+Input: model files written by ``rigloop sysid --out`` with ``"model": "fopdt"``
+(params K, tau, theta) or ``"sopdt"`` (K, tau1, tau2, theta), each with its
+``operating_point`` ({"depth": m} or {"wob": N}); ``--at KEY=VALUE`` (once per file,
+in order) overrides it.  The operating-point key is the scheduling variable.  Units:
+input drawworks velocity command (m/s, positive lowers the block), output WOB (N), so
+K is N/(m/s) and the gains are (m/s)/N.
+
+Rules (see docs/tuning.md): ``simc`` (Skogestad 2003, tau_c = theta by default),
+``imc`` (Rivera, Morari & Skogestad 1986) and ``lambda`` (pole cancellation, lambda =
+tau by default).  Gains are reported in the rule's own form (``kc``, ``ti_s``,
+``td_s``) and in the firmware's parallel form (``kp``, ``ki``, ``kd``).
+
+Checks per point, on the model with its delay and with the controller as the firmware
+runs it (parallel PID at --dt, backward-Euler integral, derivative on the measurement
+filtered with --tf-s): gain and phase margin and Ms = max|S| of the discrete-time loop
+(delay rounded to samples, zero-order hold) - these are the reported figures - plus
+the same three on the continuous loop with a Pade delay as a cross-check, and the
+overshoot and 2 % settling time of a set-point step.  A point with Ms > --ms-max
+(default 1.7) or an unstable loop fails.
+
+Exit codes: 0 every point meets the requirement; 1 a point fails it (everything is
+still reported, and nothing is written to --schedule-out unless --force); 2 bad input
+(the message names the file and key).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+RULES = ("simc", "imc", "lambda")
+CONTROLLERS = ("pi", "pid")
+VARIABLES = {"depth": "m", "wob": "N"}       # scheduling variable -> unit of its breakpoints
+MAX_POINTS = 16                             # firmware/lib/gainsched.py MAX_POINTS
+PADE_ORDER = 6                              # accurate in phase to omega*theta ~ 6 rad, past the crossovers
+SETTLE_BAND = 0.02                          # 2 % settling band
+FORMS = {
+    "series": "parallel (from series Kc*(1 + 1/(Ti*s))*(1 + Td*s))",
+    "ideal": "parallel (from ideal Kc*(1 + 1/(Ti*s) + Td*s))",
+}
+MARGINS_FROM = ("discrete-time loop at dt: zero-order-hold plant, delay rounded to whole samples, "
+                "firmware PID (backward-Euler integral, filtered derivative on the measurement); "
+                "points[].pade holds the continuous-time loop with a Pade(%d) delay as a cross-check"
+                % PADE_ORDER)
+
+
+class TuneError(ValueError):
+    """Bad input for ``rigloop tune``; the message names the file and key and says what to do."""
+
+
+# --------------------------------------------------------------------------- models
+
+@dataclass
+class Model:
+    """A process model read from a ``rigloop sysid`` file.
+
+    Attributes
+    ----------
+    file : str
+        Where it came from (for messages).
+    kind : str
+        ``"fopdt"`` or ``"sopdt"``.
+    K : float
+        Static gain, output unit per input unit (N per m/s).
+    tau1, tau2 : float
+        Time constants in s (``tau2`` is 0 for FOPDT; ``tau1 >= tau2``).
+    theta : float
+        Dead time in s.
+    ts : float or None
+        Sample period of the identification data, s.
+    variable : str
+        Scheduling variable, ``"depth"`` or ``"wob"``.
+    at : float
+        Operating point in m (depth) or N (WOB set point).
+    raw : dict
+        The file's contents (kept in the schedule's ``source``).
+    """
+    file: str
+    kind: str
+    K: float
+    tau1: float
+    tau2: float
+    theta: float
+    ts: float | None
+    variable: str
+    at: float
+    raw: dict = field(default_factory=dict, repr=False)
+
+    def params(self) -> dict:
+        if self.kind == "fopdt":
+            return {"K": self.K, "tau": self.tau1, "theta": self.theta}
+        return {"K": self.K, "tau1": self.tau1, "tau2": self.tau2, "theta": self.theta}
+
+
+_PARAMS = {"fopdt": ("K", "tau", "theta"), "sopdt": ("K", "tau1", "tau2", "theta")}
+
+
+def _number(v, where: str) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise TuneError(f"{where} must be a finite number, got {v!r}")
+    return float(v)
+
+
+def parse_at(text: str) -> tuple[str, float]:
+    """``"depth=0.05"`` -> ``("depth", 0.05)``; raises TuneError for anything else."""
+    key, sep, val = text.partition("=")
+    key = key.strip()
+    if not sep or key not in VARIABLES:
+        raise TuneError(f"--at {text!r}: expected depth=METRES or wob=NEWTONS")
+    try:
+        x = float(val)
+    except ValueError:
+        raise TuneError(f"--at {text!r}: {val!r} is not a number") from None
+    if not math.isfinite(x):
+        raise TuneError(f"--at {text!r}: not a finite number")
+    return key, x
+
+
+def load_model(path: Path, at: tuple[str, float] | None = None) -> Model:
+    """Read and check one model file.
+
+    Parameters
+    ----------
+    path : Path
+        JSON written by ``rigloop sysid --out``.
+    at : (str, float), optional
+        Operating point overriding the file's ``operating_point``.
+
+    Raises
+    ------
+    TuneError
+        Naming the file and the key at fault: unreadable or non-JSON file, missing
+        keys, a model type tune cannot use, K <= 0 (K < 0: wrong loop sign),
+        tau <= 0, theta < 0, no or an ambiguous operating point.
+    """
+    name = str(path)
+    try:
+        doc = json.loads(Path(path).read_text())
+    except OSError as e:
+        raise TuneError(f"{name}: cannot read the model file: {e.strerror or e}") from e
+    except (ValueError, UnicodeDecodeError) as e:
+        raise TuneError(f"{name}: not a JSON model file ({e}); write one with rigloop sysid --out") from e
+    if not isinstance(doc, dict):
+        raise TuneError(f"{name}: a model file holds a JSON object, got {type(doc).__name__}")
+    kind = doc.get("model")
+    if kind is None:
+        raise TuneError(f"{name}: key 'model' missing (expected \"fopdt\" or \"sopdt\" from rigloop sysid)")
+    if not isinstance(kind, str):
+        raise TuneError(f"{name}: 'model' must be a string, got {kind!r}")
+    kind = kind.lower()
+    if kind.startswith(("arx", "tf")):
+        raise TuneError(f"{name}: model {doc['model']!r}: rigloop tune needs a process model with dead "
+                        "time; fit one with rigloop sysid --model fopdt (or sopdt)")
+    if kind not in _PARAMS:
+        raise TuneError(f"{name}: unknown model type {doc['model']!r} in key 'model'; expected fopdt or sopdt")
+    par = doc.get("params")
+    if not isinstance(par, dict):
+        raise TuneError(f"{name}: key 'params' missing or not an object ({', '.join(_PARAMS[kind])})")
+    vals = {}
+    for k in _PARAMS[kind]:
+        if k not in par:
+            raise TuneError(f"{name}: key 'params.{k}' missing for a {kind} model")
+        vals[k] = _number(par[k], f"{name}: params.{k}")
+    K = vals["K"]
+    if K < 0:
+        raise TuneError(f"{name}: params.K = {K:g} < 0: the loop sign is wrong. A positive velocity command "
+                        "lowers the block and must raise WOB; check the sign of the input/output columns "
+                        "given to rigloop sysid (or the drawworks direction)")
+    if K == 0:
+        raise TuneError(f"{name}: params.K = 0: the input does not move the output; re-identify with excitation")
+    taus = [k for k in _PARAMS[kind] if k.startswith("tau")]
+    for k in taus:
+        if vals[k] <= 0:
+            raise TuneError(f"{name}: params.{k} = {vals[k]:g} must be > 0 s")
+    if vals["theta"] < 0:
+        raise TuneError(f"{name}: params.theta = {vals['theta']:g} must be >= 0 s (a dead time cannot be negative)")
+    if kind == "fopdt":
+        t1, t2 = vals["tau"], 0.0
+    else:
+        t1, t2 = vals["tau1"], vals["tau2"]
+        if t2 > t1:
+            # the labels only: (tau1 s + 1)(tau2 s + 1) is symmetric
+            print(f"rigloop tune: warning: {name}: tau2 > tau1; swapped so tau1 is the dominant lag", file=sys.stderr)
+            t1, t2 = t2, t1
+    ts = doc.get("ts")
+    if ts is not None:
+        ts = _number(ts, f"{name}: ts")
+        if ts <= 0:
+            raise TuneError(f"{name}: ts = {ts:g} must be > 0 s")
+    if at is None:
+        op = doc.get("operating_point")
+        if not isinstance(op, dict):
+            raise TuneError(f"{name}: key 'operating_point' missing; give it with --at depth=M or --at wob=N "
+                            "(once per model file, in order)")
+        keys = [k for k in VARIABLES if k in op]
+        if not keys:
+            raise TuneError(f"{name}: operating_point has neither 'depth' nor 'wob' (keys: {', '.join(op) or 'none'}); "
+                            "give it with --at")
+        if len(keys) > 1:
+            raise TuneError(f"{name}: operating_point has both 'depth' and 'wob': pick the scheduling "
+                            "variable with --at")
+        at = (keys[0], _number(op[keys[0]], f"{name}: operating_point.{keys[0]}"))
+    var, x = at
+    if x < 0:
+        raise TuneError(f"{name}: operating point {var} = {x:g} must be >= 0 ({VARIABLES[var]}; the firmware's "
+                        "breakpoints are unsigned)")
+    return Model(name, kind, K, t1, t2, vals["theta"], ts, var, x, doc)
+
+
+def load_models(paths: list[Path], ats: list[str] | None = None, dt: float = 0.01) -> list[Model]:
+    """Load all model files, check they form one schedule, sort by operating point.
+
+    Raises
+    ------
+    TuneError
+        On any bad file, a count of ``--at`` that does not match the files, mixed
+        scheduling variables, duplicate operating points or more than 16 points.
+    """
+    if not paths:
+        raise TuneError("no model files given")
+    if ats and len(ats) != len(paths):
+        raise TuneError(f"--at given {len(ats)} times for {len(paths)} model files: give it once per file, in order")
+    over = [parse_at(a) for a in ats] if ats else [None] * len(paths)
+    models = [load_model(p, a) for p, a in zip(paths, over)]
+    var = {m.variable for m in models}
+    if len(var) > 1:
+        desc = ", ".join(f"{m.file}: {m.variable}" for m in models)
+        raise TuneError(f"mixed operating-point keys ({desc}): a schedule has one variable, depth or wob")
+    models.sort(key=lambda m: m.at)
+    for a, b in zip(models, models[1:]):
+        if a.at == b.at:
+            raise TuneError(f"{a.file} and {b.file}: duplicate operating point {a.variable} = {a.at:g}; "
+                            "one model per point (or fix operating_point / --at)")
+    if len(models) > MAX_POINTS:
+        raise TuneError(f"{len(models)} operating points: the firmware schedule holds at most {MAX_POINTS}")
+    for m in models:
+        if m.ts is not None and abs(m.ts - dt) > 1e-9 * max(dt, m.ts):
+            print(f"rigloop tune: warning: {m.file}: ts = {m.ts:g} s differs from --dt {dt:g} s; the continuous "
+                  "model is used, checked at --dt (the firmware's control period)", file=sys.stderr)
+    return models
+
+
+# --------------------------------------------------------------------------- rules
+
+@dataclass
+class Gains:
+    """A tuned controller.
+
+    Attributes
+    ----------
+    kc, ti_s, td_s : float
+        Gain ((m/s)/N), integral time (s) and derivative time (s) in ``form``.
+    form : str
+        ``"series"`` (Kc(1 + 1/(Ti s))(1 + Td s)) or ``"ideal"`` (Kc(1 + 1/(Ti s) + Td s)).
+    tau_c : float
+        Closed-loop time constant (tau_c or lambda) used, s.
+    tuned_on : dict
+        The model the formula was applied to: K, tau1, tau2, theta (after the
+        half rule and the zero-order-hold delay correction), s.
+    notes : list of str
+        What was assumed or approximated.
+    """
+    kc: float
+    ti_s: float
+    td_s: float
+    form: str
+    tau_c: float
+    tuned_on: dict
+    notes: list
+
+    def parallel(self) -> tuple[float, float, float]:
+        """(kp, ki, kd) of the firmware's parallel form kp + ki/s + kd*s."""
+        if self.form == "series":
+            return series_to_parallel(self.kc, self.ti_s, self.td_s)
+        return ideal_to_parallel(self.kc, self.ti_s, self.td_s)
+
+
+def series_to_parallel(kc: float, ti: float, td: float) -> tuple[float, float, float]:
+    """Series (interacting) Kc(1 + 1/(Ti s))(1 + Td s) -> parallel kp + ki/s + kd s.
+
+    kp = Kc(1 + Td/Ti), ki = Kc/Ti, kd = Kc*Td (units of Kc, Kc/s, Kc*s)."""
+    return kc * (1.0 + td / ti), kc / ti, kc * td
+
+
+def ideal_to_parallel(kc: float, ti: float, td: float) -> tuple[float, float, float]:
+    """Ideal (ISA) Kc(1 + 1/(Ti s) + Td s) -> parallel: kp = Kc, ki = Kc/Ti, kd = Kc*Td."""
+    return kc, kc / ti, kc * td
+
+
+def effective_delay(theta: float, dt: float) -> tuple[float, str | None]:
+    """Dead time the formulas use: theta, or theta + dt/2 when theta is below one
+    sample - the zero-order hold of a sampled controller delays by about half a
+    period, and a tuning formula with theta ~ 0 would ask for an unbounded gain."""
+    if theta < dt:
+        return theta + dt / 2, (f"theta = {theta:g} s is below one sample: tuned with theta_eff = theta + dt/2 = "
+                                f"{theta + dt / 2:g} s (zero-order hold)")
+    return theta, None
+
+
+def half_rule(tau1: float, tau2: float, theta: float) -> tuple[float, float]:
+    """Skogestad's half rule, SOPDT -> FOPDT for PI tuning: half of the smaller lag
+    goes to the dominant lag, half to the dead time.  Returns (tau, theta) in s."""
+    return tau1 + tau2 / 2, theta + tau2 / 2
+
+
+def default_tau_c(rule: str, controller: str, tau: float, theta: float) -> float:
+    """Default closed-loop time constant (s) of each rule (docs/tuning.md).
+
+    simc: tau_c = theta (Skogestad's 'tight but robust' choice).
+    imc: lambda = max(1.7 theta, 0.1 tau) for PI, max(0.8 theta, 0.1 tau) for PID
+    (Rivera, Morari & Skogestad's recommended lower bounds for robustness).
+    lambda: lambda = tau (the closed loop as fast as the open loop: conservative).
+    """
+    if rule == "simc":
+        return theta
+    if rule == "imc":
+        return max((1.7 if controller == "pi" else 0.8) * theta, 0.1 * tau)
+    return tau
+
+
+def tune(m: Model, rule: str = "simc", controller: str = "pi", tau_c: float | None = None,
+         tau_c_factor: float | None = None, dt: float = 0.01) -> Gains:
+    """Controller for model ``m`` by ``rule``.
+
+    Parameters
+    ----------
+    m : Model
+    rule : {"simc", "imc", "lambda"}
+    controller : {"pi", "pid"}
+    tau_c : float, optional
+        Closed-loop time constant (tau_c or lambda), s.  Overrides the default.
+    tau_c_factor : float, optional
+        tau_c = factor * theta (theta after the half rule / zero-order-hold correction).
+    dt : float
+        Control period, s (for the zero-order-hold correction of a tiny delay).
+
+    Returns
+    -------
+    Gains
+        In the rule's form: series for simc and lambda, ideal for imc PID (PI is the
+        same in both).
+    """
+    if rule not in RULES:
+        raise TuneError(f"unknown rule {rule!r}; choose one of {', '.join(RULES)}")
+    if controller not in CONTROLLERS:
+        raise TuneError(f"unknown controller {controller!r}; choose pi or pid")
+    notes = []
+    theta, why = effective_delay(m.theta, dt)
+    if why:
+        notes.append(why)
+    k, t1, t2 = m.K, m.tau1, m.tau2
+    sopdt_pid = m.kind == "sopdt" and controller == "pid"
+    if m.kind == "sopdt" and controller == "pi":
+        t1, theta = half_rule(t1, t2, theta)
+        t2 = 0.0
+        notes.append(f"PI on a SOPDT model: half rule -> FOPDT tau = {t1:g} s, theta = {theta:g} s")
+    if m.kind == "fopdt" and controller == "pid" and rule != "imc":
+        notes.append(f"{rule} on a FOPDT model gives no derivative (Td = 0); fit a sopdt model for PID")
+    if tau_c is not None:
+        tc = tau_c
+    elif tau_c_factor is not None:
+        tc = tau_c_factor * theta
+    else:
+        tc = default_tau_c(rule, controller, t1, theta)
+    if tc <= 0:
+        raise TuneError(f"tau_c = {tc:g} s must be > 0 (theta is 0: give --tau-c in seconds)")
+    tuned_on = {"K": k, "tau1": t1, "tau2": t2, "theta": theta}
+    if rule == "simc":
+        # Skogestad 2003: Kc = tau1/(k(tau_c + theta)), Ti = min(tau1, 4(tau_c + theta)), Td = tau2
+        kc = t1 / (k * (tc + theta))
+        ti = min(t1, 4.0 * (tc + theta))
+        td = t2 if sopdt_pid else 0.0
+        return Gains(kc, ti, td, "series", tc, tuned_on, notes)
+    if rule == "lambda":
+        # pole cancellation: Ti = tau1 (and Td = tau2), closed loop ~ e^-theta s/(lambda s + 1)
+        kc = t1 / (k * (tc + theta))
+        return Gains(kc, t1, t2 if sopdt_pid else 0.0, "series", tc, tuned_on, notes)
+    # imc (Rivera, Morari & Skogestad 1986), ideal form
+    if controller == "pi":
+        return Gains(t1 / (k * (tc + theta)), t1, 0.0, "ideal", tc, tuned_on, notes)
+    if m.kind == "fopdt":
+        # first-order Pade of the delay: Kc = (2tau + theta)/(k(2 lambda + theta)),
+        # Ti = tau + theta/2, Td = tau theta/(2 tau + theta)
+        kc = (2 * t1 + theta) / (k * (2 * tc + theta))
+        return Gains(kc, t1 + theta / 2, t1 * theta / (2 * t1 + theta), "ideal", tc, tuned_on, notes)
+    # SOPDT: Kc = (tau1 + tau2)/(k(lambda + theta)), Ti = tau1 + tau2, Td = tau1 tau2/(tau1 + tau2)
+    kc = (t1 + t2) / (k * (tc + theta))
+    return Gains(kc, t1 + t2, t1 * t2 / (t1 + t2), "ideal", tc, tuned_on, notes)
+
+
+# --------------------------------------------------------------------------- loop
+
+@dataclass
+class Loop:
+    """The sampled loop as the firmware runs it, for one operating point.
+
+    Transfer functions in z (coefficient arrays, highest power first):
+
+    * plant ``P(z) = z**-d * Pn(z)/Pd(z)``: zero-order-hold discretisation of the
+      delay-free model, times the delay rounded to ``d`` samples;
+    * feedback controller ``C(z) = kp + ki*dt*z/(z - 1) + kd/(tf + dt)*(z - 1)/(z - a)``,
+      a = tf/(tf + dt): exactly firmware/lib/pid.py (the integrator adds ki*dt*e
+      before the output is formed; the derivative is the backward-Euler filter
+      D = a*D - kd/(tf + dt)*(y - y_prev), acting on the measurement);
+    * set-point path ``Cr(z) = kp + ki*dt*z/(z - 1)``: the derivative does not see
+      the set point, so Y/R = Cr P/(1 + C P) while S = 1/(1 + C P).
+    """
+    dt: float
+    d: int
+    pn: np.ndarray
+    pd: np.ndarray
+    cn: np.ndarray
+    cd: np.ndarray
+    crn: np.ndarray
+    crd: np.ndarray
+    ss: tuple          # (A, B, C) of the delay-free ZOH plant, for the step simulation
+    pid: tuple         # (kp, ki*dt, kd/(tf+dt), a)
+
+    def L(self, w: np.ndarray) -> np.ndarray:
+        """Loop transfer C(z)P(z) at z = exp(j w dt), w in rad/s."""
+        z = np.exp(1j * np.asarray(w, dtype=float) * self.dt)
+        return (np.polyval(self.cn, z) / np.polyval(self.cd, z) * np.polyval(self.pn, z)
+                / np.polyval(self.pd, z) * z ** (-self.d))
+
+    def char_poly(self) -> np.ndarray:
+        """Closed-loop characteristic polynomial Cd*Pd*z**d + Cn*Pn."""
+        den = np.polymul(np.polymul(self.cd, self.pd), np.r_[1.0, np.zeros(self.d)])
+        return np.polyadd(den, np.polymul(self.cn, self.pn))
+
+
+def plant_zoh(m: Model, dt: float):
+    """Zero-order-hold discretisation of the delay-free model and the delay in
+    samples.  Returns (num, den, (A, B, C), d) with d = round(theta/dt)."""
+    import control
+    if m.kind == "fopdt":
+        g = control.tf([m.K], [m.tau1, 1.0])
+    else:
+        g = control.tf([m.K], np.polymul([m.tau1, 1.0], [m.tau2, 1.0]))
+    gz = control.c2d(g, dt, method="zoh")
+    sz = control.c2d(control.ss(g), dt, method="zoh")
+    num = np.atleast_1d(np.squeeze(gz.num[0][0])).astype(float)
+    den = np.atleast_1d(np.squeeze(gz.den[0][0])).astype(float)
+    d = int(round(m.theta / dt))
+    return num, den, (np.asarray(sz.A), np.asarray(sz.B), np.asarray(sz.C)), d
+
+
+def pid_z(kp: float, ki: float, kd: float, tf_s: float, dt: float):
+    """Firmware PID in z: (num, den) of the feedback path C(z) and of the set-point
+    path Cr(z), and the per-step constants (kp, ki*dt, kd/(tf+dt), a)."""
+    kip = ki * dt
+    if kd == 0.0:
+        cn, cd = np.array([kp + kip, -kp]), np.array([1.0, -1.0])
+        kdd, a = 0.0, 0.0
+    else:
+        kdd = kd / (tf_s + dt)
+        a = tf_s / (tf_s + dt)
+        # common denominator (z - 1)(z - a)
+        cn = (kp * np.polymul([1.0, -1.0], [1.0, -a]) + kip * np.polymul([1.0, 0.0], [1.0, -a])
+              + kdd * np.polymul([1.0, -1.0], [1.0, -1.0]))
+        cd = np.polymul([1.0, -1.0], [1.0, -a])
+    crn, crd = np.array([kp + kip, -kp]), np.array([1.0, -1.0])
+    return cn, cd, crn, crd, (kp, kip, kdd, a)
+
+
+def make_loop(m: Model, kp: float, ki: float, kd: float, tf_s: float, dt: float) -> Loop:
+    """The sampled loop of model ``m`` with firmware gains (SI, parallel form)."""
+    pn, pd, ss, d = plant_zoh(m, dt)
+    cn, cd, crn, crd, pid = pid_z(kp, ki, kd, tf_s, dt)
+    return Loop(dt, d, pn, pd, cn, cd, crn, crd, ss, pid)
+
+
+def _crossings(f, w: np.ndarray) -> list[float]:
+    """Roots of the real function f between grid points where it changes sign."""
+    from scipy.optimize import brentq
+    v = f(w)
+    out = []
+    for i in np.nonzero(np.sign(v[:-1]) * np.sign(v[1:]) < 0)[0]:
+        out.append(brentq(f, w[i], w[i + 1], xtol=1e-12 * w[i + 1]))
+    return out
+
+
+def margins(Lf, w: np.ndarray, nyquist: float | None = None) -> dict:
+    """Gain margin, phase margin and Ms of a loop given by its frequency response.
+
+    Parameters
+    ----------
+    Lf : callable
+        w (rad/s, array) -> L(jw) (complex array).
+    w : ndarray
+        Increasing frequency grid (rad/s) covering the crossovers; crossings are
+        bracketed on it and refined with Brent's method, the peak of |S| with a
+        bounded scalar search.
+    nyquist : float, optional
+        For a sampled loop, pi/dt: L is real there, so a negative L(-1) is a phase
+        crossing at the grid's end.
+
+    Returns
+    -------
+    dict
+        ``gm`` (ratio; inf if the phase never crosses -180 deg), ``pm_deg`` (inf if
+        |L| never crosses 1), ``ms`` (max |1/(1 + L)|), and their frequencies
+        ``w180``, ``wc``, ``wms`` in rad/s.  Like ``control.stability_margins``: of
+        several crossings, the gain margin closest to 1 (in log) and the phase
+        margin smallest in magnitude are reported.
+    """
+    from scipy.optimize import minimize_scalar
+    w180 = [x for x in _crossings(lambda v: np.imag(Lf(v)), w) if np.real(Lf(np.array([x])))[0] < 0]
+    if nyquist is not None and np.real(Lf(np.array([nyquist])))[0] < 0:
+        w180.append(nyquist)
+    wc = _crossings(lambda v: np.abs(Lf(v)) - 1.0, w)
+    gm, w_gm = math.inf, math.nan
+    if w180:
+        g = 1.0 / np.abs(Lf(np.array(w180)))
+        i = int(np.argmin(np.abs(np.log(g))))
+        gm, w_gm = float(g[i]), float(w180[i])
+    pm, w_pm = math.inf, math.nan
+    if wc:
+        p = np.remainder(np.angle(Lf(np.array(wc)), deg=True), 360.0) - 180.0
+        i = int(np.argmin(np.abs(p)))
+        pm, w_pm = float(p[i]), float(wc[i])
+    s = np.abs(1.0 / (1.0 + Lf(w)))
+    i = int(np.argmax(s))
+    lo, hi = w[max(i - 1, 0)], w[min(i + 1, len(w) - 1)]
+    ms, wms = float(s[i]), float(w[i])
+    if hi > lo:
+        r = minimize_scalar(lambda v: -abs(1.0 / (1.0 + Lf(np.array([v]))[0])), bounds=(lo, hi),
+                            method="bounded", options={"xatol": 1e-10 * hi})
+        if -r.fun > ms:
+            ms, wms = float(-r.fun), float(r.x)
+    return {"gm": gm, "pm_deg": pm, "ms": ms, "w180": w_gm, "wc": w_pm, "wms": wms}
+
+
+def freq_grid(m: Model, dt: float | None, n: int = 6000, lo_factor: float = 1e-4) -> np.ndarray:
+    """Log grid from ``lo_factor`` over the slowest model dynamics (far below any
+    crossover) to pi/dt (sampled) or to far above the fastest (continuous), rad/s."""
+    slow = m.tau1 + m.tau2 + m.theta + (dt or 0.0)
+    lo = lo_factor / slow
+    if dt:
+        hi = math.pi / dt * (1 - 1e-9)
+    else:
+        fast = min(x for x in (m.tau1, m.tau2 or math.inf, m.theta or math.inf))
+        hi = 1e3 / fast
+    return np.logspace(math.log10(lo), math.log10(hi), n)
+
+
+def closed_loop_poles(loop: Loop) -> np.ndarray:
+    return np.roots(loop.char_poly())
+
+
+def step_setpoint(loop: Loop, n: int) -> np.ndarray:
+    """Measured output for a unit set-point step at k = 0, ``n`` samples, simulated
+    the way the firmware computes (float arithmetic, no saturation or set-point
+    ramp): y_k read, u_k = P + I + D formed, u_k reaches the plant d samples later
+    and is held for one period."""
+    A, B, C = (np.asarray(v, dtype=float).tolist() for v in loop.ss)
+    nx = len(A)
+    b = [B[i][0] for i in range(nx)]
+    c = C[0]
+    kp, kip, kdd, a = loop.pid
+    x = [0.0] * nx
+    buf = [0.0] * loop.d           # commands in flight (the dead time)
+    y = np.empty(n)
+    i_term = dterm = 0.0
+    y_prev = 0.0
+    for k in range(n):
+        yk = sum(c[i] * x[i] for i in range(nx))
+        y[k] = yk
+        e = 1.0 - yk
+        dterm = a * dterm - kdd * (yk - y_prev)      # derivative on the measurement
+        y_prev = yk
+        i_term += kip * e
+        buf.append(kp * e + i_term + dterm)
+        u = buf.pop(0)
+        x = [sum(A[i][j] * x[j] for j in range(nx)) + b[i] * u for i in range(nx)]
+    return y
+
+
+def step_metrics(y: np.ndarray, dt: float) -> tuple[float, float | None]:
+    """Overshoot (%) over the final value 1 and the 2 % settling time (s: the time
+    after which |y - 1| stays within 0.02), None if not settled in the record."""
+    over = max(0.0, (float(np.max(y)) - 1.0) * 100.0)
+    out = np.nonzero(np.abs(y - 1.0) > SETTLE_BAND)[0]
+    if len(out) == 0:
+        return over, 0.0
+    if out[-1] >= len(y) - 1:
+        return over, None
+    return over, round((int(out[-1]) + 1) * dt, 9)
+
+
+def step_horizon(poles: np.ndarray, dt: float, m: Model) -> int:
+    """Samples to simulate: 12 time constants of the slowest closed-loop pole (the
+    2 % band needs about 4), at least 40 dead times + lags, capped at 200 000."""
+    r = float(np.max(np.abs(poles))) if len(poles) else 0.0
+    tc = -dt / math.log(r) if 0 < r < 1 else 0.0
+    t = max(12 * tc, 4 * (m.tau1 + m.tau2 + m.theta), 200 * dt)
+    return int(min(200000, math.ceil(t / dt)))
+
+
+def pade_margins(m: Model, kp: float, ki: float, kd: float, tf_s: float) -> dict:
+    """Margins of the continuous loop (kp + ki/s + kd s/(tf s + 1)) * G(s) with a
+    Pade approximation of the delay, by ``control.stability_margins``, and whether
+    its closed loop is stable."""
+    import control
+    s = control.tf("s")
+    c = kp + ki / s + (kd * s / (tf_s * s + 1) if kd else 0)
+    g = control.tf([m.K], np.polymul([m.tau1, 1.0], [m.tau2, 1.0]) if m.tau2 else [m.tau1, 1.0])
+    if m.theta > 0:
+        num, den = control.pade(m.theta, PADE_ORDER)
+        g = g * control.tf(num, den)
+    L = c * g
+    gm, pm, sm, *_ = control.stability_margins(L)
+    poles = np.roots(np.polyadd(L.den[0][0], L.num[0][0]))
+    return {"gm": _finite(gm), "pm_deg": _finite(pm), "ms": _finite(1.0 / sm if sm > 0 else math.inf),
+            "stable": bool(np.all(poles.real < 0)), "pade_order": PADE_ORDER if m.theta > 0 else 0}
+
+
+def _finite(x) -> float | None:
+    """JSON has no infinity: None stands for an infinite margin."""
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def check(m: Model, g: Gains, dt: float, tf_s: float, ms_max: float) -> dict:
+    """Tune-and-check record of one operating point (the JSON ``points[]`` entry)."""
+    kp, ki, kd = g.parallel()
+    loop = make_loop(m, kp, ki, kd, tf_s, dt)
+    mg = margins(loop.L, freq_grid(m, dt), nyquist=math.pi / dt)
+    poles = closed_loop_poles(loop)
+    rmax = float(np.max(np.abs(poles)))
+    stable = rmax < 1.0 - 1e-9
+    over, settle = (None, None)
+    if stable:
+        y = step_setpoint(loop, step_horizon(poles, dt, m))
+        over, settle = step_metrics(y, dt)
+    if not stable:
+        why = f"closed loop unstable on the model (largest pole |z| = {rmax:.4f})"
+    elif mg["ms"] > ms_max:
+        why = (f"Ms = {mg['ms']:.3f} > {ms_max:g}: too aggressive for the requirement; "
+               "raise --tau-c / --tau-c-factor")
+    else:
+        why = f"Ms = {mg['ms']:.3f} <= {ms_max:g}"
+    ok = stable and mg["ms"] <= ms_max
+    notes = list(g.notes)
+    if kd > 0 and tf_s > g.td_s / 5:
+        # the parallel form's filtered derivative kd*s/(tf*s + 1) only gives the rule's
+        # phase lead well below 1/tf; a slow filter costs margin (compare points[].pade)
+        notes.append(f"derivative filter tf = {tf_s:g} s is more than Td/5 = {g.td_s / 5:.3g} s: it erodes the "
+                     "margins the rule expects; a smaller --tf-s brings them back (at more noise gain)")
+    return {
+        "at": m.at,
+        "model": {"file": m.file, "type": m.kind, "params": m.params(), "ts": m.ts,
+                  "delay_samples": loop.d, "tuned_on": g.tuned_on},
+        "kc": g.kc, "ti_s": g.ti_s, "td_s": g.td_s, "form": g.form,
+        "kp": kp, "ki": ki, "kd": kd, "tf_s": tf_s, "tau_c": g.tau_c,
+        "gm": _finite(mg["gm"]), "pm_deg": _finite(mg["pm_deg"]), "ms": mg["ms"],
+        "w180_rad_s": _finite(mg["w180"]), "wc_rad_s": _finite(mg["wc"]),
+        "stable": stable, "overshoot_pct": over, "settling_s": settle,
+        "pade": pade_margins(m, kp, ki, kd, tf_s),
+        "ok": ok, "why": why, "notes": notes,
+    }
+
+
+# --------------------------------------------------------------------------- schedule
+
+def schedule_eng(points: list[dict], variable: str) -> tuple[dict, str | None]:
+    """Engineering schedule (``fwconfig.schedule_to_firmware`` input) from the
+    checked points, sorted by operating point.  A single point is duplicated at
+    x + 1 (m or N) because the firmware table needs two breakpoints; its gains are
+    then constant everywhere (outside the table the end values hold)."""
+    x = [p["at"] for p in points]
+    cols = {k: [p[k] for p in points] for k in ("kp", "ki", "kd", "tf_s")}
+    note = None
+    if len(points) == 1:
+        x.append(x[0] + 1.0)
+        for v in cols.values():
+            v.append(v[0])
+        note = (f"one operating point: duplicated at {variable} = {x[1]:g} {VARIABLES[variable]} "
+                "(constant gains)")
+    return {"variable": variable, "x": x, **cols}, note
+
+
+def firmware_limits(dt: float, tf_s: float) -> dict:
+    """Largest parallel gains the firmware format holds (SI): per-step gains from
+    0.1 N to µm/s are 14-bit mantissas, so kp*1e5 < 2**14, ki*dt*1e5 < 2**14/2**8
+    (the integral column keeps 8 fraction bits) and kd*1e5/(tf + dt) < 2**14."""
+    return {"kp": 16384 / 1e5, "ki": 64 / 1e5 / dt, "kd": 16384 / 1e5 * (tf_s + dt)}
+
+
+def _limit_error(points: list[dict], variable: str, dt: float, tf_s: float) -> str | None:
+    lim = firmware_limits(dt, tf_s)
+    for p in points:
+        for k, unit in (("kp", "(m/s)/N"), ("ki", "(m/s)/(N*s)"), ("kd", "(m/s)*s/N")):
+            if abs(p[k]) >= lim[k]:
+                return (f"{variable} = {p['at']:g} ({p['model']['file']}): {k} = {p[k]:.4g} {unit} is more than the "
+                        f"firmware format holds ({lim[k]:.4g} at dt = {dt:g} s). Either K = "
+                        f"{p['model']['params']['K']:g} N/(m/s) is too small or in the wrong units (K must be "
+                        "N per m/s), or theta is tiny and the rule asks for a very fast loop: a larger --tau-c "
+                        "lowers the gains")
+    return None
+
+
+def quantisation(sched: dict, dt: float) -> tuple[dict, float]:
+    """Firmware integers of ``sched`` and the largest relative error (%) of a gain
+    rebuilt from them.  Raises TuneError when a gain does not fit the format."""
+    from . import fwconfig
+    try:
+        fw = fwconfig.schedule_to_firmware(sched, dt)
+    except ValueError as e:
+        raise TuneError(f"the gains cannot be written for the firmware: {e}; check the model's K "
+                        "(N per m/s)") from e
+    worst = 0.0
+    for i in range(len(sched["x"])):
+        want = (sched["kp"][i] * 1e5, sched["ki"][i] * 1e5 * dt,
+                sched["kd"][i] * 1e5 / (sched["tf_s"][i] + dt))
+        got = (fw["kp"][i] / 2.0 ** fw["kp_shift"], fw["ki"][i] / 2.0 ** fw["ki_shift"],
+               fw["kd"][i] / 2.0 ** fw["kd_shift"])
+        for a, b in zip(want, got):
+            if a:
+                worst = max(worst, abs(b - a) / abs(a) * 100.0)
+    return fw, worst
+
+
+# --------------------------------------------------------------------------- run
+
+def run(paths: list[Path], rule: str = "simc", controller: str = "pi", tau_c: float | None = None,
+        tau_c_factor: float | None = None, ms_max: float = 1.7, tf_s: float = 0.05, dt: float = 0.01,
+        ats: list[str] | None = None) -> dict:
+    """Tune and check every model; the ``--json`` document (without ``schedule_file``).
+
+    Raises
+    ------
+    TuneError
+        On bad input (files, options, unrepresentable gains).
+    """
+    if not (0.0005 <= dt <= 0.1):
+        raise TuneError(f"--dt {dt:g} s: the firmware's control period must be within 0.0005..0.1 s")
+    if tf_s < 0 or not math.isfinite(tf_s):
+        raise TuneError(f"--tf-s {tf_s:g} must be >= 0 s")
+    if not ms_max > 1.0:
+        raise TuneError(f"--ms-max {ms_max:g} must be > 1 (Ms = max|S| >= 1 for any loop with integral action)")
+    for name, v in (("--tau-c", tau_c), ("--tau-c-factor", tau_c_factor)):
+        if v is not None and not (v > 0 and math.isfinite(v)):
+            raise TuneError(f"{name} {v:g} must be > 0")
+    models = load_models(paths, ats, dt)
+    points = [check(m, tune(m, rule, controller, tau_c, tau_c_factor, dt), dt, tf_s, ms_max) for m in models]
+    variable = models[0].variable
+    sched, note = schedule_eng(points, variable)
+    notes = [note] if note else []
+    fw_error = _limit_error(points, variable, dt, tf_s)
+    qerr = None
+    if fw_error is None:
+        try:
+            fw, qerr = quantisation(sched, dt)
+        except TuneError as e:
+            fw_error = str(e)
+    if qerr is not None and qerr > 0.5:
+        notes.append(f"fixed-point rounding changes a gain by up to {qerr:.2f} % (one shift per column: "
+                     "gains spread over a wide range lose resolution at the small end)")
+    form = FORMS["ideal" if rule == "imc" and controller == "pid" else "series"]
+    return {"rule": rule, "controller": controller, "form": form, "variable": variable,
+            "unit": VARIABLES[variable], "dt_s": dt, "tf_s": tf_s, "ms_max": ms_max,
+            "tau_c_s": tau_c, "tau_c_factor": tau_c_factor, "margins_from": MARGINS_FROM,
+            "ok": all(p["ok"] for p in points), "points": points, "schedule": sched,
+            "quantisation_pct": qerr, "firmware_error": fw_error, "notes": notes}
+
+
+def source_of(res: dict, forced: bool) -> dict:
+    """What goes into the schedule file's informational ``source``."""
+    return {"tool": "rigloop tune", "rule": res["rule"], "controller": res["controller"], "form": res["form"],
+            "tau_c_s": res["tau_c_s"], "tau_c_factor": res["tau_c_factor"], "ms_max": res["ms_max"],
+            "tf_s": res["tf_s"], "dt_s": res["dt_s"], "all_ok": res["ok"], "forced": forced,
+            "points": [{"at": p["at"], "file": p["model"]["file"], "model": p["model"]["type"],
+                        "params": p["model"]["params"], "kp": p["kp"], "ki": p["ki"], "kd": p["kd"],
+                        "ms": p["ms"], "ok": p["ok"]} for p in res["points"]]}
+
+
+def write_schedule(path: Path, res: dict, forced: bool = False) -> dict:
+    """Write the schedule file through ``rigloop.schedule.write`` (the firmware's
+    own validator checks it before it is written)."""
+    from . import schedule
+    try:
+        return schedule.write(Path(path), res["schedule"], res["dt_s"], source_of(res, forced))
+    except ValueError as e:
+        raise TuneError(f"{path}: schedule refused: {e}") from e
+    except OSError as e:
+        raise TuneError(f"{path}: cannot write the schedule: {e.strerror or e}") from e
+
+
+def plot(res: dict, path: Path, models: list[Model] | None = None) -> None:
+    """One PNG: |L| and phase of L, |S| with the Ms limit, and the set-point step
+    of every point, overlaid."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(2, 2, figsize=(11, 7.5))
+    dt, tf_s = res["dt_s"], res["tf_s"]
+    unit = res["unit"]
+    for p, m in zip(res["points"], models or [_model_of(p, res) for p in res["points"]]):
+        loop = make_loop(m, p["kp"], p["ki"], p["kd"], tf_s, dt)
+        w = freq_grid(m, dt, 800, lo_factor=1e-2)
+        L = loop.L(w)
+        lab = f"{res['variable']} = {p['at']:g} {unit}" + ("" if p["ok"] else " (fails)")
+        ax[0, 0].loglog(w, np.abs(L), label=lab)
+        ax[1, 0].semilogx(w, np.degrees(np.unwrap(np.angle(L))), label=lab)
+        ax[0, 1].loglog(w, np.abs(1 / (1 + L)), label=lab)
+        poles = closed_loop_poles(loop)
+        if np.max(np.abs(poles)) < 1:
+            y = step_setpoint(loop, step_horizon(poles, dt, m))
+            ax[1, 1].plot(np.arange(len(y)) * dt, y, label=lab)
+    ax[0, 0].axhline(1, color="k", lw=0.5)
+    ax[0, 0].set(title="loop gain |L|", xlabel="rad/s")
+    ax[1, 0].axhline(-180, color="k", lw=0.5)
+    ax[1, 0].set(title="loop phase (deg)", xlabel="rad/s")
+    ax[0, 1].axhline(res["ms_max"], color="r", ls="--", lw=0.8, label=f"Ms max {res['ms_max']:g}")
+    ax[0, 1].set(title="sensitivity |S|", xlabel="rad/s")
+    ax[1, 1].axhline(1 + SETTLE_BAND, color="k", lw=0.4, ls=":")
+    ax[1, 1].axhline(1 - SETTLE_BAND, color="k", lw=0.4, ls=":")
+    ax[1, 1].set(title="set-point step on the model (y/r)", xlabel="s")
+    for a in ax.flat:
+        a.grid(True, which="both", alpha=0.3)
+        a.legend(fontsize=7)
+    fig.suptitle(f"rigloop tune: {res['rule']} {res['controller'].upper()}, dt = {dt:g} s, tf = {tf_s:g} s "
+                 "(discrete-time loop)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def _model_of(p: dict, res: dict) -> Model:
+    par = p["model"]["params"]
+    return Model(p["model"]["file"], p["model"]["type"], par["K"], par.get("tau", par.get("tau1")),
+                 par.get("tau2", 0.0), par["theta"], p["model"]["ts"], res["variable"], p["at"])
+
+
+def _fmt(v, spec: str) -> str:
+    return "inf" if v is None else format(v, spec)
+
+
+def table(res: dict) -> str:
+    """Human-readable report."""
+    lines = [f"rule {res['rule']}, {res['controller'].upper()}; kc/ti/td in {res['form'].split('(from ')[1][:-1]}; "
+             f"kp/ki/kd parallel, (m/s)/N; dt {res['dt_s']:g} s, tf {res['tf_s']:g} s",
+             "margins: discrete-time loop at dt (ZOH, delay in whole samples); Pade continuous check in --json",
+             f"{res['variable'] + ' [' + res['unit'] + ']':>12} {'kc':>10} {'ti_s':>7} {'td_s':>7} {'kp':>10} "
+             f"{'ki':>10} {'kd':>10} {'tau_c':>7} {'GM':>6} {'PM':>6} {'Ms':>6} {'OS%':>6} {'ts_s':>7}  ok"]
+    for p in res["points"]:
+        lines.append(f"{p['at']:12g} {p['kc']:10.4g} {p['ti_s']:7.4g} {p['td_s']:7.4g} {p['kp']:10.4g} "
+                     f"{p['ki']:10.4g} {p['kd']:10.4g} {p['tau_c']:7.4g} {_fmt(p['gm'], '6.2f')} "
+                     f"{_fmt(p['pm_deg'], '6.1f')} {p['ms']:6.3f} {_fmt(p['overshoot_pct'], '6.1f')} "
+                     f"{_fmt(p['settling_s'], '7.3f')}  {'yes' if p['ok'] else 'NO'}")
+    for p in res["points"]:
+        for n in p["notes"] + ([] if p["ok"] else [p["why"]]):
+            lines.append(f"  {res['variable']} = {p['at']:g}: {n}")
+    lines.extend(f"  {n}" for n in res["notes"])
+    return "\n".join(lines)
+
+
+def add_subparser(sub):
+    p = sub.add_parser("tune", help="PID tuning (SIMC/IMC/lambda) and the WOB gain-schedule file from models",
+                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("models", nargs="+", type=Path, metavar="MODEL.json", help="model files from rigloop sysid --out")
+    p.add_argument("--rule", choices=RULES, default="simc", help="tuning rule (default simc)")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--tau-c", type=float, default=None, metavar="SECONDS",
+                   help="closed-loop time constant tau_c (lambda for imc/lambda), s")
+    g.add_argument("--tau-c-factor", type=float, default=None, metavar="F", help="tau_c = F * theta")
+    p.add_argument("--controller", choices=CONTROLLERS, default="pi", help="pi or pid (default pi)")
+    p.add_argument("--ms-max", type=float, default=1.7, help="requirement Ms <= this (default 1.7)")
+    p.add_argument("--tf-s", type=float, default=0.05, help="derivative filter time constant, s (default 0.05)")
+    p.add_argument("--dt", type=float, default=0.01, help="control period of the firmware, s (default 0.01)")
+    p.add_argument("--schedule-out", type=Path, default=None, metavar="FILE",
+                   help="write the gain-schedule file (e.g. wob_schedule.json) if every point passes")
+    p.add_argument("--force", action="store_true", help="write --schedule-out even if a point fails (exit is still 1)")
+    p.add_argument("--plot", type=Path, default=None, metavar="OUT.png", help="Bode, |S| and step plots")
+    p.add_argument("--json", action="store_true", help="machine-readable result on stdout")
+    p.add_argument("--at", action="append", default=None, metavar="KEY=VALUE",
+                   help="operating point per model file, in order (depth=M or wob=N); overrides the files'")
+    p.set_defaults(func=_do_tune)
+
+
+def _do_tune(args) -> int:
+    try:
+        res = run(args.models, args.rule, args.controller, args.tau_c, args.tau_c_factor, args.ms_max,
+                  args.tf_s, args.dt, args.at)
+        written = None
+        if args.schedule_out and (res["ok"] or args.force) and not res["firmware_error"]:
+            write_schedule(args.schedule_out, res, forced=not res["ok"])
+            written = str(args.schedule_out)
+        if args.plot:
+            plot(res, args.plot)
+    except TuneError as e:
+        print(f"rigloop tune: {e}", file=sys.stderr)
+        return 2
+    res["schedule_file"] = written
+    if args.json:
+        print(json.dumps(res, indent=1))
+    else:
+        print(table(res))
+        if written:
+            print(f"schedule written to {written} ({len(res['schedule']['x'])} breakpoints, {res['variable']})")
+    if res["firmware_error"]:
+        print(f"rigloop tune: {res['firmware_error']}"
+              + (f"; nothing written to {args.schedule_out}" if args.schedule_out else ""), file=sys.stderr)
+        return 2
+    if not res["ok"]:
+        bad = [p for p in res["points"] if not p["ok"]]
+        what = (f"nothing written to {args.schedule_out}; --force writes it anyway" if args.schedule_out and not written
+                else ("written anyway (--force)" if written else "no schedule requested"))
+        print(f"rigloop tune: {len(bad)} of {len(res['points'])} points fail the requirement "
+              f"(Ms <= {res['ms_max']:g}, stable): {what}", file=sys.stderr)
+        return 1
+    return 0
