@@ -7,7 +7,7 @@
 3. ``rigloop tune`` (SIMC) over all models -> ``wob_schedule.json`` for the firmware;
 4. HIL runs of the default column: the scheduled controller against every single
    fixed gain the models suggest (and the hand-tuned default), compared on WOB IAE;
-5. a set-point step (150 -> 180 N) on the HIL in one layer with the scheduled gains:
+5. a set-point step (150 -> 160 N) on the HIL in one layer with the scheduled gains:
    measured overshoot against the overshoot tune predicted on that layer's model.
 
 usage::
@@ -34,7 +34,8 @@ from rigloop_hil import runner, scenario
 
 LAYERS = ("soft_cement", "sandstone", "granular_cement", "limestone_tiles", "asphalt")
 ROCK_TOP_TRAVEL_M = 0.06        # block travel where the bit tags the rock in the default scenario
-MIN_FIT = 90.0                  # models below this validation fit are left out of the schedule
+TAU_C_S = 0.3                   # SIMC closed-loop time constant, the same at every point
+MIN_FIT = 85.0                  # models below this validation fit are left out of the schedule
 
 
 def _cli_json(args: list[str]) -> tuple[int, dict]:
@@ -86,18 +87,28 @@ def fixed_schedule(point: dict, path: Path, tf_s: float = 0.05) -> Path:
     return path
 
 
+STEP_N = 10.0   # N; small, so the loop stays near its operating point
+
+
 def step_test(sched_file: Path, layer: str, out: Path) -> float:
-    """Measured overshoot (% of the step) of a 150 -> 180 N set-point step in ``layer``."""
+    """Measured overshoot (% of the step) of a 150 -> 160 N set-point step in ``layer``
+    (the true WOB: the prediction is for the plant output, not the filtered estimate)."""
     sc = scenario.load(f"ident_{layer}")
     sc.program.ident = []
-    sc.program.changes = [{"t": 30.0, "wob_n": 180.0}]
+    sc.program.changes = [{"t": 30.0, "wob_n": 150.0 + STEP_N}]
     sc.duration_s = 45.0
     sc.schedule_file = str(sched_file)
-    sc.firmware = {"sequence.wob_ramp_n_s": 1e5}         # a true step, as tune predicts it
+    # a true step, as tune predicts it, and no ROP limit taking over (a linear test)
+    sc.firmware = {"sequence.wob_ramp_n_s": 1e5, "limits.rop_max_m_s": 0.02}
+    sc.program.rop_limit_m_s = 0.02
     runner.run(sc, runner.Options(out=out / f"step_{layer}", progress=False))
     rows = _rows(out / f"step_{layer}" / "timeseries.csv")
-    w = [float(r["wob_meas_n"]) for r in rows if 30.0 <= float(r["t_s"]) < 45.0]
-    return max(0.0, (max(w) - 180.0) / 30.0 * 100.0)
+    w = [float(r["wob_n"]) for r in rows if 30.0 <= float(r["t_s"]) < 45.0]
+    sel = {r["selected"] for r in rows if 30.0 <= float(r["t_s"]) < 45.0}
+    if sel != {"1"}:
+        print(f"  note: loops other than WOB drove during the step ({sorted(sel)}): not a linear test",
+              file=sys.stderr)
+    return max(0.0, (max(w) - 150.0 - STEP_N) / STEP_N * 100.0)
 
 
 def main(argv=None) -> int:
@@ -111,7 +122,8 @@ def main(argv=None) -> int:
     models = identify(out)
     print("3. tune (SIMC) -> wob_schedule.json", file=sys.stderr)
     sched = out / "wob_schedule.json"
-    rc, tune = _cli_json(["tune", *map(str, models), "--rule", "simc", "--schedule-out", str(sched), "--json"])
+    rc, tune = _cli_json(["tune", *map(str, models), "--rule", "simc", "--tau-c", str(TAU_C_S),
+                          "--schedule-out", str(sched), "--json"])
     if not sched.exists():
         print(f"tune wrote no schedule (exit {rc}): {json.dumps(tune)[:400]}", file=sys.stderr)
         return 1
