@@ -34,7 +34,7 @@ from rigloop_hil import runner, scenario
 
 LAYERS = ("soft_cement", "sandstone", "granular_cement", "limestone_tiles", "asphalt")
 ROCK_TOP_TRAVEL_M = 0.06        # block travel where the bit tags the rock in the default scenario
-TAU_C_S = 0.3                   # SIMC closed-loop time constant, the same at every point
+MS_TARGET = 1.6                 # SIMC tau_c chosen per point for this Ms: equal robustness everywhere
 MIN_FIT = 85.0                  # models below this validation fit are left out of the schedule
 
 
@@ -90,6 +90,11 @@ def fixed_schedule(point: dict, path: Path, tf_s: float = 0.05) -> Path:
 STEP_N = 10.0   # N; small, so the loop stays near its operating point
 
 
+def _fixed_gains(T, p):
+    """tune.Gains holding point ``p``'s parallel gains (a PI: kc = kp, ti = kp/ki)."""
+    return T.Gains(p["kp"], p["kp"] / p["ki"], 0.0, "series", p.get("tau_c") or 0.0, {}, [])
+
+
 def step_test(sched_file: Path, layer: str, out: Path) -> float:
     """Measured overshoot (% of the step) of a 150 -> 160 N set-point step in ``layer``
     (the true WOB: the prediction is for the plant output, not the filtered estimate)."""
@@ -122,7 +127,7 @@ def main(argv=None) -> int:
     models = identify(out)
     print("3. tune (SIMC) -> wob_schedule.json", file=sys.stderr)
     sched = out / "wob_schedule.json"
-    rc, tune = _cli_json(["tune", *map(str, models), "--rule", "simc", "--tau-c", str(TAU_C_S),
+    rc, tune = _cli_json(["tune", *map(str, models), "--rule", "simc", "--ms-target", str(MS_TARGET),
                           "--schedule-out", str(sched), "--json"])
     if not sched.exists():
         print(f"tune wrote no schedule (exit {rc}): {json.dumps(tune)[:400]}", file=sys.stderr)
@@ -135,13 +140,22 @@ def main(argv=None) -> int:
         results[f"fixed_from_{p['at']:.3f}m"] = run_column(f, out, f"fixed_{p['at']:.3f}")
     table = {k: {"wob_iae": v["wob_iae"], "reached_target": v["reached_target"], "faults": v["faults"],
                  "twist_off": v["twist_off"], "time_s": v["sim_time_s"]} for k, v in results.items()}
-    fixed = {k: v for k, v in table.items() if k != "scheduled" and v["reached_target"] and not v["faults"]}
+    # a fixed gain competes only if it meets the same requirement (Ms <= 1.7) on every model
+    from rigloop import tune as T
+    mods = T.load_models(models)
+    for p in tune["points"]:
+        worst = max(T.check(m, _fixed_gains(T, p), 0.01, 0.05, 1.7)["ms"] or float("inf") for m in mods)
+        table[f"fixed_from_{p['at']:.3f}m"]["worst_ms"] = round(worst, 3)
+        table[f"fixed_from_{p['at']:.3f}m"]["robust"] = worst <= 1.7
+    fixed = {k: v for k, v in table.items() if k != "scheduled" and v["reached_target"] and not v["faults"]
+             and v.get("robust", True)}
     best = min(fixed, key=lambda k: fixed[k]["wob_iae"])
     sched_iae = table["scheduled"]["wob_iae"]
     gain = 100.0 * (1 - sched_iae / fixed[best]["wob_iae"])
     for k, v in table.items():
         print(f"  {k:24s} WOB IAE {v['wob_iae']:9.1f} N*s, reached {v['reached_target']}, faults "
-              f"{[f['code'] for f in v['faults']]}", file=sys.stderr)
+              f"{[f['code'] for f in v['faults']]}" + (f", worst Ms over the models {v['worst_ms']}"
+                                                      if "worst_ms" in v else ""), file=sys.stderr)
     print(f"  schedule vs best fixed ({best}): {gain:.1f} % lower IAE", file=sys.stderr)
     print("5. set-point step on the HIL vs tune's prediction", file=sys.stderr)
     soft = min(tune["points"], key=lambda p: p["at"])

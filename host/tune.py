@@ -738,9 +738,34 @@ def quantisation(sched: dict, dt: float) -> tuple[dict, float]:
 
 # --------------------------------------------------------------------------- run
 
+def tau_c_for_ms(m: Model, ms_target: float, rule: str, controller: str, dt: float, tf_s: float) -> float:
+    """The tightest tau_c (s) whose loop, checked as :func:`check` does, has
+    Ms <= ``ms_target``: bisection on log(tau_c) between dt/2 and 50*(tau + theta).
+    Equal robustness at every operating point is what makes a schedule worth having:
+    each point gets the fastest loop the requirement allows.  Raises TuneError when
+    even the slowest candidate misses the target."""
+    def ms_of(tc: float) -> float:
+        r = check(m, tune(m, rule, controller, tc, None, dt), dt, tf_s, ms_target)
+        return r["ms"] if r["stable"] and r["ms"] is not None else math.inf
+    lo, hi = 0.5 * dt, 50.0 * (m.tau1 + m.tau2 + m.theta)
+    if ms_of(hi) > ms_target:
+        raise TuneError(f"{m.file}: no tau_c up to {hi:.3g} s reaches Ms <= {ms_target:g}")
+    if ms_of(lo) <= ms_target:
+        return lo
+    for _ in range(40):
+        mid = math.sqrt(lo * hi)
+        if ms_of(mid) <= ms_target:
+            hi = mid
+        else:
+            lo = mid
+        if hi / lo < 1.002:
+            break
+    return hi
+
+
 def run(paths: list[Path], rule: str = "simc", controller: str = "pi", tau_c: float | None = None,
         tau_c_factor: float | None = None, ms_max: float = 1.7, tf_s: float = 0.05, dt: float = 0.01,
-        ats: list[str] | None = None) -> dict:
+        ats: list[str] | None = None, ms_target: float | None = None) -> dict:
     """Tune and check every model; the ``--json`` document (without ``schedule_file``).
 
     Raises
@@ -758,7 +783,19 @@ def run(paths: list[Path], rule: str = "simc", controller: str = "pi", tau_c: fl
         if v is not None and not (v > 0 and math.isfinite(v)):
             raise TuneError(f"{name} {v:g} must be > 0")
     models = load_models(paths, ats, dt)
-    points = [check(m, tune(m, rule, controller, tau_c, tau_c_factor, dt), dt, tf_s, ms_max) for m in models]
+    if ms_target is not None:
+        if not 1.0 < ms_target <= ms_max:
+            raise TuneError(f"--ms-target {ms_target:g} must be within 1..--ms-max ({ms_max:g})")
+        if tau_c is not None or tau_c_factor is not None:
+            raise TuneError("--ms-target chooses tau_c itself: give it without --tau-c/--tau-c-factor")
+        points = []
+        for m in models:
+            tc = tau_c_for_ms(m, ms_target, rule, controller, dt, tf_s)
+            pt = check(m, tune(m, rule, controller, tc, None, dt), dt, tf_s, ms_max)
+            pt["tau_c_chosen_s"] = tc
+            points.append(pt)
+    else:
+        points = [check(m, tune(m, rule, controller, tau_c, tau_c_factor, dt), dt, tf_s, ms_max) for m in models]
     variable = models[0].variable
     sched, note = schedule_eng(points, variable)
     notes = [note] if note else []
@@ -775,7 +812,7 @@ def run(paths: list[Path], rule: str = "simc", controller: str = "pi", tau_c: fl
     form = FORMS["ideal" if rule == "imc" and controller == "pid" else "series"]
     return {"rule": rule, "controller": controller, "form": form, "variable": variable,
             "unit": VARIABLES[variable], "dt_s": dt, "tf_s": tf_s, "ms_max": ms_max,
-            "tau_c_s": tau_c, "tau_c_factor": tau_c_factor, "margins_from": MARGINS_FROM,
+            "tau_c_s": tau_c, "tau_c_factor": tau_c_factor, "ms_target": ms_target, "margins_from": MARGINS_FROM,
             "ok": all(p["ok"] for p in points), "points": points, "schedule": sched,
             "quantisation_pct": qerr, "firmware_error": fw_error, "notes": notes}
 
@@ -880,6 +917,8 @@ def add_subparser(sub):
     g.add_argument("--tau-c", type=float, default=None, metavar="SECONDS",
                    help="closed-loop time constant tau_c (lambda for imc/lambda), s")
     g.add_argument("--tau-c-factor", type=float, default=None, metavar="F", help="tau_c = F * theta")
+    g.add_argument("--ms-target", type=float, default=None, metavar="MS",
+                   help="choose tau_c per point so that Ms equals this (<= --ms-max): equal robustness everywhere")
     p.add_argument("--controller", choices=CONTROLLERS, default="pi", help="pi or pid (default pi)")
     p.add_argument("--ms-max", type=float, default=1.7, help="requirement Ms <= this (default 1.7)")
     p.add_argument("--tf-s", type=float, default=0.05, help="derivative filter time constant, s (default 0.05)")
@@ -897,7 +936,7 @@ def add_subparser(sub):
 def _do_tune(args) -> int:
     try:
         res = run(args.models, args.rule, args.controller, args.tau_c, args.tau_c_factor, args.ms_max,
-                  args.tf_s, args.dt, args.at)
+                  args.tf_s, args.dt, args.at, args.ms_target)
         written = None
         if args.schedule_out and (res["ok"] or args.force) and not res["firmware_error"]:
             write_schedule(args.schedule_out, res, forced=not res["ok"])
