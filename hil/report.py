@@ -6,7 +6,10 @@ Metric definitions (all over the auto-driller's DRILL step, from true plant valu
   sequencer's DRILL step in state DRILLING; HOLD, which keeps the step, is excluded).
 - ``mse_avg_pa``: energy per volume, (sum W*ROP*dt + sum TOB*omega_bit*dt) /
   (bit area * depth drilled) - Teale's MSE averaged the way energy adds up.
-- ``wob_iae``: integral of |WOB set point - WOB| (N*s) while the WOB loop drives.
+- ``wob_iae``: integral of |WOB set point - WOB| (N*s) over the whole DRILL step,
+  whichever loop drives - a controller whose oscillations hand the command to the
+  ROP or torque loop is not excused for that time.  ``wob_loop_pct`` is the share of
+  DRILL time the WOB loop drove.
 - ``wob_overshoot_pct`` / ``wob_settle_s``: the first WOB approach after tagging
   bottom, i.e. from the start of DRILL to the first set-point change or layer
   boundary: peak WOB above the set point in % of it, and the time until WOB stays
@@ -67,7 +70,8 @@ def metrics(log: Log, layer_names: list[str], boundaries_m: list[float], area_m2
             sp_changes: list[float]) -> dict:
     a = log.arrays()
     if len(log) == 0:
-        return {"rop_avg_m_per_h": 0.0, "mse_avg_pa": None, "wob_iae": 0.0, "wob_overshoot_pct": None,
+        return {"rop_avg_m_per_h": 0.0, "mse_avg_pa": None, "wob_iae": 0.0, "wob_loop_pct": None,
+                "wob_overshoot_pct": None,
                 "wob_settle_s": None, "time_per_layer_s": {}, "stick_slip_index_max": None}
     drill = (a["seq"] == SEQ_DRILL) & (a["state"] == STATE_DRILLING)   # HOLD keeps seq = DRILL
     t = a["t_s"]
@@ -81,7 +85,8 @@ def metrics(log: Log, layer_names: list[str], boundaries_m: list[float], area_m2
         energy = float(np.sum((a["wob_n"] * a["rop_m_s"] + a["tob_nm"] * omega)[drill]) * dt)
         out["mse_avg_pa"] = _f(energy / (area_m2 * dh), 0) if dh > 1e-6 else None
         wsel = drill & (a["selected"] == SEL_WOB)
-        out["wob_iae"] = _f(float(np.sum(np.abs(a["wob_sp_n"] - a["wob_n"])[wsel]) * dt), 2)
+        out["wob_iae"] = _f(float(np.sum(np.abs(a["wob_sp_n"] - a["wob_n"])[drill]) * dt), 2)
+        out["wob_loop_pct"] = _f(100.0 * float(np.sum(wsel)) / max(1, int(np.sum(drill))), 1)
         # first approach segment
         t0 = t[idx[0]]
         h0 = a["hole_depth_m"][idx[0]]
@@ -121,7 +126,8 @@ def metrics(log: Log, layer_names: list[str], boundaries_m: list[float], area_m2
                 ssi.append((float(np.max(seg_rpm)) - float(np.min(seg_rpm))) / (2 * mean))
         out["stick_slip_index_max"] = _f(max(ssi), 3) if ssi else None
     else:
-        out.update({"rop_avg_m_per_h": 0.0, "mse_avg_pa": None, "wob_iae": 0.0, "wob_overshoot_pct": None,
+        out.update({"rop_avg_m_per_h": 0.0, "mse_avg_pa": None, "wob_iae": 0.0, "wob_loop_pct": None,
+                    "wob_overshoot_pct": None,
                     "wob_settle_s": None, "time_per_layer_s": {}, "stick_slip_index_max": None})
     return out
 
