@@ -333,3 +333,29 @@ def test_schema_rejects_values_that_would_break_the_plant():
                 {"faults": [{"kind": "spikes", "sensor": "tacho", "t": 1.0}]}):
         with pytest.raises(scenario.ScenarioError):
             scenario.parse(bad)
+
+
+def test_identification_to_schedule_chain(tmp_path, capsys):
+    """The issue-4 tool chain on one layer: an identification run on the HIL, sysid
+    on what the controller logged, tune with equal robustness, the schedule loaded
+    by the firmware in a HIL run."""
+    s = _run(scenario.load("ident_soft_cement"), out=tmp_path / "id")
+    assert s["ident_samples"] == 2000 and s["faults"] == []
+    model = tmp_path / "soft.json"
+    assert cli(["sysid", str(tmp_path / "id" / "ident.csv"), "--time", "t_s", "--input", "vel_cmd_m_s",
+                "--output", "wob_n", "--model", "fopdt", "--detrend", "mean", "--estimate", "0:1000",
+                "--validate", "1000:", "--operating-point", "depth=0.04", "--out", str(model)]) == 0
+    m = json.loads(model.read_text())
+    assert m["fit_percent"] > 85
+    # K/tau is the WOB loop's stiffness: the line (~17 kN/m at this depth) in series with the stiff rest
+    assert 14e3 < m["params"]["K"] / m["params"]["tau"] < 20e3
+    sched = tmp_path / "wob.json"
+    assert cli(["tune", str(model), "--ms-target", "1.6", "--schedule-out", str(sched)]) == 0
+    capsys.readouterr()
+    sc = scenario.load(str(SHORT))
+    sc.schedule_file = str(sched)
+    r = _run(sc)
+    assert r["reached_target"] and r["faults"] == []
+    plain = _run(scenario.load(str(SHORT)))
+    assert r["command_digest"] != plain["command_digest"]        # the schedule is what ran
+    assert r["wob_iae"] < plain["wob_iae"]                        # and it tracks better than the hand tuning

@@ -399,3 +399,28 @@ def test_bad_sets_of_files_and_options(tmp_path, capsys):
     with pytest.raises(SystemExit) as e:   # argparse: tau_c and its factor exclude each other
         cli.main(["tune", str(a), "--tau-c", "1", "--tau-c-factor", "2"])
     assert e.value.code == 2
+
+
+# ---------------------------------------------------------------- --ms-target
+
+def test_ms_target_gives_each_point_the_requested_robustness(tmp_path, capsys):
+    a = write_model(tmp_path / "a.json", at={"depth": 0.05}, K=2.0e4, tau=0.5, theta=0.03)
+    b = write_model(tmp_path / "b.json", at={"depth": 0.30}, K=8.0e4, tau=4.0, theta=0.03)
+    rc, out, err = tune_cli(capsys, a, b, "--ms-target", "1.5", "--json")
+    assert rc == 0, err
+    res = json.loads(out)
+    for p in res["points"]:
+        assert p["ms"] == pytest.approx(1.5, abs=0.01)              # bisection lands on the target
+        assert p["ok"] and p["tau_c_chosen_s"] > 0
+    # a stiffer loop (K/tau larger) gets the smaller gain, as a schedule should
+    kp = {p["at"]: p["kp"] for p in res["points"]}
+    assert kp[0.05] < kp[0.30]
+
+
+def test_ms_target_conflicts_and_range(tmp_path, capsys):
+    a = write_model(tmp_path / "a.json")
+    with pytest.raises(SystemExit) as e:                                             # argparse: exclusive
+        tune_cli(capsys, a, "--ms-target", "1.5", "--tau-c", "0.1")
+    assert e.value.code == 2
+    rc, _, err = tune_cli(capsys, a, "--ms-target", "1.9")
+    assert rc == 2 and "--ms-target" in err
