@@ -42,7 +42,6 @@ from pathlib import Path
 import can
 import serial
 
-from rigloop import paths
 from rigloop.serial_link import FrameDecoder, encode_frame
 
 from .fwimport import module

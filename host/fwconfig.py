@@ -153,7 +153,6 @@ def to_firmware(eng: dict) -> dict:
     dn_per_count = lc["full_scale_n"] * 10.0 / lc["counts_full_scale"]
     gm, gs = gain_from_float(dn_per_count)
     L, S, Q = e["limits"], e["safety"], e["sequence"]
-    steps = lambda s: max(1, _i(s / dt))  # noqa: E731
     ms = lambda s: _i(s * 1000)  # noqa: E731
     fw_sched = schedule_to_firmware(e["wob_pid"], dt)
 

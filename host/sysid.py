@@ -922,7 +922,6 @@ def fit_process(spec: ModelSpec, u, y, ts: float, est: tuple, init: str, delay: 
     SysidError
         The optimiser stops without converging, or the residual is not finite.
     """
-    from scipy.optimize import least_squares
     a0, b0 = est
     n = b0 - a0
     dur = n * ts
@@ -1035,7 +1034,6 @@ def fit_tf(spec: ModelSpec, u, y, ts: float, est: tuple, init: str, delay: float
     by ``least_squares`` as for the process models.  Standard errors of ``den`` by the
     delta method through the factor parameters (leading 1: 0).
     """
-    from scipy.optimize import least_squares
     a0, b0 = est
     n = b0 - a0
     dur = n * ts
