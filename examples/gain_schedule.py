@@ -34,6 +34,7 @@ from rigloop_hil import runner, scenario
 
 LAYERS = ("soft_cement", "sandstone", "granular_cement", "limestone_tiles", "asphalt")
 ROCK_TOP_TRAVEL_M = 0.06        # block travel where the bit tags the rock in the default scenario
+DELAY_S = 0.06                  # known loop delay: one step + hold + the WOB estimate's 50 ms filter
 MS_TARGET = 1.6                 # SIMC tau_c chosen per point for this Ms: equal robustness everywhere
 MIN_FIT = 85.0                  # models below this validation fit are left out of the schedule
 
@@ -62,7 +63,8 @@ def identify(out: Path) -> list[Path]:
         rc, m = _cli_json(["sysid", str(d / "ident.csv"), "--time", "t_s", "--input", "vel_cmd_m_s",
                            "--output", "wob_n", "--model", "fopdt", "--detrend", "mean",
                            "--estimate", f"0:{n // 2}", "--validate", f"{n // 2}:",
-                           "--operating-point", f"depth={depth:.4f}", "--out", str(model), "--json"])
+                           "--operating-point", f"depth={depth:.4f}", "--out", str(model), "--json"]
+                          + (["--delay", str(DELAY_S)] if DELAY_S else []))
         fit = m.get("fit_percent", 0.0)
         print(f"  {layer:16s} depth {depth:.3f} m: K {m.get('params', {}).get('K', 0):.4g} N/(m/s), "
               f"tau {m.get('params', {}).get('tau', 0):.3f} s, theta {m.get('params', {}).get('theta', 0):.3f} s,"
