@@ -45,7 +45,7 @@ class RigIO:
         if r.torque_ok:
             out.append(_frame(M.ID_TOP_DRIVE_FB, M.DLC_TOP_DRIVE_FB,
                               a=(M.SURFACE_TORQUE, int(round(r.torque_nm * 100))),
-                              b=(M.MOTOR_CURRENT, int(round(r.current_a * 100))), c=(M.TOP_DRIVE_SEQ, s)))
+                              b=(M.MOTOR_CURRENT, int(round(r.current_a * 10))), c=(M.TOP_DRIVE_SEQ, s)))
         out.append(_frame(M.ID_RIG_IO, M.DLC_RIG_IO, a=(M.ESTOP, r.estop), b=(M.RIG_IOSEQ, s)))
         return out
 

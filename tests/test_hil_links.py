@@ -56,3 +56,23 @@ def test_unusable_transports_are_clear_errors():
         links.open_bus("no_such_interface", "x")
     with pytest.raises(links.LinkError, match="pyserial URLs"):
         links.open_serial("nosuchscheme://x")
+
+
+def test_rig_frames_decode_with_cantools_at_field_scale():
+    """The rig I/O's frames carry field-scale values (0.9 MN hook load counts, 1.2 kA
+    motor current, 20 kN*m torque) without saturating, checked by cantools."""
+    from pathlib import Path
+
+    import cantools
+
+    from rigloop_hil.rigio import RigIO
+    from rigloop_hil.sensors import Reading
+    db = cantools.database.load_file(str(Path(__file__).resolve().parents[1] / "firmware" / "lib" / "rig.dbc"))
+    r = Reading(hook_counts=3_020_000, travel_m=12.3456, pulses=77, period_s=0.5, torque_nm=20_000.0,
+                current_a=1234.5, estop=0)
+    got = {db.get_message_by_frame_id(fid).name: db.decode_message(fid, data) for fid, data in RigIO().frames(r)}
+    assert got["HookLoad"]["HookLoadCounts"] == 3_020_000
+    assert got["BlockPosition"]["BlockTravel"] == pytest.approx(12.3456, abs=1e-4)
+    assert got["Tacho"]["PulsePeriod"] == pytest.approx(0.5, abs=1e-6)
+    assert got["TopDriveFb"]["SurfaceTorque"] == pytest.approx(20_000.0, abs=0.01)
+    assert got["TopDriveFb"]["MotorCurrent"] == pytest.approx(1234.5, abs=0.05)

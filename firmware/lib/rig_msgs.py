@@ -40,7 +40,7 @@ TACHO_SEQ = const(552)  # bits 40+8, unsigned, scale 1
 ID_TOP_DRIVE_FB = const(0x103)
 DLC_TOP_DRIVE_FB = const(8)
 SURFACE_TORQUE = const(3584)  # bits 0+24, signed, scale 0.01 N.m
-MOTOR_CURRENT = const(3096)  # bits 24+16, signed, scale 0.01 A
+MOTOR_CURRENT = const(3096)  # bits 24+16, signed, scale 0.1 A
 DRIVE_FAULT = const(104)  # bits 40+1, unsigned, scale 1
 TOP_DRIVE_SEQ = const(560)  # bits 48+8, unsigned, scale 1
 
