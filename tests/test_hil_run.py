@@ -224,6 +224,7 @@ def test_serve_drives_a_board_on_its_own_clock_over_a_serial_port(capsys):
                   "--no-progress"])
     finally:
         board.close()
+        board.cleanup()
     s = json.loads(capsys.readouterr().out)
     assert s["link"] == "board/serial" and s["realtime"]
     assert s["link_stats"]["frames_from_ctrl"] > 300        # ~100 Hz of commands and status
