@@ -54,10 +54,10 @@ _MAIN_VBOARD = ('"""Thin entry point of the virtual board: attach the rig contro
 
 BOARDS = {
     "stm32": BoardProfile("stm32", 100 * 1024, _MAIN_HW, ("pyboard",)),    # pyboard internal flash FS
-    "rp2": BoardProfile("rp2", 1024 * 1024, _MAIN_HW, ("rp2",)),
     "vboard": BoardProfile("vboard", 1000 * 4096, _MAIN_VBOARD, ("webassembly",)),
 }
-MAINS = {"rig_controller": {"stm32": _MAIN_HW, "rp2": _MAIN_HW, "vboard": _MAIN_VBOARD}}
+# rp2 and other machine-based ports need a board layer on `machine` (rc_board is pyb-only)
+MAINS = {"rig_controller": {"stm32": _MAIN_HW, "vboard": _MAIN_VBOARD}}
 _IMPORT = re.compile(r"^\s*(?:from\s+([A-Za-z_][A-Za-z0-9_]*)\s+import|import\s+([A-Za-z_][A-Za-z0-9_, ]*))", re.M)
 
 
@@ -137,6 +137,9 @@ def build(target: str, board: str = "stm32", out: Path | None = None, configs: l
     prof = BOARDS[board]
     out = out or Path("build") / f"{target}-{board}"
     if out.exists():
+        if not out.is_dir() or (any(out.iterdir()) and not (out / "manifest.json").exists()):
+            raise BuildError(f"--out {out} exists and is not an earlier build (no manifest.json): "
+                             "choose an empty or new directory")
         shutil.rmtree(out)
     (out / "lib").mkdir(parents=True)
     main_src = MAINS[target][board]

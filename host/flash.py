@@ -131,13 +131,19 @@ def _ensure_dirs(t, files: list[str]) -> None:
 
 
 def _replace_all(t, moves: list[tuple[str, str, str | None]]) -> None:
-    """Rename each (tmp, final, backup) in one command; backup keeps the previous file."""
+    """Swap each (tmp, final, backup) into place in one command.  The previous file is
+    *copied* to the backup (so the final name never goes missing for a config), then
+    ``os.rename(tmp, final)`` replaces it in one step where the filesystem allows it
+    (littlefs); on filesystems that refuse to rename over a file (FAT) the old file
+    is removed first - a window of one rename."""
     t.exec("import os\n"
-           "def _rl_rm(p):\n try:\n  os.remove(p)\n except OSError:\n  pass\n"
+           "def _rl_cp(a, b):\n try:\n  with open(a, 'rb') as f, open(b, 'wb') as g:\n"
+           "   while True:\n    c = f.read(1024)\n    if not c:\n     break\n    g.write(c)\n"
+           " except OSError:\n  pass\n"
            "for src, dst, bak in %r:\n"
-           " if bak:\n  _rl_rm(bak)\n  try:\n   os.rename(dst, bak)\n  except OSError:\n   pass\n"
-           " else:\n  _rl_rm(dst)\n"
-           " os.rename(src, dst)\n" % (moves,))
+           " if bak:\n  _rl_cp(dst, bak)\n"
+           " try:\n  os.rename(src, dst)\n"
+           " except OSError:\n  os.remove(dst)\n  os.rename(src, dst)\n" % (moves,))
 
 
 def _soft_reset_and_wait(t, timeout: float) -> tuple[bool, str]:
@@ -157,10 +163,33 @@ def _soft_reset_and_wait(t, timeout: float) -> tuple[bool, str]:
     return False, ""
 
 
+KNOWN_FILES = {"rig_config.json": "the rig controller config (rigloop config make)",
+               "wob_schedule.json": "the WOB gain schedule (rigloop tune --schedule-out)"}
+
+
+def check_configs(configs: list[Path]) -> None:
+    """Validate each file the firmware reads with the firmware's own checks, before
+    anything is written; refuse names the firmware would never read."""
+    import json as _json
+    from . import config_cmd, schedule
+    for c in configs:
+        if c.name not in KNOWN_FILES:
+            raise FlashError(f"{c}: the firmware reads only {', '.join(KNOWN_FILES)}; rename the file "
+                             "(or it would sit on the board unused)")
+        try:
+            if c.name == "rig_config.json":
+                config_cmd.firmware_validate(_json.loads(c.read_text()))
+            else:
+                schedule.read(c)
+        except (ValueError, OSError, UnicodeDecodeError) as e:
+            raise FlashError(f"{c}: refused before flashing: {e}") from e
+
+
 def flash(target: str, port: str, configs: list[Path] | None = None, dry_run: bool = False,
           board: str | None = None, config_only: bool = False, baud: int = 115200,
           boot_timeout: float = 15.0, raw_repl_timeout: float = 5.0) -> dict:
     configs = configs or []
+    check_configs(configs)
     t = _transport(port, baud)
     try:
         try:
@@ -227,9 +256,29 @@ def flash(target: str, port: str, configs: list[Path] | None = None, dry_run: bo
             res["verified"] = not bad
             res["mismatched"] = bad
         booted, banner = _soft_reset_and_wait(t, boot_timeout)
-        res["booted"] = booted
+        from . import __version__
+        res["booted"] = booted and f"rigloop-rc {__version__}" in banner
         res["boot_banner"] = banner
+        problems = []
+        if booted and not res["booted"]:
+            problems.append(f"the board runs another firmware version ({banner!r}, expected {__version__})")
+        for bad in ("invalid file", "REFUSED"):
+            if bad in banner:
+                problems.append(f"the firmware refused a pushed file at boot: {banner!r}")
+        res["boot_problems"] = problems
+        if problems:
+            res["booted"] = False
         return res
+    except FlashError:
+        raise
+    except Exception as e:  # noqa: BLE001 - serial/transport errors from mpremote and pyserial
+        from mpremote.transport import TransportError
+        import serial
+        if isinstance(e, (TransportError, serial.SerialException, OSError)):
+            raise FlashError(f"{port}: the connection failed during the flash ({type(e).__name__}: {e}). "
+                             "Reconnect and flash again: files are swapped in only after all copies are "
+                             "verified, so an interrupted copy leaves the previous firmware in place") from e
+        raise
     finally:
         try:
             t.close()

@@ -219,3 +219,35 @@ def test_hil_drives_the_flashed_board_with_the_cpython_digest(vboard, capsys):
     cpython = json.loads(capsys.readouterr().out)
     assert on_board["link"] == "micropython/serial(port)" and on_board["reached_target"]
     assert on_board["command_digest"] == cpython["command_digest"]
+
+
+def test_build_refuses_to_wipe_a_directory_that_is_not_a_build(tmp_path, capsys):
+    keep = tmp_path / "precious"
+    keep.mkdir()
+    (keep / "thesis.tex").write_text("x")
+    assert cli(["build", "rig_controller", "--out", str(keep)]) == 2
+    assert (keep / "thesis.tex").exists() and "not an earlier build" in capsys.readouterr().err
+
+
+def test_flash_checks_pushed_files_before_writing(vboard, tmp_path, capsys):
+    repl, _, _ = vboard
+    odd = tmp_path / "my_config.json"
+    odd.write_text("{}")
+    assert cli(["flash", "rig_controller", "--port", repl, "--config", str(odd)]) == 2
+    assert "reads only" in capsys.readouterr().err
+    bad = tmp_path / "rig_config.json"
+    bad.write_text('{"version": 1}')
+    assert cli(["flash", "rig_controller", "--port", repl, "--config", str(bad)]) == 2
+    assert "refused before flashing" in capsys.readouterr().err
+
+
+def test_a_dropped_connection_is_a_clear_error(vboard, monkeypatch, capsys, changed_firmware):
+    repl, _, _ = vboard
+    changed_firmware("pid.py")
+
+    def broken(t, path, data):
+        raise OSError(32, "Broken pipe")
+    monkeypatch.setattr(F, "write_file", broken)
+    assert cli(["flash", "rig_controller", "--port", repl]) == 2
+    err = capsys.readouterr().err
+    assert "connection failed" in err and "Traceback" not in err

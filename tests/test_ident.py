@@ -140,3 +140,40 @@ def test_parity_vectors_cover_the_ident_mode():
     r = mp.run_cpython("rig_controller", "import rc_conformance\nrc_conformance.run(900, False)\n")
     seqs = {int(line.split()[4]) for line in r.stdout.splitlines()}
     assert C.SEQ_IDENT in seqs and C.SEQ_DRILL in seqs
+
+
+def test_long_chirp_allocation_free_on_micropython_and_slow_chirp_refused():
+    script = r"""
+import micropython, siggen
+g = siggen.SigGen()
+g.start(siggen.CHIRP, 6000, 50, 10000)
+def run():
+    micropython.heap_lock()
+    try:
+        for i in range(6000):
+            g.next()
+    finally:
+        micropython.heap_unlock()
+try:
+    run(); print("ok", g.k)
+except MemoryError:
+    print("alloc", g.k)
+try:
+    g.start(siggen.CHIRP, 65535, 1, 10000); print("accepted")
+except ValueError:
+    print("refused")
+"""
+    r = mp.run_micropython("rig_controller", script)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == ["ok", "6000", "refused"]
+
+
+def test_ident_settings_are_guarded(rig):
+    assert _config(rig, IdentKp=0.00127)["AckResult"] == C.ACK_OK                 # the DBC's top value
+    assert rig.ctrl.set_ident(1, 1, 500, 300, 5, 40000) == C.ACK_OUT_OF_RANGE      # mantissa >= 2**15
+    _drilling(rig)
+    assert _config(rig)["AckResult"] == C.ACK_OK
+    assert rig.command("IDENT")["AckResult"] == C.ACK_OK
+    amp = rig.ctrl.id_amp
+    assert _config(rig, IdentAmp=0.002)["AckResult"] == C.ACK_BAD_STATE            # a run keeps its settings
+    assert rig.ctrl.id_amp == amp

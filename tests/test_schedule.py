@@ -113,3 +113,12 @@ def test_a_board_with_a_corrupted_schedule_warns_and_keeps_drilling(tmp_path):
     # the HIL itself refuses the same file up front, with the firmware's reason
     with pytest.raises(ValueError, match="checksum mismatch"):
         runner.firmware_config(_sched_scenario(tmp_path, bad))
+
+
+def test_a_file_the_controller_would_refuse_is_refused_by_validate(tmp_path):
+    """More breakpoints than the controller's table holds: validate must refuse it
+    (rather than let the board raise at boot)."""
+    e = {"variable": "depth", "x": [i * 0.01 for i in range(17)], "kp": [1e-4] * 17, "ki": [3e-5] * 17,
+         "kd": [0.0] * 17, "tf_s": [0.05] * 17}
+    with pytest.raises(ValueError):
+        schedule.write(tmp_path / "s.json", e, 0.01)

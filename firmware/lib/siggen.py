@@ -64,6 +64,7 @@ class SigGen:
         self.c_shift = 24
         self.phase = 0
         self.fade = 1
+        self.fade_q = 0x800000
 
     def start(self, kind, n_steps, param, dt_us):
         """``param``: STEP - steps of zero before the step; PRBS - steps per bit;
@@ -81,6 +82,7 @@ class SigGen:
         self.bit = 1
         self.phase = 0
         self.fade = n_steps // 10 if n_steps >= 20 else 1
+        self.fade_q = 0x800000 // self.fade      # fade phase step: keeps k * step < 2**30
         if kind == PRBS and param < 1:
             raise ValueError("param")
         if kind == CHIRP:
@@ -103,6 +105,10 @@ class SigGen:
                 sh -= 1
             self.c_m = m
             self.c_shift = sh
+            # the per-step growth f*c is floored: below ~16 units it would not sweep at
+            # all (a long or slow chirp) - refuse rather than run a wrong signal
+            if mulsh(self.f_q28, m, sh) < 16:
+                raise ValueError("chirp too slow")
 
     def next(self):
         """The next sample, Q14 of the amplitude; 0 once the run is over."""
@@ -124,7 +130,7 @@ class SigGen:
         self.f_q28 += mulsh(self.f_q28, self.c_m, self.c_shift)
         fd = self.fade
         if k < fd:
-            v = mulsh(v, 8192 - (sin_q14(0x400000 + (k * 0x800000) // fd) >> 1), 14)
+            v = mulsh(v, 8192 - (sin_q14(0x400000 + k * self.fade_q) >> 1), 14)
         elif k >= self.n - fd:
-            v = mulsh(v, 8192 - (sin_q14(0x400000 + ((self.n - 1 - k) * 0x800000) // fd) >> 1), 14)
+            v = mulsh(v, 8192 - (sin_q14(0x400000 + (self.n - 1 - k) * self.fade_q) >> 1), 14)
         return v

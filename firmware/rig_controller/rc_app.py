@@ -319,7 +319,7 @@ class RigController:
                 return ACK_OK
             return ACK_BAD_STATE
         if cmd == CMD_IDENT_STOP:
-            if self.seq == SEQ_IDENT:
+            if self.seq == SEQ_IDENT and st == DRILLING:
                 self._end_ident()
                 return ACK_OK
             return ACK_BAD_STATE
@@ -328,8 +328,12 @@ class RigController:
     def set_ident(self, sig, loop, amp_umps, n_steps, param, kp_q8):
         """IdentConfig: validate and keep the settings for the next CMD_IDENT; returns
         an ACK code (out of range: nothing kept)."""
+        if self.seq == SEQ_IDENT:
+            return ACK_BAD_STATE          # a run in progress keeps its settings
         if sig > 2 or amp_umps <= 0 or amp_umps > self.vel_max or n_steps < 10 or (loop and kp_q8 <= 0):
             return ACK_OUT_OF_RANGE
+        if kp_q8 >= 32768:
+            return ACK_OUT_OF_RANGE       # fx.mulsh takes mantissas below 2**15
         if sig != 0 and param < 1:
             return ACK_OUT_OF_RANGE
         self.id_sig = sig

@@ -90,9 +90,14 @@ def validate(s, dt_us):
         i += 1
     if s.get("crc16") != crc_of(s):
         raise ValueError("checksum mismatch (file corrupted or edited): re-run rigloop tune")
-    return {"variable": s["variable"], "x": s["x"], "kp": s["kp"], "kp_shift": s["kp_shift"],
+    out = {"variable": s["variable"], "x": s["x"], "kp": s["kp"], "kp_shift": s["kp_shift"],
             "ki": s["ki"], "ki_shift": s["ki_shift"], "kd": s["kd"], "kd_shift": s["kd_shift"],
             "d_alpha_q14": s["d_alpha_q14"]}
+    # the controller's own checks (table size, breakpoint range and spacing, filter
+    # weights): a file that passes here can never stop the board from booting
+    from gainsched import GainSchedule
+    GainSchedule(out)
+    return out
 
 
 def load(path, dt_us):

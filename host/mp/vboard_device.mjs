@@ -176,9 +176,10 @@ async function onReplByte(c) {
     return;
   }
   // friendly REPL (line at a time, enough for a human and for tools' probes)
-  if (c === 0x01) { mode = "raw"; rawBuf = []; out("raw REPL; CTRL-B to exit\r\n>"); return; }
+  if (c === 0x01) { mode = "raw"; rawBuf = []; line = ""; out("raw REPL; CTRL-B to exit\r\n>"); return; }
   if (c === 0x03) { line = ""; out("\r\nKeyboardInterrupt\r\n>>> "); return; }
   if (c === 0x04) {
+    if (line !== "") return;     // as on a board: Ctrl-D soft-resets only on an empty line
     out("MPY: soft reboot\r\n");
     await boot(true);
     out(BANNER + ">>> ");
