@@ -114,13 +114,20 @@ def free_bytes(t) -> int:
     return int(out.splitlines()[-1])
 
 
-def remove_leftovers(t) -> list[str]:
-    """Delete ``*.new`` files an interrupted flash left behind; returns their paths."""
+def remove_leftovers(t, modules: list[str] | None = None) -> list[str]:
+    """Delete ``*.new`` files an interrupted flash left behind, and files that would
+    shadow the bundle's modules (``/lib/NAME.py`` beside ``/lib/NAME.mpy``, or
+    ``/NAME.py``/``/NAME.mpy`` in the root, which comes first on sys.path); returns
+    the paths removed."""
     import ast
-    out = t.exec("import os\nr = []\nfor d in ('', 'lib'):\n try:\n  names = os.listdir(d or '/')\n"
-                 " except OSError:\n  continue\n for n in names:\n  if n.endswith('.new'):\n"
-                 "   p = (d + '/' if d else '/') + n\n   os.remove(p if p.startswith('/') else '/' + p)\n"
-                 "   r.append(p if p.startswith('/') else '/' + p)\nprint(repr(r))").decode().strip()
+    shadow = []
+    for m in modules or []:
+        shadow += [f"/lib/{m}.py", f"/{m}.py", f"/{m}.mpy"]
+    out = t.exec("import os\nr = []\n"
+                 "for d in ('/', '/lib'):\n try:\n  names = os.listdir(d)\n except OSError:\n  continue\n"
+                 " for n in names:\n  p = (d.rstrip('/') + '/' + n)\n"
+                 "  if n.endswith('.new') or p in %r:\n   os.remove(p)\n   r.append(p)\n"
+                 "print(repr(r))" % (shadow,)).decode().strip()
     return ast.literal_eval(out.splitlines()[-1])
 
 
@@ -234,7 +241,9 @@ def flash(target: str, port: str, configs: list[Path] | None = None, dry_run: bo
             if dry_run:
                 res.update({"verified": None, "booted": None})
                 return res
-            res["removed_leftovers"] = remove_leftovers(t)
+            mods = [e["path"][len("/lib/"):-len(".mpy")] for e in man["files"]
+                    if e["path"].startswith("/lib/") and e["path"].endswith(".mpy")]
+            res["removed_leftovers"] = remove_leftovers(t, mods)
             need = sum((bundle / p.lstrip("/")).stat().st_size for p, _ in todo)
             free = free_bytes(t)
             if need > free:

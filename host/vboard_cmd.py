@@ -103,11 +103,8 @@ def _do_vboard(args) -> int:
     print(f"rigloop vboard: {args.target} board, filesystem in {flash_dir}; stop with Ctrl-C", file=sys.stderr)
 
     def stop(*_a):
+        # no wait here: the main thread is inside proc.wait(); SystemExit ends it
         proc.terminate()
-        try:
-            proc.wait(5)
-        except subprocess.TimeoutExpired:
-            proc.kill()
         sys.exit(0)
 
     signal.signal(signal.SIGTERM, stop)

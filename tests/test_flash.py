@@ -251,3 +251,16 @@ def test_a_dropped_connection_is_a_clear_error(vboard, monkeypatch, capsys, chan
     assert cli(["flash", "rig_controller", "--port", repl]) == 2
     err = capsys.readouterr().err
     assert "connection failed" in err and "Traceback" not in err
+
+
+def test_files_shadowing_the_bundle_are_removed(vboard, capsys):
+    """A /lib/NAME.py beside the flashed NAME.mpy would win the import: flash removes it."""
+    repl, _, _ = vboard
+    assert cli(["flash", "rig_controller", "--port", repl]) == 0
+    p = _mpremote(repl, "exec", "f = open('/lib/fx.py', 'w'); f.write('BROKEN = 1'); f.close()")
+    assert p.returncode == 0, p.stderr
+    capsys.readouterr()
+    assert cli(["flash", "rig_controller", "--port", repl, "--json"]) == 0
+    r = json.loads(capsys.readouterr().out)
+    assert "/lib/fx.py" in r["removed_leftovers"]
+    assert "fx.py" not in _mpremote(repl, "fs", "ls", ":lib").stdout.split()

@@ -231,19 +231,23 @@ function uartServer() {
   });
 }
 
+// free-running clock: the board's own timer, at the flashed firmware's control period
 let timer = null;
-if (spec.clock === "free") {
-  let next = Date.now();
+function startTimer() {
+  if (spec.clock !== "free" || timer) return;
+  let dt = spec.dt_ms || 10;
+  try { if (board && board.dt_us) dt = board.dt_us / 1000; } catch (e) { /* keep the default */ }
   timer = setInterval(() => {
     if (!board) return;
     try {
       const hex = board.tick();
       if (hex && uartSock) uartSock.write(Buffer.from(hex, "hex"));
     } catch (e) { process.stderr.write("tick error: " + e + "\n"); }
-  }, spec.dt_ms || 10);
+  }, dt);
 }
 
 await boot(true);
+startTimer();
 process.stderr.write(`vboard ready, clock ${spec.clock || "lockstep"}, firmware ${board ? "attached" : "none"}\n`);
 const rs = replServer();
 const us = uartServer();
