@@ -68,7 +68,6 @@ class Console:
         self.nacks: list[dict] = []
         self.cmd_seq = 0
         self.hb = 0
-        self.wob_sp_history: list[tuple[float, float]] = [(0.0, prog.wob_n)]
 
     def silent(self, t: float) -> bool:
         return any(a <= t < b for a, b in self.silent_windows)
@@ -92,8 +91,6 @@ class Console:
                 for key in ("wob_n", "rpm", "rop_limit_m_s"):
                     if key in arg:
                         setattr(self.sp, key, float(arg[key]))
-                if "wob_n" in arg:
-                    self.wob_sp_history.append((t, float(arg["wob_n"])))
                 b = bytearray(M.DLC_SET_POINTS)
                 setsig(b, M.WOB_SP, int(round(self.sp.wob_n * 10)))
                 setsig(b, M.RPM_SP, int(round(self.sp.rpm * 10)))

@@ -305,7 +305,6 @@ class _SerialRig:
     def __init__(self, faults: LinkFaults):
         self.dec = FrameDecoder()
         self.faults = faults
-        self.pending: list[Frame] = []
 
     def wire(self, t: float, frames: list[Frame]) -> bytes:
         return self.faults.bytes(t, b"".join(encode_frame(f, d) for f, d in frames))
@@ -419,10 +418,6 @@ class VBoardProcess:
             self.close()
             self.cleanup()
             raise LinkError(msg)
-
-    @property
-    def port_path(self) -> str:
-        return self.uart
 
     def log_tail(self) -> str:
         """The board's last diagnostic lines (minified JS lines left out)."""

@@ -53,7 +53,6 @@ class Plant:
         e0 = p.bit_mass_kg * G / p.string_k_n_m          # static string stretch
         self.x_bit = self.x_blk + e0
         self.v_bit = 0.0
-        self.x_bit0 = self.x_bit
         self.rock_top = self.x_bit + p.standoff_m        # in bit coordinates
         self.hole = self.rock_top
         # rotation state

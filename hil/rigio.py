@@ -15,9 +15,10 @@ _cp = module("canpack")
 setsig, getsig = _cp.setsig, _cp.getsig
 
 
-def _frame(can_id: int, dlc: int, **sig) -> tuple[int, bytes]:
+def _frame(can_id: int, dlc: int, *signals: tuple[int, int]) -> tuple[int, bytes]:
+    """A frame from (signal spec, raw value) pairs."""
     b = bytearray(dlc)
-    for spec, v in sig.values():
+    for spec, v in signals:
         setsig(b, spec, v)
     return can_id, bytes(b)
 
@@ -32,21 +33,21 @@ class RigIO:
         s = self.seq = (self.seq + 1) & 0xFF
         out = []
         if r.hook_ok:
-            out.append(_frame(M.ID_HOOK_LOAD, M.DLC_HOOK_LOAD, a=(M.HOOK_LOAD_COUNTS, r.hook_counts),
-                              b=(M.HOOK_LOAD_ADC_STATUS, r.hook_status), c=(M.HOOK_LOAD_SEQ, s)))
+            out.append(_frame(M.ID_HOOK_LOAD, M.DLC_HOOK_LOAD, (M.HOOK_LOAD_COUNTS, r.hook_counts),
+                              (M.HOOK_LOAD_ADC_STATUS, r.hook_status), (M.HOOK_LOAD_SEQ, s)))
         if r.block_ok:
             out.append(_frame(M.ID_BLOCK_POSITION, M.DLC_BLOCK_POSITION,
-                              a=(M.BLOCK_TRAVEL, int(round(r.travel_m * 1e4))), b=(M.LIMIT_TOP, r.limit_top),
-                              c=(M.LIMIT_BOTTOM, r.limit_bottom), d=(M.LASER_VALID, r.laser_valid),
-                              e=(M.BLOCK_SEQ, s)))
+                              (M.BLOCK_TRAVEL, int(round(r.travel_m * 1e4))), (M.LIMIT_TOP, r.limit_top),
+                              (M.LIMIT_BOTTOM, r.limit_bottom), (M.LASER_VALID, r.laser_valid),
+                              (M.BLOCK_SEQ, s)))
         if r.tacho_ok:
-            out.append(_frame(M.ID_TACHO, M.DLC_TACHO, a=(M.PULSE_COUNT, r.pulses),
-                              b=(M.PULSE_PERIOD, int(round(r.period_s * 1e6))), c=(M.TACHO_SEQ, s)))
+            out.append(_frame(M.ID_TACHO, M.DLC_TACHO, (M.PULSE_COUNT, r.pulses),
+                              (M.PULSE_PERIOD, int(round(r.period_s * 1e6))), (M.TACHO_SEQ, s)))
         if r.torque_ok:
             out.append(_frame(M.ID_TOP_DRIVE_FB, M.DLC_TOP_DRIVE_FB,
-                              a=(M.SURFACE_TORQUE, int(round(r.torque_nm * 100))),
-                              b=(M.MOTOR_CURRENT, int(round(r.current_a * 10))), c=(M.TOP_DRIVE_SEQ, s)))
-        out.append(_frame(M.ID_RIG_IO, M.DLC_RIG_IO, a=(M.ESTOP, r.estop), b=(M.RIG_IOSEQ, s)))
+                              (M.SURFACE_TORQUE, int(round(r.torque_nm * 100))),
+                              (M.MOTOR_CURRENT, int(round(r.current_a * 10))), (M.TOP_DRIVE_SEQ, s)))
+        out.append(_frame(M.ID_RIG_IO, M.DLC_RIG_IO, (M.ESTOP, r.estop), (M.RIG_IOSEQ, s)))
         return out
 
 

@@ -98,7 +98,8 @@ class Sensors:
         hook = plant.tension + p.hook_offset_n + p.hook_drift_n_s * t + rng.gauss(0.0, p.hook_noise_n)
         status = 0
         r.hook_ok = True
-        for f in self._active("hook_load", t):
+        hook_faults = self._active("hook_load", t)
+        for f in hook_faults:
             if f.kind == "spikes" and rng.random() < f.p:
                 hook += f.magnitude
             elif f.kind == "offset":
@@ -108,14 +109,14 @@ class Sensors:
             counts, status = ADC_MAX, 1
         elif counts <= ADC_MIN:
             counts, status = ADC_MIN, 2
-        for f in self._active("hook_load", t):
+        for f in hook_faults:
             if f.kind == "stuck":
                 counts = self._held.setdefault("hook", Reading(hook_counts=counts)).hook_counts
             elif f.kind == "dropout":
                 r.hook_ok = False
             elif f.kind == "out_of_range":
                 counts, status = ADC_MAX, 3
-        if not any(f.kind == "stuck" for f in self._active("hook_load", t)):
+        if not any(f.kind == "stuck" for f in hook_faults):
             self._held.pop("hook", None)
         r.hook_counts, r.hook_status = counts, status
         # ---- laser ----
@@ -148,7 +149,8 @@ class Sensors:
         self.rev_prev = rev
         r.tacho_ok = True
         pulses, period = self.pulses, self.period
-        for f in self._active("tacho", t):
+        tacho_faults = self._active("tacho", t)
+        for f in tacho_faults:
             if f.kind == "stuck":
                 h = self._held.setdefault("tacho", Reading(pulses=pulses, period_s=period))
                 pulses, period = h.pulses, h.period_s
@@ -156,7 +158,7 @@ class Sensors:
                 period = 16.777215          # the PulsePeriod field's top code: no valid period
             elif f.kind == "dropout":
                 r.tacho_ok = False
-        if not any(f.kind == "stuck" for f in self._active("tacho", t)):
+        if not any(f.kind == "stuck" for f in tacho_faults):
             self._held.pop("tacho", None)
         r.pulses, r.period_s = pulses, min(period, 16.777215)
         # ---- top drive ----

@@ -33,18 +33,8 @@ def _merge(base: dict, over: dict, where: str = "") -> dict:
 
 def firmware_validate(cfg: dict) -> None:
     """Run the firmware validator under CPython; raises ValueError with its message."""
-    import importlib
-    fw = paths.firmware_root()
-    added = [str(fw / "lib"), str(fw / "rig_controller")]
-    old = list(sys.path)
-    sys.path[:0] = added
-    try:
-        rc_config = importlib.import_module("rc_config")
-        gainsched = importlib.import_module("gainsched")
-        rc_config.validate(cfg)
-        gainsched.GainSchedule(cfg["schedule"])
-    finally:
-        sys.path[:] = old
+    paths.firmware_module("rc_config").validate(cfg)
+    paths.firmware_module("gainsched").GainSchedule(cfg["schedule"])
 
 
 def add_subparser(sub):

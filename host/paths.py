@@ -35,6 +35,18 @@ def target_dirs(target: str) -> list[Path]:
     return [root / target, root / "lib"]
 
 
+def firmware_module(name: str, target: str = "rig_controller"):
+    """Import firmware module ``name`` (flat names, as on a board) into this process:
+    the target's directories go on ``sys.path``.  Module names are unique across
+    targets (tests/test_firmware_rules.py), so this is safe."""
+    import importlib
+    import sys
+    for d in target_dirs(target):
+        if str(d) not in sys.path:
+            sys.path.insert(0, str(d))
+    return importlib.import_module(name)
+
+
 def repo_root() -> Path | None:
     """The checkout this package runs from, if any (editable install)."""
     p = Path(__file__).resolve().parents[1]

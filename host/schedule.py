@@ -10,17 +10,11 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from . import fwconfig
+from . import fwconfig, paths
 
 
 def _fw():
-    import importlib
-    import sys
-    from . import paths
-    for d in paths.target_dirs("rig_controller"):
-        if str(d) not in sys.path:
-            sys.path.insert(0, str(d))
-    return importlib.import_module("rc_schedule")
+    return paths.firmware_module("rc_schedule")
 
 
 def make(sched_eng: dict, dt_s: float, source: dict | None = None) -> dict:

@@ -124,14 +124,20 @@ def test_flash_verifies_and_mpremote_lists_the_files(vboard, capsys):
     assert r2["copied"] == [] and r2["verified"] and r2["booted"]
 
 
-def test_a_corrupted_file_on_the_device_is_found_and_replaced(vboard, capsys):
-    repl, _, _ = vboard
+def _tamper_and_reflash(repl, capsys, code: str) -> dict:
+    """Flash, change the device's files with ``code`` (plain mpremote), flash again;
+    returns the second flash's JSON report."""
     assert cli(["flash", "rig_controller", "--port", repl]) == 0
-    p = _mpremote(repl, "exec", "f = open('/lib/fx.mpy', 'wb'); f.write(b'garbage'); f.close()")
+    p = _mpremote(repl, "exec", code)
     assert p.returncode == 0, p.stderr
     capsys.readouterr()
     assert cli(["flash", "rig_controller", "--port", repl, "--json"]) == 0
-    r = json.loads(capsys.readouterr().out)
+    return json.loads(capsys.readouterr().out)
+
+
+def test_a_corrupted_file_on_the_device_is_found_and_replaced(vboard, capsys):
+    repl, _, _ = vboard
+    r = _tamper_and_reflash(repl, capsys, "f = open('/lib/fx.mpy', 'wb'); f.write(b'garbage'); f.close()")
     assert r["copied"] == ["/lib/fx.mpy"] and r["verified"]
 
 
@@ -256,11 +262,6 @@ def test_a_dropped_connection_is_a_clear_error(vboard, monkeypatch, capsys, chan
 def test_files_shadowing_the_bundle_are_removed(vboard, capsys):
     """A /lib/NAME.py beside the flashed NAME.mpy would win the import: flash removes it."""
     repl, _, _ = vboard
-    assert cli(["flash", "rig_controller", "--port", repl]) == 0
-    p = _mpremote(repl, "exec", "f = open('/lib/fx.py', 'w'); f.write('BROKEN = 1'); f.close()")
-    assert p.returncode == 0, p.stderr
-    capsys.readouterr()
-    assert cli(["flash", "rig_controller", "--port", repl, "--json"]) == 0
-    r = json.loads(capsys.readouterr().out)
+    r = _tamper_and_reflash(repl, capsys, "f = open('/lib/fx.py', 'w'); f.write('BROKEN = 1'); f.close()")
     assert "/lib/fx.py" in r["removed_leftovers"]
     assert "fx.py" not in _mpremote(repl, "fs", "ls", ":lib").stdout.split()

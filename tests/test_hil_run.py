@@ -220,7 +220,7 @@ def test_serve_drives_a_board_on_its_own_clock_over_a_serial_port(capsys):
     sc = scenario.load(str(SHORT))
     board = links.VBoardProcess(runner.firmware_config(sc), clock="free")
     try:
-        rc = cli(["hil", "serve", str(SHORT), "--port", board.port_path, "--duration", "4", "--json",
+        rc = cli(["hil", "serve", str(SHORT), "--port", board.uart, "--duration", "4", "--json",
                   "--no-progress"])
     finally:
         board.close()
