@@ -1,8 +1,13 @@
-"""Generate ``firmware/lib/rig_msgs.py`` (message ids, lengths, signal specs and value
-tables) from the DBC, so the firmware packs exactly what cantools decodes.
+"""Generate the firmware's message modules (message ids, lengths, signal specs and value
+tables) from the DBC files, so the firmware packs exactly what cantools decodes:
 
-``rigloop gen msgs`` writes it; ``rigloop gen msgs --check`` exits 1 if the checked-in
-file differs from what the DBC gives (CI runs this through the tests).
+- ``firmware/lib/rig.dbc`` -> ``rig_msgs.py`` (the rig bus, CAN and serial)
+- ``firmware/lib/toolbus.dbc`` -> ``tool_msgs.py`` (the downhole tool bus)
+- ``firmware/lib/shorthop.dbc`` -> ``sh_msgs.py`` (the short-hop payloads, up to 64
+  bytes: *wide* signal specs, see ``canpack``)
+
+``rigloop gen msgs`` writes them; ``rigloop gen msgs --check`` exits 1 if a checked-in
+file differs from what its DBC gives (CI runs this through the tests).
 """
 from __future__ import annotations
 
@@ -23,13 +28,22 @@ def _snake(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9]+", "_", s).upper().strip("_")
 
 
-def render(dbc: Path) -> str:
+# DBC file name -> generated module name, and whether it needs wide signal specs
+GENERATED = {"rig.dbc": ("rig_msgs.py", False), "toolbus.dbc": ("tool_msgs.py", False),
+             "shorthop.dbc": ("sh_msgs.py", True)}
+
+
+def render(dbc: Path, wide: bool | None = None) -> str:
+    if wide is None:
+        wide = GENERATED.get(dbc.name, ("", False))[1]
     db = cantools.database.load_file(str(dbc))
+    layout = ("0x8000 | start | length << 9 | signed << 14" if wide
+              else "start | length << 6 | signed << 11")
     out = [
-        '"""GENERATED from rig.dbc by `rigloop gen msgs` - do not edit.',
+        f'"""GENERATED from {dbc.name} by `rigloop gen msgs` - do not edit.',
         "",
         "Message ids (ID_*), lengths (DLC_*), signal specs for canpack.getsig/setsig",
-        "(start | length << 6 | signed << 11) and the DBC value tables.",
+        f"({layout}) and the DBC value tables.",
         '"""',
         "try:",
         "    from micropython import const",
@@ -52,7 +66,14 @@ def render(dbc: Path) -> str:
                 raise ValueError(f"{dbc}: {m.name}.{s.name}: signals must be little-endian (@1)")
             if s.length > MAX_BITS:
                 raise ValueError(f"{dbc}: {m.name}.{s.name}: {s.length} bits > {MAX_BITS} (small-int limit)")
-            spec = s.start | (s.length << 6) | ((1 if s.is_signed else 0) << 11)
+            if wide:
+                if s.start + s.length > 512:
+                    raise ValueError(f"{dbc}: {m.name}.{s.name}: ends beyond bit 511")
+                spec = 0x8000 | s.start | (s.length << 9) | ((1 if s.is_signed else 0) << 14)
+            elif s.start + s.length > 64:
+                raise ValueError(f"{dbc}: {m.name}.{s.name}: ends beyond bit 63 of a CAN frame")
+            else:
+                spec = s.start | (s.length << 6) | ((1 if s.is_signed else 0) << 11)
             unit = f" {s.unit}" if s.unit else ""
             out.append(f"{_snake(s.name)} = const({spec})  # bits {s.start}+{s.length}, "
                        f"{'signed' if s.is_signed else 'unsigned'}, scale {s.scale:g}{unit}")
@@ -66,8 +87,8 @@ def render(dbc: Path) -> str:
     return "\n".join(out)
 
 
-def target_file() -> Path:
-    return paths.firmware_root() / "lib" / "rig_msgs.py"
+def target_file(dbc_name: str = "rig.dbc") -> Path:
+    return paths.firmware_root() / "lib" / GENERATED[dbc_name][0]
 
 
 def add_subparser(sub):
@@ -90,17 +111,31 @@ def _do_gen(args) -> int:
         text = fwconfig.render_defaults(fwconfig.to_firmware(fwconfig.lab_rig()))
         tgt = fwconfig.defaults_file()
     else:
-        dbc = args.dbc or paths.dbc_path()
-        src = str(dbc)
-        text = render(dbc)
-        tgt = target_file()
-    if args.check:
-        cur = tgt.read_text() if tgt.exists() else ""
-        if cur != text:
-            print(f"{tgt} is out of date with {src}: run `rigloop gen {args.what}`", file=sys.stderr)
-            return 1
-        print(f"{tgt} matches {src}")
-        return 0
-    tgt.write_text(text)
-    print(f"wrote {tgt}")
-    return 0
+        # every DBC in firmware/lib, or the one given (which must have a known target name)
+        lib = paths.firmware_root() / "lib"
+        dbcs = [args.dbc] if args.dbc else [lib / n for n in GENERATED]
+        jobs = []
+        for dbc in dbcs:
+            if dbc.name not in GENERATED:
+                print(f"rigloop gen msgs: {dbc}: unknown DBC name; expected one of "
+                      f"{', '.join(GENERATED)}", file=sys.stderr)
+                return 2
+            jobs.append((str(dbc), render(dbc), target_file(dbc.name)))
+        return _write_or_check(jobs, args)
+    return _write_or_check([(src, text, tgt)], args)
+
+
+def _write_or_check(jobs, args) -> int:
+    stale = 0
+    for src, text, tgt in jobs:
+        if args.check:
+            cur = tgt.read_text() if tgt.exists() else ""
+            if cur != text:
+                print(f"{tgt} is out of date with {src}: run `rigloop gen {args.what}`", file=sys.stderr)
+                stale += 1
+            else:
+                print(f"{tgt} matches {src}")
+            continue
+        tgt.write_text(text)
+        print(f"wrote {tgt}")
+    return 1 if stale else 0

@@ -1,0 +1,545 @@
+"""``rigloop decode``: decode any layer of the downhole link from a capture, or live.
+
+Layers (``--layer``; ``auto`` picks by file extension):
+
+| layer | input | decoded with |
+|---|---|---|
+| ``samples`` | short-hop sample capture: WAV, NPY, or CSV (one column, or ``--column``) | the receiver firmware's demodulator and Viterbi decoder, then ``sh_packet`` and shorthop.dbc |
+| ``bytes`` | serial byte capture of short-hop blocks (any other extension, e.g. ``.bin``) | ``sh_packet`` (sync, CRC, type, length) and shorthop.dbc |
+| ``can`` | tool-bus CAN log in any python-can format (``.asc .blf .log .csv .trc .mf4 .db``) | cantools with toolbus.dbc |
+| ``uplink`` | MWD uplink bit stream: text of 0/1 (``.bits``), or packed bytes MSB first (``--layer uplink``) | the firmware's ``uplink.Decoder`` |
+
+Live: ``--follow`` with ``--port URL`` (pyserial, bytes layer) or ``--interface I
+--channel C`` (python-can, can layer) runs until Ctrl-C or ``--duration``.
+
+Output: one record per decoded frame, as JSON Lines (default) or CSV (``--format
+csv``), on stdout or in ``--out``. ``--json`` then prints the statistics summary
+(``{"stats": {...}}``) as the last line on stdout. Without it, the summary goes to
+stderr.
+
+A frame that fails its check (CRC, sync, length, type) is never emitted. It is
+counted, and the decoder resynchronises on the next sync. Exit codes: 0 on success,
+even if nothing valid was found (the statistics say so); 2 for a missing or
+unreadable file, bad options, or an unknown format.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from . import paths
+
+CAN_EXT = {".asc", ".blf", ".log", ".trc", ".mf4", ".db"}
+SAMPLE_EXT = {".wav", ".npy"}
+FS_MODEM = 8000
+
+
+class InputError(Exception):
+    """Bad input: message says what to do; exit 2."""
+
+
+def _fw(name: str, target: str = "shorthop_rx"):
+    return paths.firmware_module(name, target)
+
+
+def _sh_db():
+    import cantools
+    return cantools.database.load_file(str(paths.firmware_root() / "lib" / "shorthop.dbc"))
+
+
+def _tool_db():
+    import cantools
+    return cantools.database.load_file(str(paths.firmware_root() / "lib" / "toolbus.dbc"))
+
+
+def _clean(d: dict) -> dict:
+    """cantools NamedSignalValue -> str, floats rounded for output."""
+    out = {}
+    for k, v in d.items():
+        if hasattr(v, "name") and hasattr(v, "value"):
+            out[k] = str(v.name)
+        elif isinstance(v, float):
+            out[k] = round(v, 6)
+        else:
+            out[k] = v
+    return out
+
+
+# ---------------------------------------------------------------- short-hop blocks
+class BlockLayer:
+    """Checks 40-byte short-hop blocks and tracks their sequence numbers; shared by the
+    bytes and samples layers.  Emits records only for blocks that pass ``sh_packet.check``."""
+
+    def __init__(self):
+        self.P = _fw("sh_packet")
+        self.db = _sh_db()
+        self.seq = self.P.SeqTracker()
+        self.counts = {r: 0 for r in self.P.REASONS}
+
+    def block(self, blk: bytes | bytearray, t: float | None, where: dict) -> dict | None:
+        P = self.P
+        r = P.check(blk)
+        self.counts[P.REASONS[r]] += 1
+        if r != P.OK:
+            return None
+        seq = P.seq_of(blk)
+        kind = self.seq.update(seq)
+        if kind in (P.SEQ_DUPLICATE, P.SEQ_OLD):
+            return None
+        msg = self.db.get_message_by_frame_id(blk[0])
+        sig = msg.decode(bytes(blk[P.HEADER_BYTES:P.HEADER_BYTES + msg.length]))
+        rec = {"layer": "shorthop", "t": t, "type": msg.name, "seq": seq}
+        rec.update(where)
+        rec["signals"] = _clean(sig)
+        return rec
+
+    def stats(self) -> dict:
+        c = self.counts
+        return {"frames_valid": c["ok"], "crc_failures": c["bad_crc"], "bad_type": c["bad_type"],
+                "bad_len": c["bad_len"], "bad_reserved": c["bad_reserved"],
+                "lost_seq": self.seq.lost, "duplicated": self.seq.duplicated,
+                "reordered": self.seq.reordered}
+
+
+class BytesDecoder:
+    """Sync-delimited blocks in a byte stream (``sh_packet.SYNC_BYTES`` + 40 bytes)."""
+
+    def __init__(self):
+        self.blocks = BlockLayer()
+        self.buf = bytearray()
+        self.offset = 0          # stream offset of buf[0]
+        self.syncs = 0
+        self.skipped = 0
+
+    def feed(self, data: bytes, final: bool = False) -> list[dict]:
+        P = self.blocks.P
+        sync = P.SYNC_BYTES
+        need = len(sync) + P.BLOCK_BYTES
+        self.buf += data
+        out, pos = [], 0
+        while True:
+            i = self.buf.find(sync, pos)
+            if i < 0:
+                # keep a possible partial sync at the end
+                keep = len(sync) - 1
+                cut = max(pos, len(self.buf) - keep) if not final else len(self.buf)
+                self.skipped += cut - pos
+                pos = cut
+                break
+            if len(self.buf) - i < need:
+                self.skipped += i - pos
+                pos = i
+                if final:
+                    self.skipped += len(self.buf) - i
+                    self.blocks.counts["bad_len"] += 1     # truncated block at the end
+                    pos = len(self.buf)
+                break
+            self.skipped += i - pos
+            self.syncs += 1
+            blk = self.buf[i + len(sync):i + need]
+            rec = self.blocks.block(blk, None, {"offset": self.offset + i})
+            if rec is None:
+                pos = i + 1                   # a sync may hide inside a bad block
+            else:
+                out.append(rec)
+                pos = i + need
+        del self.buf[:pos]
+        self.offset += pos
+        return out
+
+    def stats(self) -> dict:
+        s = {"layer": "bytes", "bytes": self.offset + len(self.buf), "syncs": self.syncs,
+             "bytes_skipped": self.skipped}
+        s.update(self.blocks.stats())
+        return s
+
+
+# ---------------------------------------------------------------- uplink bits
+class UplinkDecoder:
+    def __init__(self, bit_rate: float = 10.0, field: bool = False):
+        self.U = _fw("uplink")
+        self.d = self.U.Decoder()
+        self.bit_rate = bit_rate
+        self.field = field
+
+    def value(self, wt: int, payload: int):
+        U = self.U
+        if wt == U.WORD_SEV:
+            names = ("none", "mild", "severe", "unknown")
+            return {k: names[(payload >> (2 * i)) & 3]
+                    for i, k in enumerate(("stick_slip", "whirl", "bounce", "shock"))}
+        if wt == U.WORD_FORMATION:
+            fid = payload & 15
+            return {"formation": None if fid == 15 else fid, "confidence": round((payload >> 4) / 15, 3)}
+        if wt == U.WORD_LINK:
+            return {"frames_ok_of_16": payload & 15, "snr_db": 3 * (payload >> 4)}
+        scale = U.SCALES[wt][1 if self.field else 0]
+        return round(payload * scale, 6)
+
+    def feed_bits(self, bits) -> list[dict]:
+        out = []
+        d = self.d
+        for b in bits:
+            if d.push(int(b)):
+                wt = d.word_type
+                out.append({"layer": "uplink", "t": round(d.bits / self.bit_rate, 3), "bit": d.bits,
+                            "word": self.U.WORD_NAMES[wt], "payload": d.payload,
+                            "value": self.value(wt, d.payload)})
+        return out
+
+    def stats(self) -> dict:
+        d = self.d
+        return {"layer": "uplink", "bits": d.bits, "frames_valid": d.frames,
+                "crc_failures": d.crc_failures, "bit_rate": self.bit_rate}
+
+
+def read_bits(path: Path, packed: bool) -> np.ndarray:
+    raw = path.read_bytes()
+    if not packed:
+        txt = raw.decode("ascii", errors="replace")
+        bad = set(txt) - set("01 \t\r\n")
+        if bad:
+            raise InputError(f"{path}: not a 0/1 text bit stream (found {sorted(bad)[:5]}); "
+                             "give --layer uplink --packed for packed bytes")
+        return np.frombuffer("".join(txt.split()).encode(), dtype=np.uint8) - ord("0")
+    return np.unpackbits(np.frombuffer(raw, dtype=np.uint8))
+
+
+# ---------------------------------------------------------------- tool-bus CAN
+class CanDecoder:
+    def __init__(self):
+        self.db = _tool_db()
+        self.total = self.valid = self.unknown = self.bad_len = self.errors = 0
+
+    def message(self, msg) -> dict | None:
+        self.total += 1
+        if getattr(msg, "is_error_frame", False) or getattr(msg, "is_remote_frame", False):
+            self.errors += 1
+            return None
+        try:
+            m = self.db.get_message_by_frame_id(msg.arbitration_id)
+        except KeyError:
+            self.unknown += 1
+            return None
+        if len(msg.data) != m.length:
+            self.bad_len += 1
+            return None
+        try:
+            sig = m.decode(bytes(msg.data))
+        except Exception:           # noqa: BLE001 - cantools raises several types on bad data
+            self.errors += 1
+            return None
+        self.valid += 1
+        return {"layer": "toolbus", "t": round(float(msg.timestamp), 6), "id": f"0x{m.frame_id:03X}",
+                "name": m.name, "signals": _clean(sig)}
+
+    def stats(self) -> dict:
+        return {"layer": "can", "frames_total": self.total, "frames_valid": self.valid,
+                "unknown_ids": self.unknown, "bad_length": self.bad_len, "error_frames": self.errors}
+
+
+# ---------------------------------------------------------------- samples
+def read_samples(path: Path, rate: float | None, column: str | None) -> tuple[np.ndarray, float, str]:
+    """Samples as float (ADC counts) and their rate; ``how`` says where the rate came from."""
+    ext = path.suffix.lower()
+    try:
+        if ext == ".wav":
+            from scipy.io import wavfile
+            fs, x = wavfile.read(str(path))
+            if x.ndim > 1:
+                x = x[:, 0]
+            if x.dtype.kind == "f":
+                x = x * 32767.0
+            elif x.dtype == np.int32:
+                x = x / 65536.0
+            elif x.dtype == np.uint8:
+                x = (x.astype(float) - 128.0) * 256.0
+            how = "WAV header"
+            if rate and rate != fs:
+                how = f"--rate (the WAV header says {fs} Hz)"
+                fs = rate
+            return np.asarray(x, dtype=float), float(fs), how
+        if ext == ".npy":
+            x = np.load(str(path), allow_pickle=False)
+        else:
+            import pandas as pd
+            df = pd.read_csv(str(path))
+            if column is None:
+                num = [c for c in df.columns if np.issubdtype(df[c].dtype, np.number)]
+                if len(num) != 1:
+                    raise InputError(f"{path}: {len(num)} numeric columns ({', '.join(map(str, num[:6]))}); "
+                                     "choose one with --column")
+                column = num[0]
+            if column not in df.columns:
+                raise InputError(f"{path}: no column {column!r}; columns are {', '.join(map(str, df.columns))}")
+            x = df[column].to_numpy()
+    except InputError:
+        raise
+    except Exception as e:  # noqa: BLE001 - report any reader failure as bad input
+        raise InputError(f"{path}: cannot read as a sample capture ({type(e).__name__}: {e})") from e
+    x = np.asarray(x, dtype=float).ravel()
+    if not np.all(np.isfinite(x)):
+        n = int(np.sum(~np.isfinite(x)))
+        raise InputError(f"{path}: {n} samples are NaN or infinite; clean the capture first")
+    return x, float(rate or FS_MODEM), ("--rate" if rate else f"assumed {FS_MODEM} Hz (give --rate)")
+
+
+def carrier_rate_check(x: np.ndarray, fs: float) -> float | None:
+    """The sample rate implied by the carrier's spectral peak (the carrier is at
+    FS_MODEM/4), or None when the capture is too weak or short to tell."""
+    n = min(len(x), 1 << 16)
+    if n < 1024:
+        return None
+    seg = x[:n] - np.mean(x[:n])
+    spec = np.abs(np.fft.rfft(seg * np.hanning(n)))
+    if spec.max() <= 0 or spec.max() < 8 * np.median(spec):
+        return None
+    f_peak = np.argmax(spec) * fs / n
+    return 4.0 * f_peak if f_peak > 0 else None
+
+
+class SamplesDecoder:
+    """The receiver firmware's demodulator on a capture, then the block checks."""
+
+    def __init__(self):
+        self.blocks = BlockLayer()
+        D = _fw("rx_demod")
+        self.dem = D.Demodulator()
+        self.samples = 0
+        self.rate_note: str | None = None
+
+    def feed(self, x: np.ndarray, fs: float) -> list[dict]:
+        import array
+        if abs(fs - FS_MODEM) > 1e-6:
+            from fractions import Fraction
+            from scipy.signal import resample_poly
+            fr = Fraction(FS_MODEM / fs).limit_denominator(1000)
+            x = resample_poly(x, fr.numerator, fr.denominator)
+        xi = np.clip(np.round(x), -32768, 32767).astype(np.int16)
+        out = []
+        dem = self.dem
+        chunk = 4096
+        buf = array.array("h", bytes(2 * chunk))
+        for i0 in range(0, len(xi), chunk):
+            part = xi[i0:i0 + chunk]
+            n = len(part)
+            buf[:n] = array.array("h", part.tobytes())
+            j = 0
+            while j < n:
+                j += dem.push_block(buf, n, j)
+                if dem.ready:
+                    t = (self.samples + j) / FS_MODEM
+                    rec = self.blocks.block(dem.block, round(t, 4), {"sample": self.samples + j})
+                    dem.ready = False
+                    if rec is not None:
+                        rec["fec_corrections"] = dem.frame_corrections
+                        out.append(rec)
+            self.samples += n
+        return out
+
+    def stats(self) -> dict:
+        d = self.dem
+        s = {"layer": "samples", "samples": self.samples, "seconds": round(self.samples / FS_MODEM, 3),
+             "syncs": d.syncs, "fec_corrections": d.corrections_total}
+        s.update(self.blocks.stats())
+        coded_bits = s["syncs"] * d.CODED_SYMBOLS if hasattr(d, "CODED_SYMBOLS") else 0
+        s["estimated_ber"] = (d.corrections_total / coded_bits) if coded_bits else None
+        if self.rate_note:
+            s["rate_note"] = self.rate_note
+        return s
+
+
+# ---------------------------------------------------------------- CLI
+def detect_layer(path: Path) -> str:
+    ext = path.suffix.lower()
+    if ext in CAN_EXT:
+        return "can"
+    if ext in SAMPLE_EXT:
+        return "samples"
+    if ext == ".bits":
+        return "uplink"
+    if ext == ".csv":
+        head = path.open("r", errors="replace").readline().lower()
+        # python-can's CSV log has this header
+        return "can" if "arbitration_id" in head else "samples"
+    return "bytes"
+
+
+class Output:
+    def __init__(self, fmt: str, out: Path | None):
+        self.fmt = fmt
+        self.fh = out.open("w", newline="") if out else sys.stdout
+        self.writer = None
+        self.n = 0
+
+    def write(self, recs: list[dict]) -> None:
+        for r in recs:
+            self.n += 1
+            if self.fh is None:
+                continue
+            if self.fmt == "jsonl":
+                self.fh.write(json.dumps(r) + "\n")
+            else:
+                flat = {k: v for k, v in r.items() if k != "signals" and k != "value"}
+                if isinstance(r.get("value"), dict):
+                    flat.update(r["value"])
+                elif "value" in r:
+                    flat["value"] = r["value"]
+                flat.update(r.get("signals", {}))
+                if self.writer is None:
+                    self.writer = csv.DictWriter(self.fh, fieldnames=list(flat), extrasaction="ignore")
+                    self.writer.writeheader()
+                self.writer.writerow(flat)
+        if self.fh is not None:
+            self.fh.flush()
+
+    def close(self):
+        if self.fh is not None and self.fh is not sys.stdout:
+            self.fh.close()
+
+
+def decode_file(path: Path, layer: str, args, emit) -> dict:
+    if layer == "bytes":
+        dec = BytesDecoder()
+        with path.open("rb") as fh:
+            while True:
+                chunk = fh.read(1 << 16)
+                if not chunk:
+                    break
+                emit(dec.feed(chunk))
+        emit(dec.feed(b"", final=True))
+        return dec.stats()
+    if layer == "uplink":
+        dec = UplinkDecoder(args.bit_rate, args.rig == "field")
+        emit(dec.feed_bits(read_bits(path, args.packed or path.suffix.lower() not in (".bits", ".txt"))))
+        return dec.stats()
+    if layer == "can":
+        import can
+        dec = CanDecoder()
+        try:
+            reader = can.LogReader(str(path))
+            for msg in reader:
+                emit([r for r in [dec.message(msg)] if r])
+        except (ValueError, OSError, UnicodeDecodeError, IndexError, KeyError) as e:
+            st = dec.stats()
+            st["read_error"] = f"{type(e).__name__}: {e}"
+            print(f"rigloop decode: {path}: log reading stopped: {e} (frames so far were kept)",
+                  file=sys.stderr)
+            return st
+        return dec.stats()
+    if layer == "samples":
+        x, fs, how = read_samples(path, args.rate, args.column)
+        dec = SamplesDecoder()
+        implied = carrier_rate_check(x, fs)
+        if implied is not None and abs(implied - FS_MODEM * 1.0) / FS_MODEM > 0.03 and not args.rate:
+            # the carrier is not where it should be at this rate: the capture is at another rate
+            dec.rate_note = (f"carrier implies a sample rate of {implied:.0f} Hz, not {fs:.0f} Hz ({how}); "
+                             f"decoded as {implied:.0f} Hz - give --rate to override")
+            print(f"rigloop decode: warning: {path}: {dec.rate_note}", file=sys.stderr)
+            fs = implied
+        emit(dec.feed(x, fs))
+        st = dec.stats()
+        st["sample_rate_hz"] = fs
+        return st
+    raise InputError(f"unknown layer {layer!r}")
+
+
+def follow(args, emit) -> dict:
+    t_end = time.monotonic() + args.duration if args.duration else math.inf
+    if args.port:
+        import serial
+        dec = BytesDecoder()
+        try:
+            port = serial.serial_for_url(args.port, baudrate=args.baud, timeout=0.2)
+        except (serial.SerialException, ValueError) as e:
+            raise InputError(f"cannot open {args.port}: {e}") from e
+        try:
+            while time.monotonic() < t_end:
+                emit(dec.feed(port.read(4096)))
+        except KeyboardInterrupt:
+            pass
+        finally:
+            port.close()
+        return dec.stats()
+    import can
+    dec = CanDecoder()
+    try:
+        bus = can.Bus(interface=args.interface, channel=args.channel)
+    except (can.CanError, ValueError, OSError, ImportError) as e:
+        raise InputError(f"cannot open CAN {args.interface}:{args.channel}: {e}") from e
+    try:
+        while time.monotonic() < t_end:
+            m = bus.recv(0.2)
+            if m is not None:
+                emit([r for r in [dec.message(m)] if r])
+    except KeyboardInterrupt:
+        pass
+    finally:
+        bus.shutdown()
+    return dec.stats()
+
+
+def add_subparser(sub):
+    p = sub.add_parser(
+        "decode", help="decode a short-hop, tool-bus or uplink capture (or a live port)",
+        description=__doc__.split("\n\n")[0] + "\n\nexamples:\n"
+        "  rigloop decode capture.wav --json                 short-hop samples -> packages\n"
+        "  rigloop decode tx_uart.bin --out packages.csv --format csv\n"
+        "  rigloop decode toolbus.asc                        tool-bus CAN log through toolbus.dbc\n"
+        "  rigloop decode uplink.bits --bit-rate 10 --json   MWD uplink words\n"
+        "  rigloop decode --follow --port /dev/ttyUSB0       live serial bytes\n"
+        "  rigloop decode --follow --interface socketcan --channel can0",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("file", nargs="?", type=Path, help="capture file (omit with --follow)")
+    p.add_argument("--layer", choices=["auto", "samples", "bytes", "can", "uplink"], default="auto")
+    p.add_argument("--rate", type=float, default=None, help="sample rate of a samples capture, Hz "
+                   "(default: the WAV header, else 8000; a carrier off 2 kHz is detected)")
+    p.add_argument("--column", default=None, help="CSV column holding the samples")
+    p.add_argument("--bit-rate", type=float, default=10.0, help="uplink bit rate for timestamps, bit/s")
+    p.add_argument("--packed", action="store_true", help="uplink bits packed in bytes, MSB first")
+    p.add_argument("--rig", choices=["lab", "field"], default="lab", help="uplink value scales")
+    p.add_argument("--format", choices=["jsonl", "csv"], default="jsonl", help="record format")
+    p.add_argument("--out", type=Path, default=None, help="write records here instead of stdout")
+    p.add_argument("--json", action="store_true", help="print the statistics summary as the last stdout line")
+    p.add_argument("--follow", action="store_true", help="decode live from --port or --interface/--channel")
+    p.add_argument("--port", default=None, help="pyserial URL for --follow (bytes layer)")
+    p.add_argument("--baud", type=int, default=115200)
+    p.add_argument("--interface", default=None, help="python-can interface for --follow")
+    p.add_argument("--channel", default=None, help="python-can channel for --follow")
+    p.add_argument("--duration", type=float, default=None, help="stop --follow after this many seconds")
+    p.set_defaults(func=_do_decode)
+
+
+def _do_decode(args) -> int:
+    out = Output(args.format, args.out)
+    try:
+        if args.follow:
+            if args.file is not None or not (args.port or (args.interface and args.channel)):
+                raise InputError("--follow needs --port URL or --interface I --channel C, and no file")
+            st = follow(args, out.write)
+        else:
+            if args.file is None:
+                raise InputError("give a capture file, or --follow")
+            if not args.file.is_file():
+                raise InputError(f"{args.file}: no such file")
+            layer = detect_layer(args.file) if args.layer == "auto" else args.layer
+            st = decode_file(args.file, layer, args, out.write)
+    except InputError as e:
+        print(f"rigloop decode: {e}", file=sys.stderr)
+        return 2
+    finally:
+        out.close()
+    st["records"] = out.n
+    summary = {"stats": st}
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print("rigloop decode: " + ", ".join(f"{k} {v}" for k, v in st.items()), file=sys.stderr)
+    return 0
