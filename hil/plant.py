@@ -75,6 +75,13 @@ class Plant:
         self.max_pipe_torque = 0.0
         self.ext_tob = 0.0      # extra torque on bit while on bottom (junk, ledge: fault scenarios)
         self.layer = 0
+        # ---- downhole dysfunction drives, set by rigloop_hil.downhole before a step.
+        # The defaults leave every run bit-identical to a plant without them.
+        self.whirl_min = 0.0    # floor of the whirl index while on bottom (injected whirl)
+        self.lobe_amp_m = 0.0   # peak-to-peak height of a multi-lobed bottom-hole pattern (bit bounce)
+        self.lobes = 0          # lobes of that pattern: the contact is excited at lobes x bit rotation
+        self.stribeck = None    # (static/sliding ratio, decay speed rad/s) replacing vw_ratio/vw_speed (sticky rock)
+        self.trace = None       # a list: one tuple (wob, tob, w_bit, rev_bit, x_bit, v_bit, whirl, w_td) per substep
         self._layer_hi = column.tops[1] if len(column.tops) > 1 else column.total_m
 
     # ------------------------------------------------------------------ helpers
@@ -148,6 +155,14 @@ class Plant:
         lay = col.layers[self.layer]
         vw1 = p.vw_ratio - 1.0
         vws = p.vw_speed_rad_s
+        if self.stribeck is not None:
+            vw1 = self.stribeck[0] - 1.0
+            vws = self.stribeck[1]
+        lobe_half = 0.5 * self.lobe_amp_m if self.lobes > 0 else 0.0
+        lobe_n = TWO_PI * self.lobes
+        wmin = self.whirl_min
+        tr = self.trace
+        hb, vs = hole, 0.0      # contact surface under the blades and its speed (hole bottom without lobes)
         stuck = self.stuck
         tension = self.tension
         ext = self.ext_tob
@@ -169,15 +184,21 @@ class Plant:
             elif pp > pmax:
                 pp, vp = pmax, 0.0
             # ---- axial: backward Euler on block + bit ----
+            if lobe_half > 0.0:     # the blades ride on the lobed bottom: surface hole - A/2 cos(n*theta)
+                ang = lobe_n * rev_bit
+                hb = hole - lobe_half * math.cos(ang)
+                vs = lobe_half * lobe_n * wb / TWO_PI * math.sin(ang)
+            else:
+                hb = hole
             taut = kl * (x1 - pp) + cl * (v1 - vp) > 0.0
-            pen = x2 - hole
-            contact = pen > 0.0 and kc * pen + cc * v2 > 0.0
+            pen = x2 - hb
+            contact = pen > 0.0 and kc * pen + cc * (v2 - vs) > 0.0
             k11 = ks + (kl if taut else 0.0)
             c11 = cs + (cl if taut else 0.0)
             k22 = ks + (kc if contact else 0.0)
             c22 = cs + (cc if contact else 0.0)
             f1 = M * G + ((kl * pp + cl * vp) if taut else 0.0)
-            f2 = m * G + (kc * hole if contact else 0.0)
+            f2 = m * G + (kc * hb + cc * vs if contact else 0.0)
             r1 = v1 + h / M * (f1 - k11 * x1 + ks * x2)
             r2 = v2 + h / m * (f2 + ks * x1 - k22 * x2)
             a11 = 1.0 + h / M * (k11 * h + c11)
@@ -196,8 +217,8 @@ class Plant:
             tension = kl * (x1 - pp) + cl * (v1 - vp)
             if tension < 0.0:
                 tension = 0.0
-            pen = x2 - hole
-            wob = kc * pen + cc * v2 if pen > 0.0 else 0.0
+            pen = x2 - hb
+            wob = kc * pen + cc * (v2 - vs) if pen > 0.0 else 0.0
             if wob < 0.0:
                 wob = 0.0
             # ---- top drive motor (explicit) ----
@@ -217,6 +238,8 @@ class Plant:
                 li = self._layer_at(depth)
                 lay = col.layers[li]
                 wh = whirl_index(wob, abs(wb) * 60 / TWO_PI, p)
+                if wh < wmin:
+                    wh = wmin
                 d, wc = depth_of_cut(wob, lay.ccs_pa, p, lay.founder_doc_m, wh)
                 t_base = torque_on_bit(wob, d, wc, lay.ccs_pa, lay.mu, 1e9, p) + ext
             else:
@@ -258,6 +281,8 @@ class Plant:
             s_rop += rop
             s_doc += d
             s_wh += wh
+            if tr is not None:
+                tr.append((wob, tob, wb, rev_bit, x2, v2, wh, wp))
         self.x_blk, self.v_blk, self.x_bit, self.v_bit = x1, v1, x2, v2
         self.payout, self.v_dw, self.hole = pp, vp, hole
         self.w_td, self.w_bit, self.twist = wp, wb, th
