@@ -96,7 +96,7 @@ def add_subparser(sub):
                        description="Generate firmware files from their single sources.\n\n"
                                    "examples:\n  rigloop gen msgs\n  rigloop gen defaults --check",
                        formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("what", choices=["msgs", "defaults"],
+    p.add_argument("what", choices=["msgs", "defaults", "filters"],
                    help="msgs: firmware/lib/rig_msgs.py from rig.dbc; defaults: "
                         "firmware/rig_controller/rc_defaults.py from rigloop.fwconfig.lab_rig()")
     p.add_argument("--check", action="store_true", help="exit 1 if the file is out of date, write nothing")
@@ -105,6 +105,9 @@ def add_subparser(sub):
 
 
 def _do_gen(args) -> int:
+    if args.what == "filters":  # tx conditioning filters and tables (rigloop.dsp_design)
+        from . import dsp_design
+        return dsp_design.do_gen(args)
     if args.what == "defaults":
         from . import fwconfig
         src = "rigloop.fwconfig.lab_rig()"
