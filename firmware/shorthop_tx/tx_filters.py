@@ -38,13 +38,14 @@ except ImportError:
         return x
 
 OUT_MAX = const(32767)      # window samples saturate to [-OUT_MAX, OUT_MAX]
-_B1 = const(K.B1)
-_A11 = const(K.A11)
-_B2 = const(K.B2)
-_A21 = const(K.A21)
-_A22 = const(K.A22)
-_QC = const(K.QC)
-_RND = const(K.ROUND)
+# module globals (const() needs a literal); the hot loop copies them into locals
+_B1 = K.B1
+_A11 = K.A11
+_B2 = K.B2
+_A21 = K.A21
+_A22 = K.A22
+_QC = K.QC
+_RND = K.ROUND
 
 
 def median5(a, b, c, d, e):
@@ -207,6 +208,13 @@ class Conditioner:
         keep = ph == K.DECIM
         self.ph = 0 if keep else ph
         pos = self.pos
+        b1 = _B1
+        a11 = _A11
+        b2 = _B2
+        a21 = _A21
+        a22 = _A22
+        qc = _QC
+        rnd = _RND
         sm = 0
         k = 0
         for c in range(N_CH):
@@ -237,9 +245,9 @@ class Conditioner:
                 cc = b
             # low-pass: states u1, v1, v2, w1, w2 at st[k..k+4]
             v1 = st[k + 1]
-            v = (_B1 * (cc + st[k]) - _A11 * v1 + _RND) >> _QC
+            v = (b1 * (cc + st[k]) - a11 * v1 + rnd) >> qc
             w1 = st[k + 3]
-            w = (_B2 * (v + v1 + v1 + st[k + 2]) - _A21 * w1 - _A22 * st[k + 4] + _RND) >> _QC
+            w = (b2 * (v + v1 + v1 + st[k + 2]) - a21 * w1 - a22 * st[k + 4] + rnd) >> qc
             st[k] = cc
             st[k + 2] = v1
             st[k + 1] = v
