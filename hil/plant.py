@@ -81,6 +81,7 @@ class Plant:
         self.lobe_amp_m = 0.0   # peak-to-peak height of a multi-lobed bottom-hole pattern (bit bounce)
         self.lobes = 0          # lobes of that pattern: the contact is excited at lobes x bit rotation
         self.stribeck = None    # (static/sliding ratio, decay speed rad/s) replacing vw_ratio/vw_speed (sticky rock)
+        self.tob_wave = None    # (fraction a, rad/s w): torque on bit x (1 + a sin(w t)) (forced torsional vibration)
         self.trace = None       # a list: one tuple (wob, tob, w_bit, rev_bit, x_bit, v_bit, whirl, w_td) per substep
         self._layer_hi = column.tops[1] if len(column.tops) > 1 else column.total_m
 
@@ -162,11 +163,13 @@ class Plant:
         lobe_n = TWO_PI * self.lobes
         wmin = self.whirl_min
         tr = self.trace
+        wave = self.tob_wave
+        t0 = self.t
         hb, vs = hole, 0.0      # contact surface under the blades and its speed (hole bottom without lobes)
         stuck = self.stuck
         tension = self.tension
         ext = self.ext_tob
-        for _ in range(n):
+        for isub in range(n):
             # ---- drawworks drum ----
             dv = (v_target - vp) * h / (tau + h)
             if dv > a_lim:
@@ -242,6 +245,8 @@ class Plant:
                     wh = wmin
                 d, wc = depth_of_cut(wob, lay.ccs_pa, p, lay.founder_doc_m, wh)
                 t_base = torque_on_bit(wob, d, wc, lay.ccs_pa, lay.mu, 1e9, p) + ext
+                if wave is not None:
+                    t_base *= 1.0 + wave[0] * math.sin(wave[1] * (t0 + isub * h))
             else:
                 wh = d = t_base = 0.0
             drive = kt * (th + h * wp) + ct * wp
