@@ -64,8 +64,8 @@ gyro_z, lat) at ``F_STATS0 + s * N_ST + ST_*``, in the channel's counts (see
 ==  ========  ============  ================================================
 
 Numerics: deviations N*x - sum are exact integers; they are normalised by a power of
-two to |d| < 2**14 for the moments, so m2 keeps 28 bits and m3, m4 about 14 bits
-(u = d*d >> 14 then u*d, u*u).  Skewness and kurtosis are formed from 15-bit
+two to |d| < 2**14 for the moments; d*d (exact), u*d and u*u with u = round(d*d /
+2**13) are summed exactly in two words and divided by N once.  Skewness and kurtosis are formed from 15-bit
 mantissas with explicit exponents; their relative error is about 2**-12.  sqrt is
 ``isqrt`` (bit by bit, exact floor); log2 in the entropy is the generated
 ``tx_coeffs.LOG2_Q12`` table with linear interpolation (error < 2 Q12 units per
@@ -257,6 +257,17 @@ def _shift(x, t):
     if x < -(_LIM >> t):
         return -_LIM
     return x << t
+
+
+def _sqrt_sh(x, t):
+    """sqrt(x) * 2**t for 0 <= x < 2**30, rounded: x is first scaled by 4**j as far as it
+    stays below 2**30 so that the root keeps 15 significant bits."""
+    if x <= 0:
+        return 0
+    j = 0
+    while (x << (2 * j + 2)) < 0x40000000:
+        j += 1
+    return _shift(isqrt(x << (2 * j)), t - j)
 
 
 def _clamp(x, lo, hi):
@@ -452,8 +463,8 @@ class Features:
 
     def _moments(self, buf, off, full):
         """Central moments from exact deviations d = N*x - sum, normalised to |dn| <
-        2**14: m2 = mean(dn**2); if full also m3 ~ mean(dn**3) / 2**14, m4 ~
-        mean(dn**4) / 2**28, sad = sum |dn|.  dn = d * 2**_sh.  Needs _pass1."""
+        2**14: m2 = mean(dn**2); if full also m3 ~ mean(dn**3) / 2**13, m4 ~
+        mean(dn**4) / 2**26 (u = round(dn**2 / 2**13), then u*dn, u*u), sad = sum |dn|.  dn = d * 2**_sh.  Needs _pass1."""
         L = self.L
         n = self.n
         s = self._s
@@ -472,26 +483,40 @@ class Features:
                 ls += 1
             self._sh = ls
         hn = n >> 1
-        m2 = 0
-        m3 = 0
-        m4 = 0
         sad = 0
         if full:
+            # exact sums in two words (t = hi * 2**16 + lo, lo >= 0), divided by N once
+            h2 = l2 = h3 = l3 = h4 = l4 = 0
             for i in range(off, off + n):
                 dn = (((buf[i] << L) - s) * mul + hr) >> e
-                q = dn * dn
-                m2 += (q + hn) >> L
-                u = q >> 14
-                m3 += (u * dn + hn) >> L
-                m4 += (u * u + hn) >> L
+                q = dn * dn                     # < 2**28
+                h2 += q >> 16
+                l2 += q & 0xFFFF
+                u = (q + 4096) >> 13            # dn**2 / 2**13, < 2**15
+                t = u * dn                      # |t| < 2**29
+                h3 += t >> 16
+                l3 += t & 0xFFFF
+                t = u * u                       # < 2**30
+                h4 += t >> 16
+                l4 += t & 0xFFFF
                 if dn < 0:
                     sad -= dn
                 else:
                     sad += dn
+            g = 16 - L
+            m2 = (h2 << g) + ((l2 + hn) >> L)
+            m3 = (h3 << g) + ((l3 + hn) >> L)
+            m4 = (h4 << g) + ((l4 + hn) >> L)
         else:
+            m3 = 0
+            m4 = 0
+            h2 = l2 = 0
             for i in range(off, off + n):
                 dn = (((buf[i] << L) - s) * mul + hr) >> e
-                m2 += (dn * dn + hn) >> L
+                q = dn * dn
+                h2 += q >> 16
+                l2 += q & 0xFFFF
+            m2 = (h2 << (16 - L)) + ((l2 + hn) >> L)
         self._m2 = m2
         self._m3 = m3
         self._m4 = m4
@@ -502,7 +527,7 @@ class Features:
         m2 = self._m2
         if m2 <= 0:
             return 0
-        return _shift(isqrt(m2 << 2), 3 - self.L - self._sh)
+        return _sqrt_sh(m2, 4 - self.L - self._sh)
 
     def _mant(self, x):
         """x > 0 -> m in [2**14, 2**15) with x ~ m * 2**self._e (floor)."""
@@ -609,7 +634,7 @@ class Features:
             if m3 != 0:
                 a = m3 if m3 > 0 else -m3
                 M3 = self._mant(a)
-                skew = _shift((M3 << 15) // P, self._e - ep + 11)
+                skew = _shift((M3 << 15) // P, self._e - ep + 10)
                 if m3 < 0:
                     skew = -skew
             m4 = self._m4
@@ -617,7 +642,7 @@ class Features:
                 Q = (M2 * M2) >> 15
                 eq = 2 * e2 + 15
                 M4 = self._mant(m4)
-                kurt = _shift((M4 << 15) // Q, self._e - eq + 25)
+                kurt = _shift((M4 << 15) // Q, self._e - eq + 23)
         feat[o + ST_SKEW] = skew
         feat[o + ST_KURT] = kurt
         # rms, energy and the entropy histogram in one pass
@@ -636,17 +661,17 @@ class Features:
         h = self.hist
         for i in range(32):
             h[i] = 0
-        hn = n >> 1
-        ms = 0
+        hms = 0
+        lms = 0
         for i in range(off, off + n):
             x = buf[i]
             xn = (x * mul + hr) >> e
-            ms += (xn * xn + hn) >> L
+            q = xn * xn                 # < 2**28, summed exactly in two words
+            hms += q >> 16
+            lms += q & 0xFFFF
             h[((x - mn) * kb) >> 24] += 1
-        if ms > 0:
-            feat[o + ST_RMS] = _shift(isqrt(ms << 2), 3 - a)
-        else:
-            feat[o + ST_RMS] = 0
+        ms = (hms << (16 - L)) + ((lms + (n >> 1)) >> L)
+        feat[o + ST_RMS] = _sqrt_sh(ms, 4 - a)
         feat[o + ST_ENERGY] = _shift(ms, -2 * a)
         acc = 0
         for i in range(32):
