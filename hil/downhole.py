@@ -112,7 +112,7 @@ class DownholeParams:
     # mode w_t = sqrt(k_t / I_b) (forced torsional vibration, the bit keeps turning);
     # severe: a sticky Stribeck law (static/sliding ratio, decay speed rad/s): the bit stops
     stick_mild_wave: float = 0.2
-    stick_severe: tuple = (2.5, 80.0)
+    stick_severe: tuple = (2.2, 100.0)
     # magnetics (uT, deg)
     mag_total_ut: float = 50.0
     mag_dip_deg: float = 70.0
@@ -392,7 +392,8 @@ class DownholeSensors:
         self.phys: dict = {}
         self.labels: dict = {}
         # label windows: per block stats
-        self._blk: list = []
+        self._ring = None           # per block: t, rpm mean/min/max, WOB mean/min/max
+        self._nblk = 0
         self._drilling_s = 0.0
         self._wob_ema = 0.0
         self.natural_bounce = 0.0
@@ -486,8 +487,14 @@ class DownholeSensors:
         # substep-rate derived quantities: axial and angular acceleration (backward differences)
         v = arr[:, 5]
         w = arr[:, 2]
-        a_ax = np.diff(v, prepend=prev[5]) / hsub
-        alpha = np.diff(w, prepend=prev[2]) / hsub
+        a_ax = np.empty(nsub)
+        a_ax[0] = v[0] - prev[5]
+        np.subtract(v[1:], v[:-1], out=a_ax[1:])
+        a_ax /= hsub
+        alpha = np.empty(nsub)
+        alpha[0] = w[0] - prev[2]
+        np.subtract(w[1:], w[:-1], out=alpha[1:])
+        alpha /= hsub
         k1 = int(math.floor(t1 * p.fs_hz + 1e-6))
         ks = np.arange(self.k + 1, k1 + 1)
         self.k = k1
@@ -512,8 +519,8 @@ class DownholeSensors:
         self._a_prev, self._alpha_prev = float(a_ax[-1]), float(alpha[-1])
         theta = TWO_PI * rev
         # ---- whirl ----
-        rotating = float(np.mean(np.abs(wb))) > 1.0
-        s_target = float(np.mean(wh)) if rotating else 0.0
+        rotating = float(np.abs(wb).sum()) > n
+        s_target = float(wh.sum()) / wh.size if rotating else 0.0
         if plant.whirl_min > s_target and rotating:
             s_target = plant.whirl_min
         lat = self.lat.block(theta, wb, al, s_target)
@@ -581,8 +588,8 @@ class DownholeSensors:
         p = self.p
         n = len(wob)
         rpm = np.abs(wb) * 60 / TWO_PI
-        wob_mean = float(wob.mean())
-        td_rpm = float(np.abs(wtd).mean()) * 60 / TWO_PI
+        wob_mean = float(wob.sum()) / n
+        td_rpm = float(np.abs(wtd).sum()) / wtd.size * 60 / TWO_PI
         dt_blk = n / p.fs_hz
         # drilling: the WOB averaged over a quarter window (a bouncing bit lifts off for
         # whole blocks) is on bottom and the top drive turns
@@ -590,24 +597,26 @@ class DownholeSensors:
         self._wob_ema += a * (wob_mean - self._wob_ema)
         drilling = self._wob_ema > p.on_bottom_n and td_rpm > p.on_rpm
         self._drilling_s = self._drilling_s + dt_blk if drilling else 0.0
-        self._blk.append((t, float(rpm.mean()), float(rpm.min()), float(rpm.max()),
-                          wob_mean, float(wob.min()), float(wob.max())))
         nwin = max(1, int(round(p.window_s / dt_blk)))
-        if len(self._blk) > nwin:
-            del self._blk[: len(self._blk) - nwin]
-        b = np.asarray(self._blk)
-        tt = b[:, 0] - b[:, 0].mean()
+        ring = self._ring
+        if ring is None or ring.shape[0] != nwin:
+            ring = self._ring = np.zeros((nwin, 7))
+            self._nblk = 0
+        ring[self._nblk % nwin] = (t, rpm.sum() / n, rpm.min(), rpm.max(), wob_mean, wob.min(), wob.max())
+        self._nblk += 1
+        b = ring if self._nblk >= nwin else ring[:self._nblk]
+        nb = b.shape[0]
+        tt = b[:, 0] - b[:, 0].sum() / nb
         den = float(tt @ tt)
 
         def detrended(mean, lo, hi):
-            m = float(mean.mean())
+            m = float(mean.sum()) / nb
             slope = float(tt @ (mean - m)) / den if den > 0 else 0.0
             tr = slope * tt
             return m, float((lo - tr).min()), float((hi - tr).max())
         rm, rlo, rhi = detrended(b[:, 1], b[:, 2], b[:, 3])
         wm, wlo, whi = detrended(b[:, 4], b[:, 5], b[:, 6])
-        ssi_raw = (float(b[:, 3].max()) - float(b[:, 2].min())) / (2 * float(b[:, 1].mean())) \
-            if b[:, 1].mean() > 1e-9 else 0.0
+        ssi_raw = (float(b[:, 3].max()) - float(b[:, 2].min())) / (2 * rm) if rm > 1e-9 else 0.0
         ssi = (rhi - rlo) / (2 * rm) if rm > 1e-9 else 0.0
         wob_ratio = max(0.0, wlo) / wm if wm > 1e-9 else 1.0
         settled = self._drilling_s >= p.window_s
