@@ -3,6 +3,14 @@
 
 Signal path (all integer, allocation-free per sample; ``>>`` floors):
 
+0. Impulse blanker: a sample whose magnitude exceeds 4x the running mean |sample|
+   (time constant 64 samples, ``lvl`` in Q6 counts, <= 2**21) is replaced by 0,
+   unless the run score (+2 per sample over, -1 per sample under, capped at 40)
+   exceeds 12: then it is a real level change, e.g. a burst starting after silence,
+   and the samples are kept so the level catches up within about 100 samples.  On Gaussian
+   noise that blanks 0.14 % of samples (a 0.006 dB loss); motor impulses of 10x the
+   signal are mostly removed before they can spoil a header or a soft symbol.
+
 1. Mixing with the fs/4 references is a sign flip: ``IREF = (+1, -1, -1, +1)``,
    ``QREF = (+1, +1, -1, -1)`` indexed by the sample counter mod 4.  The sliding
    4-sample sums ``si``, ``sq`` of the mixed samples are updated exactly
@@ -34,9 +42,12 @@ Signal path (all integer, allocation-free per sample; ``>>`` floors):
    ``S`` (phase and amplitude, so no 180 degree ambiguity) and is tracked decision
    directed: ``C += d z - C / 16`` (d = sign of Re(z C*), 16-symbol time constant)
    which follows carrier phase drift and slow amplitude modulation (rotation AM).
-   Soft symbol ``y = Re(z C*) // (|C|^2 >> 6)``: nominal +-64, clipped to +-127;
-   symbols with |y| > 127 (impulses) do not update C.  |z| |C| <= 2**28.
-   Lost lock: |C|^2 falling below 1/16 of its value at the sync (signal gone)
+   Soft symbol ``y = Re(z C*) // (|C0|^2 >> 6)`` with C0 the estimate at the sync:
+   nominal +-64, clipped to +-127.  Scaling by the fixed C0 rather than the current
+   |C| keeps the amplitude in the soft value (maximal-ratio weighting: with rotation
+   AM the faded symbols count less in the Viterbi metric, the noise being constant).
+   Symbols with |y| > 127 (impulses) do not update C.  |z| |C| <= 2**28.
+   Lost lock: |C|^2 falling below 1/64 of its value at the sync (signal gone)
    aborts the frame (``lost_lock``); so does a new header found mid-frame.
 4. Coded: the 652 soft symbols go to conv.Viterbi; uncoded: sign decisions.
 
@@ -63,6 +74,8 @@ E32_MIN = const(128)       # gate floor: mean |z|^2 >= 4 (search scale), ~64 cou
 HOLDOFF_SYMS = const(16)   # no header search in the first symbols of a frame
 CAND_SAMPLES = const(28)   # peak search: alignments up to 7 symbols after the first pass
 SOFT_MAX = const(127)
+BLANK_RUN = const(12)      # run score above which samples over the threshold are kept
+BLANK_CAP = const(40)
 
 
 class Demodulator:
@@ -98,6 +111,7 @@ class Demodulator:
         self.ci = 0             # channel estimate, Q4 of the receive scale
         self.cq = 0
         self.p0 = 0
+        self.den = 1
         self.cnt = 0
         self.soft = array("b", [0] * sh_phy.CODED_SYMS)
         self.block = bytearray(sh_phy.BLOCK_BYTES)
@@ -114,6 +128,9 @@ class Demodulator:
         self.frames = 0
         self.lost_lock = 0
         self.overruns = 0
+        self.lvl = 0            # 64 * mean |sample| (blanker level, Q6 counts)
+        self.nblank = 0         # consecutive samples above the blanking threshold
+        self.blanked = 0        # samples blanked so far
 
     def ack(self):
         """Release the delivered block (clears ``ready``)."""
@@ -169,6 +186,8 @@ class Demodulator:
         ci >>= 4
         cq >>= 4
         self.p0 = ci * ci + cq * cq
+        d = self.p0 >> 6
+        self.den = d if d > 0 else 1
         d = self.best_e >> 6
         self.sync_rho_q8 = self.best // (d if d > 0 else 1)
         self.sabs = 0
@@ -192,10 +211,7 @@ class Demodulator:
         c4q = cq >> 4
         u = xi * c4i + xq * c4q
         p = c4i * c4i + c4q * c4q
-        den = p >> 6
-        if den < 1:
-            den = 1
-        y = u // den
+        y = u // self.den
         if -SOFT_MAX <= y <= SOFT_MAX:
             if u >= 0:
                 self.ci = ci + xi - (ci >> 4)
@@ -216,7 +232,7 @@ class Demodulator:
         else:
             self.sabs += y
         self.ssq += y * y
-        if p < (self.p0 >> 4):
+        if p < (self.p0 >> 6):
             self.lost_lock += 1
             self.state = SEARCH
         elif c >= self.nsym:
@@ -269,11 +285,27 @@ class Demodulator:
         si = self.si
         sq = self.sq
         nn = self.n
+        lvl = self.lvl
+        nb = self.nblank
         i = off
         end = off + n
         while i < end:
             r = buf[i]
             i += 1
+            # ---- impulse blanker ----
+            ar = r if r >= 0 else -r
+            t = lvl >> 4
+            if ar > t:
+                nb += 2
+                if nb <= BLANK_RUN:
+                    r = 0
+                    ar = t
+                    self.blanked += 1
+                elif nb > BLANK_CAP:
+                    nb = BLANK_CAP
+            elif nb:
+                nb -= 1
+            lvl += ar - (lvl >> 6)
             a = nn & 3
             d = r - hist[a]
             hist[a] = r
@@ -356,16 +388,43 @@ class Demodulator:
         self.si = si
         self.sq = sq
         self.n = nn
+        self.lvl = lvl
+        self.nblank = nb
         return i - off
 
-    def esn0_db(self):
-        """Es/N0 estimate (dB) of the last frame from its soft symbols: mean |y|
-        squared over twice the variance (biased high at low SNR, where decisions
-        err; clipping at +-127 biases it low above ~15 dB).  Allocates (floats)."""
+    def esn0_x100(self):
+        """Es/N0 estimate of the last frame, linear ratio x 100 (int), from its soft
+        symbols: mean |y| squared over twice the variance (biased high at low SNR,
+        where decisions err; clipping at +-127 biases it low above ~15 dB).  Not for
+        the per-sample path: the intermediate products are big integers."""
         n = self.nsym
-        mu = self.sabs / n
-        var = self.ssq / n - mu * mu
-        if var <= 0:
-            return 99.0
-        import math
-        return 10.0 * math.log10(mu * mu / (2.0 * var))
+        sa = self.sabs
+        var_n2 = n * self.ssq - sa * sa       # n^2 * variance
+        if var_n2 <= 0:
+            return 999999
+        return (100 * sa * sa) // (2 * var_n2)
+
+    def esn0_db(self):
+        """:meth:`esn0_x100` in dB (float; host side or diagnostics)."""
+        v = self.esn0_x100()
+        if v <= 0:
+            return -99.0
+        # 10 log10(v / 100) without the math module (not in every port's stubs):
+        # log10 from the float exponent is not available either, so iterate
+        d = 0.0
+        x = v / 100.0
+        while x >= 10.0:
+            x /= 10.0
+            d += 10.0
+        while x < 1.0:
+            x *= 10.0
+            d -= 10.0
+        # 1 <= x < 10: log10 by 12 square-and-compare steps (0.003 dB resolution)
+        f = 0.5
+        while f > 0.0002:
+            x = x * x
+            if x >= 10.0:
+                x /= 10.0
+                d += 10.0 * f
+            f *= 0.5
+        return d
