@@ -249,7 +249,8 @@ def isqrt_g(n, g):
 def _shift(x, t):
     """x * 2**t: round half up for t < 0, saturating to +-(2**30 - 1) for t > 0."""
     if t < 0:
-        return (x + (1 << (-t - 1))) >> -t
+        # round half up without forming x + 2**(-t-1) (could pass 2**30) or a big 2**k
+        return ((x >> (-t - 1)) + 1) >> 1
     if t == 0:
         return x
     if x > (_LIM >> t):
@@ -265,7 +266,7 @@ def _sqrt_sh(x, t):
     if x <= 0:
         return 0
     j = 0
-    while (x << (2 * j + 2)) < 0x40000000:
+    while x <= (_LIM >> (2 * j + 2)):     # x * 4**(j+1) < 2**30 (2**30 itself is a big int)
         j += 1
     return _shift(isqrt(x << (2 * j)), t - j)
 
@@ -835,7 +836,7 @@ class Features:
     # ------------------------------------------------------------------ drilling block
     def _lat_fill(self):
         """lat[i] = sqrt(acc_x**2 + acc_y**2), acc counts (exact floor when both
-        |components| <= 23170, else from the halved components, error <= 2 counts)."""
+        |components| <= 23170, else from the halved components, error <= 3 counts)."""
         win = self.cond.win
         ox = self.cond.woff[S.ACC_X]
         oy = self.cond.woff[S.ACC_Y]
