@@ -314,11 +314,16 @@ def test_saturation_at_the_rails():
 
 
 def test_severe_whirl_saturates_the_accelerometer_without_wrapping(lab_run):
-    acc = cat(lab_run, "c")[window(lab_run, 10.0, 12.0), 0:2]
+    m = window(lab_run, 10.0, 12.0)
+    acc = cat(lab_run, "c")[m, 0:2]
+    true = np.concatenate([p["values"] for p in lab_run["phys"]])[m, 0:2]
+    fs = D.tx.FULL_SCALE_LAB[0]
     assert (acc == 32767).any() and (acc == -32768).any()
-    # no wrap-around: samples next to a rail are large, of the same sign
-    hi = np.nonzero(acc[:-1, 0] == 32767)[0]
-    assert (acc[hi + 1, 0] > 0).all() or (acc[hi + 1, 0] > -1000).mean() > 0.9
+    # beyond full scale (by more than 5 sigma of noise + bias) the reading sits on the rail of that sign
+    tol = 5 * 0.1 + 0.1
+    assert (acc[true > fs + tol] == 32767).all() and (acc[true < -fs - tol] == -32768).all()
+    # and a rail is only reached when the true value is near or beyond full scale
+    assert (true[acc == 32767] > fs - tol).all() and (true[acc == -32768] < -fs + tol).all()
 
 
 # ------------------------------------------------------------------ labels
