@@ -26,7 +26,7 @@ Drilling block (fixed indices, units as in shorthop.dbc ShInfo):
 11  F_AX_RMS             0.01 m/s2    axial AC rms: std(acc_z)
 12  F_WHIRL_FRAC         Q8           backward-whirl energy share (below), 0..255
 13  F_WHIRL_FREQ         Q4 Hz        the backward-whirl line looked at (sensor
-                                      frame), 0 when not observable
+                                      frame, negative = backward), 0 if not observable
 14  F_SEV_STICKSLIP      0/1/2        none / mild / severe
 15  F_SEV_WHIRL          0/1/2
 16  F_SEV_BOUNCE         0/1/2
