@@ -35,10 +35,9 @@ def lab_plant() -> Plant:
     return Plant(dataclasses.replace(lab(), standoff_m=0.002), thesis_sample())
 
 
-def drill(pl: Plant, dh: D.DownholeSensors | None, seconds: float, feed=FEED, duty=DUTY, t0=None):
+def drill(pl: Plant, dh: D.DownholeSensors | None, seconds: float, feed=FEED, duty=DUTY):
     """Step ``seconds``; returns per-block lists (times, counts, phys dicts, labels)."""
     out = {"t": [], "c": [], "phys": [], "lab": []}
-    t = pl.t if t0 is None else t0
     for _ in range(int(round(seconds / DT))):
         if dh is not None:
             dh.drive(pl, pl.t)
@@ -49,7 +48,6 @@ def drill(pl: Plant, dh: D.DownholeSensors | None, seconds: float, feed=FEED, du
             out["c"].append(c)
             out["phys"].append(dh.phys)
             out["lab"].append(dh.labels)
-    del t
     return out
 
 
@@ -438,8 +436,8 @@ def test_lab_hole_is_bigger_than_the_bit():
 # ------------------------------------------------------------------ log
 def test_log_npy_and_csv(tmp_path, lab_run):
     log = D.DownholeLog()
-    for t, c, lab in zip(lab_run["t"][:300], lab_run["c"][:300], lab_run["lab"][:300]):
-        log.add(t, c, lab)
+    for t, c, lb in zip(lab_run["t"][:300], lab_run["c"][:300], lab_run["lab"][:300]):
+        log.add(t, c, lb)
     a = np.load(log.write(tmp_path / "dh.npy"))
     assert a.shape == (6000,) and a.dtype.names[:3] == ("t", "acc_x", "acc_y")
     assert np.array_equal(a["gyro_z"], np.concatenate(lab_run["c"][:300])[:, 5])
