@@ -39,6 +39,7 @@ from . import paths
 CAN_EXT = {".asc", ".blf", ".log", ".trc", ".mf4", ".db"}
 SAMPLE_EXT = {".wav", ".npy"}
 FS_MODEM = 8000
+SEQ_NAMES = ("first", "next", "gap", "duplicate", "old")
 
 
 class InputError(Exception):
@@ -91,11 +92,10 @@ class BlockLayer:
             return None
         seq = P.seq_of(blk)
         kind = self.seq.update(seq)
-        if kind in (P.SEQ_DUPLICATE, P.SEQ_OLD):
-            return None
         msg = self.db.get_message_by_frame_id(blk[0])
         sig = msg.decode(bytes(blk[P.HEADER_BYTES:P.HEADER_BYTES + msg.length]))
-        rec = {"layer": "shorthop", "t": t, "type": msg.name, "seq": seq}
+        # duplicates and older blocks are valid frames too: emitted, marked, counted
+        rec = {"layer": "shorthop", "t": t, "type": msg.name, "seq": seq, "seq_status": SEQ_NAMES[kind]}
         rec.update(where)
         rec["signals"] = _clean(sig)
         return rec

@@ -1,0 +1,168 @@
+"""``rigloop decode``: the golden captures of each layer, bad input, and a fuzz campaign
+(random and mutated captures) in which no check-failing frame may be emitted."""
+import binascii
+import json
+import random
+import subprocess
+import sys
+from pathlib import Path
+
+import can
+import pytest
+
+from rigloop import decode, paths
+
+VEC = Path(__file__).parent / "vectors"
+BLOCKS = json.loads((VEC / "shorthop_blocks.json").read_text())
+WORDS = json.loads((VEC / "uplink_frames.json").read_text())
+SYNC = bytes.fromhex(BLOCKS["sync"])
+
+
+def rigloop(*args):
+    return subprocess.run([sys.executable, "-m", "rigloop.cli", *map(str, args)], capture_output=True, text=True)
+
+
+def lines(stdout):
+    return [json.loads(ln) for ln in stdout.splitlines() if ln.strip()]
+
+
+def test_bytes_layer_decodes_the_golden_stream(tmp_path):
+    f = tmp_path / "uart.bin"
+    f.write_bytes(bytes.fromhex(BLOCKS["stream"]))
+    p = rigloop("decode", f, "--json")
+    assert p.returncode == 0, p.stderr
+    recs = lines(p.stdout)
+    stats = recs.pop()["stats"]
+    assert [r["seq"] for r in recs] == [b["seq"] for b in BLOCKS["blocks"]]
+    for r, b in zip(recs, BLOCKS["blocks"]):
+        assert r["type"] == b["type"]
+        for k, v in b["signals"].items():
+            got = r["signals"][k]
+            assert (got == pytest.approx(v, abs=1e-6)) if isinstance(got, (int, float)) else got
+    assert stats["frames_valid"] == 3 and stats["crc_failures"] == 0
+    assert stats["bytes_skipped"] == 3 + 3                 # junk before, cut sync after
+    assert [r["seq_status"] for r in recs] == ["first", "next", "gap"]   # 65535 -> 0 wraps, 0 -> 3
+    assert stats["lost_seq"] == 2
+
+
+def test_bytes_layer_csv_output(tmp_path):
+    f = tmp_path / "uart.bin"
+    f.write_bytes(bytes.fromhex(BLOCKS["stream"]))
+    out = tmp_path / "p.csv"
+    p = rigloop("decode", f, "--format", "csv", "--out", out)
+    assert p.returncode == 0, p.stderr
+    rows = out.read_text().splitlines()
+    assert rows[0].startswith("layer,t,type,seq,seq_status,offset,")
+    assert len(rows) == 1 + 3
+
+
+def test_uplink_layer_text_bits(tmp_path):
+    bits = ""
+    for w in WORDS["words"]:
+        bits += "0" * 5 + format(w["frame"], "028b")
+    f = tmp_path / "u.bits"
+    f.write_text(bits[:40] + "\n" + bits[40:])
+    p = rigloop("decode", f, "--json")
+    recs = lines(p.stdout)
+    stats = recs.pop()["stats"]
+    assert [(r["word"], r["payload"]) for r in recs] == [
+        (decode.UplinkDecoder().U.WORD_NAMES[w["type"]], w["payload"]) for w in WORDS["words"]]
+    assert stats["frames_valid"] == len(WORDS["words"])
+    sev = recs[1]["value"]
+    assert sev == {"stick_slip": "mild", "whirl": "severe", "bounce": "mild", "shock": "severe"}
+    assert recs[3]["value"] == pytest.approx(45 * 4.0)     # WOB word, lab scale
+
+
+def test_can_layer_through_the_toolbus_dbc(tmp_path):
+    import cantools
+    db = cantools.database.load_file(str(paths.firmware_root() / "lib" / "toolbus.dbc"))
+    m = db.get_message_by_name("DhSeverity")
+    data = m.encode({"DhSevStickSlip": 2, "DhSevWhirl": 0, "DhSevBounce": 1, "DhSevShock": 0, "DhSsi": 1.5,
+                     "DhShSeq": 77, "DhChangedMask": 1, "DhLinkUp": 1, "DhSevSeq": 4})
+    f = tmp_path / "tool.asc"
+    with can.ASCWriter(str(f)) as w:
+        w.on_message_received(can.Message(timestamp=1.0, arbitration_id=0x210, data=data, is_extended_id=False))
+        w.on_message_received(can.Message(timestamp=1.1, arbitration_id=0x7AB, data=b"\1\2", is_extended_id=False))
+        w.on_message_received(can.Message(timestamp=1.2, arbitration_id=0x210, data=data[:5], is_extended_id=False))
+    p = rigloop("decode", f, "--json")
+    assert p.returncode == 0, p.stderr
+    recs = lines(p.stdout)
+    stats = recs.pop()["stats"]
+    assert len(recs) == 1 and recs[0]["name"] == "DhSeverity"
+    assert recs[0]["signals"]["DhSevStickSlip"] == "severe" and recs[0]["signals"]["DhSsi"] == 1.5
+    assert stats == {**stats, "frames_total": 3, "frames_valid": 1, "unknown_ids": 1, "bad_length": 1}
+
+
+@pytest.mark.parametrize("args,msg", [
+    (["/nonexistent.bin"], "no such file"),
+    ([], "give a capture file"),
+    (["--follow"], "--follow needs"),
+])
+def test_bad_invocations_exit_2_with_a_message(args, msg):
+    p = rigloop("decode", *args)
+    assert p.returncode == 2 and msg in p.stderr and "Traceback" not in p.stderr
+
+
+def test_garbage_csv_and_text_are_clear_errors(tmp_path):
+    f = tmp_path / "x.csv"
+    f.write_text("a,b\n1,2\n3,4\n")
+    p = rigloop("decode", f)
+    assert p.returncode == 2 and "--column" in p.stderr
+    f2 = tmp_path / "x.bits"
+    f2.write_text("0101xx")
+    p = rigloop("decode", f2)
+    assert p.returncode == 2 and "0/1" in p.stderr
+
+
+def _independent_ok(capture: bytes, offset: int) -> bool:
+    """Re-check an emitted block with binascii's CRC, not the firmware's."""
+    blk = capture[offset + 4:offset + 44]
+    return (capture[offset:offset + 4] == SYNC and len(blk) == 40
+            and int.from_bytes(blk[38:40], "big") == binascii.crc_hqx(blk[:38], 0xFFFF))
+
+
+def test_fuzz_100k_captures_no_crash_no_bad_frame():
+    """100,000 random and mutated captures through the bytes and uplink decoders."""
+    rng = random.Random(2026)
+    good = bytes.fromhex(BLOCKS["stream"])
+    good_bits = "".join(format(w["frame"], "028b") for w in WORDS["words"])
+    emitted = 0
+    for i in range(100_000):
+        kind = i % 4
+        if kind == 0:                                   # pure random bytes
+            cap = rng.randbytes(rng.randrange(0, 200))
+        elif kind == 1:                                 # golden stream with flipped bits
+            b = bytearray(good)
+            for _ in range(rng.randrange(1, 6)):
+                j = rng.randrange(len(b) * 8)
+                b[j // 8] ^= 1 << (j % 8)
+            cap = bytes(b)
+        elif kind == 2:                                 # cut, spliced, duplicated pieces
+            a, c = sorted(rng.randrange(len(good)) for _ in range(2))
+            cap = good[a:] + good[:c] + SYNC + rng.randbytes(rng.randrange(0, 50))
+        else:                                           # uplink bits: random or mutated
+            if rng.random() < 0.5:
+                bits = [rng.randrange(2) for _ in range(rng.randrange(0, 120))]
+            else:
+                bits = [int(c) for c in good_bits]
+                for _ in range(rng.randrange(1, 4)):
+                    j = rng.randrange(len(bits))
+                    bits[j] ^= 1
+            d = decode.UplinkDecoder()
+            for r in d.feed_bits(bits):
+                # every word emitted re-checks with the independent CRC of the vector generator
+                pos = r["bit"] - 28
+                v = int("".join(map(str, bits[pos:pos + 28])), 2)
+                assert v >> 17 == 0b11100010010
+                from vectors.gen_shorthop_vectors import crc6 as crc6_ref
+                assert crc6_ref((v >> 6) & 0x7FF) == v & 0x3F
+                emitted += 1
+            continue
+        dec = decode.BytesDecoder()
+        recs = dec.feed(cap[: len(cap) // 2]) + dec.feed(cap[len(cap) // 2:], final=True)
+        for r in recs:
+            assert _independent_ok(cap, r["offset"]), (i, r)
+            emitted += 1
+        st = dec.stats()
+        assert st["frames_valid"] == len(recs)
+    assert emitted > 10_000          # the mutated captures still carry many good frames
