@@ -5,10 +5,12 @@ each one as a 28-bit frame (``firmware/lib/uplink.py``) at ``bit_rate`` bit/s,
 default 10 and settable from 1 to 20. It reports ``MwdStatus`` (ready or not,
 counters) after every word and every ``status_period_s``.
 
-- **Idle line.** Between words the line carries zeros. The bit clock runs without a
-  break, so a bit stream capture is uniform in time: bit k is sent at k/bit_rate.
-- **Pre-emption.** A word with ``UlPreempt`` set aborts the word in flight, and the
-  new word starts at the next bit. The surface sees a cut frame, whose CRC fails and
+- **Idle line.** Between words the line carries no signal (``None``; ``.`` in a
+  ``uplink.bits`` capture). The bit clock runs without a break, so a capture is
+  uniform in time: symbol k is sent at k/bit_rate.
+- **Pre-emption.** A word with ``UlPreempt`` set aborts the word in flight (unless
+  at most ``FINISH_BITS`` of it are left, which are finished). One idle bit time
+  follows, so the surface's decoder restarts, and then the new word starts. The surface sees a cut frame, whose CRC fails and
   is counted.
 - **Long-hop errors.** Bit errors are applied with probability ``ber``, seeded.
 - **Surface.** :class:`Surface` runs the firmware's ``uplink.Decoder`` on the
@@ -25,6 +27,7 @@ import numpy as np
 from .fwimport import module
 
 U = module("uplink")
+FINISH_BITS = 3        # a word this close to its end is finished, not aborted
 
 
 @dataclass
@@ -73,6 +76,7 @@ class Mwd:
         self.status_due = True
         self.next_status_t = 0.0
         self.errors_applied = 0
+        self.gap_bits = 0
 
     @property
     def ready(self) -> bool:
@@ -82,17 +86,25 @@ class Mwd:
         """A word from the receiver sub.  Without pre-emption it waits for the word in
         flight (one-deep: a newer waiting word replaces an older one)."""
         w = SentWord(t, int(word_type), int(payload), int(seq))
-        if preempt and self.cur is not None:
+        if preempt and self.cur is not None and U.FRAME_BITS - self.cur_pos > FINISH_BITS:
             self.cur.aborted = True
             self.aborted += 1
             self.cur = None
+            self.gap_bits = 1
         self.pending = w
         self.last_seq = w.seq
 
-    def step(self, t: float) -> list[tuple[float, int]]:
-        """Advance the bit clock to time ``t``; returns (time, bit) sent, in order."""
-        out: list[tuple[float, int]] = []
+    def step(self, t: float) -> list[tuple[float, int | None]]:
+        """Advance the bit clock to time ``t``; returns (time, bit) sent, in order, with
+        bit None for a bit time without signal."""
+        out: list[tuple[float, int | None]] = []
         while self.next_bit_t <= t:
+            if self.gap_bits:
+                self.gap_bits -= 1
+                out.append((self.next_bit_t + self.t_bit, None))
+                self.bits_sent += 1
+                self.next_bit_t += self.t_bit
+                continue
             if self.cur is None and self.pending is not None:
                 self.cur = self.pending
                 self.cur.t_start = self.next_bit_t
@@ -109,7 +121,10 @@ class Mwd:
                     self.words_sent += 1
                     self.status_due = True
             else:
-                bit = 0
+                out.append((self.next_bit_t + self.t_bit, None))      # idle: no signal
+                self.bits_sent += 1
+                self.next_bit_t += self.t_bit
+                continue
             if self.p.ber > 0 and self.rng.random() < self.p.ber:
                 bit ^= 1
                 self.errors_applied += 1
@@ -144,7 +159,10 @@ class Surface:
     decoder: object = field(default_factory=lambda: U.Decoder())
     words: list[SurfaceWord] = field(default_factory=list)
 
-    def push(self, t: float, bit: int) -> SurfaceWord | None:
+    def push(self, t: float, bit: int | None) -> SurfaceWord | None:
+        if bit is None:
+            self.decoder.gap()
+            return None
         if self.decoder.push(bit):
             w = SurfaceWord(t, self.decoder.word_type, self.decoder.payload)
             self.words.append(w)
@@ -153,4 +171,4 @@ class Surface:
 
     def stats(self) -> dict:
         d = self.decoder
-        return {"bits": d.bits, "frames_valid": d.frames, "crc_failures": d.crc_failures}
+        return {"bits": d.bits, "frames_valid": d.frames, "crc_failures": d.crc_failures, "gaps": d.gaps}

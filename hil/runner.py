@@ -29,6 +29,7 @@ from rigloop import fwconfig
 from . import links as L
 from .bitrock import mse_pa
 from .console import Console
+from .downlink import DownLink
 from .params import by_name
 from .plant import Plant
 from .report import Log, metrics, plot
@@ -147,6 +148,9 @@ class Run:
         self.writer = None
         self.lf = link.faults if link is not None else L.LinkFaults(sc.link_faults, sc.seed)
         self.warnings: list[str] = []
+        dh = sc.downhole
+        self.down = (DownLink(dh, sc.shorthop, sc.mwd, sc.plant_set, sc.seed, sc.plant_set == "field")
+                     if dh is not None and dh.enabled else None)
         if transport_of(opt) == "can" and any(f.kind == "serial_noise" for f in sc.link_faults):
             self.warnings.append("serial_noise faults act on serial links only; ignored on CAN")
 
@@ -248,6 +252,8 @@ class Run:
             from tqdm import tqdm
             bar = tqdm(total=int(self.sc.duration_s), unit="sim s", desc=f"hil {self.sc.name}",
                        leave=False, disable=None)
+        if self.down is not None:
+            self.down.attach(self.plant)
         wall0 = time.perf_counter()
         done = 0                      # control steps completed
         safe_since = None
@@ -280,8 +286,12 @@ class Run:
                 self._log_frames(t + self.dt / 2, out, True)
                 self._receive(t, out)
                 self._faults(t, prev)
+                if self.down is not None:
+                    self.down.before(self.plant, t)
                 self.plant.step(self.dt, self.acts.vel_cmd, self.acts.dw_enable, self.acts.brake,
                                 self.acts.duty, self.acts.td_enable)
+                if self.down is not None:
+                    self.down.after(self.plant, t + self.dt)
                 self._record(t + self.dt)
                 done += 1
                 if bar is not None and k % 100 == 0:
@@ -333,6 +343,8 @@ class Run:
                     board.cleanup()
             if self.writer is not None:
                 self.writer.stop()
+            if self.down is not None:
+                self.down.close()
         return self._summary(done, wall)
 
     def _summary(self, steps: int, wall: float) -> dict:
@@ -362,6 +374,8 @@ class Run:
         }
         if self.ident:
             s["ident_samples"] = len(self.ident)
+        if self.down is not None:
+            s["downhole"] = self.down.summary()
         if self.jitter:
             j = sorted(abs(x) for x in self.jitter)
             s["period_jitter_ms"] = {"mean": round(sum(j) / len(j) * 1e3, 3),
@@ -376,6 +390,8 @@ class Run:
                     fh.write("t_s,vel_cmd_m_s,wob_n,step\n")
                     for r in self.ident:
                         fh.write("%.4f,%.6f,%.1f,%d\n" % r)
+            if self.down is not None:
+                self.down.write(out)
             (out / "summary.json").write_text(json.dumps(s, indent=1) + "\n")
             if len(self.log) > 1:
                 plot(self.log, out / "plot.png", [lay.name for lay in sc.rock.layers],

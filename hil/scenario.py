@@ -62,6 +62,9 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 from .console import COMMANDS, IDENT_KEYS, IDENT_LOOPS, IDENT_SIGNALS, Program
+from .downhole import DownholeConfig, parse_downhole
+from .downlink import ShortHopConfig, parse_mwd, parse_shorthop
+from .mwd import MwdParams
 from .links import LinkFault
 from .params import SETS, PlantParams
 from .rock import LIBRARY, Layer, RockColumn, thesis_sample
@@ -114,11 +117,14 @@ class Scenario:
     sensor_faults: list[SensorFault] = field(default_factory=list)
     link_faults: list[LinkFault] = field(default_factory=list)
     events: list[Event] = field(default_factory=list)
+    downhole: DownholeConfig | None = None        # None: no downhole data path in this run
+    shorthop: ShortHopConfig = field(default_factory=ShortHopConfig)
+    mwd: MwdParams = field(default_factory=MwdParams)
 
 
 _TOP = {"name": str, "description": str, "seed": int, "plant_set": str, "duration_s": float,
         "stop_on_done": bool, "stop_after_safe_s": float, "expect": str, "schedule_file": str, "firmware": dict, "plant": dict, "rock": list, "sensors": dict,
-        "program": dict, "faults": list}
+        "program": dict, "faults": list, "downhole": dict, "shorthop": dict, "mwd": dict}
 _PROGRAM = {f.name: f.type for f in fields(Program)}
 _FAULT_KEYS = {"kind": str, "t": float, "duration": float, "sensor": str, "magnitude": float, "p": float,
                "delay_s": float, "ramp_s": float, "what": str}
@@ -192,6 +198,17 @@ def parse(doc: dict, source: str = "<string>") -> Scenario:
         sc.schedule_file = str(f)
     if sc.plant_set not in SETS:
         raise ScenarioError(f"{source}: key 'plant_set' = {sc.plant_set!r}; choose one of {', '.join(SETS)}")
+    try:
+        if "downhole" in top:
+            sc.downhole = parse_downhole(top["downhole"], f"{source} [downhole]")
+        if "shorthop" in top:
+            sc.shorthop = parse_shorthop(top["shorthop"], f"{source} [shorthop]")
+        if "mwd" in top:
+            sc.mwd = parse_mwd(top["mwd"], f"{source} [mwd]")
+    except ValueError as e:
+        raise ScenarioError(str(e)) from e
+    if ("shorthop" in top or "mwd" in top) and (sc.downhole is None or not sc.downhole.enabled):
+        raise ScenarioError(f"{source}: [shorthop] and [mwd] need an enabled [downhole] table")
     if not sc.duration_s > 0:
         raise ScenarioError(f"{source}: key 'duration_s' must be > 0")
     pkeys = {f.name: (float if f.type in ("float", float) else int if f.type in ("int", int) else str)

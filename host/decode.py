@@ -7,7 +7,7 @@ Layers (``--layer``; ``auto`` picks by file extension):
 | ``samples`` | short-hop sample capture: WAV, NPY, or CSV (one column, or ``--column``) | the receiver firmware's demodulator and Viterbi decoder, then ``sh_packet`` and shorthop.dbc |
 | ``bytes`` | serial byte capture of short-hop blocks (any other extension, e.g. ``.bin``) | ``sh_packet`` (sync, CRC, type, length) and shorthop.dbc |
 | ``can`` | tool-bus CAN log in any python-can format (``.asc .blf .log .csv .trc .mf4 .db``) | cantools with toolbus.dbc |
-| ``uplink`` | MWD uplink bit stream: text of 0/1 (``.bits``), or packed bytes MSB first (``--layer uplink``) | the firmware's ``uplink.Decoder`` |
+| ``uplink`` | MWD uplink bit stream: text of 0/1 with ``.`` for no signal (``.bits``), or packed bytes MSB first (``--layer uplink --packed``) | the firmware's ``uplink.Decoder`` |
 
 Live: ``--follow`` with ``--port URL`` (pyserial, bytes layer) or ``--interface I
 --channel C`` (python-can, can layer) runs until Ctrl-C or ``--duration``.
@@ -187,6 +187,9 @@ class UplinkDecoder:
         out = []
         d = self.d
         for b in bits:
+            if b == GAP:
+                d.gap()
+                continue
             if d.push(int(b)):
                 wt = d.word_type
                 out.append({"layer": "uplink", "t": round(d.bits / self.bit_rate, 3), "bit": d.bits,
@@ -197,18 +200,23 @@ class UplinkDecoder:
     def stats(self) -> dict:
         d = self.d
         return {"layer": "uplink", "bits": d.bits, "frames_valid": d.frames,
-                "crc_failures": d.crc_failures, "bit_rate": self.bit_rate}
+                "crc_failures": d.crc_failures, "gaps": d.gaps, "bit_rate": self.bit_rate}
+
+
+GAP = 2          # a bit time without signal ('.' in a text capture)
 
 
 def read_bits(path: Path, packed: bool) -> np.ndarray:
+    """0, 1 and GAP (no signal) per bit time."""
     raw = path.read_bytes()
     if not packed:
         txt = raw.decode("ascii", errors="replace")
-        bad = set(txt) - set("01 \t\r\n")
+        bad = set(txt) - set("01. \t\r\n")
         if bad:
             raise InputError(f"{path}: not a 0/1 text bit stream (found {sorted(bad)[:5]}); "
                              "give --layer uplink --packed for packed bytes")
-        return np.frombuffer("".join(txt.split()).encode(), dtype=np.uint8) - ord("0")
+        a = np.frombuffer("".join(txt.split()).encode(), dtype=np.uint8)
+        return np.where(a == ord("."), GAP, a - ord("0")).astype(np.uint8)
     return np.unpackbits(np.frombuffer(raw, dtype=np.uint8))
 
 
@@ -311,8 +319,10 @@ class SamplesDecoder:
     def __init__(self):
         self.blocks = BlockLayer()
         D = _fw("rx_demod")
+        self.sh_phy = _fw("sh_phy")
         self.dem = D.Demodulator()
         self.samples = 0
+        self.corrections = 0
         self.rate_note: str | None = None
 
     def feed(self, x: np.ndarray, fs: float) -> list[dict]:
@@ -333,24 +343,28 @@ class SamplesDecoder:
             buf[:n] = array.array("h", part.tobytes())
             j = 0
             while j < n:
-                j += dem.push_block(buf, n, j)
+                j += dem.push_block(buf, j, n - j)
                 if dem.ready:
                     t = (self.samples + j) / FS_MODEM
                     rec = self.blocks.block(dem.block, round(t, 4), {"sample": self.samples + j})
-                    dem.ready = False
                     if rec is not None:
-                        rec["fec_corrections"] = dem.frame_corrections
+                        rec["fec_corrections"] = dem.corrections
+                        rec["esn0_db"] = round(dem.esn0_x100() / 100.0, 2)
                         out.append(rec)
+                    self.corrections += dem.corrections
+                    dem.ack()
             self.samples += n
         return out
 
     def stats(self) -> dict:
         d = self.dem
         s = {"layer": "samples", "samples": self.samples, "seconds": round(self.samples / FS_MODEM, 3),
-             "syncs": d.syncs, "fec_corrections": d.corrections_total}
+             "syncs": d.syncs, "frames_demodulated": d.frames, "lost_lock": d.lost_lock,
+             "samples_blanked": d.blanked, "fec_corrections": self.corrections}
         s.update(self.blocks.stats())
-        coded_bits = s["syncs"] * d.CODED_SYMBOLS if hasattr(d, "CODED_SYMBOLS") else 0
-        s["estimated_ber"] = (d.corrections_total / coded_bits) if coded_bits else None
+        # channel BER estimate: corrected coded symbols over the coded symbols of the good frames
+        coded = s["frames_valid"] * self.sh_phy.CODED_SYMS if d.coded else 0
+        s["estimated_ber"] = round(self.corrections / coded, 6) if coded else None
         if self.rate_note:
             s["rate_note"] = self.rate_note
         return s

@@ -54,12 +54,46 @@ def test_scheduler_rotation_refresh_and_preempt():
     s.sev_changed()
     assert s.urgent()
     assert s.next_word() == U.WORD_SEV and s.preempt == 1 and s.payload == 2 << 2
-    # a second change while that SEV word is in flight waits for it (no abort chain)
+    # a second change early in that urgent SEV word aborts it once more ...
+    c.package(0, 2, 1, 0)
+    s.sev_changed()
+    s.tick(1000)
+    assert s.urgent()
+    assert s.next_word() == U.WORD_SEV and s.preempt == 1
+    # ... but a third waits for it: no abort chain
     c.package(0, 2, 2, 0)
     s.sev_changed()
     assert not s.urgent()
     s.mwd_idle()
     assert s.next_word() == U.WORD_SEV and s.preempt == 0 and s.payload == (2 << 2) | (2 << 4)
+
+
+def test_an_urgent_sev_word_past_its_half_is_let_finish():
+    c = C.SeverityCompressor()
+    c.package(0, 0, 0, 0)
+    s = C.UplinkScheduler(c, sev_every=100)
+    s.set_value(U.WORD_WOB, 1)
+    s.set_bit_rate_x10(100)                        # 10 bit/s: 2.8 s words
+    assert s.word_ms == 2800
+    s.next_word()
+    c.package(2, 0, 0, 0)
+    s.sev_changed()
+    s.next_word()                                  # urgent SEV in flight
+    s.tick(1500)                                   # past its half
+    c.package(2, 2, 0, 0)
+    s.sev_changed()
+    assert not s.urgent()
+
+
+def test_a_stale_sev_refresh_in_flight_is_preempted():
+    c = C.SeverityCompressor()
+    c.package(0, 0, 0, 0)
+    s = C.UplinkScheduler(c, sev_every=1)
+    assert s.next_word() == U.WORD_SEV and s.preempt == 0      # a routine refresh in flight
+    c.package(2, 0, 0, 0)
+    s.sev_changed()
+    assert s.urgent()
+    assert s.next_word() == U.WORD_SEV and s.preempt == 1 and s.payload == 2
 
 
 def test_formation_change_goes_before_data_words():

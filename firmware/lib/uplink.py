@@ -12,8 +12,14 @@ Frame: 28 bits, sent most significant bit first::
 
 At 10 bit/s one word takes 2.8 s.  The whole frame is an int below 2**28, so it is a
 small int on every port.  The decoder slides over the bit stream, needs the sync to
-match exactly and the CRC to check, and then starts looking for the next sync after
-the frame; a frame cut short by a pre-empting word fails the CRC and is counted.
+match exactly and the CRC to check, and keeps sliding after a frame.
+
+The line has a third state besides 0 and 1: no signal (the EM carrier off, or no mud
+pulses), which the surface receiver detects. The MWD leaves the line idle between
+words. When it aborts a word for a pre-empting one, it inserts one idle bit time.
+The decoder's :meth:`Decoder.gap` then restarts the frame search. So the fragment of
+an aborted word can never pass as a word, even when its cut tail happens to match the
+CRC.
 
 Word types and payload scales (``SCALES``: lab / field; value = payload * scale):
 
@@ -113,6 +119,14 @@ class Decoder:
         self.frames = 0
         self.crc_failures = 0
         self.skipped = 0
+        self.gaps = 0
+
+    def gap(self):
+        """The line carried no signal for a bit time (idle between words, or the MWD
+        aborted a word): bits on either side never form one frame."""
+        self.gaps += 1
+        self.fill = 0
+        self.reg = 0
 
     def push(self, bit):
         self.bits += 1
@@ -131,5 +145,6 @@ class Decoder:
         self.word_type = v >> 8
         self.payload = v & 0xFF
         self.frames += 1
-        self.fill = 0
+        # keep sliding: a frame that starts within the last 28 bits (the MWD aborted a
+        # word for a pre-empting one) must not be lost to this one
         return True

@@ -14,10 +14,11 @@ Severities (index ``SS`` stick-slip, ``WHIRL``, ``BOUNCE``, ``SHOCK``; values 0 
 Uplink scheduling (:class:`UplinkScheduler`). The MWD takes one word at a time and
 says when it is ready (tool bus MwdStatus). The words, first match wins:
 
-1. A severity change. It is sent with ``preempt`` set, so that the MWD aborts a
-   lower-priority word in flight. If the word in flight is itself a SEV word, the
-   change waits for it to finish. Then its latency is at most two words, not one
-   abort after another.
+1. A severity change. It is sent with ``preempt`` set, so that the MWD aborts the
+   word in flight: a data word, or a SEV refresh whose contents are now stale. A SEV
+   word that was itself sent urgently is aborted only in its first half, and only
+   once. A burst of changes therefore aborts at most two words in a row. The
+   latency stays below 1.5 words after the change reaches the receiver.
 2. A formation change reported by the classifier.
 3. A SEV refresh every ``sev_every`` words. A surface decoder that started late, or
    lost a word to noise, gets the state back without waiting for a change.
@@ -130,6 +131,10 @@ class UplinkScheduler:
         self.sev_pending = 0
         self.formation_pending = 0
         self.in_flight = -1            # type of the word the MWD is sending, -1 idle
+        self.in_flight_urgent = False  # ... and whether it was sent with pre-emption
+        self.in_flight_ms = 0          # ... and for how long it has been on the line
+        self.chain = 0                 # pre-empting words in a row
+        self.word_ms = U.FRAME_BITS * 100    # one word at 10 bit/s until the MWD says
         self.since_sev = 0
         self.rot = 0
         self.payload = 0
@@ -146,11 +151,28 @@ class UplinkScheduler:
         self.sev_pending = 1
 
     def urgent(self):
-        """A severity change is waiting and the word in flight may be aborted."""
-        return self.sev_pending and self.in_flight != U.WORD_SEV and self.in_flight >= 0
+        """A severity change is waiting and the word in flight may be aborted: any word
+        but a SEV word that was itself sent urgently, which is aborted only once and
+        only in its first half (so a burst of changes cannot abort word after word)."""
+        if not self.sev_pending or self.in_flight < 0:
+            return False
+        if self.in_flight == U.WORD_SEV and self.in_flight_urgent:
+            return self.chain < 2 and 2 * self.in_flight_ms < self.word_ms
+        return True
+
+    def tick(self, ms):
+        """Time passing (ms): ages the word in flight."""
+        if self.in_flight >= 0:
+            self.in_flight_ms += ms
+
+    def set_bit_rate_x10(self, r):
+        """The MWD's bit rate in 0.1 bit/s (MwdStatus): sets the word duration."""
+        if r > 0:
+            self.word_ms = (U.FRAME_BITS * 10000) // r
 
     def mwd_idle(self):
         self.in_flight = -1
+        self.chain = 0
 
     def next_word(self):
         pre = self.urgent()
@@ -184,6 +206,11 @@ class UplinkScheduler:
         self.preempt = 1 if pre else 0
         if pre:
             self.preempts += 1
+            self.chain += 1
+        else:
+            self.chain = 0
         self.in_flight = t
+        self.in_flight_urgent = pre
+        self.in_flight_ms = 0
         self.words += 1
         return t

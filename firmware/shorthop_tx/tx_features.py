@@ -91,7 +91,8 @@ share is 0.
 
 Severity (0 none, 1 mild, 2 severe), thresholds in ``DEFAULTS`` (config keys):
 
-* stick-slip: SSI >= ssi_severe_q8 (1.0: the rpm swing reaches zero) or the rpm
+* stick-slip (on bottom only, like bounce: off bottom an rpm ramp at spin-up or
+  pull-off is not stick-slip): SSI >= ssi_severe_q8 (1.0: the rpm swing reaches zero) or the rpm
   dips below rpm_stop_drpm while the mean is above it -> 2; SSI >= ssi_mild_q8 (0.2)
   -> 1.  Domain bands < 0.5 mild, 0.5-1 moderate are both "mild" here.  A bit that
   does not turn at all (max <= stop) is 0 with ST_BIT_STOPPED.
@@ -999,6 +1000,8 @@ class Features:
         if sat:
             status |= ST_SATURATED
         sev = self.sev
+        if status & ST_OFF_BOTTOM:
+            sev_ss = NONE           # off bottom an rpm ramp (spin-up, pull-off) is not stick-slip
         sev[SEV_STICKSLIP] = sev_ss
         sev[SEV_WHIRL] = sev_w
         sev[SEV_BOUNCE] = sev_b

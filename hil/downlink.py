@@ -1,0 +1,340 @@
+"""The downhole data path in one HIL run: the bit's sensors -> the transmitter sub's
+firmware -> the short-hop EM channel -> the receiver sub's firmware -> the tool bus
+(python-can) -> the MWD's uplink -> the surface decoder.
+
+Each piece is its own module: ``downhole`` (sensors, dysfunction physics),
+``emchannel``, ``mwd``, and the firmware's ``tx_app`` / ``rx_app``, run here under
+CPython with the board layers replaced by this orchestration. The tool bus is a real
+python-can bus (``virtual`` interface, a channel per run). Frames are packed with the
+firmware's generated ``tool_msgs`` and decoded on the MWD side with cantools from
+toolbus.dbc.
+
+Per control period the runner calls :meth:`DownLink.before` (the dysfunction drives)
+before ``plant.step`` and :meth:`DownLink.after` after it. That moves the period's
+2 kHz sensor samples through the transmitter, the matching 8 kHz DAC samples through
+the channel into the receiver, and the tool bus frames, and then runs the MWD and the
+surface decoder up to the period's end.
+
+Latency of dysfunction state changes: for each dysfunction (stick-slip, whirl,
+bounce), the truth state is *present* when the physics label (``downhole`` truth) is
+mild or severe. A change of that state is delivered when the first surface SEV word
+after it shows the same presence for that dysfunction. The delay between the two is
+the surface latency. A change that was not delivered before the run ended, or before
+the truth changed again, is counted as missed.
+
+Outputs (with ``--out``):
+
+- ``downhole.npy``: the sensor log
+- ``shorthop.wav``: the receiver's ADC samples at 8 kHz, int16
+- ``toolbus.asc``: the tool bus in python-can ASC format
+- ``uplink.bits``: the MWD bit stream, 0/1 text with ``.`` for no signal
+- ``surface.jsonl``: the surface words
+
+``rigloop decode`` decodes each of these files.
+"""
+from __future__ import annotations
+
+import array
+import json
+import uuid
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+
+import can
+import numpy as np
+
+from .downhole import DownholeConfig, DownholeLog, DownholeSensors
+from .emchannel import EmChannel, EmChannelParams
+from .fwimport import module
+from .mwd import Mwd, MwdParams, Surface
+
+TX = module("tx_app", "shorthop_tx")
+RX = module("rx_app", "shorthop_rx")
+T = module("tool_msgs", "shorthop_rx")
+U = module("uplink", "shorthop_rx")
+canpack = module("canpack", "shorthop_rx")
+
+KINDS = ("stick_slip", "whirl", "bounce")          # truth label keys, SEV word slots 0, 1, 2
+SEV_SLOT = {"stick_slip": 0, "whirl": 1, "bounce": 2}
+DAC_PER_SAMPLE = 4                                 # 8 kHz modem / 2 kHz sensors
+MIN_STATE_S = 1.0        # truth states shorter than this (two feature windows) are not expected at surface
+
+
+@dataclass
+class ShortHopConfig:
+    """The ``[shorthop]`` scenario table: the channel (EmChannelParams fields), the link's
+    coding, and tx/rx firmware config overrides."""
+    channel: dict = field(default_factory=dict)
+    coded: bool = True
+    tx: dict = field(default_factory=dict)
+    rx: dict = field(default_factory=dict)
+    capture: bool = True          # write shorthop.wav with --out
+
+
+def parse_shorthop(table: dict, where: str = "[shorthop]") -> ShortHopConfig:
+    """Check a ``[shorthop]`` table; ValueError names ``where`` and the key.
+
+    Layout::
+
+        [shorthop]
+        coded = true                 # K=7 rate-1/2 FEC (false: uncoded)
+        capture = true               # keep the receiver's samples (shorthop.wav)
+        ebn0_db = 8.0                # any EmChannelParams field (rho_ohm_m, spacing_m, am_depth, ...)
+        [shorthop.tx]                # tx_app.TX_DEFAULTS / tx_features.DEFAULTS keys
+        status_every = 16
+        [shorthop.rx]                # rx_app.RX_DEFAULTS keys
+        fall_packages = 2
+    """
+    if not isinstance(table, dict):
+        raise ValueError(f"{where}: must be a table")
+    cfg = ShortHopConfig()
+    chan = {f.name: f for f in fields(EmChannelParams)}
+    for k, v in table.items():
+        if k in ("coded", "capture"):
+            if not isinstance(v, bool):
+                raise ValueError(f"{where}: key '{k}' must be true or false")
+            setattr(cfg, k, v)
+        elif k in ("tx", "rx"):
+            if not isinstance(v, dict):
+                raise ValueError(f"{where}: key '{k}' must be a table")
+            setattr(cfg, k, dict(v))
+        elif k in chan and k not in ("fs_hz", "code_rate"):
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise ValueError(f"{where}: key '{k}' must be a number, got {v!r}")
+            cfg.channel[k] = int(v) if k in ("imp_len", "delay_samples") else float(v)
+        else:
+            raise ValueError(f"{where}: unknown key '{k}' (allowed: coded, capture, tx, rx, or an "
+                             f"EmChannelParams field: {', '.join(sorted(set(chan) - {'fs_hz', 'code_rate'}))})")
+    try:
+        EmChannelParams(**cfg.channel).check()
+        TX.TxSub(dict(cfg.tx, coded=cfg.coded))
+        RX.RxSub(dict(cfg.rx, coded=cfg.coded))
+    except (ValueError, TypeError) as e:
+        raise ValueError(f"{where}: {e}") from e
+    return cfg
+
+
+def parse_mwd(table: dict, where: str = "[mwd]") -> MwdParams:
+    if not isinstance(table, dict):
+        raise ValueError(f"{where}: must be a table")
+    known = {f.name for f in fields(MwdParams)}
+    for k, v in table.items():
+        if k not in known:
+            raise ValueError(f"{where}: unknown key '{k}' (allowed: {', '.join(sorted(known))})")
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise ValueError(f"{where}: key '{k}' must be a number")
+    p = MwdParams(**{k: float(v) for k, v in table.items()})
+    p.validate(where)
+    return p
+
+
+class DownLink:
+    def __init__(self, dh: DownholeConfig, sh: ShortHopConfig, mwd: MwdParams, plant_set: str, seed: int,
+                 field_rig: bool = False):
+        self.params = dh.params(plant_set)
+        self.sensors = DownholeSensors(self.params, seed + 101, dh.events)
+        self.log = DownholeLog() if dh.log else None
+        ch = dict(sh.channel)
+        if "ebn0_db" in ch:
+            ch["code_rate"] = 0.5 if sh.coded else 1.0
+        self.channel = EmChannel(EmChannelParams(**ch), seed + 202)
+        self.tx = TX.TxSub(dict(sh.tx, coded=sh.coded))
+        self.rx = RX.RxSub(dict({"field": field_rig}, **sh.rx, coded=sh.coded))
+        self.mwd = Mwd(mwd, seed + 303)
+        self.surface = Surface()
+        self.capture = sh.capture
+        chan = f"rigloop-toolbus-{uuid.uuid4().hex[:8]}"
+        self.bus_rx = can.Bus(interface="virtual", channel=chan, receive_own_messages=False)
+        self.bus_mwd = can.Bus(interface="virtual", channel=chan, receive_own_messages=False)
+        import cantools
+        from rigloop import paths
+        self.db = cantools.database.load_file(str(paths.firmware_root() / "lib" / "toolbus.dbc"))
+        self.m_status = self.db.get_message_by_name("MwdStatus")
+        self.raw = array.array("h", [0] * 13)
+        self.dac = array.array("h", [0] * 4096)
+        self.adc = array.array("h", [0] * 4096)
+        self.tmp = array.array("h", [0] * DAC_PER_SAMPLE)
+        self.samples: list[np.ndarray] = []
+        self.bus_log: list[can.Message] = []
+        self.bits: list[int] = []
+        # truth and surface state for the latency measurement
+        self.truth_state = {k: False for k in KINDS}
+        self.pending: dict[str, tuple[float, bool] | None] = {k: None for k in KINDS}
+        self.latencies: list[dict] = []
+        self.missed: list[dict] = []
+        self.too_short: list[dict] = []
+        self.surface_sev: list[dict] = []
+        self.last_sev = None
+        self.toolbus_frames = 0
+        self.toolbus_bad = 0
+
+    def attach(self, plant) -> None:
+        self.sensors.attach(plant)
+
+    def before(self, plant, t: float) -> None:
+        self.sensors.drive(plant, t)
+
+    # ------------------------------------------------------------ per period
+    def after(self, plant, t_end: float) -> None:
+        counts = self.sensors.block(plant)
+        n = counts.shape[0]
+        if self.log is not None and n:
+            self.log.add(self.sensors.times, counts, self.sensors.labels)
+        self._truth(t_end)
+        tx, raw, dac, tmp = self.tx, self.raw, self.dac, self.tmp
+        nd = n * DAC_PER_SAMPLE
+        if nd > len(dac):
+            self.dac = dac = array.array("h", [0] * nd)
+            self.adc = array.array("h", [0] * nd)
+        for i in range(n):
+            row = counts[i]
+            for c in range(13):
+                raw[c] = int(row[c])
+            tx.step(raw)
+            # the DAC runs 4 samples per sensor sample, in step with the sensing
+            tx.fill(tmp, DAC_PER_SAMPLE)
+            off = i * DAC_PER_SAMPLE
+            dac[off:off + DAC_PER_SAMPLE] = tmp
+        if nd:
+            y = self.channel.process(np.frombuffer(dac, dtype=np.int16, count=nd), abs(plant.rpm_bit))
+            if self.capture:
+                self.samples.append(y.copy())
+            adc = self.adc
+            adc[:nd] = array.array("h", y.tobytes())
+            self.rx.push(adc, 0, nd)
+        self._toolbus(t_end)
+        for tb, bit in self.mwd.step(t_end):
+            if self.capture:
+                self.bits.append(bit)
+            w = self.surface.push(tb, bit)
+            if w is not None and w.word_type == U.WORD_SEV:
+                self._surface_sev(tb, w.payload)
+
+    def _toolbus(self, t: float) -> None:
+        rx = self.rx
+        n = rx.collect()
+        for i in range(n):
+            msg = can.Message(timestamp=t, arbitration_id=rx.q_id[i], data=bytes(rx.q_buf[i][:rx.q_dlc[i]]),
+                              is_extended_id=False, channel="tool")
+            self.bus_rx.send(msg)
+        # the MWD side: words in, status out
+        while True:
+            m = self.bus_mwd.recv(0.0)
+            if m is None:
+                break
+            m.timestamp = t
+            self.bus_log.append(m)
+            self.toolbus_frames += 1
+            if m.arbitration_id == T.ID_UPLINK_WORD:
+                try:
+                    sig = self.db.decode_message(m.arbitration_id, m.data)
+                except Exception:       # noqa: BLE001 - a bad frame on the bus is counted
+                    self.toolbus_bad += 1
+                    continue
+                self.mwd.on_word(t, sig["UlType"], sig["UlPayload"], bool(sig["UlPreempt"]), sig["UlWordSeq"])
+        st = self.mwd.take_status()
+        if st is not None:
+            msg = can.Message(timestamp=t, arbitration_id=self.m_status.frame_id,
+                              data=self.m_status.encode(st), is_extended_id=False, channel="tool")
+            self.bus_mwd.send(msg)
+            self.bus_log.append(msg)
+        while True:
+            m = self.bus_rx.recv(0.0)
+            if m is None:
+                break
+            rx.on_can(m.arbitration_id, m.data, len(m.data))
+
+    # ------------------------------------------------------------ latency
+    def _truth(self, t: float) -> None:
+        lab = self.sensors.labels
+        if not lab:
+            return
+        for k in KINDS:
+            present = int(lab.get(k, 0)) > 0
+            if present != self.truth_state[k]:
+                self.truth_state[k] = present
+                old = self.pending[k]
+                if old is not None and t - old[0] < MIN_STATE_S:
+                    # a blip shorter than two feature windows, never shown: the truth is
+                    # back where the surface is
+                    self.too_short.append({"kind": k, "t_s": round(old[0], 3), "present": old[1],
+                                           "lasted_s": round(t - old[0], 3)})
+                    self.pending[k] = None
+                    continue
+                if old is not None:
+                    self.missed.append({"kind": k, "t_s": round(old[0], 3), "present": old[1],
+                                        "why": "the truth changed again before the surface showed it"})
+                self.pending[k] = (t, present)
+
+    def _surface_sev(self, t: float, payload: int) -> None:
+        sev = [(payload >> (2 * i)) & 3 for i in range(4)]
+        if sev != self.last_sev:
+            self.surface_sev.append({"t_s": round(t, 3), "stick_slip": sev[0], "whirl": sev[1], "bounce": sev[2],
+                                     "shock": sev[3]})
+            self.last_sev = sev
+        for k in KINDS:
+            p = self.pending[k]
+            if p is None:
+                continue
+            s = sev[SEV_SLOT[k]]
+            if s == 3:
+                continue                       # unknown says nothing about presence
+            if (s > 0) == p[1]:
+                self.latencies.append({"kind": k, "t_s": round(p[0], 3), "present": p[1],
+                                       "latency_s": round(t - p[0], 3)})
+                self.pending[k] = None
+
+    # ------------------------------------------------------------ results
+    def summary(self) -> dict:
+        rx, tx, d = self.rx, self.tx, self.rx.dem
+        lat = sorted(x["latency_s"] for x in self.latencies)
+        missed = list(self.missed) + [{"kind": k, "t_s": round(p[0], 3), "present": p[1],
+                                       "why": "not shown at the surface before the run ended"}
+                                      for k, p in self.pending.items() if p is not None]
+
+        def pct(q):
+            return lat[min(len(lat) - 1, int(round(q * (len(lat) - 1))))] if lat else None
+        P = module("sh_packet", "shorthop_rx")
+        return {
+            "shorthop": {"coded": tx.coded, "packages_sent": tx.sent, "packages_dropped": tx.dropped,
+                         "syncs": d.syncs, "frames_ok": rx.frames_ok,
+                         **{f"blocks_{r}": rx.bad[i] for i, r in enumerate(P.REASONS) if i},
+                         "lost_seq": rx.seq.lost, "duplicated": rx.seq.duplicated, "reordered": rx.seq.reordered,
+                         "fec_corrections": rx.fec_corrections, "lost_lock": d.lost_lock,
+                         "esn0_db_last": round(rx.esn0_x100 / 100.0, 2),
+                         "channel_ebn0_db": self.channel.p.ebn0_db},
+            "toolbus": {"frames": self.toolbus_frames, "bad": self.toolbus_bad},
+            "uplink": {"bit_rate": self.mwd.p.bit_rate, "words_sent": self.mwd.words_sent,
+                       "words_aborted": self.mwd.aborted, "bits": self.mwd.bits_sent,
+                       "bit_errors_applied": self.mwd.errors_applied, "preempts": rx.sched.preempts},
+            "surface": self.surface.stats(),
+            "surface_flags": self.surface_sev,
+            "latency": {"changes": len(lat) + len(missed), "delivered": len(lat), "missed": missed,
+                        "p50_s": pct(0.5), "p95_s": pct(0.95), "max_s": lat[-1] if lat else None,
+                        "events": self.latencies, "too_short": self.too_short,
+                        "min_state_s": MIN_STATE_S},
+        }
+
+    def write(self, out: Path) -> None:
+        if self.log is not None:
+            self.log.write(out / "downhole.npy")
+        if self.capture and self.samples:
+            from scipy.io import wavfile
+            wavfile.write(str(out / "shorthop.wav"), 8000, np.concatenate(self.samples))
+        if self.bus_log:
+            with can.ASCWriter(str(out / "toolbus.asc")) as w:
+                for m in self.bus_log:
+                    w.on_message_received(m)
+        if self.capture:
+            (out / "uplink.bits").write_text("".join("." if b is None else str(b) for b in self.bits) + "\n")
+        with open(out / "surface.jsonl", "w") as fh:
+            for w in self.surface.words:
+                fh.write(json.dumps({"t_s": round(w.t, 3), "word": U.WORD_NAMES[w.word_type],
+                                     "payload": w.payload}) + "\n")
+
+    def close(self) -> None:
+        for b in (self.bus_rx, self.bus_mwd):
+            try:
+                b.shutdown()
+            except Exception:  # noqa: BLE001 - closing a virtual bus twice is harmless
+                pass
