@@ -301,7 +301,7 @@ class DownLink:
                          **{f"blocks_{r}": rx.bad[i] for i, r in enumerate(P.REASONS) if i},
                          "lost_seq": rx.seq.lost, "duplicated": rx.seq.duplicated, "reordered": rx.seq.reordered,
                          "fec_corrections": rx.fec_corrections, "lost_lock": d.lost_lock,
-                         "esn0_db_last": round(rx.esn0_x100 / 100.0, 2),
+                         "esn0_db_last": rx.esn0_hdb / 2.0,
                          "channel_ebn0_db": self.channel.p.ebn0_db},
             "toolbus": {"frames": self.toolbus_frames, "bad": self.toolbus_bad},
             "uplink": {"bit_rate": self.mwd.p.bit_rate, "words_sent": self.mwd.words_sent,

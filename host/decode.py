@@ -349,7 +349,7 @@ class SamplesDecoder:
                     rec = self.blocks.block(dem.block, round(t, 4), {"sample": self.samples + j})
                     if rec is not None:
                         rec["fec_corrections"] = dem.corrections
-                        rec["esn0_db"] = round(dem.esn0_x100() / 100.0, 2)
+                        rec["esn0_db"] = dem.esn0_half_db() / 2.0
                         out.append(rec)
                     self.corrections += dem.corrections
                     dem.ack()

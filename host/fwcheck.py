@@ -18,7 +18,8 @@ from pathlib import Path
 from . import mp, paths
 
 # target -> conformance module (a firmware module with main(steps))
-CONFORMANCE = {"rig_controller": "rc_conformance"}
+CONFORMANCE = {"rig_controller": "rc_conformance", "shorthop_tx": "tx_conformance",
+               "shorthop_rx": "rx_conformance"}
 DEFAULT_STEPS = 3000
 
 
@@ -69,7 +70,7 @@ def _split(out: str) -> tuple[list[str], dict[str, str]]:
     lines, summary = [], {}
     for ln in out.splitlines():
         head = ln.split(" ", 1)
-        if head[0] in ("HEAP", "LOCKED", "US", "DIGEST", "IMPL") and len(head) == 2:
+        if head[0] in ("HEAP", "LOCKED", "US", "UNIT", "DIGEST", "IMPL") and len(head) == 2:
             summary[head[0]] = head[1]
         else:
             lines.append(ln)
@@ -102,6 +103,7 @@ def conformance(target: str, steps: int) -> dict:
     res["heap_locked_ok"] = s_mp.get("LOCKED") == "ok"
     res["step_us"] = int(s_mp["US"]) if "US" in s_mp else None
     res["cpython_step_us"] = int(s_cp["US"]) if "US" in s_cp else None
+    res["step_unit"] = s_mp.get("UNIT", "10 ms control step")
     res["frames_digest"] = s_mp.get("DIGEST")
     if r_mp.returncode != 0:
         res["micropython_error"] = r_mp.stderr.strip()[-2000:]
@@ -165,7 +167,8 @@ def _do_fw(args) -> int:
                 print(f"    first mismatch: {v['first_mismatch']}")
             print(f"  heap per control step (MicroPython, heap_lock): {v['heap_bytes_per_step']} B "
                   f"({'locked run ok' if v['heap_locked_ok'] else 'ALLOCATED under heap_lock'})")
-            print(f"  step time: {v['step_us']} us MicroPython (WebAssembly), {v['cpython_step_us']} us CPython")
+            print(f"  step time: {v['step_us']} us MicroPython (WebAssembly), {v['cpython_step_us']} us CPython"
+                  f" per {v['step_unit']}")
             for k in ("micropython_error", "cpython_error"):
                 if k in v:
                     print(f"  {k}: {v[k]}")

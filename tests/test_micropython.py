@@ -80,7 +80,13 @@ def test_fw_check_cli_reports_parity_zero_heap_and_sizes():
     assert rc["mpy_bytes"] > 5000 and not rc["compile_errors"]
     assert all(v and v > 0 for v in rc["modules"].values())
     assert rc["step_us"] > 0
-    assert rep["skipped"]          # shorthop targets have no firmware yet and say so
+    assert not rep["skipped"]
+    for t in ("shorthop_tx", "shorthop_rx"):
+        v = rep["targets"][t]
+        assert v["parity_ok"] is True and v["heap_bytes_per_step"] == 0 and v["heap_locked_ok"] is True, t
+        assert v["step_us"] > 0 and "sample" in v["step_unit"], t
+    # the vectors exercise the whole data path: packages sent, frames received
+    assert "tx_app.py" in " ".join(rep["targets"]["shorthop_tx"]["modules"])
 
 
 def test_fw_check_detects_a_parity_break(monkeypatch):

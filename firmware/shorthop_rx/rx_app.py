@@ -25,7 +25,7 @@ unknown, and that change itself goes up.
 
 Counters for ``ShLinkStats`` and the HIL summary: ``frames_ok``, ``bad`` (per
 ``sh_packet`` reason), ``seq`` (lost/duplicated/reordered), ``fec_corrections``,
-``esn0_x100`` of the last good frame. Allocation-free per sample and per block.
+``esn0_hdb`` (Es/N0 of the last good frame, 0.5 dB steps). Allocation-free per sample and per block.
 """
 import sh_msgs as S
 import sh_packet as P
@@ -73,7 +73,7 @@ class RxSub:
         self.bad = [0] * len(P.REASONS)
         self.frames_ok = 0
         self.fec_corrections = 0
-        self.esn0_x100 = 0
+        self.esn0_hdb = 0           # Es/N0 of the last good frame, 0.5 dB steps
         self.recent = 0              # last 16 blocks: 1 ok, 0 lost (bit 0 newest)
         self.samples = 0
         self.ms_acc = 0              # samples not yet counted as ms
@@ -129,7 +129,7 @@ class RxSub:
         self.recent = ((self.recent << 1) | 1) & 0xFFFF
         self.frames_ok += 1
         self.fec_corrections += self.dem.corrections
-        self.esn0_x100 = self.dem.esn0_x100()
+        self.esn0_hdb = self.dem.esn0_half_db()
         P.payload_into(blk, self.payload)
         if blk[0] == P.TYPE_INFO:
             self._info(self.payload)
@@ -233,17 +233,17 @@ class RxSub:
             setsig(b, T.SH_CRC_FAIL, self.bad[P.BAD_CRC] & 0xFFF)
             setsig(b, T.SH_SEQ_LOST, self.seq.lost & 0xFFF)
             setsig(b, T.SH_FEC_CORR, self.fec_corrections & 0xFFFF)
-            setsig(b, T.SH_SNR_DB, (self.esn0_x100 + 25) // 50)
+            setsig(b, T.SH_SNR_DB, self.esn0_hdb)
             self._q(T.ID_SH_LINK_STATS, b)
             self._link_word()
-        s = self.sched
-        if self.word_due or s.urgent():
-            t = s.next_word()
+        sch = self.sched
+        if self.word_due or sch.urgent():
+            t = sch.next_word()
             self.word_seq = (self.word_seq + 1) & 0xFF
             b = self.b_word
             setsig(b, T.UL_TYPE, t)
-            setsig(b, T.UL_PAYLOAD, s.payload)
-            setsig(b, T.UL_PREEMPT, s.preempt)
+            setsig(b, T.UL_PAYLOAD, sch.payload)
+            setsig(b, T.UL_PREEMPT, sch.preempt)
             setsig(b, T.UL_PRIORITY, 15 if t == U.WORD_SEV else 1)
             setsig(b, T.UL_WORD_SEQ, self.word_seq)
             self._q(T.ID_UPLINK_WORD, b)
@@ -259,7 +259,7 @@ class RxSub:
             r >>= 1
         if ok > 15:
             ok = 15
-        snr = self.esn0_x100 // 300
+        snr = self.esn0_hdb // 6                # 3 dB steps
         if snr < 0:
             snr = 0
         elif snr > 15:

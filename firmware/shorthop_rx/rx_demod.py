@@ -78,6 +78,16 @@ BLANK_RUN = const(12)      # run score above which samples over the threshold ar
 BLANK_CAP = const(40)
 
 
+# 10**(d/20) * 256 for d = -20..80: Es/N0 thresholds of the 0.5 dB steps -10..+40 dB, Q8
+ESN0_Q8 = (26, 29, 32, 36, 41, 46, 51, 57, 64, 72, 81, 91, 102, 114, 128, 144, 162, 181, 203, 228, 256, 287,
+           322, 362, 406, 455, 511, 573, 643, 722, 810, 908, 1019, 1144, 1283, 1440, 1615, 1812, 2033, 2282,
+           2560, 2872, 3223, 3616, 4057, 4552, 5108, 5731, 6430, 7215, 8095, 9083, 10192, 11435, 12830, 14396,
+           16153, 18123, 20335, 22816, 25600, 28724, 32228, 36161, 40573, 45524, 51079, 57311, 64304, 72151,
+           80954, 90832, 101915, 114351, 128304, 143959, 161525, 181234, 203348, 228160, 256000, 287237,
+           322285, 361610, 405733, 455240, 510787, 573113, 643043, 721506, 809543, 908322, 1019154, 1143510,
+           1283039, 1439594, 1615251, 1812341, 2033480, 2281602, 2560000)
+
+
 class Demodulator:
     """Feed every ADC sample with :meth:`push` or :meth:`push_block`; when ``ready``
     read ``block`` and the stats, then call :meth:`ack`."""
@@ -392,17 +402,41 @@ class Demodulator:
         self.nblank = nb
         return i - off
 
+    def _es_q8(self):
+        """Es/N0 of the last frame as a Q8 linear ratio, small ints only: mean |y| in
+        Q4 and mean y^2 in Q8 (exact division in two parts), var = E[y^2] - E|y|^2.
+        Capped at 2**22 (66 dB)."""
+        n = self.nsym
+        m_q4 = (self.sabs << 4) // n                           # <= 127 * 16
+        q, r = self.ssq // n, self.ssq % n
+        p_q8 = (q << 8) + ((r << 8) // n)                      # <= 16129 * 256
+        var_q8 = p_q8 - m_q4 * m_q4
+        if var_q8 <= 0:
+            return 1 << 22
+        es = ((m_q4 * m_q4) << 7) // var_q8                    # m^2 / (2 var) in Q8
+        return es if es < (1 << 22) else (1 << 22)
+
     def esn0_x100(self):
         """Es/N0 estimate of the last frame, linear ratio x 100 (int), from its soft
         symbols: mean |y| squared over twice the variance (biased high at low SNR,
-        where decisions err; clipping at +-127 biases it low above ~15 dB).  Not for
-        the per-sample path: the intermediate products are big integers."""
-        n = self.nsym
-        sa = self.sabs
-        var_n2 = n * self.ssq - sa * sa       # n^2 * variance
-        if var_n2 <= 0:
-            return 999999
-        return (100 * sa * sa) // (2 * var_n2)
+        where decisions err; clipping at +-127 biases it low above ~15 dB).
+        Allocation-free: every intermediate is a small int."""
+        return (self._es_q8() * 100) >> 8
+
+    def esn0_half_db(self):
+        """The same estimate in 0.5 dB steps (int, -20..80 = -10..+40 dB), by search in
+        ``ESN0_Q8``; allocation-free."""
+        x = self._es_q8()
+        lo, hi = 0, len(ESN0_Q8) - 1
+        if x <= ESN0_Q8[0]:
+            return -20
+        while lo < hi:                   # largest i with ESN0_Q8[i] <= x
+            mid = (lo + hi + 1) >> 1
+            if ESN0_Q8[mid] <= x:
+                lo = mid
+            else:
+                hi = mid - 1
+        return lo - 20
 
     def esn0_db(self):
         """:meth:`esn0_x100` in dB (float; host side or diagnostics)."""
