@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import functools
 import json
 import math
 import sys
@@ -50,11 +51,13 @@ def _fw(name: str, target: str = "shorthop_rx"):
     return paths.firmware_module(name, target)
 
 
+@functools.lru_cache(maxsize=None)
 def _sh_db():
     import cantools
     return cantools.database.load_file(str(paths.firmware_root() / "lib" / "shorthop.dbc"))
 
 
+@functools.lru_cache(maxsize=None)
 def _tool_db():
     import cantools
     return cantools.database.load_file(str(paths.firmware_root() / "lib" / "toolbus.dbc"))
@@ -310,7 +313,8 @@ def carrier_rate_check(x: np.ndarray, fs: float) -> float | None:
     if spec.max() <= 0 or spec.max() < 8 * np.median(spec):
         return None
     f_peak = np.argmax(spec) * fs / n
-    return 4.0 * f_peak if f_peak > 0 else None
+    # the carrier is at FS_MODEM/4 = 2 kHz in truth; seen at f_peak at the assumed rate
+    return fs * (FS_MODEM / 4.0) / f_peak if f_peak > 0 else None
 
 
 class SamplesDecoder:

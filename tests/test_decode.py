@@ -166,3 +166,103 @@ def test_fuzz_100k_captures_no_crash_no_bad_frame():
         st = dec.stats()
         assert st["frames_valid"] == len(recs)
     assert emitted > 10_000          # the mutated captures still carry many good frames
+
+
+# ---------------------------------------------------------------- samples layer
+def _capture(blocks, gap=500, amp=3000, noise=300, seed=1):
+    """ADC samples of bursts of ``blocks`` from the firmware modulator, with noise."""
+    import array
+
+    import numpy as np
+    M = paths.firmware_module("tx_modem", "shorthop_tx")
+    mod = M.Modulator(amp)
+    rng = np.random.default_rng(seed)
+    out = [np.zeros(gap)]
+    buf = array.array("h", [0] * 4096)
+    for b in blocks:
+        assert mod.send(bytearray(b))
+        while mod.busy():
+            mod.fill(buf, 4096)
+            out.append(np.frombuffer(buf, dtype=np.int16).astype(float).copy())
+        out.append(np.zeros(gap))
+    x = np.concatenate(out)
+    return np.clip(np.round(x + rng.normal(0, noise, len(x))), -32768, 32767).astype(np.int16)
+
+
+GOLD = [bytes.fromhex(b["block"]) for b in BLOCKS["blocks"]]
+
+
+def test_samples_layer_wav_npy_csv_and_mid_frame_start(tmp_path):
+    import numpy as np
+    from scipy.io import wavfile
+    x = _capture(GOLD)
+    wavfile.write(str(tmp_path / "c.wav"), 8000, x)
+    np.save(tmp_path / "c.npy", x[1500:])                 # starts inside the first burst
+    (tmp_path / "c.csv").write_text("adc\n" + "\n".join(map(str, x)) + "\n")
+    recs, st = lines_stats(rigloop("decode", tmp_path / "c.wav", "--json"))
+    assert [r["seq"] for r in recs] == [65535, 0, 3] and st["frames_valid"] == 3 and st["crc_failures"] == 0
+    assert recs[0]["signals"]["DhWob"] == pytest.approx(180.5)
+    recs, st = lines_stats(rigloop("decode", tmp_path / "c.npy", "--json"))
+    assert [r["seq"] for r in recs] == [0, 3]             # the cut first burst is simply not there
+    recs, st = lines_stats(rigloop("decode", tmp_path / "c.csv", "--json"))
+    assert st["frames_valid"] == 3
+
+
+def test_samples_at_the_wrong_rate_are_detected_and_recovered(tmp_path):
+    import numpy as np
+    from scipy.signal import resample_poly
+    x = _capture(GOLD, noise=100)
+    x16 = np.round(resample_poly(x.astype(float), 2, 1)).astype(np.int16)
+    np.save(tmp_path / "c16.npy", x16)                    # 16 kHz capture, no rate given
+    p = rigloop("decode", tmp_path / "c16.npy", "--json")
+    recs, st = lines_stats(p)
+    assert "16000 Hz" in st["rate_note"] and "warning" in p.stderr
+    assert st["frames_valid"] == 3
+    recs, st = lines_stats(rigloop("decode", tmp_path / "c16.npy", "--rate", "16000", "--json"))
+    assert st["frames_valid"] == 3 and "rate_note" not in st
+
+
+def test_samples_with_nan_are_refused(tmp_path):
+    import numpy as np
+    np.save(tmp_path / "n.npy", np.array([0.0, float("nan"), 1.0] * 1000))
+    p = rigloop("decode", tmp_path / "n.npy")
+    assert p.returncode == 2 and "NaN" in p.stderr
+
+
+def lines_stats(p):
+    assert p.returncode == 0, p.stderr
+    recs = lines(p.stdout)
+    return recs[:-1], recs[-1]["stats"]
+
+
+def test_fuzz_sample_captures_never_emit_a_bad_block():
+    """500 short sample captures (random, bursts with flipped samples, cut, scaled, clipped)
+    through the receiver firmware's demodulator: no crash, only CRC-true blocks."""
+    import numpy as np
+    rng = np.random.default_rng(5)
+    good = _capture(GOLD[:1], gap=200, noise=200)
+    n_ok = 0
+    for i in range(500):
+        kind = i % 4
+        if kind == 0:
+            x = rng.integers(-32768, 32767, rng.integers(0, 6000)).astype(float)
+        elif kind == 1:
+            x = good.astype(float).copy()
+            idx = rng.integers(0, len(x), rng.integers(1, 200))
+            x[idx] = -x[idx]
+        elif kind == 2:
+            a, b = sorted(rng.integers(0, len(good), 2))
+            x = np.concatenate([good[a:], good[:b]]).astype(float)
+        else:
+            x = np.clip(good * rng.uniform(0.01, 30.0), -32768, 32767)
+        dec = decode.SamplesDecoder()
+        recs = dec.feed(x, 8000.0)
+        for r in recs:
+            # the only block ever sent: anything else would be a corrupt block let through
+            assert r["type"] == "ShInfo" and r["seq"] == 65535
+            for k, v in BLOCKS["blocks"][0]["signals"].items():
+                got = r["signals"][k]
+                assert got == pytest.approx(v, abs=1e-6) if isinstance(got, (int, float)) else got
+        assert dec.stats()["frames_valid"] == len(recs)
+        n_ok += len(recs)
+    assert n_ok > 100
