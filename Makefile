@@ -27,3 +27,6 @@ test: setup
 bench: setup
 	$(PY) tests/benchmarks/bench_rig_controller.py
 	$(PY) tests/benchmarks/bench_hil.py
+	$(PY) tests/benchmarks/bench_tx_dsp.py
+	$(PY) tests/benchmarks/bench_link.py
+	$(PY) tests/benchmarks/bench_decode.py

@@ -14,9 +14,12 @@ where noted; units in the key names)::
 
     schedule_file = "wob.json"       # a WOB gain schedule from rigloop tune (path relative to
                                      # this file) loaded by the firmware instead of the config's
-    expect = "target"                # what a good run ends in: target | safe_state | done
+    expect = "target"                # what a good run ends in: target | safe_state | done | downhole
                                      # (default: safe_state when the scenario has faults;
-                                     # done = the auto sequence completed, no fault)
+                                     # done = the auto sequence completed, no fault;
+                                     # downhole = every dysfunction change reached the surface,
+                                     # p95 latency <= 5 s, no fault)
+    [downhole] / [shorthop] / [mwd]  # the downhole data path: see docs/shorthop.md
 
     [plant]                          # overrides of PlantParams fields by name
     standoff_m = 0.01
@@ -311,8 +314,10 @@ def parse(doc: dict, source: str = "<string>") -> Scenario:
             sc.events.append(Event(kind, d["t"], dur, d.get("magnitude", 0.0), d.get("ramp_s", 0.0), what))
     if not sc.expect:
         sc.expect = "safe_state" if (sc.sensor_faults or sc.link_faults or sc.events) else "target"
-    if sc.expect not in ("target", "safe_state", "done"):
-        raise ScenarioError(f"{source}: key 'expect' = {sc.expect!r}; choose target, safe_state or done")
+    if sc.expect not in ("target", "safe_state", "done", "downhole"):
+        raise ScenarioError(f"{source}: key 'expect' = {sc.expect!r}; choose target, safe_state, done or downhole")
+    if sc.expect == "downhole" and sc.downhole is None:
+        raise ScenarioError(f"{source}: expect = 'downhole' needs a [downhole] table")
     return sc
 
 

@@ -94,13 +94,16 @@ def target_file(dbc_name: str = "rig.dbc") -> Path:
 def add_subparser(sub):
     p = sub.add_parser("gen", help="generate firmware files from their single sources",
                        description="Generate firmware files from their single sources.\n\n"
-                                   "examples:\n  rigloop gen msgs\n  rigloop gen defaults --check",
+                                   "examples:\n  rigloop gen msgs\n  rigloop gen defaults --check\n"
+                                   "  rigloop gen filters --check",
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("what", choices=["msgs", "defaults", "filters"],
-                   help="msgs: firmware/lib/rig_msgs.py from rig.dbc; defaults: "
-                        "firmware/rig_controller/rc_defaults.py from rigloop.fwconfig.lab_rig()")
+                   help="msgs: rig_msgs.py, tool_msgs.py and sh_msgs.py (firmware/lib) from rig.dbc, "
+                        "toolbus.dbc and shorthop.dbc; defaults: firmware/rig_controller/rc_defaults.py "
+                        "from rigloop.fwconfig.lab_rig(); filters: firmware/shorthop_tx/tx_coeffs.py "
+                        "(the transmitter's conditioning filters, designed with SciPy)")
     p.add_argument("--check", action="store_true", help="exit 1 if the file is out of date, write nothing")
-    p.add_argument("--dbc", type=Path, default=None, help="DBC file (default: the project's rig.dbc)")
+    p.add_argument("--dbc", type=Path, default=None, help="msgs: only this DBC (named rig.dbc, toolbus.dbc or shorthop.dbc; default: all three)")
     p.set_defaults(func=_do_gen)
 
 

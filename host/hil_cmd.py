@@ -14,7 +14,8 @@ examples::
     rigloop hil check my.toml                        # schema check only
 
 Exit codes: 0 the run ended as the scenario expects (target reached, or a fault
-detected and the safe state reached for a fault scenario, no twist-off); 1 it did
+detected and the safe state reached for a fault scenario, or every dysfunction change
+reported to surface in time for ``expect = "downhole"``; no twist-off); 1 it did
 not (twist-off, a link error during the run, target missed); 2 usage or input error
 (bad scenario or option, unknown interface, unreachable port, a board that never
 answers or a virtual board that does not boot - nothing was run).
@@ -87,7 +88,24 @@ def _print_human(s: dict) -> None:
     if "period_jitter_ms" in s:
         j = s["period_jitter_ms"]
         print(f"  period jitter: mean {j['mean']} ms, p99 {j['p99']} ms, max {j['max']} ms")
+    if "downhole" in s:
+        d = s["downhole"]
+        sh, ul, lat = d["shorthop"], d["uplink"], d["latency"]
+        print(f"  short hop: {sh['packages_sent']} packages sent ({sh['packages_dropped']} dropped), "
+              f"{sh['frames_ok']} received, {sh['blocks_bad_crc']} CRC failures, {sh['lost_seq']} lost, "
+              f"{sh['fec_corrections']} FEC corrections")
+        print(f"  uplink {ul['bit_rate']} bit/s: {ul['words_sent']} words ({ul['words_aborted']} aborted for "
+              f"severity changes); surface decoded {d['surface']['frames_valid']}")
+        names = ("none", "mild", "severe", "unknown")
+        for f in d["surface_flags"]:
+            print(f"    {f['t_s']:8.1f} s  stick-slip {names[f['stick_slip']]}, whirl {names[f['whirl']]}, "
+                  f"bounce {names[f['bounce']]}, shock {names[f['shock']]}")
+        print(f"  surface latency of {lat['changes']} dysfunction changes: p50 {lat['p50_s']} s, "
+              f"p95 {lat['p95_s']} s, max {lat['max_s']} s, {len(lat['missed'])} missed")
     print(f"  command digest {s['command_digest']}")
+
+
+LATENCY_TARGET_S = 5.0     # surface latency of dysfunction changes, p95, at 10 bit/s (issue 5)
 
 
 def expected_ok(s: dict, expect: str) -> bool:
@@ -100,6 +118,11 @@ def expected_ok(s: dict, expect: str) -> bool:
             s["end_reason"] == "board_silent"
     if expect == "done":
         return s["end_reason"] == "done" and not s["faults"]
+    if expect == "downhole":
+        # every dysfunction change reached the surface, p95 within the latency target
+        lat = (s.get("downhole") or {}).get("latency") or {}
+        return (not s["faults"] and lat.get("delivered", 0) > 0 and not lat.get("missed")
+                and lat.get("p95_s") is not None and lat["p95_s"] <= LATENCY_TARGET_S)
     return bool(s["reached_target"])
 
 
