@@ -57,7 +57,13 @@ BOARDS = {
     "vboard": BoardProfile("vboard", 1000 * 4096, _MAIN_VBOARD, ("webassembly",)),
 }
 # rp2 and other machine-based ports need a board layer on `machine` (rc_board is pyb-only)
-MAINS = {"rig_controller": {"stm32": _MAIN_HW, "vboard": _MAIN_VBOARD}}
+_MAIN_TX = ('"""Thin entry point: boot the transmitter sub\'s board layer and run its loop."""\n'
+            "from tx_board import Board\n\nBoard().run()\n")
+_MAIN_RX = ('"""Thin entry point: boot the receiver sub\'s board layer and run its loop."""\n'
+            "from rx_board import Board\n\nBoard().run()\n")
+# target -> board -> main.py; the shorthop subs have no virtual-board layer yet
+MAINS = {"rig_controller": {"stm32": _MAIN_HW, "vboard": _MAIN_VBOARD},
+         "shorthop_tx": {"stm32": _MAIN_TX}, "shorthop_rx": {"stm32": _MAIN_RX}}
 _IMPORT = re.compile(r"^\s*(?:from\s+([A-Za-z_][A-Za-z0-9_]*)\s+import|import\s+([A-Za-z_][A-Za-z0-9_, ]*))", re.M)
 
 
@@ -142,6 +148,9 @@ def build(target: str, board: str = "stm32", out: Path | None = None, configs: l
                              "choose an empty or new directory")
         shutil.rmtree(out)
     (out / "lib").mkdir(parents=True)
+    if board not in MAINS[target]:
+        raise BuildError(f"{target}: no board layer for {board!r} yet; build it for "
+                         f"{', '.join(MAINS[target])}")
     main_src = MAINS[target][board]
     (out / "main.py").write_text(main_src)
     for src in dependencies(target, main_src):

@@ -41,7 +41,9 @@ from pathlib import Path
 
 from . import build as B
 
-BOOT_MARK = b"rigloop-rc"          # the rig controller prints its VERSION when it boots
+# each target's board layer prints its VERSION when it boots
+BOOT_MARKS = {"rig_controller": b"rigloop-rc", "shorthop_tx": b"rigloop-shorthop-tx",
+              "shorthop_rx": b"rigloop-shorthop-rx"}
 
 
 class FlashError(RuntimeError):
@@ -153,9 +155,10 @@ def _replace_all(t, moves: list[tuple[str, str, str | None]]) -> None:
            " except OSError:\n  os.remove(dst)\n  os.rename(src, dst)\n" % (moves,))
 
 
-def _soft_reset_and_wait(t, timeout: float) -> tuple[bool, str]:
+def _soft_reset_and_wait(t, timeout: float, mark: bytes = BOOT_MARKS["rig_controller"]) -> tuple[bool, str]:
     """Soft reset from the friendly REPL (so main.py runs) and wait for the firmware's
-    boot line (it starts with BOOT_MARK); returns (booted, that line)."""
+    boot line (it starts with ``mark``, the target's BOOT_MARKS entry); returns
+    (booted, that line)."""
     t.exit_raw_repl()
     t.serial.write(b"\x04")
     t.serial.timeout = 0.2
@@ -163,7 +166,7 @@ def _soft_reset_and_wait(t, timeout: float) -> tuple[bool, str]:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         got += t.serial.read(t.serial.in_waiting or 1)
-        i = got.find(BOOT_MARK)
+        i = got.find(mark)
         if i >= 0 and b"\n" in got[i:]:
             line = got[i:got.index(b"\n", i)].decode(errors="replace").strip()
             return True, line
@@ -264,7 +267,7 @@ def flash(target: str, port: str, configs: list[Path] | None = None, dry_run: bo
             bad = [p for p, h in files if final[p] != h]
             res["verified"] = not bad
             res["mismatched"] = bad
-        booted, banner = _soft_reset_and_wait(t, boot_timeout)
+        booted, banner = _soft_reset_and_wait(t, boot_timeout, BOOT_MARKS[target])
         from . import __version__
         res["booted"] = booted and f"rigloop-rc {__version__}" in banner
         res["boot_banner"] = banner
@@ -298,7 +301,7 @@ def flash(target: str, port: str, configs: list[Path] | None = None, dry_run: bo
 def add_subparser(sub):
     p = sub.add_parser("flash", help="copy a firmware build to a MicroPython board with mpremote",
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("target", help="rig_controller (shorthop targets have no firmware yet)")
+    p.add_argument("target", help=", ".join(BOOT_MARKS))
     p.add_argument("--port", required=True, help="serial device or pyserial URL of the board")
     p.add_argument("--config", type=Path, action="append", default=[], help="config file to push (repeatable)")
     p.add_argument("--config-only", action="store_true", help="push the config files only, no code")

@@ -78,7 +78,7 @@ def test_build_over_budget_exits_1(tmp_path, monkeypatch, capsys):
 
 @pytest.mark.parametrize("args, msg", [
     (["build", "nosuch"], "unknown target"), (["build", "rig_controller", "--board", "esp99"], "unknown board"),
-    (["build", "shorthop_tx"], "no firmware"), (["build", "rig_controller", "--config", "/nonexistent.json"],
+    (["build", "shorthop_tx", "--board", "vboard"], "no board layer"), (["build", "rig_controller", "--config", "/nonexistent.json"],
                                                  "not found")])
 def test_build_bad_input_exits_2(args, msg, tmp_path, capsys):
     assert cli(args + ["--out", str(tmp_path / "b")]) == 2
