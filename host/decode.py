@@ -478,20 +478,32 @@ def follow(args, emit) -> dict:
             port = serial.serial_for_url(args.port, baudrate=args.baud, timeout=0.2)
         except (serial.SerialException, ValueError) as e:
             raise InputError(f"cannot open {args.port}: {e}") from e
+        err = None
         try:
             while time.monotonic() < t_end:
-                emit(dec.feed(port.read(4096)))
+                # what is waiting, or wait for one byte: a read that spans a disconnect
+                # would lose what it had already got (pyserial raises, dropping it)
+                n = port.in_waiting
+                emit(dec.feed(port.read(min(n, 4096) if n else 1)))
         except KeyboardInterrupt:
             pass
+        except (serial.SerialException, OSError) as e:
+            err = f"{type(e).__name__}: {e}"      # the port went away: keep what was decoded
+            print(f"rigloop decode: {args.port}: {e}; stopped (frames so far were kept)", file=sys.stderr)
         finally:
             port.close()
-        return dec.stats()
+        emit(dec.feed(b"", final=True))
+        st = dec.stats()
+        if err:
+            st["read_error"] = err
+        return st
     import can
     dec = CanDecoder()
     try:
         bus = can.Bus(interface=args.interface, channel=args.channel)
     except (can.CanError, ValueError, OSError, ImportError) as e:
         raise InputError(f"cannot open CAN {args.interface}:{args.channel}: {e}") from e
+    err = None
     try:
         while time.monotonic() < t_end:
             m = bus.recv(0.2)
@@ -499,9 +511,16 @@ def follow(args, emit) -> dict:
                 emit([r for r in [dec.message(m)] if r])
     except KeyboardInterrupt:
         pass
+    except (can.CanError, OSError) as e:
+        err = f"{type(e).__name__}: {e}"
+        print(f"rigloop decode: CAN {args.interface}:{args.channel}: {e}; stopped (frames so far were kept)",
+              file=sys.stderr)
     finally:
         bus.shutdown()
-    return dec.stats()
+    st = dec.stats()
+    if err:
+        st["read_error"] = err
+    return st
 
 
 def add_subparser(sub):

@@ -70,7 +70,7 @@ def _split(out: str) -> tuple[list[str], dict[str, str]]:
     lines, summary = [], {}
     for ln in out.splitlines():
         head = ln.split(" ", 1)
-        if head[0] in ("HEAP", "LOCKED", "US", "UNIT", "DIGEST", "IMPL") and len(head) == 2:
+        if head[0] in ("HEAP", "LOCKED", "US", "UNIT", "SAMPLES", "DIGEST", "IMPL") and len(head) == 2:
             summary[head[0]] = head[1]
         else:
             lines.append(ln)
@@ -104,6 +104,9 @@ def conformance(target: str, steps: int) -> dict:
     res["step_us"] = int(s_mp["US"]) if "US" in s_mp else None
     res["cpython_step_us"] = int(s_cp["US"]) if "US" in s_cp else None
     res["step_unit"] = s_mp.get("UNIT", "10 ms control step")
+    if "SAMPLES" in s_mp and res["step_us"] is not None:
+        # targets whose step is a block of samples also report the cost per sample
+        res["us_per_sample"] = round(res["step_us"] / int(s_mp["SAMPLES"]), 2)
     res["frames_digest"] = s_mp.get("DIGEST")
     if r_mp.returncode != 0:
         res["micropython_error"] = r_mp.stderr.strip()[-2000:]
@@ -168,7 +171,8 @@ def _do_fw(args) -> int:
             print(f"  heap per control step (MicroPython, heap_lock): {v['heap_bytes_per_step']} B "
                   f"({'locked run ok' if v['heap_locked_ok'] else 'ALLOCATED under heap_lock'})")
             print(f"  step time: {v['step_us']} us MicroPython (WebAssembly), {v['cpython_step_us']} us CPython"
-                  f" per {v['step_unit']}")
+                  f" per {v['step_unit']}"
+                  + (f" ({v['us_per_sample']} us per sample)" if "us_per_sample" in v else ""))
             for k in ("micropython_error", "cpython_error"):
                 if k in v:
                     print(f"  {k}: {v[k]}")

@@ -266,3 +266,63 @@ def test_fuzz_sample_captures_never_emit_a_bad_block():
         assert dec.stats()["frames_valid"] == len(recs)
         n_ok += len(recs)
     assert n_ok > 100
+
+
+# ---------------------------------------------------------------- live (--follow)
+def test_follow_a_serial_port_over_a_socket():
+    """--follow --port with a pyserial URL: a TCP server plays the golden stream."""
+    import socket
+    import threading
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(1)
+    port = srv.getsockname()[1]
+
+    def serve():
+        c, _ = srv.accept()
+        # pyserial flushes the input when it opens the port: send once the decoder reads
+        threading.Event().wait(0.8)
+        data = bytes.fromhex(BLOCKS["stream"])
+        for i in range(0, len(data), 7):            # dribbled in small pieces
+            c.sendall(data[i:i + 7])
+        threading.Event().wait(0.5)
+        c.close()
+    th = threading.Thread(target=serve, daemon=True)
+    th.start()
+    p = rigloop("decode", "--follow", "--port", f"socket://127.0.0.1:{port}", "--duration", "4", "--json")
+    th.join(5)
+    srv.close()
+    recs, st = lines_stats(p)
+    assert [r["seq"] for r in recs] == [65535, 0, 3] and st["frames_valid"] == 3, (st, p.stderr)
+    # the server hung up before --duration: reported, the frames kept, no traceback
+    assert "disconnected" in st["read_error"] and "Traceback" not in p.stderr
+
+
+def test_follow_a_can_bus(capsys):
+    """--follow --interface virtual: frames sent on the bus while decode listens."""
+    import threading
+    import time
+
+    import cantools
+    from rigloop.cli import main
+    db = cantools.database.load_file(str(paths.firmware_root() / "lib" / "toolbus.dbc"))
+    m = db.get_message_by_name("DhDrilling")
+    chan = "rigloop-test-follow"
+
+    def send():
+        time.sleep(0.5)
+        with can.Bus(interface="virtual", channel=chan) as bus:
+            for i in range(5):
+                bus.send(can.Message(arbitration_id=m.frame_id, is_extended_id=False,
+                                     data=m.encode({"DhWobN": 100.0 + i, "DhTorqueNm": 1.5, "DhBitRpm": 300.0})))
+            bus.send(can.Message(arbitration_id=0x7FF, is_extended_id=False, data=b"\0"))
+    th = threading.Thread(target=send, daemon=True)
+    th.start()
+    rc = main(["decode", "--follow", "--interface", "virtual", "--channel", chan, "--duration", "1.5", "--json"])
+    th.join(5)
+    out = capsys.readouterr().out
+    assert rc == 0
+    recs = lines(out)
+    st = recs.pop()["stats"]
+    assert [r["signals"]["DhWobN"] for r in recs] == [100.0, 101.0, 102.0, 103.0, 104.0]
+    assert st["frames_valid"] == 5 and st["unknown_ids"] == 1

@@ -11,7 +11,8 @@ into ``RxSub.push`` plus ``RxSub.collect``.
 
 Output: one line per step (frames ok, bad blocks, lost sequence numbers, the
 severities, the frames queued and the uplink word type when one went out), then
-``HEAP``, ``LOCKED``, ``US`` (mean µs per step), ``UNIT`` and ``DIGEST``.
+``HEAP``, ``LOCKED``, ``US`` (mean µs per step), ``UNIT``, ``SAMPLES`` (ADC samples
+per step) and ``DIGEST``.
 """
 import sys
 import gc
@@ -151,6 +152,7 @@ def main(steps=3000):
     print("LOCKED %s" % ("ok" if ok else "fail"))
     print("US %d" % us)
     print("UNIT 1 ms: 8 ADC samples + tool bus")
+    print("SAMPLES 8")
     print("DIGEST %07x" % digest)
     print("IMPL %s" % sys.implementation.name)
 

@@ -11,7 +11,8 @@ one 2 kHz sample: ``TxSub.step`` plus the four DAC samples of ``TxSub.fill``.
 Output: one line per step (the DAC samples' sum, the samples that carried signal, the
 windows and packages so far, the sequence number and, at a window end, the
 severities), then ``HEAP`` (bytes per step under ``micropython.heap_lock``),
-``LOCKED``, ``US`` (mean µs per step), ``UNIT`` and ``DIGEST``.
+``LOCKED``, ``US`` (mean µs per step), ``UNIT``, ``SAMPLES`` (sensor samples per step)
+and ``DIGEST``.
 """
 import sys
 import gc
@@ -136,6 +137,7 @@ def main(steps=3000):
     print("LOCKED %s" % ("ok" if ok else "fail"))
     print("US %d" % us)
     print("UNIT 2 kHz sensor sample (13 channels) + 4 DAC samples")
+    print("SAMPLES 1")
     print("DIGEST %07x" % digest)
     print("IMPL %s" % sys.implementation.name)
 
