@@ -280,17 +280,7 @@ def read_samples(path: Path, rate: float | None, column: str | None) -> tuple[np
         if ext == ".npy":
             x = np.load(str(path), allow_pickle=False)
         else:
-            import pandas as pd
-            df = pd.read_csv(str(path))
-            if column is None:
-                num = [c for c in df.columns if np.issubdtype(df[c].dtype, np.number)]
-                if len(num) != 1:
-                    raise InputError(f"{path}: {len(num)} numeric columns ({', '.join(map(str, num[:6]))}); "
-                                     "choose one with --column")
-                column = num[0]
-            if column not in df.columns:
-                raise InputError(f"{path}: no column {column!r}; columns are {', '.join(map(str, df.columns))}")
-            x = df[column].to_numpy()
+            x = _csv_column(path, column)
     except InputError:
         raise
     except Exception as e:  # noqa: BLE001 - report any reader failure as bad input
@@ -300,6 +290,34 @@ def read_samples(path: Path, rate: float | None, column: str | None) -> tuple[np
         n = int(np.sum(~np.isfinite(x)))
         raise InputError(f"{path}: {n} samples are NaN or infinite; clean the capture first")
     return x, float(rate or FS_MODEM), ("--rate" if rate else f"assumed {FS_MODEM} Hz (give --rate)")
+
+
+def _csv_column(path: Path, column: str | None) -> np.ndarray:
+    """One numeric column of a CSV with a header row (``column``, or the only numeric
+    one).  Raises InputError naming the columns when it is ambiguous or missing."""
+    with path.open(newline="", errors="replace") as fh:
+        rows = list(csv.reader(fh))
+    if not rows:
+        raise InputError(f"{path}: empty CSV")
+    head, body = [h.strip() for h in rows[0]], rows[1:]
+
+    def numeric(i):
+        try:
+            return np.array([float(r[i]) for r in body if len(r) > i and r[i].strip() != ""])
+        except ValueError:
+            return None
+    if column is None:
+        num = [(h, v) for h, v in ((h, numeric(i)) for i, h in enumerate(head)) if v is not None]
+        if len(num) != 1:
+            raise InputError(f"{path}: {len(num)} numeric columns ({', '.join(h for h, _ in num[:6])}); "
+                             "choose one with --column")
+        return num[0][1]
+    if column not in head:
+        raise InputError(f"{path}: no column {column!r}; columns are {', '.join(head)}")
+    v = numeric(head.index(column))
+    if v is None:
+        raise InputError(f"{path}: column {column!r} holds non-numbers")
+    return v
 
 
 def carrier_rate_check(x: np.ndarray, fs: float) -> float | None:
