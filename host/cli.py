@@ -10,7 +10,7 @@ from . import __version__
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from . import build, flash, fwcheck, gen_msgs, config_cmd, hil_cmd, sysid, vboard_cmd, tune, decode, link_cmd
+    from . import build, flash, fwcheck, gen_msgs, config_cmd, hil_cmd, sysid, vboard_cmd, tune, decode, link_cmd, orient_cmd
     p = argparse.ArgumentParser(
         prog="rigloop",
         description="Firmware and host tools for autonomous drilling.\n\n"
@@ -20,7 +20,7 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--version", action="version", version=f"rigloop {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
-    for m in (hil_cmd, build, flash, vboard_cmd, fwcheck, config_cmd, gen_msgs, tune, sysid, decode, link_cmd):
+    for m in (hil_cmd, build, flash, vboard_cmd, fwcheck, config_cmd, gen_msgs, tune, sysid, decode, link_cmd, orient_cmd):
         m.add_subparser(sub)
     return p
 

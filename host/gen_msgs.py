@@ -16,8 +16,6 @@ import re
 import sys
 from pathlib import Path
 
-import cantools
-
 from . import paths
 
 MAX_BITS = 29
@@ -36,6 +34,7 @@ GENERATED = {"rig.dbc": ("rig_msgs.py", False), "toolbus.dbc": ("tool_msgs.py", 
 def render(dbc: Path, wide: bool | None = None) -> str:
     if wide is None:
         wide = GENERATED.get(dbc.name, ("", False))[1]
+    import cantools          # imported here: the CLI starts without it
     db = cantools.database.load_file(str(dbc))
     layout = ("0x8000 | start | length << 9 | signed << 14" if wide
               else "start | length << 6 | signed << 11")

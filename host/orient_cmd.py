@@ -1,0 +1,232 @@
+"""``rigloop orient``: bit orientation (inclination, azimuth, toolface) from an IMU log
+with the MARG complementary filter (``rigloop.marg``, run by its C build
+``rigloop.marg_c``).
+
+Input: CSV (header row; columns by name), Parquet (columns by name) or NPY (a 2-D
+array; columns by index).  Units are converted on input: gyro rad/s or deg/s, acc
+m/s2 or g, mag uT, nT or T.  Time from a column (seconds) or ``--rate``.
+
+Output: ``--out OUT.csv`` with columns ``t, qw, qx, qy, qz, inclination_deg,
+azimuth_deg, toolface_deg``; q maps sensor vectors to the earth frame chosen by
+``--frame``.  The angles are always the drilling ones: inclination from vertical down,
+azimuth from north towards east (magnetic, or true with ``--declination``), toolface
+the 3-2-3 Euler angle about the tool axis (sensor z).  A summary (human, or
+``--json``) gives the samples, status counts, final and mean angles, the gyro bias
+estimate and the speed.
+
+Bad input never gives NaN output: the filter reports each sample's status (see
+``rigloop.marg``: negative or repeated timestamps, gaps over ``--big-dt`` with
+re-initialisation, missing or saturated channels, magnetometer far from the field).
+Exit codes: 0 ok; 2 bad input (missing file or column, wrong shape, bad option).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from . import marg as M
+
+GYRO_UNITS = {"rad/s": 1.0, "deg/s": np.pi / 180.0}
+ACC_UNITS = {"m/s2": 1.0, "g": M.G}
+MAG_UNITS = {"uT": 1.0, "nT": 1e-3, "T": 1e6}
+
+
+class InputError(Exception):
+    pass
+
+
+def _cols(spec: str, what: str) -> list[str]:
+    c = [x.strip() for x in spec.split(",")]
+    if len(c) != 3 or not all(c):
+        raise InputError(f"--{what} needs three columns separated by commas, got {spec!r}")
+    return c
+
+
+def load(path: Path, cols: list[str]) -> dict[str, np.ndarray]:
+    """The named columns of a CSV/Parquet file, or the indexed columns of an NPY array,
+    as float arrays."""
+    if not path.is_file():
+        raise InputError(f"{path}: no such file")
+    ext = path.suffix.lower()
+    try:
+        if ext == ".npy":
+            a = np.load(str(path), allow_pickle=False)
+            if a.ndim != 2:
+                raise InputError(f"{path}: NPY must be a 2-D array (samples x columns), got shape {a.shape}")
+            out = {}
+            for c in cols:
+                if not c.lstrip("-").isdigit():
+                    raise InputError(f"{path}: NPY columns are given by index, got {c!r}")
+                i = int(c)
+                if not -a.shape[1] <= i < a.shape[1]:
+                    raise InputError(f"{path}: column index {i} out of range (the array has {a.shape[1]} columns)")
+                out[c] = a[:, i].astype(np.float64)
+            return out
+        if ext == ".parquet":
+            import pyarrow.parquet as pq
+            tab = pq.read_table(str(path))
+            names = tab.column_names
+            miss = [c for c in cols if c not in names]
+            if miss:
+                raise InputError(f"{path}: no column {', '.join(map(repr, miss))}; columns are {', '.join(names)}")
+            return {c: tab.column(c).to_numpy(zero_copy_only=False).astype(np.float64) for c in cols}
+        with path.open(errors="replace") as fh:
+            head = [h.strip() for h in fh.readline().strip().split(",")]
+        miss = [c for c in cols if c not in head]
+        if miss:
+            raise InputError(f"{path}: no column {', '.join(map(repr, miss))}; columns are {', '.join(head)}")
+        idx = [head.index(c) for c in cols]
+        data = np.genfromtxt(str(path), delimiter=",", skip_header=1, usecols=idx, dtype=np.float64,
+                             invalid_raise=False)
+        data = data.reshape(-1, len(idx))
+        return {c: data[:, k] for k, c in enumerate(cols)}
+    except InputError:
+        raise
+    except Exception as e:  # noqa: BLE001 - any reader failure is bad input
+        raise InputError(f"{path}: cannot read ({type(e).__name__}: {e})") from e
+
+
+def settings_from(args) -> M.MargSettings:
+    t = tuple(float(x) for x in args.thresholds.split(","))
+    if len(t) != 2:
+        raise InputError("--thresholds needs two numbers, e.g. 0.1,0.2")
+    s = M.MargSettings(frame=args.frame, acc_gain=args.acc_gain, acc_gain_fixed=args.acc_gain_fixed,
+                       mag_gain=args.mag_gain, adaptive=not args.no_adaptive, adaptive_thresholds=t,
+                       lerp_threshold=args.lerp_threshold, use_mag=bool(args.mag) and not args.no_mag,
+                       big_dt=args.big_dt, bias_estimation=not args.no_bias_estimation,
+                       mag_ref_ut=args.mag_ref, acc_range=args.acc_range if args.acc_range else float("inf"))
+    try:
+        s.check()
+    except ValueError as e:
+        raise InputError(str(e)) from e
+    return s
+
+
+def orient(args) -> dict:
+    cols = _cols(args.gyro, "gyro") + _cols(args.acc, "acc")
+    if args.mag:
+        cols += _cols(args.mag, "mag")
+    if args.time is not None:
+        cols.append(args.time)
+    elif not args.rate or args.rate <= 0:
+        raise InputError("give --time COL or --rate HZ")
+    s = settings_from(args)
+    t0 = time.perf_counter()
+    d = load(args.file, cols)
+    n = len(next(iter(d.values())))
+    if n == 0:
+        raise InputError(f"{args.file}: no samples")
+    g = np.column_stack([d[c] for c in cols[0:3]]) * GYRO_UNITS[args.gyro_unit]
+    a = np.column_stack([d[c] for c in cols[3:6]]) * ACC_UNITS[args.acc_unit]
+    m = np.column_stack([d[c] for c in cols[6:9]]) * MAG_UNITS[args.mag_unit] if args.mag else None
+    t = d[args.time] if args.time is not None else np.arange(n) / args.rate
+    kernel = "c"
+    try:
+        from . import marg_c
+        q, st, bias = marg_c.run(t, g, a, m, s)
+        ang = marg_c.euler(q, s.frame == "ned")
+    except RuntimeError as e:            # no compiler: the reference, slowly
+        print(f"rigloop orient: warning: {e}; using the Python reference filter (slow)", file=sys.stderr)
+        kernel = "python"
+        f = M.MargFilter(s)
+        q = np.empty((n, 4))
+        st = np.zeros(n, dtype=np.int32)
+        ang = np.empty((n, 3))
+        for k in range(n):
+            st[k] = f.step(float(t[k]), g[k], a[k], m[k] if m is not None else (np.nan,) * 3)
+            q[k] = f.q
+            ang[k] = M.euler_323(f.q, s.frame == "ned")
+        bias = np.array(f.bias)
+    if args.declination:
+        ang[:, 1] = (ang[:, 1] + args.declination) % 360.0
+    wall = time.perf_counter() - t0
+    if args.out is not None:
+        out = np.column_stack([t, q, ang])
+        np.savetxt(str(args.out), out, delimiter=",", fmt="%.6f",
+                   header="t,qw,qx,qy,qz,inclination_deg,azimuth_deg,toolface_deg", comments="")
+    codes, counts = np.unique(st, return_counts=True)
+    finite_t = t[np.isfinite(t)]
+    dur = float(finite_t.max() - finite_t.min()) if len(finite_t) > 1 else 0.0
+    ok = st == M.OK
+
+    def circ(x):
+        r = np.radians(x)
+        return float(np.degrees(np.arctan2(np.sin(r).mean(), np.cos(r).mean())) % 360.0) if len(x) else None
+    sel = ang[ok] if ok.any() else ang
+    return {
+        "file": str(args.file), "samples": n, "duration_s": round(dur, 6),
+        "rate_hz": round(float(1.0 / np.median(np.diff(finite_t))), 3) if len(finite_t) > 2 else None,
+        "frame": s.frame, "kernel": kernel, "mag_used": s.use_mag,
+        "azimuth_reference": "true north" if args.declination else "magnetic north",
+        "status": {M.CODES.get(int(c), str(int(c))): int(k) for c, k in zip(codes, counts)},
+        "status_codes": {str(int(c)): int(k) for c, k in zip(codes, counts)},
+        "final": {"q": [round(float(x), 6) for x in q[-1]], "inclination_deg": round(float(ang[-1, 0]), 3),
+                  "azimuth_deg": round(float(ang[-1, 1]), 3), "toolface_deg": round(float(ang[-1, 2]), 3)},
+        "inclination_deg": {"mean": round(float(sel[:, 0].mean()), 3), "min": round(float(sel[:, 0].min()), 3),
+                            "max": round(float(sel[:, 0].max()), 3)},
+        "azimuth_deg_circular_mean": circ(sel[:, 1]),
+        "gyro_bias_rad_s": [round(float(x), 6) for x in bias],
+        "wall_s": round(wall, 4), "realtime_factor": round(dur / wall, 1) if wall > 0 and dur > 0 else None,
+        "out": str(args.out) if args.out else None,
+    }
+
+
+def add_subparser(sub):
+    p = sub.add_parser(
+        "orient", help="inclination, azimuth and toolface from an IMU log (MARG complementary filter)",
+        description=__doc__.split("\n\n")[0] + "\n\nexamples:\n"
+        "  rigloop orient imu.csv --gyro gx,gy,gz --acc ax,ay,az --mag mx,my,mz --time t --frame ned --out o.csv\n"
+        "  rigloop orient imu.npy --time 0 --gyro 1,2,3 --acc 4,5,6 --mag 7,8,9 --gyro-unit deg/s --json\n"
+        "  rigloop orient log.parquet --gyro wx,wy,wz --acc fx,fy,fz --rate 1000 --no-mag --frame enu",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("file", type=Path)
+    p.add_argument("--gyro", required=True, help="three gyro columns (names; indexes for NPY)")
+    p.add_argument("--acc", required=True, help="three accelerometer columns")
+    p.add_argument("--mag", default=None, help="three magnetometer columns (omit: no heading)")
+    p.add_argument("--time", default=None, help="time column, seconds")
+    p.add_argument("--rate", type=float, default=None, help="sample rate in Hz when there is no time column")
+    p.add_argument("--gyro-unit", choices=list(GYRO_UNITS), default="rad/s")
+    p.add_argument("--acc-unit", choices=list(ACC_UNITS), default="m/s2")
+    p.add_argument("--mag-unit", choices=list(MAG_UNITS), default="uT")
+    p.add_argument("--frame", choices=["ned", "enu"], default="ned", help="earth frame of q (default ned)")
+    p.add_argument("--out", type=Path, default=None, help="write the per-sample CSV here")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    g = p.add_argument_group("filter settings (thesis defaults)")
+    g.add_argument("--acc-gain", type=float, default=0.01, help="adaptive accelerometer gain (default 0.01)")
+    g.add_argument("--acc-gain-fixed", type=float, default=0.001, help="accelerometer gain without adaptation")
+    g.add_argument("--mag-gain", type=float, default=0.01, help="magnetometer gain (default 0.01)")
+    g.add_argument("--no-adaptive", action="store_true", help="fixed accelerometer gain")
+    g.add_argument("--thresholds", default="0.1,0.2", help="adaptive gain error thresholds (default 0.1,0.2)")
+    g.add_argument("--lerp-threshold", type=float, default=0.9, help="LERP above, SLERP below (default 0.9)")
+    g.add_argument("--big-dt", type=float, default=0.01, help="largest time step before a re-init, s (0.01)")
+    g.add_argument("--no-mag", action="store_true", help="ignore the magnetometer")
+    g.add_argument("--no-bias-estimation", action="store_true", help="no gyro bias estimation while still")
+    g.add_argument("--mag-ref", type=float, default=0.0, help="reference |B| in uT (default: the first sample)")
+    g.add_argument("--acc-range", type=float, default=0.0, help="accelerometer full scale, m/s2 (saturation)")
+    g.add_argument("--declination", type=float, default=0.0, help="add to azimuth for true north, degrees")
+    p.set_defaults(func=_do_orient)
+
+
+def _do_orient(args) -> int:
+    try:
+        r = orient(args)
+    except InputError as e:
+        print(f"rigloop orient: {e}", file=sys.stderr)
+        return 2
+    if args.json:
+        print(json.dumps(r))
+        return 0
+    f = r["final"]
+    print(f"{r['file']}: {r['samples']} samples, {r['duration_s']} s at {r['rate_hz']} Hz ({r['frame']}, "
+          f"{r['kernel']} kernel, {r['wall_s']} s: {r['realtime_factor']}x real time)")
+    print(f"  final: inclination {f['inclination_deg']} deg, azimuth {f['azimuth_deg']} deg "
+          f"({r['azimuth_reference']}), toolface {f['toolface_deg']} deg")
+    print("  status: " + ", ".join(f"{k} {v}" for k, v in r["status"].items()))
+    if r["out"]:
+        print(f"  wrote {r['out']}")
+    return 0
