@@ -76,7 +76,7 @@ class MargSettings:
     use_mag: bool = True
     big_dt: float = 0.01                # s
     bias_estimation: bool = True
-    still_rate: float = 0.02            # rad/s
+    still_rate: float = 0.05            # rad/s (above typical MEMS biases, < 1 deg/s)
     still_acc: float = 0.02             # relative |a| error
     still_s: float = 0.5
     bias_gain: float = 0.001

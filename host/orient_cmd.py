@@ -12,7 +12,8 @@ azimuth_deg, toolface_deg``; q maps sensor vectors to the earth frame chosen by
 azimuth from north towards east (magnetic, or true with ``--declination``), toolface
 the 3-2-3 Euler angle about the tool axis (sensor z).  A summary (human, or
 ``--json``) gives the samples, status counts, final and mean angles, the gyro bias
-estimate and the speed.
+estimate and the speed; without ``--out`` its angle statistics are taken over every
+10th sample (the final angles are exact).
 
 Bad input never gives NaN output: the filter reports each sample's status (see
 ``rigloop.marg``: negative or repeated timestamps, gaps over ``--big-dt`` with
@@ -32,6 +33,7 @@ import numpy as np
 from . import marg as M
 
 GYRO_UNITS = {"rad/s": 1.0, "deg/s": np.pi / 180.0}
+STRIDE = 10              # summary statistics of the angles over every 10th sample when there is no --out
 ACC_UNITS = {"m/s2": 1.0, "g": M.G}
 MAG_UNITS = {"uT": 1.0, "nT": 1e-3, "T": 1e6}
 
@@ -126,10 +128,14 @@ def orient(args) -> dict:
     m = np.column_stack([d[c] for c in cols[6:9]]) * MAG_UNITS[args.mag_unit] if args.mag else None
     t = d[args.time] if args.time is not None else np.arange(n) / args.rate
     kernel = "c"
+    # without --out the angles are only summarised: every STRIDE-th sample (and the last)
+    stride = 1 if args.out is not None else STRIDE
     try:
         from . import marg_c
         q, st, bias = marg_c.run(t, g, a, m, s)
-        ang = marg_c.euler(q, s.frame == "ned")
+        ang = marg_c.euler(q[::stride], s.frame == "ned")
+        if stride > 1:
+            ang = np.vstack([ang, marg_c.euler(q[-1:], s.frame == "ned")])
     except RuntimeError as e:            # no compiler: the reference, slowly
         print(f"rigloop orient: warning: {e}; using the Python reference filter (slow)", file=sys.stderr)
         kernel = "python"
@@ -149,10 +155,14 @@ def orient(args) -> dict:
         out = np.column_stack([t, q, ang])
         np.savetxt(str(args.out), out, delimiter=",", fmt="%.6f",
                    header="t,qw,qx,qy,qz,inclination_deg,azimuth_deg,toolface_deg", comments="")
-    codes, counts = np.unique(st, return_counts=True)
+    counts_all = np.bincount(st.astype(np.int64) + 400, minlength=401)   # codes are -400..0
+    codes = np.flatnonzero(counts_all) - 400
+    counts = counts_all[codes + 400]
     finite_t = t[np.isfinite(t)]
     dur = float(finite_t.max() - finite_t.min()) if len(finite_t) > 1 else 0.0
-    ok = st == M.OK
+    ok = (st[::stride] == M.OK) if stride > 1 else (st == M.OK)
+    if stride > 1:
+        ok = np.append(ok, st[-1] == M.OK)
 
     def circ(x):
         r = np.radians(x)
