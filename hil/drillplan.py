@@ -922,14 +922,16 @@ class DrillRecord:
     # ------------------------------------------------------------------ plot
     def plot(self, path_png, max_points: int = 20000) -> Path:
         """3D trajectory (N, E, TVD down) plus time series of the measurements and the
-        truth angles, measured depth and mode (matplotlib Agg)."""
+        truth angles, measured depth and mode (matplotlib Agg); at most ``max_points``
+        samples (a seeded random subset) per series."""
         import matplotlib
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
         path = Path(path_png)
         n = len(self)
-        k = max(1, n // max_points)
-        sl = slice(None, None, k)
+        # a seeded random subset, not a stride: a stride commensurate with the rotation
+        # would strobe the rotating channels into constants
+        sl = np.sort(np.random.default_rng(0).choice(n, max_points, replace=False)) if n > max_points else slice(None)
         th = self.t[sl] / 60.0
         fig = plt.figure(figsize=(15, 11))
         gs = fig.add_gridspec(6, 2, width_ratios=(1, 1.6))
