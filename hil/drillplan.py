@@ -876,15 +876,17 @@ class DrillRecord:
 
     def segments(self) -> list[dict]:
         """Per plan segment: kind, t_start/t_end (s), md_start/md_end (m) of its phases
-        (spin ramps, orientation and connections included)."""
+        (spin ramps, orientation and connections included), cut at the record's end."""
         out = []
+        t_rec = len(self) / self.fs_hz          # the record's end (a run cut short by duration_s)
         for i, seg in enumerate(self.plan.segments):
             ps = [ph for ph in self.phases if ph.seg == i]
             if not ps:
                 continue
             end = ps[-1]
-            out.append({"segment": i + 1, "kind": seg["kind"], "t_start": ps[0].t0, "t_end": end.t1,
-                        "md_start": ps[0].md0, "md_end": end.md0 + end.v * end.T})
+            t1 = min(end.t1, t_rec)
+            out.append({"segment": i + 1, "kind": seg["kind"], "t_start": ps[0].t0, "t_end": t1,
+                        "md_start": ps[0].md0, "md_end": end.md0 + end.v * (t1 - end.t0)})
         return out
 
     def connections(self) -> list[dict]:

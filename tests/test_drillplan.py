@@ -69,6 +69,14 @@ def test_segments_end_at_planned_depths(thesis_run):
     assert r.t[-1] == pytest.approx(40000.0 - 0.1)
 
 
+def test_duration_cuts_the_plan():
+    r = DrillPlan().rotate(90).slide(15, 45).simulate(1800.0, fs_hz=5.0, sensors="ideal", vibration=NO_VIBRATION)
+    assert len(r) == 9000 and r.t[-1] < 1800.0
+    segs = r.segments()
+    assert [s["kind"] for s in segs] == ["rotate"]
+    assert segs[0]["md_end"] == pytest.approx(r.md_m[-1], abs=0.01) and segs[0]["md_end"] < STAND
+
+
 def test_connections_every_stand_and_stationary(thesis_run):
     r = thesis_run
     p = r.plan.params
@@ -382,7 +390,8 @@ def test_plot_writes_png(tmp_path):
     (lambda: DrillPlan().rotate(10, length_m=3), r"segment #1 rotate.*exactly one"),
     (lambda: DrillPlan().rotate(), r"segment #1 rotate.*exactly one"),
     (lambda: DrillPlan().rotate(90, rpm=-1), r"segment #1 rotate.*rpm"),
-    (lambda: DrillPlan().rotate(90).slide(15, 400), r"segment #2 slide\(build_deg=15, toolface_deg=400\).*toolface_deg"),
+    (lambda: DrillPlan().rotate(90).slide(15, 400),
+     r"segment #2 slide\(build_deg=15, toolface_deg=400\).*toolface_deg = 400 must be <= 360"),
     (lambda: DrillPlan().rotate(90).slide(15, -1), r"segment #2 slide.*toolface_deg = -1 must be >= 0"),
     (lambda: DrillPlan().slide(0, 45), r"segment #1 slide.*build_deg"),
     (lambda: DrillPlan().slide(200, 45), r"segment #1 slide.*build_deg = 200 must be <= 180"),
