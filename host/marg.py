@@ -16,7 +16,8 @@ Per sample, with dt = t[k] - t[k-1]:
    (LERP from the identity when Δq_a.w > ``lerp_threshold`` = 0.9, SLERP otherwise)
    and applied from the left: q ← Δq_a(α) ⊗ q.
    Adaptive gain: α = ``acc_gain`` · f(e), e = | |a| − g | / g, f = 1 for e ≤ 0.1,
-   falling linearly to 0 at e = 0.2 (``adaptive_thresholds``); without adaptation
+   falling linearly to 0 at e = 0.2 (``adaptive_thresholds``), ``acc_gain`` = 0.001 at
+   1 kHz (time constant about 1 s: vibration averages out); without adaptation
    α = ``acc_gain_fixed`` (0.001).
 3. **Magnetometer correction (heading only)**: l = q ⊗ m̂ ⊗ q*; Δq_m is the rotation
    *about the vertical* that turns l's horizontal part to magnetic north, scaled by
@@ -67,7 +68,7 @@ CODES = {OK: "ok", NEG_DT: "negative time step", BIG_DT: "time step above big_dt
 @dataclass
 class MargSettings:
     frame: str = "ned"                  # ned | enu
-    acc_gain: float = 0.01              # alpha when adaptive (scaled by f(e))
+    acc_gain: float = 0.001             # alpha when adaptive (scaled by f(e)); the thesis gain
     acc_gain_fixed: float = 0.001       # alpha when not adaptive
     mag_gain: float = 0.01              # beta
     adaptive: bool = True

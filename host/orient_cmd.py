@@ -207,7 +207,7 @@ def add_subparser(sub):
     p.add_argument("--out", type=Path, default=None, help="write the per-sample CSV here")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     g = p.add_argument_group("filter settings (thesis defaults)")
-    g.add_argument("--acc-gain", type=float, default=0.01, help="adaptive accelerometer gain (default 0.01)")
+    g.add_argument("--acc-gain", type=float, default=0.001, help="adaptive accelerometer gain (default 0.001)")
     g.add_argument("--acc-gain-fixed", type=float, default=0.001, help="accelerometer gain without adaptation")
     g.add_argument("--mag-gain", type=float, default=0.01, help="magnetometer gain (default 0.01)")
     g.add_argument("--no-adaptive", action="store_true", help="fixed accelerometer gain")

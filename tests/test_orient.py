@@ -209,3 +209,21 @@ def test_cli_unsorted_and_gappy_log_reports_codes_not_nan(tmp_path):
     out = np.genfromtxt(tmp_path / "o.csv", delimiter=",", skip_header=1)
     assert np.isfinite(out).all()
     assert abs(out[-1, 5] - 20.0) < 0.01                     # re-initialised after the gap
+
+
+def test_drill_plan_accuracy_meets_the_criteria(capsys):
+    """The documented accuracy command on a short drill plan: inclination <= 0.5 deg,
+    toolface <= 2 deg while rotating at 150 rpm, azimuth <= 1 deg without interference,
+    and 10 uT of interference moves inclination/toolface RMSE by < 0.2 deg."""
+    import importlib.util
+    from pathlib import Path
+    f = Path(__file__).resolve().parents[1] / "examples" / "orientation_accuracy.py"
+    spec = importlib.util.spec_from_file_location("orientation_accuracy", f)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    rc = mod.main(["--minutes", "4", "--json"])
+    rep = json.loads(capsys.readouterr().out)
+    assert rc == 0 and rep["ok"], rep["checks"]
+    assert rep["no_interference"]["samples_scored"] > 100_000
+    # the interference is real: it moves the azimuth a lot
+    assert rep["interference_10ut"]["azimuth_rmse_deg"] > 5 * rep["no_interference"]["azimuth_rmse_deg"]
