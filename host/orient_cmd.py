@@ -82,11 +82,12 @@ def load(path: Path, cols: list[str]) -> dict[str, np.ndarray]:
         miss = [c for c in cols if c not in head]
         if miss:
             raise InputError(f"{path}: no column {', '.join(map(repr, miss))}; columns are {', '.join(head)}")
-        idx = [head.index(c) for c in cols]
-        data = np.genfromtxt(str(path), delimiter=",", skip_header=1, usecols=idx, dtype=np.float64,
-                             invalid_raise=False)
-        data = data.reshape(-1, len(idx))
-        return {c: data[:, k] for k, c in enumerate(cols)}
+        # pyarrow's CSV reader: fast on hour-long logs; empty fields become NaN
+        import pyarrow as pa
+        import pyarrow.csv as pcsv
+        tab = pcsv.read_csv(str(path), convert_options=pcsv.ConvertOptions(
+            include_columns=list(dict.fromkeys(cols)), column_types={c: pa.float64() for c in cols}))
+        return {c: tab.column(c).to_numpy(zero_copy_only=False).astype(np.float64) for c in cols}
     except InputError:
         raise
     except Exception as e:  # noqa: BLE001 - any reader failure is bad input
