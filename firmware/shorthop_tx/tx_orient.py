@@ -74,7 +74,7 @@ are attributes set in ``__init__``; no tuples returned).
 import array
 
 from fx import mulsh
-from tx_features import isqrt
+from tx_features import isqrt, isqrt_g
 
 try:
     from micropython import const
@@ -140,6 +140,7 @@ DEFAULTS = {  # type: dict
     "mag_ref_q4": 0,            # host mag_ref_ut, here |m| in Q4 mean counts; 0: first
     "mag_tol_ppm": 250000,      # host mag_tol
     "rot_comp": True,           # tan(h) for the block's half-angle (see above)
+    "lag_comp": True,           # acc/mag block means turned to the block's end (see above)
 }
 
 
@@ -189,6 +190,7 @@ class Orient:
         if not 0 < cfg["big_dt_us"] <= 16000 or self.dt_block > cfg["big_dt_us"]:
             raise ValueError("big_dt_us must be within nsum * sample_us .. 16000")
         self.big_dt = cfg["big_dt_us"]
+        self.tau = (n - 1) * cfg["sample_us"] // 2   # us from the block's mean time to its end
         for key in ("acc_gain_ppm", "acc_gain_fixed_ppm", "mag_gain_ppm", "bias_gain_ppm"):
             if not 0 <= cfg[key] <= 1000000:
                 raise ValueError(key + " must be within 0..1000000")
@@ -197,8 +199,8 @@ class Orient:
         self.a16_fixed = (_block_gain(cfg["acc_gain_fixed_ppm"], n) + 2048) >> 12
         self.b16 = (_block_gain(cfg["mag_gain_ppm"], n) + 2048) >> 12
         self.gb20 = (_block_gain(cfg["bias_gain_ppm"], n) + 128) >> 8
-        if max(self.a16, self.a16_fixed, self.b16) > 16384 or self.gb20 > 4096:
-            raise ValueError("per-update gain above 0.25 (lower the gain or nsum)")
+        if max(self.a16, self.a16_fixed, self.b16) > 16384 or self.gb20 > 131072:
+            raise ValueError("per-update gain above 0.25 (bias: 0.125); lower the gain or nsum")
         t1 = cfg["adapt_t1_ppm"]
         t2 = cfg["adapt_t2_ppm"]
         if not 0 <= t1 < t2 <= 2000000:
@@ -224,6 +226,8 @@ class Orient:
         self.adaptive = bool(cfg["adaptive"])
         self.bias_est = bool(cfg["bias_estimation"])
         self.rot_comp = bool(cfg["rot_comp"])
+        if not cfg["lag_comp"]:
+            self.tau = 0
         self.v = array.array("i", [0] * 10)      # block sums being accumulated (add)
         self.bias = array.array("i", [0] * 3)    # Q16 mean counts
         self.n = 0
@@ -246,6 +250,8 @@ class Orient:
         self.uy = 0
         self.uz = 0
         self.ush = 0
+        self.ug = 16384             # isqrt_g guess (the previous root)
+        self.sg = 32768
         self.rx = 0
         self.ry = 0
         self.rz = 0
@@ -282,19 +288,39 @@ class Orient:
         self.n = 0
 
     # ---------------------------------------------------------------- 2 kHz
-    def add(self, raw):
+    def add(self, raw, rails=True):
         """One 2 kHz sample (13 channels, tx_sensors order, int16 counts): summed into
-        the block; every ``nsum``-th call runs ``update``.  Returns True then."""
+        the block; every ``nsum``-th call runs ``update``.  Returns True then.
+        ``rails=False`` skips the rail test (the caller knows no channel is on a rail
+        in this sample, e.g. from the conditioner's saturation count)."""
         v = self.v
-        fl = v[9]
-        for i in range(9):
-            x = raw[i]
-            v[i] += x
-            if x >= 32767 or x <= -32768:
-                fl |= 1 << (i // 3)          # FL_ACC, FL_GYRO, FL_MAG by channel group
-        v[9] = fl
-        self.n += 1
-        if self.n < self.nsum:
+        a = raw[0]
+        b = raw[1]
+        c = raw[2]
+        v[0] += a
+        v[1] += b
+        v[2] += c
+        if rails and not (-32768 < a < 32767 and -32768 < b < 32767 and -32768 < c < 32767):
+            v[9] |= FL_ACC
+        a = raw[3]
+        b = raw[4]
+        c = raw[5]
+        v[3] += a
+        v[4] += b
+        v[5] += c
+        if rails and not (-32768 < a < 32767 and -32768 < b < 32767 and -32768 < c < 32767):
+            v[9] |= FL_GYRO
+        a = raw[6]
+        b = raw[7]
+        c = raw[8]
+        v[6] += a
+        v[7] += b
+        v[8] += c
+        if rails and not (-32768 < a < 32767 and -32768 < b < 32767 and -32768 < c < 32767):
+            v[9] |= FL_MAG
+        n = self.n + 1
+        if n < self.nsum:
+            self.n = n
             return False
         self.update(v, self.dt_block)
         for i in range(10):
@@ -331,7 +357,8 @@ class Orient:
             x <<= -sh
             y <<= -sh
             z <<= -sh
-        n = isqrt(x * x + y * y + z * z)
+        n = isqrt_g(x * x + y * y + z * z, self.ug)
+        self.ug = n
         h = n >> 1
         self.ux = ((x << 14) + h) // n
         self.uy = ((y << 14) + h) // n
@@ -341,10 +368,11 @@ class Orient:
 
     def _rot(self, vx, vy, vz):
         """q (x) (0, v) (x) q*: v (Q14) to the earth frame (rx, ry, rz, Q14)."""
-        w = (self.qw + 8192) >> 14
-        x = (self.qx + 8192) >> 14
-        y = (self.qy + 8192) >> 14
-        z = (self.qz + 8192) >> 14
+        self._rotq((self.qw + 8192) >> 14, (self.qx + 8192) >> 14, (self.qy + 8192) >> 14,
+                   (self.qz + 8192) >> 14, vx, vy, vz)
+
+    def _rotq(self, w, x, y, z, vx, vy, vz):
+        """(w, x, y, z) (x) (0, v) (x) conj, all Q14, into rx, ry, rz (Q14)."""
         tx = (y * vz - z * vy + 4096) >> 13          # t = 2 q_vec x v, Q14
         ty = (z * vx - x * vz + 4096) >> 13
         tz = (x * vy - y * vx + 4096) >> 13
@@ -391,7 +419,8 @@ class Orient:
         (Q14), V in Q28."""
         if c14 > self.cthr:
             # LERP: V/W = a u / D, D = (1 - a) s + a c, s = sqrt(2c)
-            s14 = isqrt(c14 << 15)
+            s14 = isqrt_g(c14 << 15, self.sg)
+            self.sg = s14
             d14 = s14 - ((a16 * (s14 - c14) + 32768) >> 16)
             t = 0
             aa = a16
@@ -488,7 +517,23 @@ class Orient:
         n2 += h * h + ((2 * h * lo + ((lo * lo) >> 14)) >> 14)
         if n2 < 150994944 or n2 > 469762048:
             return False
-        y = QONE - ((n2 - QONE) >> 1)
+        d = n2 - QONE
+        if -262144 < d < 262144:
+            # |d| < 2**-10: 1/sqrt(1 + d) = 1 - d/2 + 3 d**2/8 (error < 5 d**3 / 16 < 0.1 LSB)
+            dd = ((d >> 4) * (d >> 4)) >> 20
+            y = QONE - (d >> 1) + ((3 * dd) >> 3)
+            a = y >> 14
+            lo = y & 16383
+            h = self.qw
+            self.qw = (h >> 14) * a + (((h >> 14) * lo + (h & 16383) * a + (((h & 16383) * lo) >> 14)) >> 14)
+            h = self.qx
+            self.qx = (h >> 14) * a + (((h >> 14) * lo + (h & 16383) * a + (((h & 16383) * lo) >> 14)) >> 14)
+            h = self.qy
+            self.qy = (h >> 14) * a + (((h >> 14) * lo + (h & 16383) * a + (((h & 16383) * lo) >> 14)) >> 14)
+            h = self.qz
+            self.qz = (h >> 14) * a + (((h >> 14) * lo + (h & 16383) * a + (((h & 16383) * lo) >> 14)) >> 14)
+            return True
+        y = QONE - (d >> 1)
         for _ in range(6):
             e = QONE - _m28(n2, _m28(y, y))
             y += _m28(y, e) >> 1
@@ -625,20 +670,41 @@ class Orient:
             hx = self._half(cx, dt_us, _GXY_M, _GXY_SH)
             hy = self._half(cy, dt_us, _GXY_M, _GXY_SH)
             hz = self._half(cz, dt_us, _GZ_M, _GZ_SH)
+            p = (hx + 8192) >> 14
+            hh = p * p
+            p = (hy + 8192) >> 14
+            hh += p * p
+            p = (hz + 8192) >> 14
+            hh += p * p                       # |h|**2, Q28
             if self.rot_comp:
-                p = ((hx + 8192) >> 14)
-                hh = p * p
-                p = ((hy + 8192) >> 14)
-                hh += p * p
-                p = ((hz + 8192) >> 14)
-                hh += p * p                   # |h|**2, Q28
                 f = ((hh + 1) // 3 + 8192) >> 14   # |h|**2 / 3, Q14
                 # tan(h) ~ h (1 + |h|**2 / 3): (h >> 14) (Q14) * f (Q14) = Q28
                 hx += (((hx + 8192) >> 14) * f)
                 hy += (((hy + 8192) >> 14) * f)
                 hz += (((hz + 8192) >> 14) * f)
+            if self.tau:
+                # the block means of acc and mag belong to the middle of the block:
+                # turn them on to its end by the rotation over tau = (nsum - 1) / 2
+                # samples, conj(dq) = (1 - |hl|**2 / 2, -hl), hl = w tau / 2 (Q14)
+                lr = (self.tau << 14) // dt_us              # Q14 share of the block
+                lx = ((hx >> 14) * lr + 8192) >> 14
+                ly = ((hy >> 14) * lr + 8192) >> 14
+                lz = ((hz >> 14) * lr + 8192) >> 14
+                lw = 16384 - ((lx * lx + ly * ly + lz * lz + 16384) >> 15)
+                if na > 0:
+                    self._rotq(lw, -lx, -ly, -lz, self.ax, self.ay, self.az)
+                    self.ax = self.rx
+                    self.ay = self.ry
+                    self.az = self.rz
+                if nm > 0:
+                    self._rotq(lw, -lx, -ly, -lz, self.mx, self.my, self.mz)
+                    self.mx = self.rx
+                    self.my = self.ry
+                    self.mz = self.rz
             self._rmul(hx, hy, hz)
-            if not self._norm():
+            # |q|**2 = 1 + |h|**2: below 2**-10 the corrections only see a gain error
+            # of that size, so q is normalised once, at the end of the update
+            if hh > 262144 and not self._norm():
                 self._fail()
                 return self.status
         else:
