@@ -15,8 +15,12 @@ dysfunction news waits for it.
 - **Status bits.** ``InfoStatus`` = the front end's status bits (0 saturated, 3 bit
   stopped) | 4 no classifier | 5 no orientation | 6 dropped before | 7 first after
   boot | 2 built-in config used.
-- **Placeholders.** The classifier and orientation fields hold 255 / 65535 until
-  those modules exist (issues 6 and 9).
+- **Placeholders.** The classifier fields hold 255 until that module exists (issue 6).
+- **Orientation** (``tx_orient``, config ``orient_nsum``, default 8: one filter update
+  per 8 samples = 250 Hz on the block sums).  ``Inclination`` / ``Toolface`` (0.01 deg)
+  are the filter's angles at the window end; 65535 and status bit 5 while the filter
+  is not initialised.  ``OrientStatus`` is the last non-zero status code of the
+  filter during the window (0 when every update was ok).
 
 Time: ``InfoTime`` is the sample count / 200, i.e. 0.1 s, modulo 2**24.
 Allocation-free per step, including the window-end step that builds the package
@@ -27,6 +31,7 @@ import sh_packet as P
 import tx_features as TF
 from canpack import setsig
 from tx_modem import Modulator
+from tx_orient import Orient
 from tx_pipeline import TxFrontEnd
 
 try:
@@ -49,6 +54,7 @@ TX_DEFAULTS = {  # type: dict
     "boot_count": 0,
     "config_crc": 0,
     "config_default": False,
+    "orient_nsum": 8,             # 2 kHz samples per orientation update (1..16, power of 2)
 }
 
 
@@ -71,6 +77,9 @@ class TxSub:
         self.cfg = cfg
         self.coded = bool(cfg["coded"])
         self.fe = TxFrontEnd(fe_cfg)
+        self.orient = Orient({"nsum": cfg["orient_nsum"]})
+        self.orient_add = self.orient.add           # bound once (a bound method allocates)
+        self.orient_code = 0
         self.mod = Modulator(cfg["amp"])
         self.window_ms = self.fe.cond.n             # decimated samples at 1 kHz: 1 ms each
         self.block = bytearray(P.BLOCK_BYTES)
@@ -92,7 +101,15 @@ class TxSub:
         """One sample of the 13 channels (tx_sensors order, int16 counts).  Returns True
         when a feature window completed (and a package was queued or dropped)."""
         self.samples += 1
-        if not self.fe.step(raw13):
+        cond = self.fe.cond
+        nsat = cond.satcount
+        win = self.fe.step(raw13)
+        # the conditioner counted the rail samples of this sample: only then test them
+        if self.orient_add(raw13, cond.satcount != nsat or win):
+            c = self.orient.status
+            if c:
+                self.orient_code = c
+        if not win:
             return False
         self.windows += 1
         f = self.fe.feat
@@ -121,7 +138,16 @@ class TxSub:
 
     def _info(self, f):
         b = self.pl_info
-        st = f[TF.F_STATUS] & 0x0B | ST_NO_CLASSIFIER | ST_NO_ORIENTATION | self.drop_flag | self.first
+        o = self.orient
+        st = f[TF.F_STATUS] & 0x0B | ST_NO_CLASSIFIER | self.drop_flag | self.first
+        if o.init:
+            o.angles()
+            inc = o.inc_cd
+            tf = o.tf_cd
+        else:
+            st |= ST_NO_ORIENTATION
+            inc = 65535
+            tf = 65535
         if self.cfg["config_default"]:
             st |= ST_CONFIG_DEFAULT
         setsig(b, S.INFO_TIME, self._time_ds())
@@ -142,9 +168,10 @@ class TxSub:
         setsig(b, S.FORMATION_CONF, 0)
         setsig(b, S.DYS_CLASS, 255)
         setsig(b, S.DYS_CONF, 0)
-        setsig(b, S.INCLINATION, 65535)
-        setsig(b, S.TOOLFACE, 65535)
-        setsig(b, S.ORIENT_STATUS, 0)
+        setsig(b, S.INCLINATION, inc)
+        setsig(b, S.TOOLFACE, tf)
+        setsig(b, S.ORIENT_STATUS, self.orient_code)
+        self.orient_code = 0
 
     def _status(self):
         b = self.pl_status

@@ -10,7 +10,9 @@ one 2 kHz sample: ``TxSub.step`` plus the four DAC samples of ``TxSub.fill``.
 
 Output: one line per step (the DAC samples' sum, the samples that carried signal, the
 windows and packages so far, the sequence number and, at a window end, the
-severities), then ``HEAP`` (bytes per step under ``micropython.heap_lock``),
+severities; on the steps that ran an orientation update (every 8th) the filter's
+quaternion in Q28 and status code; at a window end the package's inclination and
+toolface in 0.01 deg), then ``HEAP`` (bytes per step under ``micropython.heap_lock``),
 ``LOCKED``, ``US`` (mean µs per step), ``UNIT``, ``SAMPLES`` (sensor samples per step)
 and ``DIGEST``.
 """
@@ -122,8 +124,13 @@ def run(steps=3000, measure=True, emit=None):
             f = tx.fe.sev
             line = "%d %d %d %d %d %d %d %d %d %d" % (k, s, used, tx.windows, tx.sent, tx.seq,
                                                      f[0], f[1], f[2], f[3])
+            o = tx.orient
+            line += " a %d %d %d" % (o.inc_cd, o.tf_cd, o.status)
         else:
             line = "%d %d %d %d %d %d" % (k, s, used, tx.windows, tx.sent, tx.seq)
+        o = tx.orient
+        if o.n == 0:
+            line += " o %d %d %d %d %d" % (o.qw, o.qx, o.qy, o.qz, o.status)
         if emit is not None:
             emit(line)
         else:
