@@ -398,23 +398,28 @@ def locked(n, add, ang, row, res):
             ang()
             res[0] ^= o.qw ^ o.qx ^ o.qy ^ o.qz ^ o.inc_cd ^ o.tf_cd ^ o.status
 
-res = array.array("i", [0])
-add = o.add
-ang = o.angles
-if MP:
+def measure():
+    # inside a function: no global name is created (a dict growing) while measuring
+    res = array.array("i", [0])
+    add = o.add                      # bound methods before the lock
+    ang = o.angles
+    r = "ok"
     gc.collect()
     gc.disable()
     a0 = gc.mem_alloc()
     micropython.heap_lock()
     try:
         locked(2000, add, ang, row, res)
-        r = "ok"
     except MemoryError:
         r = "alloc"
     finally:
         micropython.heap_unlock()
-    print("HEAP", gc.mem_alloc() - a0, r)
+    d = gc.mem_alloc() - a0
     gc.enable()
+    print("HEAP", d, r)
+
+if MP:
+    measure()
 """
 
 
