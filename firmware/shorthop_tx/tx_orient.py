@@ -28,8 +28,11 @@ constants stay those of the host at 2 kHz.  ``rot_comp`` (default on) replaces t
 half-angle h = |w| dt / 2 of a block by tan(h) (third order: h (1 + h**2/3)), so
 that the normalised first-order step turns by exactly |w| dt: without it a block
 of 4 ms at 150 rpm would lose 2e-5 rad per step (a toolface lag of ~0.1 deg; the
-host at 2 kHz loses 64 times less).  With nsum 1 and rot_comp off the update is
-the host's step one to one.
+host at 2 kHz loses 64 times less).  ``lag_comp`` (default on): the block means of
+acc and mag belong to the middle of the block, (nsum - 1) / 2 samples before its
+end; they are turned on by the gyro's rotation over that time (conj of
+(1 - |hl|**2/2, hl), Q14), without which the toolface lags by 1.6 deg at 150 rpm.
+With nsum 1 and rot_comp off the update is the host's step one to one.
 
 **Q formats** (Qn = value * 2**n):
 
