@@ -105,11 +105,11 @@ def angdiff(a, b):
 
 SCENARIOS = {
     # static tilted tool
-    "static": (6000, lambda t: math.radians(30), lambda t: math.radians(120), lambda t: math.radians(45)),
+    "static": (12000, lambda t: math.radians(30), lambda t: math.radians(120), lambda t: math.radians(45)),
     # rotating at 150 rpm about its axis at 30 deg inclination
-    "rotating": (8000, lambda t: math.radians(30), lambda t: math.radians(200), lambda t: 2 * math.pi * 2.5 * t),
+    "rotating": (12000, lambda t: math.radians(30), lambda t: math.radians(200), lambda t: 2 * math.pi * 2.5 * t),
     # a slow build: 20 -> 28 deg at 2 deg/s, turning at 60 rpm, azimuth 75 deg
-    "build": (8000, lambda t: math.radians(20 + 2 * t), lambda t: math.radians(75), lambda t: 2 * math.pi * t),
+    "build": (12000, lambda t: math.radians(20 + 2 * t), lambda t: math.radians(75), lambda t: 2 * math.pi * t),
 }
 
 
@@ -163,10 +163,10 @@ def test_block_filter_agrees_with_host_at_2khz_and_truth(name):
     o = O.Orient()                        # the tx configuration: nsum 8
     idx, ang, codes = run_fw(o, raw, 8)
     assert (codes == 0).all()
-    # against the truth after 0.5 s; against the host after 1.5 s: the host initialises
-    # from one noisy sample and in the build its toolface needs ~1.5 s to come within
-    # 0.1 deg of the truth (0.28 deg off at 0.5 s), the block filter starts from a mean
-    for ref, t0 in ((et, FS // 2), (eh, 3 * FS // 2)):
+    # against the truth after 2.5 s and the host after 3 s: both start from noisy
+    # samples and settle with the accelerometer gain's time constant (0.001 per sample
+    # at 2 kHz: 0.5 s), so about five of them pass first
+    for ref, t0 in ((et, 5 * FS // 2), (eh, 3 * FS)):
         m = idx >= t0
         d = np.abs(np.column_stack([angdiff(ang[m, i], ref[idx[m], i]) for i in range(3)]))
         assert d[:, 0].max() < 0.2, d[:, 0].max()

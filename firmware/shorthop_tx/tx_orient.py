@@ -126,7 +126,7 @@ _ATAN = (73728000, 43524180, 22996981, 11673627, 5859466, 2932590, 1466653, 7333
 DEFAULTS = {  # type: dict
     "nsum": 8,                  # 2 kHz samples per update (1, 2, 4, 8, 16)
     "sample_us": 500,           # time of one sample (1 / FS_HZ)
-    "acc_gain_ppm": 10000,      # host acc_gain 0.01 per sample
+    "acc_gain_ppm": 1000,       # host acc_gain 0.001 per sample
     "acc_gain_fixed_ppm": 1000,  # host acc_gain_fixed (adaptive off)
     "mag_gain_ppm": 10000,      # host mag_gain
     "bias_gain_ppm": 1000,      # host bias_gain
@@ -137,7 +137,7 @@ DEFAULTS = {  # type: dict
     "use_mag": True,
     "big_dt_us": 10000,         # host big_dt (at most 16000)
     "bias_estimation": True,
-    "still_rate_urad": 20000,   # host still_rate 0.02 rad/s
+    "still_rate_urad": 50000,   # host still_rate 0.05 rad/s
     "still_acc_ppm": 20000,     # host still_acc
     "still_us": 500000,         # host still_s
     "mag_ref_q4": 0,            # host mag_ref_ut, here |m| in Q4 mean counts; 0: first
