@@ -442,6 +442,16 @@ class Orient:
 
     def _lmul(self, vx, vy, vz):
         """q <- q + (0, V) (x) q, V in Q28 (|V_i| <= 2**28)."""
+        self._qadd(vx, vy, vz, 1)
+
+    def _rmul(self, hx, hy, hz):
+        """q <- q + q (x) (0, H), H in Q28 (|H_i| <= 2**28)."""
+        self._qadd(hx, hy, hz, -1)
+
+    def _qadd(self, vx, vy, vz, side):
+        """q <- q + (0, V) (x) q (side 1) or q + q (x) (0, V) (side -1): the two differ
+        only in the sign of the cross product V x q_vec.  V is scaled to 14 bits (shift
+        s, rounded half up) and q rounded to Q14, so every product is below 2**28."""
         m = vx if vx >= 0 else -vx
         t = vy if vy >= 0 else -vy
         if t > m:
@@ -464,39 +474,17 @@ class Orient:
         x = (self.qx + 8192) >> 14
         y = (self.qy + 8192) >> 14
         z = (self.qz + 8192) >> 14
+        cx = vy * z - vz * y
+        cy = vz * x - vx * z
+        cz = vx * y - vy * x
+        if side < 0:
+            cx = -cx
+            cy = -cy
+            cz = -cz
         self.qw -= (vx * x + vy * y + vz * z + hr) >> r
-        self.qx += (vx * w + vy * z - vz * y + hr) >> r
-        self.qy += (vy * w + vz * x - vx * z + hr) >> r
-        self.qz += (vz * w + vx * y - vy * x + hr) >> r
-
-    def _rmul(self, hx, hy, hz):
-        """q <- q + q (x) (0, H), H in Q28 (|H_i| <= 2**28)."""
-        m = hx if hx >= 0 else -hx
-        t = hy if hy >= 0 else -hy
-        if t > m:
-            m = t
-        t = hz if hz >= 0 else -hz
-        if t > m:
-            m = t
-        s = 0
-        while m >= 16384:
-            m >>= 1
-            s += 1
-        if s:
-            r = 1 << (s - 1)
-            hx = (hx + r) >> s
-            hy = (hy + r) >> s
-            hz = (hz + r) >> s
-        r = 14 - s
-        hr = 1 << (r - 1)
-        w = (self.qw + 8192) >> 14
-        x = (self.qx + 8192) >> 14
-        y = (self.qy + 8192) >> 14
-        z = (self.qz + 8192) >> 14
-        self.qw -= (x * hx + y * hy + z * hz + hr) >> r
-        self.qx += (w * hx + y * hz - z * hy + hr) >> r
-        self.qy += (w * hy + z * hx - x * hz + hr) >> r
-        self.qz += (w * hz + x * hy - y * hx + hr) >> r
+        self.qx += (vx * w + cx + hr) >> r
+        self.qy += (vy * w + cy + hr) >> r
+        self.qz += (vz * w + cz + hr) >> r
 
     def _norm(self):
         """q <- q / |q| (Newton inverse square root in Q28).  False (q untouched) when
