@@ -223,6 +223,7 @@ class DownholeConfig:
     overrides: dict = field(default_factory=dict)
     events: list = field(default_factory=list)
     log: bool = True
+    plan: dict | None = None            # a [downhole.plan] table: the hole follows a drill plan
 
     def params(self, plant_set: str) -> DownholeParams:
         name = self.set or plant_set
@@ -270,6 +271,10 @@ def parse_downhole(table: dict, where: str = "[downhole]") -> DownholeConfig:
             if v not in SETS:
                 raise ValueError(f"{where}: key 'set' = {v!r}; choose one of {', '.join(SETS)}")
             cfg.set = v
+        elif k == "plan":
+            from .drillplan import plan_from_table
+            plan_from_table(v, f"{where} plan")            # checked here, built by the run
+            cfg.plan = dict(v)
         elif k == "dysfunction":
             if not isinstance(v, list):
                 raise ValueError(f"{where}: key 'dysfunction' must be an array of tables ([[downhole.dysfunction]])")
@@ -295,7 +300,7 @@ def parse_downhole(table: dict, where: str = "[downhole]") -> DownholeConfig:
                     raise ValueError(f"{where}: key '{k}' = {v} must be {'>=' if lo_ok else '>'} 0")
                 cfg.overrides[k] = float(v)
         else:
-            raise ValueError(f"{where}: unknown key '{k}' (allowed: enabled, set, log, dysfunction, "
+            raise ValueError(f"{where}: unknown key '{k}' (allowed: enabled, set, log, dysfunction, plan, "
                              f"or a DownholeParams field: {', '.join(sorted(known))})")
     for k in ("whirl_mild", "whirl_severe", "shock_s0"):
         if k in cfg.overrides and not cfg.overrides[k] <= 1.0:
@@ -376,12 +381,10 @@ class DownholeSensors:
         self.gain = (1.0 + np.asarray(p.scale_err)) * 32768.0 / fs          # counts per unit
         self.noise = np.asarray(p.noise, dtype=float) * 32768.0 / fs        # counts RMS
         self.bias = np.asarray(p.bias, dtype=float) * 32768.0 / fs          # counts
-        inc, azi = math.radians(p.inclination_deg), math.radians(p.azimuth_deg)
-        reh = _rot_eh(inc, azi)
-        self.g_h = reh.T @ np.array([0.0, 0.0, G])                           # gravity in the hole frame
         dip, dec = math.radians(p.mag_dip_deg), math.radians(p.mag_declination_deg)
-        b_e = p.mag_total_ut * np.array([math.cos(dip) * math.cos(dec), math.cos(dip) * math.sin(dec), math.sin(dip)])
-        self.b_h = reh.T @ b_e
+        self.b_e = p.mag_total_ut * np.array([math.cos(dip) * math.cos(dec), math.cos(dip) * math.sin(dec),
+                                              math.sin(dip)])
+        self.set_attitude(p.inclination_deg, p.azimuth_deg)
         self.tf0 = math.radians(p.toolface0_deg)
         self.plant = None
         self.lat: LateralBit | None = None
@@ -399,6 +402,16 @@ class DownholeSensors:
         self.natural_bounce = 0.0
 
     # ------------------------------------------------------------------ setup
+    def set_attitude(self, inclination_deg: float, azimuth_deg: float) -> None:
+        """The hole's direction at the sub (NED, 3-2-3: inclination from vertical down,
+        azimuth from north): gravity and the earth field in the hole frame.  Static from
+        the parameters, or following a drill plan (``rigloop_hil.drillplan``) per control
+        period; the toolface comes from the plant's bit rotation."""
+        self.attitude = (float(inclination_deg), float(azimuth_deg))
+        reh = _rot_eh(math.radians(inclination_deg), math.radians(azimuth_deg))
+        self.g_h = reh.T @ np.array([0.0, 0.0, G])                           # gravity in the hole frame
+        self.b_h = reh.T @ self.b_e
+
     def attach(self, plant) -> None:
         """Start recording the plant's substeps (``plant.trace``) and take the bit's
         geometry from its parameters."""

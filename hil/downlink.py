@@ -130,15 +130,23 @@ def parse_mwd(table: dict, where: str = "[mwd]") -> MwdParams:
 
 class DownLink:
     def __init__(self, dh: DownholeConfig, sh: ShortHopConfig, mwd: MwdParams, plant_set: str, seed: int,
-                 field_rig: bool = False):
+                 field_rig: bool = False, duration_s: float = 60.0):
         self.params = dh.params(plant_set)
         self.sensors = DownholeSensors(self.params, seed + 101, dh.events)
+        self.plan_att = None            # (update_hz, inclination (n,), azimuth (n,)) of a drill plan
+        if dh.plan is not None:
+            from .drillplan import NO_VIBRATION, plan_from_table
+            plan, hz = plan_from_table(dh.plan)
+            rec = plan.simulate(duration_s=duration_s, fs_hz=hz, sensors="ideal", vibration=NO_VIBRATION, seed=seed)
+            self.plan_att = (hz, np.asarray(rec.inclination_deg), np.asarray(rec.azimuth_deg))
         self.log = DownholeLog() if dh.log else None
         ch = dict(sh.channel)
         if "ebn0_db" in ch:
             ch["code_rate"] = 0.5 if sh.coded else 1.0
         self.channel = EmChannel(EmChannelParams(**ch), seed + 202)
-        self.tx = TX.TxSub(dict(sh.tx, coded=sh.coded))
+        # the sub knows where its accelerometer sits: centripetal compensation
+        self.tx = TX.TxSub(dict({"sensor_radius_um": int(round(self.params.sensor_radius_m * 1e6))},
+                                **sh.tx, coded=sh.coded))
         self.rx = RX.RxSub(dict({"field": field_rig}, **sh.rx, coded=sh.coded))
         self.mwd = Mwd(mwd, seed + 303)
         self.surface = Surface()
@@ -167,11 +175,17 @@ class DownLink:
         self.last_sev = None
         self.toolbus_frames = 0
         self.toolbus_bad = 0
+        self.dh_orient = None           # (t, inclination, toolface) of the last DhClass with angles
 
     def attach(self, plant) -> None:
         self.sensors.attach(plant)
 
     def before(self, plant, t: float) -> None:
+        if self.plan_att is not None:
+            hz, inc, az = self.plan_att
+            i = min(int(t * hz), len(inc) - 1)
+            if (inc[i], az[i]) != self.sensors.attitude:
+                self.sensors.set_attitude(inc[i], az[i])
         self.sensors.drive(plant, t)
 
     # ------------------------------------------------------------ per period
@@ -225,6 +239,10 @@ class DownLink:
             m.timestamp = t
             self.bus_log.append(m)
             self.toolbus_frames += 1
+            if m.arbitration_id == T.ID_DH_CLASS:
+                sig = self.db.decode_message(m.arbitration_id, m.data)
+                if sig["DhInclination"] < 655.35:
+                    self.dh_orient = (t, sig["DhInclination"], sig["DhToolface"])
             if m.arbitration_id == T.ID_UPLINK_WORD:
                 try:
                     sig = self.db.decode_message(m.arbitration_id, m.data)
@@ -308,6 +326,12 @@ class DownLink:
                        "words_aborted": self.mwd.aborted, "bits": self.mwd.bits_sent,
                        "bit_errors_applied": self.mwd.errors_applied, "preempts": rx.sched.preempts},
             "surface": self.surface.stats(),
+            "orientation": {"hole_inclination_deg": round(self.sensors.attitude[0], 3),
+                            "hole_azimuth_deg": round(self.sensors.attitude[1], 3),
+                            "followed_plan": self.plan_att is not None,
+                            "toolbus_t_s": None if self.dh_orient is None else round(self.dh_orient[0], 3),
+                            "toolbus_inclination_deg": None if self.dh_orient is None else self.dh_orient[1],
+                            "toolbus_toolface_deg": None if self.dh_orient is None else self.dh_orient[2]},
             "surface_flags": self.surface_sev,
             "latency": {"changes": len(lat) + len(missed), "delivered": len(lat), "missed": missed,
                         "p50_s": pct(0.5), "p95_s": pct(0.95), "max_s": lat[-1] if lat else None,

@@ -986,3 +986,60 @@ class DrillRecord:
         fig.savefig(path, dpi=110)
         plt.close(fig)
         return path
+
+
+# ============================================================================ scenarios
+_PLAN_TOP = {"azimuth_deg", "inclination_deg", "toolface_deg", "stand_m", "segments", "update_hz"}
+_SEG_KINDS = {"rotate": ("length_m", "rpm", "wob_n", "rop_m_h", "build_deg_30m", "walk_deg_30m"),
+              "slide": ("build_deg", "toolface_deg", "dls_deg_30m", "wob_n", "rop_m_h"),
+              "hold": ("duration_s", "rpm")}
+
+
+def plan_from_table(table: dict, where: str = "[downhole.plan]") -> tuple[DrillPlan, float]:
+    """A scenario's plan table -> (DrillPlan, attitude update rate in Hz).  Layout::
+
+        [downhole.plan]
+        inclination_deg = 20.0        # start of the hole (azimuth_deg, toolface_deg too)
+        stand_m = 0                   # no connections (default: the DrillParams stand)
+        update_hz = 20                # how often the HIL takes the plan's attitude
+        segments = [{kind = "rotate", length_m = 2.0, rop_m_h = 60},
+                    {kind = "slide", build_deg = 5, toolface_deg = 0, dls_deg_30m = 60, rop_m_h = 120}]
+
+    Raises ValueError naming ``where``, the segment and the key.
+    """
+    if not isinstance(table, dict):
+        raise ValueError(f"{where}: must be a table")
+    bad = set(table) - _PLAN_TOP
+    if bad:
+        raise ValueError(f"{where}: unknown key {sorted(bad)[0]!r} (allowed: {', '.join(sorted(_PLAN_TOP))})")
+    kw = {k: float(table[k]) for k in ("azimuth_deg", "inclination_deg", "toolface_deg") if k in table}
+    over = {"stand_m": float(table["stand_m"])} if "stand_m" in table else {}
+    segs = table.get("segments")
+    if not isinstance(segs, list) or not segs:
+        raise ValueError(f"{where}: key 'segments' must be a non-empty array of tables")
+    try:
+        plan = DrillPlan(**kw, **over)
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"{where}: {e}") from e
+    for i, s in enumerate(segs):
+        w = f"{where} segment #{i + 1}"
+        if not isinstance(s, dict) or s.get("kind") not in _SEG_KINDS:
+            raise ValueError(f"{w}: needs kind = rotate, slide or hold")
+        args = {k: v for k, v in s.items() if k != "kind"}
+        extra = set(args) - set(_SEG_KINDS[s["kind"]])
+        if extra:
+            raise ValueError(f"{w}: unknown key {sorted(extra)[0]!r} for {s['kind']} "
+                             f"(allowed: {', '.join(_SEG_KINDS[s['kind']])})")
+        try:
+            if s["kind"] == "rotate":
+                plan.rotate(**args)
+            elif s["kind"] == "slide":
+                plan.slide(args.pop("build_deg", None), args.pop("toolface_deg", None), **args)
+            else:
+                plan.hold(**args)
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"{w}: {e}") from e
+    hz = float(table.get("update_hz", 20.0))
+    if not 0 < hz <= 1000:
+        raise ValueError(f"{where}: key 'update_hz' = {hz}: must be in (0, 1000]")
+    return plan, hz

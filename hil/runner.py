@@ -149,7 +149,8 @@ class Run:
         self.lf = link.faults if link is not None else L.LinkFaults(sc.link_faults, sc.seed)
         self.warnings: list[str] = []
         dh = sc.downhole
-        self.down = (DownLink(dh, sc.shorthop, sc.mwd, sc.plant_set, sc.seed, sc.plant_set == "field")
+        self.down = (DownLink(dh, sc.shorthop, sc.mwd, sc.plant_set, sc.seed, sc.plant_set == "field",
+                              sc.duration_s)
                      if dh is not None and dh.enabled else None)
         if transport_of(opt) == "can" and any(f.kind == "serial_noise" for f in sc.link_faults):
             self.warnings.append("serial_noise faults act on serial links only; ignored on CAN")

@@ -23,6 +23,8 @@ Per sample, with dt = t[k] - t[k-1]:
    *about the vertical* that turns l's horizontal part to magnetic north, scaled by
    ``mag_gain`` (0.01) the same way, q ← Δq_m(β) ⊗ q.  Because it only rotates about
    the vertical, magnetic interference changes azimuth but not inclination or toolface.
+0. **Centripetal** (``sensor_radius_m`` r > 0): an accelerometer off the tool axis along
+   sensor x reads −ω_z²·r there; it is added back before the tilt step.
 4. **Gyro bias** (``bias_estimation``): while |ω − b| < ``still_rate`` and
    e < ``still_acc`` for ``still_s`` seconds, b ← b + ``bias_gain``·(ω − b).
 
@@ -84,6 +86,8 @@ class MargSettings:
     mag_ref_ut: float = 0.0             # reference |B|; 0: taken from the first valid sample
     mag_tol: float = 0.25               # relative tolerance on |B| before -302
     acc_range: float = math.inf         # |component| at or above this counts as saturated (m/s2)
+    sensor_radius_m: float = 0.0        # accelerometer off the tool axis along sensor x: the
+                                        # centripetal -w_z**2 r it reads there is added back
 
     def check(self) -> None:
         if self.frame not in ("ned", "enu"):
@@ -99,6 +103,8 @@ class MargSettings:
             raise ValueError("lerp_threshold must be within (0, 1)")
         if not self.big_dt > 0:
             raise ValueError("big_dt must be > 0")
+        if not 0 <= self.sensor_radius_m < 1:
+            raise ValueError("sensor_radius_m must be within 0..1 m")
 
 
 # ------------------------------------------------------------------ quaternions
@@ -240,6 +246,8 @@ class MargFilter:
         """One sample: time (s), gyro (rad/s), acc (m/s2), mag (any unit).  Returns the
         status code; the attitude is in ``q``."""
         s = self.s
+        if s.sensor_radius_m and all(math.isfinite(x) for x in w):
+            a = (a[0] + w[2] * w[2] * s.sensor_radius_m, a[1], a[2])
         na = self._acc_ok(a)
         nm = self._mag_ok(m) if s.use_mag else 0.0
         code = OK

@@ -29,7 +29,7 @@ class Settings(ctypes.Structure):
     _fields_ = [(n, ctypes.c_int) for n in ("ned", "adaptive", "use_mag", "bias_estimation")] + \
                [(n, ctypes.c_double) for n in ("acc_gain", "acc_gain_fixed", "mag_gain", "t1", "t2", "lerp",
                                               "big_dt", "still_rate", "still_acc", "still_s", "bias_gain",
-                                              "mag_ref", "mag_tol", "acc_range")]
+                                              "mag_ref", "mag_tol", "acc_range", "sensor_radius")]
 
 
 def _lib_path() -> Path:
@@ -91,7 +91,8 @@ def _settings(s: MargSettings) -> Settings:
                     mag_gain=s.mag_gain, t1=t1, t2=t2, lerp=s.lerp_threshold, big_dt=s.big_dt,
                     still_rate=s.still_rate, still_acc=s.still_acc, still_s=s.still_s, bias_gain=s.bias_gain,
                     mag_ref=s.mag_ref_ut, mag_tol=s.mag_tol,
-                    acc_range=s.acc_range if np.isfinite(s.acc_range) else 1e300)
+                    acc_range=s.acc_range if np.isfinite(s.acc_range) else 1e300,
+                    sensor_radius=s.sensor_radius_m)
 
 
 def run(t, gyro, acc, mag, s: MargSettings | None = None):

@@ -14,7 +14,7 @@ enum { OK = 0, NEG_DT = -200, BIG_DT = -201, REPEATED_T = -202, ACC_BAD = -300, 
 typedef struct {
     int ned, adaptive, use_mag, bias_estimation;
     double acc_gain, acc_gain_fixed, mag_gain, t1, t2, lerp, big_dt;
-    double still_rate, still_acc, still_s, bias_gain, mag_ref, mag_tol, acc_range;
+    double still_rate, still_acc, still_s, bias_gain, mag_ref, mag_tol, acc_range, sensor_radius;
 } settings_t;
 
 typedef struct { double w, x, y, z; } quat;
@@ -89,7 +89,10 @@ int marg_run(int64_t n, const double *t, const double *gyro, const double *acc, 
     int init = 0, have_t = 0;
     double bias[3] = {0, 0, 0}, still = 0.0, t_last = 0.0, mag_ref = s->mag_ref;
     for (int64_t k = 0; k < n; k++) {
-        const double *w = gyro + 3 * k, *a = acc + 3 * k;
+        const double *w = gyro + 3 * k, *a0 = acc + 3 * k;
+        double ac[3] = {a0[0], a0[1], a0[2]};
+        if (s->sensor_radius != 0.0 && finite3(w)) ac[0] = a0[0] + w[2] * w[2] * s->sensor_radius;
+        const double *a = ac;
         const double *m = mag ? mag + 3 * k : 0;
         int code = OK;
         double na = 0.0, nm = 0.0, dt = 0.0;

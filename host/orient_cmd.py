@@ -102,7 +102,8 @@ def settings_from(args) -> M.MargSettings:
                        mag_gain=args.mag_gain, adaptive=not args.no_adaptive, adaptive_thresholds=t,
                        lerp_threshold=args.lerp_threshold, use_mag=bool(args.mag) and not args.no_mag,
                        big_dt=args.big_dt, bias_estimation=not args.no_bias_estimation,
-                       mag_ref_ut=args.mag_ref, acc_range=args.acc_range if args.acc_range else float("inf"))
+                       mag_ref_ut=args.mag_ref, acc_range=args.acc_range if args.acc_range else float("inf"),
+                       sensor_radius_m=args.sensor_radius)
     try:
         s.check()
     except ValueError as e:
@@ -219,6 +220,8 @@ def add_subparser(sub):
     g.add_argument("--no-bias-estimation", action="store_true", help="no gyro bias estimation while still")
     g.add_argument("--mag-ref", type=float, default=0.0, help="reference |B| in uT (default: the first sample)")
     g.add_argument("--acc-range", type=float, default=0.0, help="accelerometer full scale, m/s2 (saturation)")
+    g.add_argument("--sensor-radius", type=float, default=0.0,
+                   help="accelerometer off the tool axis along x, m: centripetal compensation")
     g.add_argument("--declination", type=float, default=0.0, help="add to azimuth for true north, degrees")
     p.set_defaults(func=_do_orient)
 

@@ -8,6 +8,7 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from rigloop_hil import runner, scenario
@@ -119,4 +120,61 @@ def test_shorthop_without_downhole_is_refused(tmp_path):
     f = tmp_path / "bad.toml"
     f.write_text('name = "x"\n[mwd]\nbit_rate = 5\n')
     with pytest.raises(scenario.ScenarioError, match="need an enabled"):
+        scenario.load(str(f))
+
+
+PLAN_SC = '''
+name = "plan"
+duration_s = 25.0
+stop_on_done = false
+expect = "downhole"
+[program]
+wob_n = 150.0
+rpm = 600.0
+rop_limit_m_s = 0.005
+target_depth_m = 0.42
+[downhole]
+set = "lab"
+[downhole.plan]
+inclination_deg = 20.0
+azimuth_deg = 80.0
+stand_m = 0
+segments = [{kind = "slide", build_deg = 30.0, toolface_deg = 0.0, dls_deg_30m = 60.0, rop_m_h = 600.0}]
+[shorthop]
+ebn0_db = 10.0
+'''
+
+
+def test_the_hole_follows_a_drill_plan_and_the_tool_bus_reports_its_inclination(tmp_path):
+    """[downhole.plan]: the HIL's downhole sensors take the hole's direction from a drill
+    plan; the transmitter's orientation filter sees it and the receiver forwards it."""
+    f = tmp_path / "plan.toml"
+    f.write_text(PLAN_SC)
+    sc = scenario.load(str(f))
+    s = _run(sc, out=tmp_path / "out")
+    o = s["downhole"]["orientation"]
+    assert o["followed_plan"] and o["hole_inclination_deg"] > 25.0      # built from 20 deg
+    # the last DhClass on the tool bus (sent at most a window + a burst earlier) agrees
+    # with the hole, within what the build covers in that time (1.2 deg/s at this rate)
+    assert abs(o["toolbus_inclination_deg"] - o["hole_inclination_deg"]) < 2.0
+    frames, _ = _decode(tmp_path / "out" / "toolbus.asc")
+    got = [(f["t"], f["signals"]["DhInclination"]) for f in frames if f["name"] == "DhClass"
+           and f["signals"]["DhInclination"] < 655]
+    assert got[-1][1] - got[0][1] > 5.0                                   # it builds
+    # against the plan's own inclination half a window earlier (the package's age)
+    from rigloop_hil.drillplan import NO_VIBRATION, plan_from_table
+    plan, hz = plan_from_table(sc.downhole.plan)
+    rec = plan.simulate(duration_s=sc.duration_s, fs_hz=hz, sensors="ideal", vibration=NO_VIBRATION)
+    err = np.array([inc - rec.inclination_deg[min(int((t - 0.5) * hz), len(rec.t) - 1)] for t, inc in got])
+    assert np.median(np.abs(err)) < 0.5, err
+    assert np.percentile(np.abs(err), 90) < 2.0, err     # layer changes shake the filter briefly
+
+
+def test_bad_plan_tables_are_named(tmp_path):
+    f = tmp_path / "bad.toml"
+    f.write_text('name = "x"\nduration_s = 5\n[downhole.plan]\nsegments = [{kind = "slide", build_deg = 5}]\n')
+    with pytest.raises(scenario.ScenarioError, match=r"plan segment #1"):
+        scenario.load(str(f))
+    f.write_text('name = "x"\nduration_s = 5\n[downhole.plan]\nsegments = [{kind = "drift"}]\n')
+    with pytest.raises(scenario.ScenarioError, match=r"kind = rotate, slide or hold"):
         scenario.load(str(f))

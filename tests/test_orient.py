@@ -227,3 +227,22 @@ def test_drill_plan_accuracy_meets_the_criteria(capsys):
     assert rep["no_interference"]["samples_scored"] > 100_000
     # the interference is real: it moves the azimuth a lot
     assert rep["interference_10ut"]["azimuth_rmse_deg"] > 5 * rep["no_interference"]["azimuth_rmse_deg"]
+
+
+def test_centripetal_compensation_for_an_off_axis_accelerometer():
+    """A tool turning at 600 rpm with its accelerometer 5 mm off the axis reads 2 g of
+    centripetal acceleration: the adaptive gain shuts the accelerometer out and the
+    inclination drifts, unless sensor_radius_m adds it back (C and Python agree)."""
+    t, g, a, m, q = synth(6000, 1000.0, 30.0, 25.0, 0.0, rpm=600.0)
+    r = 0.005
+    a = a.copy()
+    a[:, 0] -= g[:, 2] ** 2 * r                        # what an off-axis sensor reads
+    s = M.MargSettings(sensor_radius_m=r)
+    q1, s1, _ = C.run(t, g, a, m, s)
+    q2, s2 = M.run_reference(t[:500], g[:500], a[:500], m[:500], s)
+    assert np.array_equal(q1[:500], q2) and np.array_equal(s1[:500], s2)
+    tru = C.euler(q)
+    good = C.euler(q1)
+    assert np.abs(good[1000:, 0] - tru[1000:, 0]).max() < 0.2
+    bad = C.euler(C.run(t, g, a, m)[0])                 # no compensation: initialised wrong, never corrected
+    assert np.abs(bad[1000:, 0] - tru[1000:, 0]).max() > 1.0

@@ -447,3 +447,29 @@ def test_micropython_bit_identical_and_allocation_free():
     codes = {int(x.split()[8]) for x in la if not x.startswith("p")}
     assert {0, O.ACC_BAD, O.MAG_BAD, O.GYRO_BAD} <= codes
     assert heap == ["HEAP 0 ok"], heap
+
+
+def test_off_axis_accelerometer_is_compensated_like_the_host():
+    """An accelerometer 5 mm off the axis on a bit at 600 rpm reads 2 g of centripetal
+    acceleration along x: with sensor_radius_um the firmware adds it back (as the host
+    does with sensor_radius_m) and keeps the inclination; without, it loses it."""
+    r = 0.005
+    raw, qt = simulate(12000, lambda t: math.radians(25), lambda t: math.radians(60),
+                       lambda t: 2 * math.pi * 10 * t, seed=9)
+    raw = raw.copy()
+    raw[:, 0] -= np.round((raw[:, 5] * KGZ) ** 2 * r / KA).astype(raw.dtype)   # what the off-axis sensor reads
+    et = marg_c.euler(qt)
+    s = host_settings()
+    s.sensor_radius_m = r
+    eh = marg_c.euler(host_run(raw, s)[0])
+    idx, ang, codes = run_fw(O.Orient({"sensor_radius_um": 5000}), raw, 8)
+    m = idx >= 3 * FS
+    assert np.abs(ang[m, 0] - et[idx[m], 0]).max() < 0.3
+    assert np.abs(ang[m, 0] - eh[idx[m], 0]).max() < 0.3
+    idx0, ang0, _ = run_fw(O.Orient(), raw, 8)
+    assert np.abs(ang0[idx0 >= 3 * FS, 0] - et[idx0[idx0 >= 3 * FS], 0]).max() > 1.0
+
+
+def test_sensor_radius_out_of_range_is_refused():
+    with pytest.raises(ValueError, match="sensor_radius_um"):
+        O.Orient({"sensor_radius_um": 200000})

@@ -55,6 +55,7 @@ TX_DEFAULTS = {  # type: dict
     "config_crc": 0,
     "config_default": False,
     "orient_nsum": 8,             # 2 kHz samples per orientation update (1..16, power of 2)
+    "sensor_radius_um": 0,        # accelerometer off the tool axis (centripetal compensation)
 }
 
 
@@ -77,7 +78,7 @@ class TxSub:
         self.cfg = cfg
         self.coded = bool(cfg["coded"])
         self.fe = TxFrontEnd(fe_cfg)
-        self.orient = Orient({"nsum": cfg["orient_nsum"]})
+        self.orient = Orient({"nsum": cfg["orient_nsum"], "sensor_radius_um": cfg["sensor_radius_um"]})
         self.orient_add = self.orient.add           # bound once (a bound method allocates)
         self.orient_code = 0
         self.mod = Modulator(cfg["amp"])

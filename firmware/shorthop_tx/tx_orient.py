@@ -144,6 +144,7 @@ DEFAULTS = {  # type: dict
     "mag_tol_ppm": 250000,      # host mag_tol
     "rot_comp": True,           # tan(h) for the block's half-angle (see above)
     "lag_comp": True,           # acc/mag block means turned to the block's end (see above)
+    "sensor_radius_um": 0,      # accelerometer off the tool axis along sensor x (host sensor_radius_m)
 }
 
 
@@ -190,6 +191,16 @@ class Orient:
             k += 1
         self.k = k
         self.dt_block = n * cfg["sample_us"]
+        # centripetal compensation: an accelerometer at radius r along sensor x reads
+        # -w_z**2 r there.  In counts, corr = gz**2 * K with gz the block's mean gyro_z
+        # counts and K = (12000/32768 * pi/180)**2 * r / (64 g / 32768), computed as
+        # (((gz*gz) >> 12) * kc) >> 12 with kc = round(K * 2**24): the product stays
+        # below 2**30 for kc < 2**12, i.e. r up to 0.11 m (lab sub 5 mm: kc 179).
+        r_um = cfg["sensor_radius_um"]
+        kc = (r_um * 1e-6 * (12000.0 / 32768 * 3.141592653589793 / 180) ** 2 / (64 * 9.80665 / 32768)) * (1 << 24)
+        self.kc = int(kc + 0.5)
+        if not 0 <= self.kc < 4096:
+            raise ValueError("sensor_radius_um must be within 0..110000")
         if not 0 < cfg["big_dt_us"] <= 16000 or self.dt_block > cfg["big_dt_us"]:
             raise ValueError("big_dt_us must be within nsum * sample_us .. 16000")
         self.big_dt = cfg["big_dt_us"]
@@ -325,6 +336,9 @@ class Orient:
         if n < self.nsum:
             self.n = n
             return False
+        if self.kc:
+            gz = v[5] >> self.k                     # the block's mean gyro_z, counts
+            v[0] += ((((gz * gz) >> 12) * self.kc) >> 12) << self.k
         self.update(v, self.dt_block)
         for i in range(10):
             v[i] = 0
