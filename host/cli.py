@@ -16,7 +16,10 @@ def build_parser() -> argparse.ArgumentParser:
         description="Firmware and host tools for autonomous drilling.\n\n"
                     "examples:\n  rigloop hil run            drill the default rock column with the rig controller in the loop\n"
                     "  rigloop fw check --json    mpy-cross sizes, MicroPython/CPython parity, heap and speed\n"
-                    "  rigloop config make -o rig_config.json",
+                    "  rigloop config make -o rig_config.json\n"
+                    "  rigloop hil run downhole   dysfunctions reported to surface over the short hop and the uplink\n"
+                    "  rigloop decode run/shorthop.wav --json\n"
+                    "  rigloop orient imu.npy --time 0 --gyro 1,2,3 --acc 4,5,6 --mag 7,8,9 --json",
         formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--version", action="version", version=f"rigloop {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
