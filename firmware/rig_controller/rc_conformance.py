@@ -13,7 +13,6 @@ identical on every interpreter; HEAP must be 0.
 
 Usage from Python: ``run(steps, measure)``; from the host: ``rigloop fw check``.
 """
-import sys
 import gc
 
 import rig_msgs as M
@@ -25,22 +24,10 @@ from rc_protocol import RigProtocol
 from rc_defaults import BUILTIN
 import rc_codes as C
 
-try:
+from vecbench import MP as _MP, ticks_us, ticks_diff, summary
+
+if _MP:
     import micropython
-    _MP = True
-except ImportError:
-    _MP = False
-
-try:
-    from time import ticks_us, ticks_diff
-except ImportError:
-    import time
-
-    def ticks_us():  # type: ignore[misc]  # CPython stand-in
-        return time.perf_counter_ns() // 1000  # type: ignore[attr-defined]
-
-    def ticks_diff(a, b):  # type: ignore[misc]
-        return a - b
 
 DT_US = 10000
 
@@ -261,11 +248,7 @@ def run(steps=3000, measure=True, emit=None):
 
 def main(steps=3000):
     heap, ok, us, digest = run(steps)
-    print("HEAP %d" % heap)
-    print("LOCKED %s" % ("ok" if ok else "fail"))
-    print("US %d" % us)
-    print("DIGEST %04x" % digest)
-    print("IMPL %s" % sys.implementation.name)
+    summary(heap, ok, us, digest, "%04x")
 
 
 if __name__ == "__main__":

@@ -14,7 +14,6 @@ severities, the frames queued and the uplink word type when one went out), then
 ``HEAP``, ``LOCKED``, ``US`` (mean µs per step), ``UNIT``, ``SAMPLES`` (ADC samples
 per step) and ``DIGEST``.
 """
-import sys
 import gc
 import array
 
@@ -25,22 +24,10 @@ from canpack import getsig, setsig
 import sh_phy
 from rx_app import RxSub
 
-try:
+from vecbench import MP as _MP, ticks_us, ticks_diff, summary
+
+if _MP:
     import micropython
-    _MP = True
-except ImportError:
-    _MP = False
-
-try:
-    from time import ticks_us, ticks_diff
-except ImportError:
-    import time
-
-    def ticks_us():  # type: ignore[misc]  # CPython stand-in
-        return time.perf_counter_ns() // 1000  # type: ignore[attr-defined]
-
-    def ticks_diff(a, b):  # type: ignore[misc]
-        return a - b
 
 
 def run(steps=3000, measure=True, emit=None):
@@ -148,13 +135,7 @@ def run(steps=3000, measure=True, emit=None):
 
 def main(steps=3000):
     heap, ok, us, digest = run(steps)
-    print("HEAP %d" % heap)
-    print("LOCKED %s" % ("ok" if ok else "fail"))
-    print("US %d" % us)
-    print("UNIT 1 ms: 8 ADC samples + tool bus")
-    print("SAMPLES 8")
-    print("DIGEST %07x" % digest)
-    print("IMPL %s" % sys.implementation.name)
+    summary(heap, ok, us, digest, "%07x", '1 ms: 8 ADC samples + tool bus', 8)
 
 
 if __name__ == "__main__":

@@ -16,28 +16,15 @@ toolface in 0.01 deg), then ``HEAP`` (bytes per step under ``micropython.heap_lo
 ``LOCKED``, ``US`` (mean µs per step), ``UNIT``, ``SAMPLES`` (sensor samples per step)
 and ``DIGEST``.
 """
-import sys
 import gc
 import array
 
 from tx_app import TxSub
 
-try:
+from vecbench import MP as _MP, ticks_us, ticks_diff, summary
+
+if _MP:
     import micropython
-    _MP = True
-except ImportError:
-    _MP = False
-
-try:
-    from time import ticks_us, ticks_diff
-except ImportError:
-    import time
-
-    def ticks_us():  # type: ignore[misc]  # CPython stand-in
-        return time.perf_counter_ns() // 1000  # type: ignore[attr-defined]
-
-    def ticks_diff(a, b):  # type: ignore[misc]
-        return a - b
 
 
 def _sin_table():
@@ -140,13 +127,7 @@ def run(steps=3000, measure=True, emit=None):
 
 def main(steps=3000):
     heap, ok, us, digest = run(steps)
-    print("HEAP %d" % heap)
-    print("LOCKED %s" % ("ok" if ok else "fail"))
-    print("US %d" % us)
-    print("UNIT 2 kHz sensor sample (13 channels) + 4 DAC samples")
-    print("SAMPLES 1")
-    print("DIGEST %07x" % digest)
-    print("IMPL %s" % sys.implementation.name)
+    summary(heap, ok, us, digest, "%07x", '2 kHz sensor sample (13 channels) + 4 DAC samples', 1)
 
 
 if __name__ == "__main__":
