@@ -24,7 +24,7 @@ from rc_protocol import RigProtocol
 from rc_defaults import BUILTIN
 import rc_codes as C
 
-from vecbench import MP as _MP, ticks_us, ticks_diff, summary
+from common_conformance import MP as _MP, ticks_us, ticks_diff, summary
 
 if _MP:
     import micropython

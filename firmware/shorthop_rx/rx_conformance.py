@@ -24,7 +24,7 @@ from canpack import getsig, setsig
 import sh_phy
 from rx_app import RxSub
 
-from vecbench import MP as _MP, ticks_us, ticks_diff, summary
+from common_conformance import MP as _MP, ticks_us, ticks_diff, summary
 
 if _MP:
     import micropython

@@ -21,7 +21,7 @@ import array
 
 from tx_app import TxSub
 
-from vecbench import MP as _MP, ticks_us, ticks_diff, summary
+from common_conformance import MP as _MP, ticks_us, ticks_diff, summary
 
 if _MP:
     import micropython
