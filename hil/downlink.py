@@ -52,7 +52,7 @@ TX = module("tx_app", "shorthop_tx")
 RX = module("rx_app", "shorthop_rx")
 T = module("tool_msgs", "shorthop_rx")
 U = module("uplink", "shorthop_rx")
-canpack = module("canpack", "shorthop_rx")
+P = module("sh_packet", "shorthop_rx")
 
 KINDS = ("stick_slip", "whirl", "bounce")          # truth label keys, SEV word slots 0, 1, 2
 SEV_SLOT = {"stick_slip": 0, "whirl": 1, "bounce": 2}
@@ -158,7 +158,6 @@ class DownLink:
         from rigloop import paths
         self.db = cantools.database.load_file(str(paths.firmware_root() / "lib" / "toolbus.dbc"))
         self.m_status = self.db.get_message_by_name("MwdStatus")
-        self.raw = array.array("h", [0] * 13)
         self.dac = array.array("h", [0] * 4096)
         self.adc = array.array("h", [0] * 4096)
         self.tmp = array.array("h", [0] * DAC_PER_SAMPLE)
@@ -195,16 +194,13 @@ class DownLink:
         if self.log is not None and n:
             self.log.add(self.sensors.times, counts, self.sensors.labels)
         self._truth(t_end)
-        tx, raw, dac, tmp = self.tx, self.raw, self.dac, self.tmp
+        tx, dac, tmp = self.tx, self.dac, self.tmp
         nd = n * DAC_PER_SAMPLE
         if nd > len(dac):
             self.dac = dac = array.array("h", [0] * nd)
             self.adc = array.array("h", [0] * nd)
-        for i in range(n):
-            row = counts[i]
-            for c in range(13):
-                raw[c] = int(row[c])
-            tx.step(raw)
+        for i, row in enumerate(counts.tolist()):    # Python ints: what the firmware indexes
+            tx.step(row)
             # the DAC runs 4 samples per sensor sample, in step with the sensing
             tx.fill(tmp, DAC_PER_SAMPLE)
             off = i * DAC_PER_SAMPLE
@@ -312,7 +308,6 @@ class DownLink:
 
         def pct(q):
             return lat[min(len(lat) - 1, int(round(q * (len(lat) - 1))))] if lat else None
-        P = module("sh_packet", "shorthop_rx")
         return {
             "shorthop": {"coded": tx.coded, "packages_sent": tx.sent, "packages_dropped": tx.dropped,
                          "syncs": d.syncs, "frames_ok": rx.frames_ok,

@@ -313,7 +313,12 @@ class MargFilter:
 
 def run_reference(t, gyro, acc, mag, s: MargSettings | None = None):
     """The per-sample reference over whole arrays: (q (n, 4), status (n,))."""
-    f = MargFilter(s)
+    return run_filter(MargFilter(s), t, gyro, acc, mag)
+
+
+def run_filter(f: MargFilter, t, gyro, acc, mag):
+    """``f`` over whole arrays (mag may be None): (q (n, 4), status (n,)); the gyro
+    bias estimate is left in ``f.bias``."""
     n = len(t)
     q = np.empty((n, 4))
     st = np.zeros(n, dtype=np.int32)

@@ -128,28 +128,6 @@ def euler(q: np.ndarray, ned: bool = True) -> np.ndarray:
     return out
 
 
-def euler_323_array(q: np.ndarray, ned: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Vectorised ``marg.euler_323`` in numpy (the check on :func:`euler`)."""
-    q = np.asarray(q, dtype=np.float64)
-    if not ned:
-        e = np.sqrt(0.5)      # ENU -> NED: 180 deg about (1, 1, 0)/sqrt(2), applied from the left
-        w, x, y, z = q.T
-        q = np.column_stack([-e * (x + y), e * (w + z), e * (w - z), e * (y - x)])
-    w, x, y, z = q.T
-    r02 = 2 * (x * z + w * y)
-    r12 = 2 * (y * z - w * x)
-    r22 = 1 - 2 * (x * x + y * y)
-    r20 = 2 * (x * z - w * y)
-    r21 = 2 * (y * z + w * x)
-    r00 = 1 - 2 * (y * y + z * z)
-    r10 = 2 * (x * y + w * z)
-    inc = np.degrees(np.arccos(np.clip(r22, -1, 1)))
-    vert = (inc < 0.05) | (inc > 179.95)
-    az = np.where(vert, 0.0, np.degrees(np.arctan2(r12, r02)))
-    tf = np.where(vert, np.degrees(np.arctan2(r10, r00)), np.degrees(np.arctan2(r21, -r20)))
-    return inc, az % 360.0, tf % 360.0
-
-
 if __name__ == "__main__":
     try:
         build(verbose=True)

@@ -142,13 +142,9 @@ def orient(args) -> dict:
         print(f"rigloop orient: warning: {e}; using the Python reference filter (slow)", file=sys.stderr)
         kernel = "python"
         f = M.MargFilter(s)
-        q = np.empty((n, 4))
-        st = np.zeros(n, dtype=np.int32)
-        ang = np.empty((n, 3))
-        for k in range(n):
-            st[k] = f.step(float(t[k]), g[k], a[k], m[k] if m is not None else (np.nan,) * 3)
-            q[k] = f.q
-            ang[k] = M.euler_323(f.q, s.frame == "ned")
+        q, st = M.run_filter(f, t, g, a, m)
+        ang = np.array([M.euler_323(tuple(x), s.frame == "ned") for x in q[::stride]] +
+                       ([M.euler_323(tuple(q[-1]), s.frame == "ned")] if stride > 1 else []))
         bias = np.array(f.bias)
     if args.declination:
         ang[:, 1] = (ang[:, 1] + args.declination) % 360.0

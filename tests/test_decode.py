@@ -11,6 +11,7 @@ import can
 import pytest
 
 from rigloop import decode, paths
+from vectors.gen_shorthop_vectors import crc6 as crc6_ref
 
 VEC = Path(__file__).parent / "vectors"
 BLOCKS = json.loads((VEC / "shorthop_blocks.json").read_text())
@@ -154,7 +155,6 @@ def test_fuzz_100k_captures_no_crash_no_bad_frame():
                 pos = r["bit"] - 28
                 v = int("".join(map(str, bits[pos:pos + 28])), 2)
                 assert v >> 17 == 0b11100010010
-                from vectors.gen_shorthop_vectors import crc6 as crc6_ref
                 assert crc6_ref((v >> 6) & 0x7FF) == v & 0x3F
                 emitted += 1
             continue

@@ -65,7 +65,7 @@ def test_link_statistics_are_consistent(dh_run):
     assert sh["blocks_bad_crc"] == 0 and sh["lost_seq"] == 0
     assert sh["fec_corrections"] > 0                             # the channel is noisy, the code works
     assert sf["frames_valid"] == ul["words_sent"] and sf["crc_failures"] == 0
-    assert ul["words_aborted"] == ul["preempts"] or ul["words_aborted"] <= ul["preempts"]
+    assert ul["words_aborted"] <= ul["preempts"]       # an abort needs a pre-empting word
     assert s["downhole"]["toolbus"]["bad"] == 0
 
 
