@@ -454,12 +454,17 @@ class SerialLockstep(FirmwareLink):
     (``socket://127.0.0.1:PORT``).  The board steps on HilSync ticks."""
     name = "micropython/serial(port)"
 
-    def __init__(self, url: str, faults: LinkFaults | None = None, step_timeout: float = 5.0):
+    def __init__(self, url: str, faults: LinkFaults | None = None, step_timeout: float = 5.0,
+                 first_step_timeout: float = 20.0):
         super().__init__(faults)
         self.url = url
         self.port = open_serial(url)
         self.side = _SerialRig(self.faults)
         self.step_timeout = step_timeout
+        # the first step also waits for a board that is still starting (just reset or
+        # flashed, loading its modules); later steps get the normal allowance
+        self.first_step_timeout = max(step_timeout, first_step_timeout)
+        self._answered = False
 
     def exchange(self, step, t, dt_us, frames):
         try:
@@ -468,7 +473,9 @@ class SerialLockstep(FirmwareLink):
             raise LinkError(f"step {step}: writing to {self.url} failed: {e}") from e
         self.frames_to_ctrl += len(frames)
         try:
-            out = self.side.read_until_done(self.port, step, self.step_timeout)
+            out = self.side.read_until_done(self.port, step, self.step_timeout if self._answered
+                                            else self.first_step_timeout)
+            self._answered = True
         except LinkError as e:
             raise LinkError(f"{e}. Is the rig controller flashed and booted on {self.url} "
                             "(rigloop flash rig_controller --port <REPL port>)?") from e

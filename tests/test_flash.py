@@ -96,7 +96,9 @@ def test_build_rejects_a_garbage_config(tmp_path, capsys):
 @pytest.fixture(scope="module")
 def vboard(tmp_path_factory):
     flash_dir = tmp_path_factory.mktemp("vbflash")
-    proc, repl, uart = vboard_cmd.start(flash_dir)
+    log = flash_dir.parent / "vboard-stderr.log"       # the board's own diagnostics, shown on failure
+    with open(log, "w") as f:
+        proc, repl, uart = vboard_cmd.start(flash_dir, log=f)
     yield repl, uart, flash_dir
     proc.terminate()
     proc.wait(5)
@@ -215,11 +217,12 @@ def test_no_device_and_wrong_port(tmp_path, capsys):
 
 
 def test_hil_drives_the_flashed_board_with_the_cpython_digest(vboard, capsys):
-    repl, uart, _ = vboard
+    repl, uart, flash_dir = vboard
     assert cli(["flash", "rig_controller", "--port", repl]) == 0      # (re)boots main.py
     capsys.readouterr()
-    assert cli(["hil", "run", str(SHORT), "--firmware", "micropython", "--port", uart, "--json",
-                "--no-progress"]) == 0
+    rc = cli(["hil", "run", str(SHORT), "--firmware", "micropython", "--port", uart, "--json", "--no-progress"])
+    board_log = (flash_dir.parent / "vboard-stderr.log").read_text()
+    assert rc == 0, f"the board's log:\n{board_log}"
     on_board = json.loads(capsys.readouterr().out)
     assert cli(["hil", "run", str(SHORT), "--json", "--no-progress"]) == 0
     cpython = json.loads(capsys.readouterr().out)

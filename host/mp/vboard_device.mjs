@@ -101,6 +101,7 @@ function saveFlash() {
 
 async function boot(runMain) {
   board = null;
+  process.stderr.write(`boot: ${runMain ? "boot.py and main.py" : "boot.py only (raw REPL)"}\n`);
   mp = await loadMicroPython({
     heapsize: spec.heapsize || 2 * 1024 * 1024,
     linebuffer: false,
@@ -219,8 +220,12 @@ function uartServer() {
     if (uartSock) uartSock.destroy();
     uartSock = sock;
     sock.setNoDelay(true);
+    process.stderr.write(`uart: client connected, firmware ${board ? "attached" : "none"}\n`);
     sock.on("data", (data) => {
-      if (!board) return;              // no firmware running: bytes are lost, like a real UART
+      if (!board) {                    // no firmware running: bytes are lost, like a real UART
+        process.stderr.write(`uart: ${data.length} bytes dropped: no firmware attached (flash it; soft-reset from the friendly REPL runs main.py)\n`);
+        return;
+      }
       try {
         const hex = board.feed(data);
         if (hex) sock.write(Buffer.from(hex, "hex"));
