@@ -11,6 +11,7 @@ from . import __version__
 
 def build_parser() -> argparse.ArgumentParser:
     from . import build, flash, fwcheck, gen_msgs, config_cmd, hil_cmd, sysid, vboard_cmd, tune, decode, link_cmd, orient_cmd
+    from . import analyze
     p = argparse.ArgumentParser(
         prog="rigloop",
         description="Firmware and host tools for autonomous drilling.\n\n"
@@ -25,6 +26,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
     for m in (hil_cmd, build, flash, vboard_cmd, fwcheck, config_cmd, gen_msgs, tune, sysid, decode, link_cmd, orient_cmd):
         m.add_subparser(sub)
+    analyze.add_subparser(sub)
     return p
 
 
