@@ -235,7 +235,7 @@ _FEAT_SRC = (("wob", ("wob",)), ("torque", ("torque",)), ("rpm", ("bit_rpm",)), 
              ("gyro_z", ("bit_rpm",)), ("lat", ("acc_x", "acc_y")), ("whirl", ("acc_x", "acc_y", "bit_rpm")),
              ("sev_stickslip", ("bit_rpm", "wob")), ("sev_whirl", ("acc_x", "acc_y", "bit_rpm")),
              ("sev_bounce", ("wob",)), ("sev_shock", ("acc_x", "acc_y")), ("acc_x", ("acc_x",)),
-             ("acc_y", ("acc_y",)), ("acc_z", ("acc_z",)), ("ax", ("acc_z",)))
+             ("acc_y", ("acc_y",)), ("acc_z", ("acc_z",)), ("ax", ("acc_z",)), ("bit_mu", ("torque", "wob")))
 
 
 def model_slots() -> tuple | None:
