@@ -57,6 +57,7 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 
 import numpy as np
+from scipy.signal import lfilter
 
 from .fwimport import module as _fw_module
 from .lateral import LateralBit
@@ -125,6 +126,12 @@ class DownholeParams:
     sub_g_pa: float = 26e9
     below_mass_kg: float = 0.1              # bit below the strain section
     below_inertia: float = 2e-6             # kg m^2
+    # cutting texture (rock.Texture of the layer): force fluctuation seen by the strain
+    # bridges, and through an effective mass by the accelerometer (axial, and a share
+    # laterally: the cutters' force imbalance turns with the bit)
+    texture_gain: float = 1.0               # 0: no texture
+    texture_mass_kg: float = 10.0           # sub + collar moving with the bit at these frequencies
+    texture_lateral: float = 0.3
     # instrument imperfections per channel (channel units)
     noise: tuple = (0.1, 0.1, 0.1, 0.2, 0.2, 0.3, 0.05, 0.05, 0.05, 1.2, 0.006, 0.004, 0.004)
     bias: tuple = (0.05, -0.03, 0.02, 0.5, -0.3, 0.2, 0.0, 0.0, 0.0, 0.5, 0.002, 0.001, -0.001)
@@ -186,7 +193,7 @@ def field_downhole(**overrides) -> DownholeParams:
         bounce_amp_mild_m=0.6e-3, bounce_amp_severe_m=1.6e-3, bounce_ccs_pa=80e6, bounce_rpm=120.0,
         stick_mild_wave=0.1, stick_severe=(3.0, 6.0),
         sub_od_m=od, sub_id_m=idd, sub_e_pa=210e9, sub_g_pa=79.3e9,
-        below_mass_kg=150.0, below_inertia=1.0,
+        below_mass_kg=150.0, below_inertia=1.0, texture_mass_kg=2000.0,
         window_s=10.0, on_bottom_n=5e3)
     p = replace(p, noise=p.noise[:9] + _bridge_noise(p, 0.2))
     return replace(p, **overrides) if overrides else p
@@ -376,6 +383,8 @@ class DownholeSensors:
         self.p = params
         self.events = list(events or [])
         self.rng = np.random.default_rng(seed)
+        self.rng_tex = np.random.default_rng(seed + 7919)   # own stream: the texture leaves the noise as it was
+        self._tex_y = None          # chip-event filter state
         p = params
         fs = np.asarray(p.full_scale, dtype=float)
         self.gain = (1.0 + np.asarray(p.scale_err)) * 32768.0 / fs          # counts per unit
@@ -552,6 +561,17 @@ class DownholeSensors:
         mx, my = -mk * lat["ry"], mk * lat["rx"]
         axial = wob - p.below_mass_kg * self.g_h[2] + p.below_mass_kg * az
         torque = tob + p.below_inertia * al
+        u = self._texture(plant, wb)
+        if u is not None:
+            cv = p.texture_gain * self._tex_cv
+            dw = cv * wob * u
+            dtq = cv * tob * u
+            axial = axial + dw
+            torque = torque + dtq
+            fz = fz + dw / p.texture_mass_kg
+            fx = fx + p.texture_lateral * dw / p.texture_mass_kg
+        else:
+            dw = dtq = np.zeros(n)
         bx, by = p.mag_bha_ut[0], p.mag_bha_ut[1]
         rs = p.sensor_radius_m
         phys = np.empty((n, N_CH))
@@ -569,10 +589,47 @@ class DownholeSensors:
         phys[:, 11] = c * mx + s * my
         phys[:, 12] = -s * mx + c * my
         self.phys = {"values": phys, "wob": wob, "rpm": wb * 60 / TWO_PI, "s": lat["s"],
-                     "a_axial": az, "n_impacts": lat["n_impacts"]}
+                     "a_axial": az, "n_impacts": lat["n_impacts"], "texture_wob_n": dw, "texture_torque_nm": dtq}
         counts = self.to_counts(phys)
         self._label(plant, t1, wob, wb, wtd, lat["s"])
         return counts
+
+    def _texture(self, plant, wb: np.ndarray) -> np.ndarray | None:
+        """Unit-variance cutting-force fluctuation of the block's samples (None when the
+        bit does not cut: above the rock or not turning).
+
+        Shot noise of chip events (rock.Texture): per sample a Poisson number of chips
+        at the rate blades * v / chip (v = |omega| * 2/3 * bit radius, the block's mean),
+        each of a log-normal size (mean 1, sigma = brittleness), through a one-pole decay
+        of time constant chip / v; normalised by the process's exact mean and variance.
+        """
+        p = self.p
+        n = wb.size
+        if p.texture_gain <= 0.0 or plant.depth_in_rock <= 0.0:
+            self._tex_y = None
+            return None
+        w = float(np.abs(wb).sum()) / n
+        if w < 0.5:                          # rad/s: the bit does not cut
+            self._tex_y = None
+            return None
+        tex = plant.col.layers[plant.layer].cutting_texture()
+        self._tex_cv = tex.force_cv
+        v = w * plant.p.bit_radius_m * 2.0 / 3.0
+        lam = tex.chip_mm * 1e-3
+        per_sample = self.blades * v / lam / p.fs_hz
+        a = math.exp(-v / lam / p.fs_hz)
+        sig = tex.brittleness
+        rng = self.rng_tex
+        k = rng.poisson(per_sample, n)
+        x = k * rng.lognormal(-0.5 * sig * sig, sig, n)
+        # x: mean m1, variance (E[k^2] E[A^2] - m1^2) with E[A^2] = exp(sig^2)
+        m1 = per_sample
+        var_x = (per_sample + per_sample * per_sample) * math.exp(sig * sig) - m1 * m1
+        mean_y = m1 / (1.0 - a)
+        y0 = mean_y if self._tex_y is None else self._tex_y
+        y, zf = lfilter([1.0], [1.0, -a], x, zi=[a * y0])
+        self._tex_y = float(y[-1])
+        return (y - mean_y) / math.sqrt(var_x / (1.0 - a * a))
 
     def to_counts(self, phys: np.ndarray) -> np.ndarray:
         """Engineering values (n, 13) -> int16 counts: scale error, bias, white noise,

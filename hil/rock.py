@@ -16,12 +16,63 @@ IN = 0.0254
 
 
 @dataclass(frozen=True)
+class Texture:
+    """How a rock breaks under the cutters: the fluctuation of the cutting forces that
+    the near-bit strain bridges and accelerometer see (``hil/downhole.py``).
+
+    - ``force_cv``: RMS of the cutting-force fluctuation / mean cutting force;
+    - ``chip_mm``: chip (or grain) length: chip events come at ``blades * v / chip``
+      per second and each decays over ``chip / v`` (``v`` the cutting speed at 2/3 of
+      the bit radius), so the force spectrum's corner scales with RPM / chip length;
+    - ``brittleness``: log-normal sigma of the chip sizes: brittle rock breaks in a few
+      large chips (spiky forces, high kurtosis), ductile rock in a steady flow.
+    """
+    force_cv: float
+    chip_mm: float
+    brittleness: float
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.force_cv < 1:
+            raise ValueError("texture force_cv must be within 0..1")
+        if not 0.05 <= self.chip_mm <= 100:
+            raise ValueError("texture chip_mm must be within 0.05..100 mm")
+        if not 0 <= self.brittleness <= 3:
+            raise ValueError("texture brittleness must be within 0..3")
+
+
+# Cutting textures of the library's materials (modelling assumptions, chosen from how
+# each material fails: brittle chipping of ceramics and crystalline rock, grain-scale
+# crushing of sandstone, aggregate of granular cement, laminae of shale, plastic flow
+# of asphalt and rubber).  The thesis's classifier told its six lab materials apart
+# from such vibration signatures (95.6-99.5 %); the numbers are not measurements.
+TEXTURES = {
+    "rubber": Texture(0.010, 15.0, 0.1),
+    "asphalt": Texture(0.020, 10.0, 0.2),
+    "soft_cement": Texture(0.035, 1.0, 0.3),
+    "granular_cement": Texture(0.090, 5.0, 0.8),
+    "shale": Texture(0.030, 10.0, 1.2),
+    "sandstone": Texture(0.085, 0.6, 0.3),
+    "limestone_tiles": Texture(0.075, 2.5, 1.3),
+    "porcelain": Texture(0.120, 0.8, 1.8),
+    "granite": Texture(0.060, 3.5, 1.2),
+}
+DEFAULT_TEXTURE = Texture(0.05, 2.0, 0.6)
+
+
+@dataclass(frozen=True)
 class Layer:
     name: str
     thickness_m: float
     ccs_pa: float
     mu: float
     founder_doc_m: float | None = None
+    texture: Texture | None = None     # None: TEXTURES[name], else DEFAULT_TEXTURE
+
+    def cutting_texture(self) -> Texture:
+        """This layer's texture: its own, its material's (by name), or the default."""
+        if self.texture is not None:
+            return self.texture
+        return TEXTURES.get(self.name, DEFAULT_TEXTURE)
 
     def __post_init__(self) -> None:
         if not self.thickness_m > 0:
@@ -73,6 +124,6 @@ def thesis_sample() -> RockColumn:
 LIBRARY = {
     # extra materials for scenarios (thesis fig. 4.10 and harder rock)
     "soft_cement": (10e6, 0.55), "sandstone": (40e6, 0.65), "granular_cement": (15e6, 0.60),
-    "limestone_tiles": (50e6, 0.50), "asphalt": (3e6, 0.35), "porcelain": (120e6, 0.40),
-    "rubber": (2e6, 0.90), "granite": (150e6, 0.45), "shale": (30e6, 0.60),
+    "limestone_tiles": (50e6, 0.50), "asphalt": (3e6, 0.35), "porcelain": (120e6, 0.30),
+    "rubber": (2e6, 0.90), "granite": (150e6, 0.55), "shale": (30e6, 0.60),
 }

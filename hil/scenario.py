@@ -70,7 +70,7 @@ from .downlink import ShortHopConfig, parse_mwd, parse_shorthop
 from .mwd import MwdParams
 from .links import LinkFault
 from .params import SETS, PlantParams
-from .rock import LIBRARY, Layer, RockColumn, thesis_sample
+from .rock import DEFAULT_TEXTURE, LIBRARY, TEXTURES, Layer, RockColumn, Texture, thesis_sample
 from .sensors import SENSORS, SensorFault, SensorParams
 
 BUNDLED = Path(__file__).with_name("scenarios")
@@ -131,7 +131,9 @@ _TOP = {"name": str, "description": str, "seed": int, "plant_set": str, "duratio
 _PROGRAM = {f.name: f.type for f in fields(Program)}
 _FAULT_KEYS = {"kind": str, "t": float, "duration": float, "sensor": str, "magnitude": float, "p": float,
                "delay_s": float, "ramp_s": float, "what": str}
-_LAYER_KEYS = {"name": str, "thickness_m": float, "ccs_pa": float, "mu": float, "founder_doc_m": float}
+_LAYER_KEYS = {"name": str, "thickness_m": float, "ccs_pa": float, "mu": float, "founder_doc_m": float,
+               "force_cv": float, "chip_mm": float, "brittleness": float}
+_TEXTURE_KEYS = ("force_cv", "chip_mm", "brittleness")
 
 
 def _check(where: str, key: str, value, typ) -> object:
@@ -241,8 +243,12 @@ def parse(doc: dict, source: str = "<string>") -> Scenario:
                 raise ScenarioError(f"{where}: {d['name']!r} is not in the rock library "
                                     f"({', '.join(sorted(LIBRARY))}); give ccs_pa and mu")
             try:
+                tex = None
+                if any(k in d for k in _TEXTURE_KEYS):     # the material's texture, with these keys changed
+                    base = TEXTURES.get(d["name"], DEFAULT_TEXTURE)
+                    tex = Texture(*(d.get(k, getattr(base, k)) for k in _TEXTURE_KEYS))
                 layers.append(Layer(d["name"], d["thickness_m"], d.get("ccs_pa", lib[0] if lib else 0.0),
-                                    d.get("mu", lib[1] if lib else 0.0), d.get("founder_doc_m")))
+                                    d.get("mu", lib[1] if lib else 0.0), d.get("founder_doc_m"), tex))
             except ValueError as e:
                 raise ScenarioError(f"{where}: {e}") from e
         if not layers:

@@ -286,8 +286,9 @@ def test_strain_counts_follow_the_formulas():
     # the engineering values behind the counts
     vals = ph["values"]
     assert np.array_equal(c, np.clip(np.rint(vals * 32768 / fs), -32768, 32767).astype(np.int16))
-    # axial: F = WOB - m_below g + m_below a, eps = F/(E A); counts = eps E A / FS * 32768
-    f = ph["wob"] - p.below_mass_kg * G + p.below_mass_kg * ph["a_axial"]
+    # axial: F = WOB - m_below g + m_below a + the cutting texture, eps = F/(E A); counts = eps E A / FS * 32768
+    assert np.abs(ph["texture_wob_n"]).max() > 0          # the bit cuts: the rock's texture is in the force
+    f = ph["wob"] - p.below_mass_kg * G + p.below_mass_kg * ph["a_axial"] + ph["texture_wob_n"]
     eps, gam, eb_x, eb_y = D.strains(p, vals[:, 9], vals[:, 10], vals[:, 11], vals[:, 12])
     a = math.pi / 4 * (0.012 ** 2 - 0.006 ** 2)
     assert eps == pytest.approx(f / (69e9 * a))

@@ -35,11 +35,23 @@ Drilling block (fixed indices, units as in shorthop.dbc ShInfo):
 19  F_SAT_MASK           bits         channels (1 << tx_sensors index) on a rail
 20  F_SAT_COUNT          samples      raw rail samples, all channels, in the window
 21  F_WINDOW             count        windows completed since start
+22  F_WOB_CV             Q12          std / mean of WOB (0 if mean <= 0), <= 65535
+23  F_TORQUE_CV          Q12          std / mean of torque (0 if mean <= 0), <= 65535
+24  F_BIT_MU             Q12          bit friction 3 T / (W D) (Pessier-Fear), T torque
+                                      mean, W WOB mean, D bit_d_dmm; 0 if T or W <= 0
 ==  ===================  ===========  ==============================================
+
+The last three are the rock's texture and friction, independent of the set points:
+the cutting-force fluctuation scales with the force (so its CV does not), and the
+torque per unit WOB is the bit's friction on the rock.  They feed the classifier.
 
 Per-channel statistics, for each configured slot s (default acc_x, acc_y, acc_z,
 gyro_z, lat) at ``F_STATS0 + s * N_ST + ST_*``, in the channel's counts (see
-``tx_sensors``; 'lat' = sqrt(acc_x**2 + acc_y**2) in acc counts):
+``tx_sensors``; 'lat' = sqrt(acc_x**2 + acc_y**2) in acc counts).  In ``names`` a
+slot's statistic is ``<channel>_<stat>``, the 'lat' slot's ``latmag_<stat>`` (unique
+beside the drilling block's ``lat_rms``); a 'wob' or 'torque' slot would repeat the
+drilling block's ``wob_mean`` / ``torque_mean``, so the classifier's layout does not
+use them:
 
 ==  ========  ============  ================================================
  k  ST_*      unit / Q      definition (population / biased estimators)
@@ -140,12 +152,15 @@ F_STATUS = const(18)
 F_SAT_MASK = const(19)
 F_SAT_COUNT = const(20)
 F_WINDOW = const(21)
-F_STATS0 = const(22)
+F_WOB_CV = const(22)
+F_TORQUE_CV = const(23)
+F_BIT_MU = const(24)
+F_STATS0 = const(25)
 
 DRILL_NAMES = ("wob_mean", "wob_min", "wob_min_ratio", "wob_low_frac", "torque_mean", "rpm_mean",
                "rpm_min", "rpm_max", "ssi", "lat_rms", "lat_peak", "ax_rms", "whirl_frac",
                "whirl_freq", "sev_stickslip", "sev_whirl", "sev_bounce", "sev_shock", "status",
-               "sat_mask", "sat_count", "window")
+               "sat_mask", "sat_count", "window", "wob_cv", "torque_cv", "bit_mu")
 
 # ---- per-slot statistics ----
 ST_MEAN = const(0)
@@ -272,6 +287,20 @@ def _sqrt_sh(x, t):
     return _shift(isqrt(x << (2 * j)), t - j)
 
 
+def _ratio_q12(a, b):
+    """a / b in Q12 for a >= 0, b > 0 (floor), saturated at 65535; both are scaled
+    down together first so that a << 12 stays below 2**29."""
+    if b <= 0 or a <= 0:
+        return 0
+    while a >= 131072:
+        a >>= 1
+        b >>= 1
+    if b <= 0:
+        return 65535
+    r = (a << 12) // b
+    return r if r < 65535 else 65535
+
+
 def _clamp(x, lo, hi):
     if x < lo:
         return lo
@@ -322,7 +351,7 @@ class Features:
         self.feat = array("i", [0] * (F_STATS0 + ns * N_ST))
         self.sev = bytearray(4)
         self.names = tuple(DRILL_NAMES) + tuple(
-            ("lat" if c == LAT else names[c]) + "_" + st for c in slots for st in STAT_NAMES)
+            ("latmag" if c == LAT else names[c]) + "_" + st for c in slots for st in STAT_NAMES)
         self.lat = array("i", [0] * n)
         self.hist = array("i", [0] * 64)
         self.lg = array("H", K.LOG2_Q12)
@@ -921,6 +950,12 @@ class Features:
         self._pass1(win, cond.woff[S.TORQUE])
         tq4 = (self._s + (1 << (L - 5))) >> (L - 4)
         feat[F_TORQUE_MEAN] = mulsh(tq4, self.tq_m, self.tq_s + 4)
+        # ---- texture and friction (counts Q4 over counts Q4: the scales cancel)
+        feat[F_WOB_CV] = _ratio_q12(self._ch_std_q4(S.WOB), wq4)
+        feat[F_TORQUE_CV] = _ratio_q12(self._ch_std_q4(S.TORQUE), tq4)
+        # mu = 3 T / (W D) with T in 0.01 N*m, W in 0.1 N, D in 0.1 mm: 3000 t / (w d)
+        r = _ratio_q12(feat[F_TORQUE_MEAN], feat[F_WOB_MEAN])     # Q12, t / w, <= 65535
+        feat[F_BIT_MU] = _clamp(r * 3000 // cfg["bit_d_dmm"], 0, 65535)
         # ---- accelerations
         sx = self._ch_std_q4(S.ACC_X)
         sy = self._ch_std_q4(S.ACC_Y)
