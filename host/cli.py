@@ -10,7 +10,7 @@ from . import __version__
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from . import build, flash, fwcheck, gen_msgs, config_cmd, hil_cmd, sysid, vboard_cmd, tune, decode, link_cmd, orient_cmd
+    from . import build, flash, fwcheck, gen_msgs, config_cmd, hil_cmd, sysid, vboard_cmd, tune, decode, link_cmd, orient_cmd, train
     from . import analyze
     p = argparse.ArgumentParser(
         prog="rigloop",
@@ -20,11 +20,12 @@ def build_parser() -> argparse.ArgumentParser:
                     "  rigloop config make -o rig_config.json\n"
                     "  rigloop hil run downhole   dysfunctions reported to surface over the short hop and the uplink\n"
                     "  rigloop decode run/shorthop.wav --json\n"
-                    "  rigloop orient imu.npy --time 0 --gyro 1,2,3 --acc 4,5,6 --mag 7,8,9 --json",
+                    "  rigloop orient imu.npy --time 0 --gyro 1,2,3 --acc 4,5,6 --mag 7,8,9 --json\n"
+                    "  rigloop train --json         train and evaluate the on-bit classifiers on held-out runs",
         formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--version", action="version", version=f"rigloop {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
-    for m in (hil_cmd, build, flash, vboard_cmd, fwcheck, config_cmd, gen_msgs, tune, sysid, decode, link_cmd, orient_cmd):
+    for m in (hil_cmd, build, flash, vboard_cmd, fwcheck, config_cmd, gen_msgs, tune, sysid, decode, link_cmd, orient_cmd, train):
         m.add_subparser(sub)
     analyze.add_subparser(sub)
     return p
