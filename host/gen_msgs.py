@@ -96,11 +96,12 @@ def add_subparser(sub):
                                    "examples:\n  rigloop gen msgs\n  rigloop gen defaults --check\n"
                                    "  rigloop gen filters --check",
                        formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("what", choices=["msgs", "defaults", "filters"],
+    p.add_argument("what", choices=["msgs", "defaults", "filters", "layout"],
                    help="msgs: rig_msgs.py, tool_msgs.py and sh_msgs.py (firmware/lib) from rig.dbc, "
                         "toolbus.dbc and shorthop.dbc; defaults: firmware/rig_controller/rc_defaults.py "
                         "from rigloop.fwconfig.lab_rig(); filters: firmware/shorthop_tx/tx_coeffs.py "
-                        "(the transmitter's conditioning filters, designed with SciPy)")
+                        "(the transmitter's conditioning filters, designed with SciPy); layout: "
+                        "firmware/shorthop_tx/tx_layout.py (the classifier feature layout's schema hash)")
     p.add_argument("--check", action="store_true", help="exit 1 if the file is out of date, write nothing")
     p.add_argument("--dbc", type=Path, default=None, help="msgs: only this DBC (named rig.dbc, toolbus.dbc or shorthop.dbc; default: all three)")
     p.set_defaults(func=_do_gen)
@@ -110,6 +111,11 @@ def _do_gen(args) -> int:
     if args.what == "filters":  # tx conditioning filters and tables (rigloop.dsp_design)
         from . import dsp_design
         return dsp_design.do_gen(args)
+    if args.what == "layout":
+        from . import dataset
+        src = "the transmitter front end's feature names (rigloop.dataset.schema_hash)"
+        text, tgt = dataset.render_layout(), paths.firmware_root() / "shorthop_tx" / "tx_layout.py"
+        return _write_or_check([(src, text, tgt)], args)
     if args.what == "defaults":
         from . import fwconfig
         src = "rigloop.fwconfig.lab_rig()"

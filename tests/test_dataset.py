@@ -152,3 +152,11 @@ def test_campaign_is_deterministic_and_holds_out_columns_and_seeds():
     assert not {s.seed for s in train} & {s.seed for s in test}
     assert not {json.dumps(s.layers) for s in train} & {json.dumps(s.layers) for s in test}
     assert all(math.isfinite(s.duration_s) and 5 <= s.duration_s <= 120 for s in a)
+
+
+def test_the_firmware_layout_file_is_current():
+    """tx_layout.py (what the firmware checks a model's SCHEMA_HASH against) matches the
+    front end's features: `rigloop gen layout --check`."""
+    assert cli(["gen", "layout", "--check"]) == 0
+    from rigloop import paths
+    assert (paths.firmware_root() / "shorthop_tx" / "tx_layout.py").read_text() == D.render_layout()

@@ -15,7 +15,14 @@ dysfunction news waits for it.
 - **Status bits.** ``InfoStatus`` = the front end's status bits (0 saturated, 3 bit
   stopped) | 4 no classifier | 5 no orientation | 6 dropped before | 7 first after
   boot | 2 built-in config used.
-- **Placeholders.** The classifier fields hold 255 until that module exists (issue 6).
+- **Classifier.** When the exported models ``tx_model_formation`` and
+  ``tx_model_dysfunction`` (``rigloop train --export firmware/shorthop_tx``) are on
+  the board and were trained on this feature layout (``tx_layout.SCHEMA_HASH``), each
+  window's features go through them (``tx_model``); the decisions are smoothed by a
+  majority over the last ``smooth_n`` windows (formation; ``dys_smooth_n`` for the
+  dysfunction class) and ``Formation`` / ``FormationConf`` / ``DysClass`` /
+  ``DysConf`` carry them.  Otherwise (no model, another layout, front-end config
+  changed) they hold 255 / 0 and status bit 4 is set; ``classifier_error`` says why.
 - **Orientation** (``tx_orient``, config ``orient_nsum``, default 8: one filter update
   per 8 samples = 250 Hz on the block sums).  ``Inclination`` / ``Toolface`` (0.01 deg)
   are the filter's angles at the window end; 65535 and status bit 5 while the filter
@@ -33,6 +40,17 @@ from canpack import setsig
 from tx_modem import Modulator
 from tx_orient import Orient
 from tx_pipeline import TxFrontEnd
+import tx_layout
+from tx_model import Model, Smoother
+
+try:
+    import tx_model_formation as _PF
+except ImportError:
+    _PF = None
+try:
+    import tx_model_dysfunction as _PD
+except ImportError:
+    _PD = None
 
 try:
     from micropython import const
@@ -56,6 +74,9 @@ TX_DEFAULTS = {  # type: dict
     "config_default": False,
     "orient_nsum": 8,             # 2 kHz samples per orientation update (1..16, power of 2)
     "sensor_radius_um": 0,        # accelerometer off the tool axis (centripetal compensation)
+    "classifier": True,           # run the exported models when they fit this layout
+    "smooth_n": 3,                # formation: majority over the last n windows
+    "dys_smooth_n": 1,            # dysfunction class: 1 = no smoothing (severities must not wait)
 }
 
 
@@ -96,6 +117,29 @@ class TxSub:
         self.first = ST_FIRST
         self.windows = 0
         self.sat_mask = 0
+        self.classifier_error = ""
+        self.m_form = self.m_dys = None
+        if not cfg["classifier"]:
+            self.classifier_error = "classifier off in the config"
+        elif fe_cfg:
+            self.classifier_error = "front-end config changed: the models' feature layout does not apply"
+        elif _PF is None or _PD is None:
+            self.classifier_error = "no exported model on the board (tx_model_formation / tx_model_dysfunction)"
+        else:
+            try:
+                self.m_form = Model(_PF, tx_layout.SCHEMA_HASH)
+                self.m_dys = Model(_PD, tx_layout.SCHEMA_HASH)
+            except ValueError as e:
+                self.m_form = self.m_dys = None
+                self.classifier_error = str(e)
+        if self.m_form is not None:
+            self.s_form = Smoother(cfg["smooth_n"], self.m_form.n_classes)
+            self.s_dys = Smoother(cfg["dys_smooth_n"], self.m_dys.n_classes)
+            # bound once (a bound method allocates)
+            self.form_predict = self.m_form.predict
+            self.dys_predict = self.m_dys.predict
+            self.form_push = self.s_form.push
+            self.dys_push = self.s_dys.push
 
     # ---------------------------------------------------------------- 2 kHz
     def step(self, raw13):
@@ -115,6 +159,9 @@ class TxSub:
         self.windows += 1
         f = self.fe.feat
         self.sat_mask |= f[TF.F_SAT_MASK]
+        if self.m_form is not None:
+            self.form_push(self.form_predict(f), self.m_form.conf)
+            self.dys_push(self.dys_predict(f), self.m_dys.conf)
         if self.windows % self.cfg["status_every"] == 0:
             self._status()
         ls = self.last_sev
@@ -140,7 +187,7 @@ class TxSub:
     def _info(self, f):
         b = self.pl_info
         o = self.orient
-        st = f[TF.F_STATUS] & 0x0B | ST_NO_CLASSIFIER | self.drop_flag | self.first
+        st = f[TF.F_STATUS] & 0x0B | self.drop_flag | self.first
         if o.init:
             o.angles()
             inc = o.inc_cd
@@ -165,10 +212,17 @@ class TxSub:
         setsig(b, S.AX_ACC_RMS, f[TF.F_AX_RMS])
         setsig(b, S.WHIRL_FRACTION, f[TF.F_WHIRL_FRAC])
         setsig(b, S.WOB_MIN_RATIO, f[TF.F_WOB_MIN_RATIO])
-        setsig(b, S.FORMATION, 255)
-        setsig(b, S.FORMATION_CONF, 0)
-        setsig(b, S.DYS_CLASS, 255)
-        setsig(b, S.DYS_CONF, 0)
+        if self.m_form is not None:
+            setsig(b, S.FORMATION, self.s_form.cls)
+            setsig(b, S.FORMATION_CONF, self.s_form.conf)
+            setsig(b, S.DYS_CLASS, self.s_dys.cls)
+            setsig(b, S.DYS_CONF, self.s_dys.conf)
+        else:
+            st |= ST_NO_CLASSIFIER
+            setsig(b, S.FORMATION, 255)
+            setsig(b, S.FORMATION_CONF, 0)
+            setsig(b, S.DYS_CLASS, 255)
+            setsig(b, S.DYS_CONF, 0)
         setsig(b, S.INCLINATION, inc)
         setsig(b, S.TOOLFACE, tf)
         setsig(b, S.ORIENT_STATUS, self.orient_code)
