@@ -44,11 +44,11 @@ import tx_layout
 from tx_model import Model, Smoother
 
 try:
-    import tx_model_formation as _PF
+    import tx_model_formation as _PF  # type: ignore[import-not-found,unused-ignore]  # generated, optional
 except ImportError:
     _PF = None
 try:
-    import tx_model_dysfunction as _PD
+    import tx_model_dysfunction as _PD  # type: ignore[import-not-found,unused-ignore]
 except ImportError:
     _PD = None
 
@@ -118,7 +118,9 @@ class TxSub:
         self.windows = 0
         self.sat_mask = 0
         self.classifier_error = ""
-        self.m_form = self.m_dys = None
+        self.m_form = None  # type: Model | None
+        self.m_dys = None  # type: Model | None
+        mf = md = None
         if not cfg["classifier"]:
             self.classifier_error = "classifier off in the config"
         elif fe_cfg:
@@ -127,17 +129,19 @@ class TxSub:
             self.classifier_error = "no exported model on the board (tx_model_formation / tx_model_dysfunction)"
         else:
             try:
-                self.m_form = Model(_PF, tx_layout.SCHEMA_HASH)
-                self.m_dys = Model(_PD, tx_layout.SCHEMA_HASH)
+                mf = Model(_PF, tx_layout.SCHEMA_HASH)
+                md = Model(_PD, tx_layout.SCHEMA_HASH)
             except ValueError as e:
-                self.m_form = self.m_dys = None
+                mf = md = None
                 self.classifier_error = str(e)
-        if self.m_form is not None:
-            self.s_form = Smoother(cfg["smooth_n"], self.m_form.n_classes)
-            self.s_dys = Smoother(cfg["dys_smooth_n"], self.m_dys.n_classes)
+        if mf is not None and md is not None:
+            self.m_form = mf
+            self.m_dys = md
+            self.s_form = Smoother(cfg["smooth_n"], mf.n_classes)
+            self.s_dys = Smoother(cfg["dys_smooth_n"], md.n_classes)
             # bound once (a bound method allocates)
-            self.form_predict = self.m_form.predict
-            self.dys_predict = self.m_dys.predict
+            self.form_predict = mf.predict
+            self.dys_predict = md.predict
             self.form_push = self.s_form.push
             self.dys_push = self.s_dys.push
 
@@ -159,9 +163,11 @@ class TxSub:
         self.windows += 1
         f = self.fe.feat
         self.sat_mask |= f[TF.F_SAT_MASK]
-        if self.m_form is not None:
-            self.form_push(self.form_predict(f), self.m_form.conf)
-            self.dys_push(self.dys_predict(f), self.m_dys.conf)
+        mf = self.m_form
+        md = self.m_dys
+        if mf is not None and md is not None:
+            self.form_push(self.form_predict(f), mf.conf)
+            self.dys_push(self.dys_predict(f), md.conf)
         if self.windows % self.cfg["status_every"] == 0:
             self._status()
         ls = self.last_sev
