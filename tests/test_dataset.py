@@ -160,3 +160,14 @@ def test_the_firmware_layout_file_is_current():
     assert cli(["gen", "layout", "--check"]) == 0
     from rigloop import paths
     assert (paths.firmware_root() / "shorthop_tx" / "tx_layout.py").read_text() == D.render_layout()
+
+
+def test_a_scenario_layer_can_set_its_texture():
+    from rigloop_hil import scenario as S
+    sc = S.parse({"rock": [{"name": "sandstone", "thickness_m": 0.05, "force_cv": 0.2},
+                           {"name": "granite", "thickness_m": 0.05}]})
+    t0, t1 = (lay.cutting_texture() for lay in sc.rock.layers)
+    assert t0.force_cv == 0.2 and t0.chip_mm == TEXTURES["sandstone"].chip_mm     # the rest: the material's
+    assert t1 == TEXTURES["granite"]
+    with pytest.raises(S.ScenarioError, match=r"#1: texture chip_mm"):
+        S.parse({"rock": [{"name": "sandstone", "thickness_m": 0.05, "chip_mm": 0.0}]})
