@@ -851,7 +851,7 @@ def add_subparser(sub):
         "  rigloop train --json                                  the default campaign, forest on all features\n"
         "  rigloop train runs/ds --model all --features all,dynamic,topk:20 --cv 5 --out runs/model\n"
         "  rigloop train lab.csv --task formation --model tree --features topk:12:perm --smooth 3\n"
-        "  rigloop train runs/ds --require formation.accuracy>=0.97 --require dysfunction.macro_f1>=0.9\n"
+        "  rigloop train runs/ds --require 'formation.accuracy>=0.97' --require 'dysfunction.macro_f1>=0.9'\n"
         "  rigloop train runs/ds --out runs/model --plot --export firmware_models/",
         formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("dataset", nargs="?", default=None, metavar="DATASET",
@@ -882,7 +882,8 @@ def add_subparser(sub):
     p.add_argument("--export", type=Path, default=None, metavar="DIR", help="export the formation and "
                    "dysfunction models for the firmware (rigloop.model_export): DIR/tx_model_<task>.py")
     p.add_argument("--require", action="append", default=[], metavar="KEY>=X",
-                   help="exit 1 unless the report meets it, e.g. formation.accuracy>=0.97 (repeatable)")
+                   help="exit 1 unless the report meets it, e.g. 'formation.accuracy>=0.97' (quote it in a shell; "
+                        "repeatable)")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
     p.set_defaults(func=_do_train)
