@@ -11,7 +11,7 @@ from . import __version__
 
 def build_parser() -> argparse.ArgumentParser:
     from . import build, flash, fwcheck, gen_msgs, config_cmd, hil_cmd, sysid, vboard_cmd, tune, decode, link_cmd, orient_cmd, train
-    from . import analyze
+    from . import analyze, dataset
     p = argparse.ArgumentParser(
         prog="rigloop",
         description="Firmware and host tools for autonomous drilling.\n\n"
@@ -21,6 +21,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "  rigloop hil run downhole   dysfunctions reported to surface over the short hop and the uplink\n"
                     "  rigloop decode run/shorthop.wav --json\n"
                     "  rigloop orient imu.npy --time 0 --gyro 1,2,3 --acc 4,5,6 --mag 7,8,9 --json\n"
+                    "  rigloop dataset --out data/c1   labelled feature windows from HIL runs (parallel, or Dask)\n"
                     "  rigloop train --json         train and evaluate the on-bit classifiers on held-out runs",
         formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--version", action="version", version=f"rigloop {__version__}")
@@ -28,6 +29,7 @@ def build_parser() -> argparse.ArgumentParser:
     for m in (hil_cmd, build, flash, vboard_cmd, fwcheck, config_cmd, gen_msgs, tune, sysid, decode, link_cmd, orient_cmd, train):
         m.add_subparser(sub)
     analyze.add_subparser(sub)
+    dataset.add_subparser(sub)
     return p
 
 
