@@ -47,14 +47,14 @@ class Texture:
 # from such vibration signatures (95.6-99.5 %); the numbers are not measurements.
 TEXTURES = {
     "rubber": Texture(0.010, 15.0, 0.1),
-    "asphalt": Texture(0.020, 10.0, 0.2),
+    "asphalt": Texture(0.045, 4.0, 0.7),
     "soft_cement": Texture(0.035, 1.0, 0.3),
     "granular_cement": Texture(0.090, 5.0, 0.8),
     "shale": Texture(0.030, 10.0, 1.2),
     "sandstone": Texture(0.085, 0.6, 0.3),
     "limestone_tiles": Texture(0.075, 2.5, 1.3),
     "porcelain": Texture(0.120, 0.8, 1.8),
-    "granite": Texture(0.060, 3.5, 1.2),
+    "granite": Texture(0.050, 6.0, 1.5),
 }
 DEFAULT_TEXTURE = Texture(0.05, 2.0, 0.6)
 

@@ -54,6 +54,7 @@ MATERIALS = ("soft_cement", "sandstone", "granular_cement", "limestone_tiles", "
 TX_CONFIG = {"slots": ("acc_x", "acc_y", "acc_z", "gyro_z", "lat")}
 WINDOW_S = 0.512
 KINDS = ("stick_slip", "whirl", "bounce")
+INJECT_P = (0.3, 0.25, 0.45)          # injected dysfunction kinds, in KINDS order
 META_COLS = ("run", "seed", "column", "split", "window", "t_s", "depth_m", "formation", "dysfunction", "severity",
              "sev_stick_slip", "sev_whirl", "sev_bounce", "drilling", "boundary_dt_s")
 
@@ -146,9 +147,11 @@ def _runs(rng: np.random.Generator, n: int, split: str, run0: int, seed0: int, p
                             "wob_n": round(wob * float(rng.uniform(0.85, 1.15)), 1),
                             "rpm": round(rpm * float(rng.uniform(0.8, 1.2)), 1)})
         dys = []
-        for _ in range(int(rng.integers(0, 3))):
+        for _ in range(int(rng.integers(1, 4))):
             t0 = float(rng.uniform(6.0, max(7.0, dur - 8.0)))
-            dys.append({"kind": KINDS[int(rng.integers(3))], "t": round(t0, 2),
+            # bounce is the rarest in the labels (it shows only on bottom): drawn more often
+            kind = KINDS[int(rng.choice(3, p=INJECT_P))]
+            dys.append({"kind": kind, "t": round(t0, 2),
                         "until": round(t0 + float(rng.uniform(4.0, 10.0)), 2),
                         "severity": ("mild", "severe")[int(rng.integers(2))]})
         specs.append(RunSpec(run=run0 + i, seed=seed0 + i, split=split, column=f"{prefix}{i:03d}",

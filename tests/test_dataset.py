@@ -43,8 +43,9 @@ def test_texture_force_has_the_layers_cv_and_the_firmware_sees_it():
 
 
 def test_texture_features_match_a_float_reference():
-    """wob_cv, torque_cv (std/mean of the conditioned window) and bit_mu (3 T/(W D))
-    against numpy on the very window buffers the firmware used."""
+    """wob_cv, torque_cv (std/mean of the conditioned window), bit_mu (3 T/(W D)) and
+    the axial spectral centroid (and per revolution) against numpy on the very window
+    buffers the firmware used."""
     rng = np.random.default_rng(4)
     fe = FE.TxFrontEnd()
     S = module("tx_sensors", "shorthop_tx")
@@ -55,6 +56,7 @@ def test_texture_features_match_a_float_reference():
         row[S.WOB] = int(6000 + rng.normal(0, 400 + 50 * checked))
         row[S.TORQUE] = int(9000 + rng.normal(0, 900))
         row[S.GYRO_Z] = 9800
+        row[S.ACC_Z] = int(800 * math.sin(2 * math.pi * 60 * n / 2000) + rng.normal(0, 300))
         n += 1
         if fe.step(row):
             c = fe.cond
@@ -65,6 +67,15 @@ def test_texture_features_match_a_float_reference():
             assert f[TF.F_TORQUE_CV] / 4096 == pytest.approx(t.std() / t.mean(), rel=0.01, abs=2 / 4096)
             mu = 3 * (f[TF.F_TORQUE_MEAN] / 100) / ((f[TF.F_WOB_MEAN] / 10) * (TF.DEFAULTS["bit_d_dmm"] / 1e4))
             assert f[TF.F_BIT_MU] / 4096 == pytest.approx(mu, rel=0.01)
+            # acc_z spectral centroid: rectangular segments of fft_n, mean removed, bins 1..fft_n/2-1
+            z = np.asarray(c.win[c.woff[S.ACC_Z]:c.woff[S.ACC_Z] + c.n], dtype=float)
+            m = TF.DEFAULTS["fft_n"]
+            pw = sum(np.abs(np.fft.fft(seg - seg.mean())) ** 2 for seg in z.reshape(-1, m))[1:m // 2]
+            k = np.arange(1, m // 2)
+            cent = float((pw * k).sum() / pw.sum()) * 1000 / m
+            assert f[TF.F_AX_FMEAN] / 16 == pytest.approx(cent, rel=0.02)
+            rot_hz = f[TF.F_RPM_MEAN] / 600
+            assert f[TF.F_AX_FPERREV] / 16 == pytest.approx(f[TF.F_AX_FMEAN] / 16 / rot_hz, rel=0.01)
             checked += 1
     assert checked == 4
 

@@ -39,11 +39,17 @@ Drilling block (fixed indices, units as in shorthop.dbc ShInfo):
 23  F_TORQUE_CV          Q12          std / mean of torque (0 if mean <= 0), <= 65535
 24  F_BIT_MU             Q12          bit friction 3 T / (W D) (Pessier-Fear), T torque
                                       mean, W WOB mean, D bit_d_dmm; 0 if T or W <= 0
+25  F_AX_FMEAN           Q4 Hz        spectral centroid of acc_z (Welch, DC excluded);
+                                      0 when acc_z is not a slot or has no AC power
+26  F_AX_FPERREV         Q4           F_AX_FMEAN / bit rotation frequency; 0 when the
+                                      bit is stopped
 ==  ===================  ===========  ==============================================
 
-The last three are the rock's texture and friction, independent of the set points:
-the cutting-force fluctuation scales with the force (so its CV does not), and the
-torque per unit WOB is the bit's friction on the rock.  They feed the classifier.
+The last five are the rock's texture and friction, independent of the set points:
+the cutting-force fluctuation scales with the force (so its CV does not), the torque
+per unit WOB is the bit's friction on the rock, and the axial spectrum's centroid per
+revolution is set by the chip length (chips come at a rate proportional to the
+cutting speed).  They feed the classifier.
 
 Per-channel statistics, for each configured slot s (default acc_x, acc_y, acc_z,
 gyro_z, lat) at ``F_STATS0 + s * N_ST + ST_*``, in the channel's counts (see
@@ -155,12 +161,15 @@ F_WINDOW = const(21)
 F_WOB_CV = const(22)
 F_TORQUE_CV = const(23)
 F_BIT_MU = const(24)
-F_STATS0 = const(25)
+F_AX_FMEAN = const(25)
+F_AX_FPERREV = const(26)
+F_STATS0 = const(27)
 
 DRILL_NAMES = ("wob_mean", "wob_min", "wob_min_ratio", "wob_low_frac", "torque_mean", "rpm_mean",
                "rpm_min", "rpm_max", "ssi", "lat_rms", "lat_peak", "ax_rms", "whirl_frac",
                "whirl_freq", "sev_stickslip", "sev_whirl", "sev_bounce", "sev_shock", "status",
-               "sat_mask", "sat_count", "window", "wob_cv", "torque_cv", "bit_mu")
+               "sat_mask", "sat_count", "window", "wob_cv", "torque_cv", "bit_mu", "ax_fmean",
+               "ax_fperrev")
 
 # ---- per-slot statistics ----
 ST_MEAN = const(0)
@@ -862,6 +871,27 @@ class Features:
             o = F_STATS0 + sl * N_ST
             feat[o + ST_DOMF] = (kb * self.fsd * 16) // m
             feat[o + ST_PEAKP] = best
+        # spectral centroid of acc_z: bins scaled so each power < 2**16, the sums < 2**30
+        feat[F_AX_FMEAN] = 0
+        sl = self.slot_of[S.ACC_Z]
+        if sl >= 0:
+            row = sl * hh
+            best = feat[F_STATS0 + sl * N_ST + ST_PEAKP]
+            t = 0
+            while (best >> t) >= 65536:
+                t += 1
+            num = 0
+            den = 0
+            for k in range(1, hh):
+                p = psd[row + k] >> t
+                den += p
+                num += p * k
+            if den > 0:
+                while num >= 4194304:
+                    num >>= 1
+                    den >>= 1
+                if den > 0:
+                    feat[F_AX_FMEAN] = (((num << 8) // den) * self.fsd) // (m * 16)
 
     # ------------------------------------------------------------------ drilling block
     def _lat_fill(self):
@@ -956,6 +986,9 @@ class Features:
         # mu = 3 T / (W D) with T in 0.01 N*m, W in 0.1 N, D in 0.1 mm: 3000 t / (w d)
         r = _ratio_q12(feat[F_TORQUE_MEAN], feat[F_WOB_MEAN])     # Q12, t / w, <= 65535
         feat[F_BIT_MU] = _clamp(r * 3000 // cfg["bit_d_dmm"], 0, 65535)
+        # centroid per revolution: f_rot = rpm / 60, rpm in 0.1 rpm, both Q4 (spectra ran first)
+        fm = feat[F_AX_FMEAN]
+        feat[F_AX_FPERREV] = _clamp((fm * 600) // rpm, 0, 65535) if rpm > stop else 0
         # ---- accelerations
         sx = self._ch_std_q4(S.ACC_X)
         sy = self._ch_std_q4(S.ACC_Y)
