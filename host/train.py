@@ -42,13 +42,15 @@ from . import train_metrics as TM
 WINDOW_S = 0.512
 SEED = 0
 N_JOBS = 2                     # the machine's cores; never more
+# forest size (--trees, --depth): the exported tables must fit the bit's memory
+FOREST = {"n_estimators": 40, "max_depth": 10}
 
 # ---- firmware feature names (firmware/shorthop_tx/tx_features.py, tx_sensors.py; a
 # test checks these copies against the firmware)
 DRILL_NAMES = ("wob_mean", "wob_min", "wob_min_ratio", "wob_low_frac", "torque_mean", "rpm_mean",
                "rpm_min", "rpm_max", "ssi", "lat_rms", "lat_peak", "ax_rms", "whirl_frac",
                "whirl_freq", "sev_stickslip", "sev_whirl", "sev_bounce", "sev_shock", "status",
-               "sat_mask", "sat_count", "window", "wob_cv", "torque_cv", "bit_mu")
+               "sat_mask", "sat_count", "window", "wob_cv", "torque_cv", "bit_mu", "ax_fmean", "ax_fperrev")
 STAT_NAMES = ("mean", "rms", "max", "min", "std", "var", "skew", "kurt", "mad", "iqr", "energy",
               "entropy", "domf", "peakp")
 SLOT_NAMES = ("acc_x", "acc_y", "acc_z", "gyro_x", "gyro_y", "gyro_z", "mag_x", "mag_y", "mag_z",
@@ -61,7 +63,7 @@ SEV_FEATURES = ("sev_stickslip", "sev_whirl", "sev_bounce", "sev_shock")
 # 'dynamic': cheap for the bit.  The drilling block (one or two passes per channel:
 # means, min/max, std for lat_rms/ax_rms/wob_cv/torque_cv; whirl_* use the lateral
 # pair's complex FFT, which the whirl indicator needs anyway) and the cheap
-# per-channel statistics.  Left out: domf/peakp (every other slot's FFT),
+# per-channel statistics.  Left out: domf/peakp and ax_fmean/ax_fperrev (every other slot's FFT),
 # entropy (a 32-bin histogram pass), iqr (histogram refinement: several passes), and
 # the higher moments / derived ones (var = std**2, energy = rms**2, skew, kurt, mad).
 DYNAMIC_DRILL = ("wob_mean", "wob_min", "wob_min_ratio", "wob_low_frac", "torque_mean", "rpm_mean",
@@ -420,8 +422,8 @@ def make_model(kind: str, classes, seed: int = SEED):
     from sklearn.preprocessing import StandardScaler
     if kind == "forest":
         from sklearn.ensemble import RandomForestClassifier
-        return RandomForestClassifier(n_estimators=100, max_depth=12, min_samples_leaf=2, class_weight="balanced",
-                                      n_jobs=N_JOBS, random_state=seed)
+        return RandomForestClassifier(n_estimators=FOREST["n_estimators"], max_depth=FOREST["max_depth"],
+                                      min_samples_leaf=2, class_weight="balanced", n_jobs=N_JOBS, random_state=seed)
     if kind == "tree":
         from sklearn.tree import DecisionTreeClassifier
         return DecisionTreeClassifier(max_depth=12, min_samples_leaf=5, class_weight="balanced", random_state=seed)
@@ -708,6 +710,9 @@ def run_train(args, log) -> tuple:
     """The whole command; returns (report, exit code)."""
     t_start = time.perf_counter()
     reqs = [parse_require(r) for r in (args.require or [])]
+    if not 1 <= args.trees <= 500 or not 1 <= args.depth <= 30:
+        raise InputError("--trees must be 1..500 and --depth 1..30")
+    FOREST.update(n_estimators=args.trees, max_depth=args.depth)
     models = list(MODELS) if args.model == "all" else _split_list(args.model, MODELS + ("all",), "model")
     if "all" in models:
         models = list(MODELS)
@@ -872,6 +877,9 @@ def add_subparser(sub):
                    "when N > 1")
     p.add_argument("--stable", type=int, default=1, help="a change counts as detected when N consecutive "
                    "decisions equal the new formation (default 1)")
+    p.add_argument("--trees", type=int, default=FOREST["n_estimators"], help="forest: number of trees "
+                   "(default %(default)s; the exported tables grow with trees x 2**depth)")
+    p.add_argument("--depth", type=int, default=FOREST["max_depth"], help="forest: maximum depth (default %(default)s)")
     p.add_argument("--seed", type=int, default=SEED, help="random_state of models and folds (default 0)")
     p.add_argument("--no-sev-features", action="store_true", help="do not use the firmware severities sev_* "
                    "as dysfunction/severity features (never used for formation)")
