@@ -175,6 +175,7 @@ class DownLink:
         self.toolbus_frames = 0
         self.toolbus_bad = 0
         self.dh_orient = None           # (t, inclination, toolface) of the last DhClass with angles
+        self.cls_stats = {"windows": 0, "formation_windows": 0, "formation_agree": 0, "dysfunction_agree": 0}
 
     def attach(self, plant) -> None:
         self.sensors.attach(plant)
@@ -200,7 +201,8 @@ class DownLink:
             self.dac = dac = array.array("h", [0] * nd)
             self.adc = array.array("h", [0] * nd)
         for i, row in enumerate(counts.tolist()):    # Python ints: what the firmware indexes
-            tx.step(row)
+            if tx.step(row) and tx.m_form is not None:
+                self._classified(tx)
             # the DAC runs 4 samples per sensor sample, in step with the sensing
             tx.fill(tmp, DAC_PER_SAMPLE)
             off = i * DAC_PER_SAMPLE
@@ -219,6 +221,18 @@ class DownLink:
             w = self.surface.push(tb, bit)
             if w is not None and w.word_type == U.WORD_SEV:
                 self._surface_sev(tb, w.payload)
+
+    def _classified(self, tx) -> None:
+        """The transmitter's smoothed decisions of the window just completed, against the
+        truth of the block (formation while drilling in rock; the dysfunction class)."""
+        lab = self.sensors.labels
+        c = self.cls_stats
+        names_f, names_d = tx.m_form.classes, tx.m_dys.classes
+        c["windows"] += 1
+        if lab.get("drilling") and lab.get("layer", -1) >= 0:
+            c["formation_windows"] += 1
+            c["formation_agree"] += names_f[tx.s_form.cls] == lab["formation"]
+        c["dysfunction_agree"] += names_d[tx.s_dys.cls] == lab["dysfunction"]
 
     def _toolbus(self, t: float) -> None:
         rx = self.rx
@@ -327,12 +341,23 @@ class DownLink:
                             "toolbus_t_s": None if self.dh_orient is None else round(self.dh_orient[0], 3),
                             "toolbus_inclination_deg": None if self.dh_orient is None else self.dh_orient[1],
                             "toolbus_toolface_deg": None if self.dh_orient is None else self.dh_orient[2]},
+            "classifier": self._classifier_summary(),
             "surface_flags": self.surface_sev,
             "latency": {"changes": len(lat) + len(missed), "delivered": len(lat), "missed": missed,
                         "p50_s": pct(0.5), "p95_s": pct(0.95), "max_s": lat[-1] if lat else None,
                         "events": self.latencies, "too_short": self.too_short,
                         "min_state_s": MIN_STATE_S},
         }
+
+    def _classifier_summary(self) -> dict:
+        tx, c = self.tx, self.cls_stats
+        if tx.m_form is None:
+            return {"running": False, "why": tx.classifier_error}
+        return {"running": True, "formations": list(tx.m_form.classes), "dysfunctions": list(tx.m_dys.classes),
+                "windows": c["windows"], "formation_windows": c["formation_windows"],
+                "formation_accuracy": (round(c["formation_agree"] / c["formation_windows"], 4)
+                                       if c["formation_windows"] else None),
+                "dysfunction_accuracy": round(c["dysfunction_agree"] / c["windows"], 4) if c["windows"] else None}
 
     def write(self, out: Path) -> None:
         if self.log is not None:
