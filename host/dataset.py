@@ -305,19 +305,25 @@ def generate(specs: list, out: Path, workers: int | None = None, scheduler: str 
     return meta
 
 
+# what a data set is made of: the HIL (physics, runner, rig controller link), the shared
+# firmware library, the transmitter's front end, and this module's campaign
+_FRONT_END = ("tx_pipeline.py", "tx_features.py", "tx_filters.py", "tx_coeffs.py", "tx_sensors.py")
+
+
 def _source_digest() -> str:
-    """Digest of the code a data set depends on (HIL physics, firmware front end)."""
+    """Digest of the code a data set depends on (a cached default data set is reused
+    only while it is unchanged)."""
     from rigloop import paths
     h = hashlib.sha256()
-    roots = [Path(__file__).resolve().parent.parent / "hil", paths.firmware_root() / "shorthop_tx",
-             paths.firmware_root() / "lib"]
-    for r in roots:
-        for f in sorted(r.glob("*.py")):
-            if f.name.startswith("tx_model_"):      # exported models are outputs of the data, not inputs
-                continue
-            h.update(f.name.encode())
-            h.update(f.read_bytes())
-    h.update(Path(__file__).read_bytes())
+    fw = paths.firmware_root()
+    files = (sorted((Path(__file__).resolve().parent.parent / "hil").glob("*.py"))
+             + sorted((fw / "lib").glob("*.py")) + [fw / "shorthop_tx" / n for n in _FRONT_END]
+             + sorted((fw / "rig_controller").glob("*.py")))
+    for f in files:
+        h.update(f.name.encode())
+        h.update(f.read_bytes())
+    src = Path(__file__).read_text()
+    h.update(src[:src.index("# ---------------------------------------------------------------- campaign run")].encode())
     return h.hexdigest()[:12]
 
 

@@ -816,12 +816,52 @@ def run_train(args, log) -> tuple:
                                              ed / f"tx_model_{task}.py", rep[task]["classes"], **kw)
             except (ValueError, TypeError, NotImplementedError) as e:
                 raise InputError(f"--export: {task} model {rep[task]['model']!r}: {e}") from e
+            tei = np.flatnonzero(task_rows(ds, task) & (ds.split == "test"))
+            rep["export"][task]["parity"] = export_parity(est, feat, ed / f"tx_model_{task}.py", ds.X[tei],
+                                                          rep[task]["classes"])
     rep["wall_s"] = round(time.perf_counter() - t_start, 2)
     rep["require"] = check_requirements(rep, reqs)
+    for task, e in rep.get("export", {}).items():       # an export that does not decide as its model fails
+        par = e["parity"]
+        rep["require"].append({"require": f"export.{task}.parity.test_agreement>={PARITY_MIN:g}"
+                                          + (" and no threshold probe failure" if "probe_failures" in par else ""),
+                               "value": par["test_agreement"], "ok": par["ok"]})
     rep["ok"] = all(r["ok"] for r in rep["require"])
     if args.out is not None:
         (Path(args.out) / "report.json").write_text(json.dumps(rep, indent=1))
     return rep, (0 if rep["ok"] else 1)
+
+
+PARITY_MIN = 0.995
+
+
+def export_parity(est, feat: dict, path: Path, X_test: np.ndarray, classes) -> dict:
+    """The exported integer tables against the float model: agreement on the held-out
+    windows (run through the firmware runtime, tx_model, under CPython) and, for trees,
+    both sides of every node threshold (runtime decision at T and T + 1 against
+    scikit-learn's float32(x) <= threshold)."""
+    from .model_export import load_params, predict_int, tree_tables
+    mod = load_params(path)
+    Xf = np.asarray(X_test)[:, feat["index"]]
+    got, _ = predict_int(mod, Xf)
+    want = predict(est, Xf)
+    agree = float(np.mean(np.asarray(classes)[got] == want)) if len(want) else 1.0
+    out = {"test_windows": int(len(want)), "test_agreement": round(agree, 6)}
+    ok = agree >= PARITY_MIN
+    if mod.KIND in ("tree", "forest"):
+        tt = tree_tables(est, feat["index"])
+        thr_i = np.asarray(mod.THR, dtype=np.int64)
+        thr_f = np.asarray(tt["thr_float"], dtype=np.float64)
+        fails = 0
+        for dx in (0, 1):
+            x = thr_i + dx
+            runtime_left = x <= thr_i                               # tx_model.Model.node_left
+            sklearn_left = x.astype(np.float32).astype(np.float64) <= thr_f
+            fails += int(np.count_nonzero(runtime_left != sklearn_left))
+        out.update(threshold_probes=int(2 * len(thr_i)), probe_failures=fails)
+        ok = ok and fails == 0 and agree == 1.0
+    out["ok"] = bool(ok)
+    return out
 
 
 def _human(rep):

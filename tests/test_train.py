@@ -415,6 +415,8 @@ def test_out_writes_models_plots_report_and_export(ds_dir, tmp_path, capsys, mon
         out.write_text("# exported\n")
         return {"file": str(out), "n_features": len(feature_names)}
     monkeypatch.setitem(sys.modules, "rigloop.model_export", types.SimpleNamespace(export=export))
+    # the stand-in writes no tables: nothing to check parity on (test_export_with_the_real_exporter does)
+    monkeypatch.setattr(T, "export_parity", lambda *a: {"test_agreement": 1.0, "ok": True})
     out = tmp_path / "model"
     code, r, err = train_json(capsys, ds_dir, "--model", "tree", "--cv", "0", "--out", out, "--plot",
                               "--export", tmp_path / "fw")
@@ -458,6 +460,9 @@ def test_export_with_the_real_exporter(ds_dir, tmp_path, capsys):
     cls, _ = ME.predict_int(info["path"], ds.X[te], full=True)
     got = np.array(r["formation"]["classes"])[cls]
     assert np.mean(got == m["estimator"].predict(ds.X[te][:, m["feature_index"]].astype(float))) == 1.0
+    par = info["parity"]                       # the command's own check says the same
+    assert par["ok"] and par["test_agreement"] == 1.0 and par["probe_failures"] == 0
+    assert par["threshold_probes"] == 2 * info["n_nodes"]
 
 
 def test_smoothing_matches_the_firmware_smoother():

@@ -204,6 +204,8 @@ class TxSub:
             tf = 65535
         if self.cfg["config_default"]:
             st |= ST_CONFIG_DEFAULT
+        if self.m_form is None:
+            st |= ST_NO_CLASSIFIER
         setsig(b, S.INFO_TIME, self._time_ds())
         setsig(b, S.INFO_STATUS, st)
         setsig(b, S.SEV_STICK_SLIP, f[TF.F_SEV_STICKSLIP])
@@ -224,7 +226,6 @@ class TxSub:
             setsig(b, S.DYS_CLASS, self.s_dys.cls)
             setsig(b, S.DYS_CONF, self.s_dys.conf)
         else:
-            st |= ST_NO_CLASSIFIER
             setsig(b, S.FORMATION, 255)
             setsig(b, S.FORMATION_CONF, 0)
             setsig(b, S.DYS_CLASS, 255)

@@ -1,0 +1,124 @@
+"""The exported classifiers in the transmitter firmware (committed tables
+firmware/shorthop_tx/tx_model_formation.py and tx_model_dysfunction.py, written by
+`rigloop train --export firmware/shorthop_tx` from the default campaign):
+
+- they were exported for the firmware's current feature layout (tx_layout);
+- tx_app runs them on every window and puts the smoothed decisions into ShInfo;
+- the integer tables decide exactly as the float forest on the held-out windows
+  (when the training joblib is at hand) and on every threshold probe;
+- a model for another layout is refused, and the sub says why.
+"""
+from __future__ import annotations
+
+import types
+
+import numpy as np
+import pytest
+
+from rigloop import paths
+from rigloop.model_export import load_params, predict_int
+from rigloop_hil.fwimport import module
+
+TX = module("tx_app", "shorthop_tx")
+LAYOUT = module("tx_layout", "shorthop_tx")
+SH = module("sh_msgs", "shorthop_tx")
+CP = module("canpack", "shorthop_tx")
+TF = module("tx_features", "shorthop_tx")
+DIR = paths.firmware_root() / "shorthop_tx"
+
+
+@pytest.fixture(scope="module")
+def models():
+    f, d = DIR / "tx_model_formation.py", DIR / "tx_model_dysfunction.py"
+    if not (f.exists() and d.exists()):
+        pytest.fail("no exported models in firmware/shorthop_tx: run "
+                    "`rigloop train --export firmware/shorthop_tx` (docs/classifier.md)")
+    return load_params(f, LAYOUT.SCHEMA_HASH), load_params(d, LAYOUT.SCHEMA_HASH)
+
+
+def test_models_fit_the_current_feature_layout(models):
+    mf, md = models
+    assert mf.SCHEMA_HASH == md.SCHEMA_HASH == LAYOUT.SCHEMA_HASH
+    assert max(mf.FEATURES) < LAYOUT.N_FEATURES and max(md.FEATURES) < LAYOUT.N_FEATURES
+    assert {"none", "stick_slip", "whirl", "bounce"} == set(md.CLASSES)
+    assert "sandstone" in mf.CLASSES and "above_rock" not in mf.CLASSES
+
+
+def _drive(tx, seconds, rng, wob=6000, rpm_counts=9800):
+    """Feed the sub synthetic drilling samples; returns the ShInfo payloads it built."""
+    infos = []
+    S = module("tx_sensors", "shorthop_tx")
+    dac = __import__("array").array("h", [0] * 4)
+    for n in range(int(seconds * 2000)):
+        row = [int(x) for x in rng.normal(0, 200, 13)]
+        row[S.ACC_Z] -= 512          # gravity (1 g = 512 counts at +-64 g)
+        row[S.WOB] = int(wob + rng.normal(0, 300))
+        row[S.TORQUE] = int(8000 + rng.normal(0, 400))
+        row[S.GYRO_Z] = rpm_counts
+        if tx.step(row):
+            infos.append(bytes(tx.pl_info))
+        tx.fill(dac, 4)
+    return infos
+
+
+def test_tx_runs_the_models_into_the_information_package(models):
+    tx = TX.TxSub()
+    assert tx.m_form is not None, tx.classifier_error
+    infos = _drive(tx, 3.0, np.random.default_rng(1))
+    assert len(infos) >= 5
+    last = infos[-1]
+    form = CP.getsig(last, SH.FORMATION)
+    dys = CP.getsig(last, SH.DYS_CLASS)
+    st = CP.getsig(last, SH.INFO_STATUS)
+    mf, md = models
+    assert form < len(mf.CLASSES) and dys < len(md.CLASSES)
+    assert not st & TX.ST_NO_CLASSIFIER
+    assert 0 < CP.getsig(last, SH.FORMATION_CONF) <= 255
+    # the package carries the smoother's decision over the model's raw ones
+    assert form == tx.s_form.cls and dys == tx.s_dys.cls
+
+
+def test_a_model_for_another_layout_is_refused(models, monkeypatch):
+    mf, _ = models
+    other = types.SimpleNamespace(**{k: getattr(mf, k) for k in dir(mf) if not k.startswith("__")})
+    other.SCHEMA_HASH = "0000000000000000"
+    monkeypatch.setattr(TX, "_PF", other)
+    tx = TX.TxSub()
+    assert tx.m_form is None and "0000000000000000" in tx.classifier_error
+    assert "retrain or export" in tx.classifier_error
+    infos = _drive(tx, 0.6, np.random.default_rng(2))
+    assert CP.getsig(infos[-1], SH.INFO_STATUS) & TX.ST_NO_CLASSIFIER
+    assert CP.getsig(infos[-1], SH.FORMATION) == 255
+
+
+def test_no_classifier_when_the_front_end_layout_changes():
+    tx = TX.TxSub({"slots": ("acc_x", "acc_y", "acc_z", "gyro_z")})
+    assert tx.m_form is None and "layout" in tx.classifier_error
+    tx = TX.TxSub({"classifier": False})
+    assert tx.m_form is None and "off" in tx.classifier_error
+
+
+def test_the_committed_tables_run_on_any_feature_vector(models):
+    """Whatever the features, the tables give a class of CLASSES and a Q8 confidence."""
+    rng = np.random.default_rng(3)
+    X = rng.integers(-2 ** 29, 2 ** 29, size=(300, LAYOUT.N_FEATURES))
+    for mod in models:
+        c, conf = predict_int(mod, X, full=True)
+        assert c.min() >= 0 and c.max() < len(mod.CLASSES) and conf.min() >= 0 and conf.max() <= 255
+
+
+def test_train_export_checks_parity_on_held_out_windows_and_every_threshold(tmp_path, capsys):
+    """`rigloop train --export` runs the exported tables through the firmware runtime on
+    the held-out windows and probes both sides of every node threshold."""
+    import json
+    from rigloop import dataset as D
+    from rigloop.cli import main as cli
+    D.generate(D.default_campaign(3, 1, seed=5, max_run_s=30.0), tmp_path / "ds", workers=2, progress=False)
+    assert cli(["train", str(tmp_path / "ds"), "--cv", "2", "--trees", "8", "--depth", "6", "--export",
+                str(tmp_path / "fw"), "--json", "-q"]) in (0, 1)
+    rep = json.loads(capsys.readouterr().out)
+    for task in ("formation", "dysfunction"):
+        par = rep["export"][task]["parity"]
+        assert par["test_windows"] > 0 and par["test_agreement"] == 1.0
+        assert par["threshold_probes"] == 2 * rep["export"][task]["n_nodes"] and par["probe_failures"] == 0
+        assert (tmp_path / "fw" / f"tx_model_{task}.py").exists()
