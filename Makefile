@@ -32,3 +32,5 @@ bench: setup
 	$(PY) tests/benchmarks/bench_link.py
 	$(PY) tests/benchmarks/bench_decode.py
 	$(PY) tests/benchmarks/bench_orient.py
+	$(PY) tests/benchmarks/bench_model.py
+	$(PY) tests/benchmarks/bench_dataset.py
