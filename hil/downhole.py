@@ -565,7 +565,7 @@ class DownholeSensors:
         if u is not None:
             cv = p.texture_gain * self._tex_cv
             dw = cv * wob * u
-            dtq = cv * tob * u
+            dtq = cv * self._tex_tq * tob * u
             axial = axial + dw
             torque = torque + dtq
             fz = fz + dw / p.texture_mass_kg
@@ -614,6 +614,7 @@ class DownholeSensors:
             return None
         tex = plant.col.layers[plant.layer].cutting_texture()
         self._tex_cv = tex.force_cv
+        self._tex_tq = tex.torque_ratio
         v = w * plant.p.bit_radius_m * 2.0 / 3.0
         lam = tex.chip_mm * 1e-3
         per_sample = self.blades * v / lam / p.fs_hz

@@ -25,11 +25,15 @@ class Texture:
       per second and each decays over ``chip / v`` (``v`` the cutting speed at 2/3 of
       the bit radius), so the force spectrum's corner scales with RPM / chip length;
     - ``brittleness``: log-normal sigma of the chip sizes: brittle rock breaks in a few
-      large chips (spiky forces, high kurtosis), ductile rock in a steady flow.
+      large chips (spiky forces, high kurtosis), ductile rock in a steady flow;
+    - ``torque_ratio``: the torque's fluctuation over the WOB's (1: both follow the
+      chips; above 1 for a balling material whose cuttings stick to and tear off the
+      bit face, which drags on the torque more than on the weight).
     """
     force_cv: float
     chip_mm: float
     brittleness: float
+    torque_ratio: float = 1.0
 
     def __post_init__(self) -> None:
         if not 0 <= self.force_cv < 1:
@@ -38,6 +42,8 @@ class Texture:
             raise ValueError("texture chip_mm must be within 0.05..100 mm")
         if not 0 <= self.brittleness <= 3:
             raise ValueError("texture brittleness must be within 0..3")
+        if not 0.1 <= self.torque_ratio <= 10:
+            raise ValueError("texture torque_ratio must be within 0.1..10")
 
 
 # Cutting textures of the library's materials (modelling assumptions, chosen from how
@@ -47,7 +53,7 @@ class Texture:
 # from such vibration signatures (95.6-99.5 %); the numbers are not measurements.
 TEXTURES = {
     "rubber": Texture(0.010, 15.0, 0.1),
-    "asphalt": Texture(0.045, 4.0, 0.7),
+    "asphalt": Texture(0.045, 4.0, 0.7, torque_ratio=2.5),     # balling (founder at 0.3 mm/rev)
     "soft_cement": Texture(0.035, 1.0, 0.3),
     "granular_cement": Texture(0.090, 5.0, 0.8),
     "shale": Texture(0.030, 10.0, 1.2),

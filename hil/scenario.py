@@ -132,8 +132,8 @@ _PROGRAM = {f.name: f.type for f in fields(Program)}
 _FAULT_KEYS = {"kind": str, "t": float, "duration": float, "sensor": str, "magnitude": float, "p": float,
                "delay_s": float, "ramp_s": float, "what": str}
 _LAYER_KEYS = {"name": str, "thickness_m": float, "ccs_pa": float, "mu": float, "founder_doc_m": float,
-               "force_cv": float, "chip_mm": float, "brittleness": float}
-_TEXTURE_KEYS = ("force_cv", "chip_mm", "brittleness")
+               "force_cv": float, "chip_mm": float, "brittleness": float, "torque_ratio": float}
+_TEXTURE_KEYS = ("force_cv", "chip_mm", "brittleness", "torque_ratio")
 
 
 def _check(where: str, key: str, value, typ) -> object:
