@@ -75,7 +75,9 @@ TX_DEFAULTS = {  # type: dict
     "orient_nsum": 8,             # 2 kHz samples per orientation update (1..16, power of 2)
     "sensor_radius_um": 0,        # accelerometer off the tool axis (centripetal compensation)
     "classifier": True,           # run the exported models when they fit this layout
-    "smooth_n": 3,                # formation: majority over the last n windows
+    "smooth_n": 1,                # formation: majority over the last n windows (1: each window's own;
+                                  # on the HIL campaigns n = 3 costs 0.5 s of latency and boundary
+                                  # accuracy and gains nothing: errors come in runs, not flickers)
     "dys_smooth_n": 1,            # dysfunction class: 1 = no smoothing (severities must not wait)
 }
 
