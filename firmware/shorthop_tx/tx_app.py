@@ -46,11 +46,11 @@ from tx_model import Model, Smoother
 try:
     import tx_model_formation as _PF  # type: ignore[import-not-found,unused-ignore]  # generated, optional
 except ImportError:
-    _PF = None
+    _PF = None  # type: ignore[assignment,unused-ignore]
 try:
     import tx_model_dysfunction as _PD  # type: ignore[import-not-found,unused-ignore]
 except ImportError:
-    _PD = None
+    _PD = None  # type: ignore[assignment,unused-ignore]
 
 try:
     from micropython import const

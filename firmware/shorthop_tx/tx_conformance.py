@@ -18,6 +18,7 @@ and ``DIGEST``.
 """
 import gc
 import array
+import binascii
 
 from tx_app import TxSub
 
@@ -105,7 +106,9 @@ def run(steps=3000, measure=True, emit=None):
             gc.enable()
         t_us += ticks_diff(t1, t0)
         t_n += 1
-        s = dac[0] + dac[1] + dac[2] + dac[3]
+        # each DAC sample weighted (1, 2, 4, 8): a symbol of the fs/4 carrier is +-(A, -A, -A, A),
+        # which a plain sum (or odd weights) would not see
+        s = dac[0] + 2 * dac[1] + 4 * dac[2] + 8 * dac[3]
         digest = (digest * 31 + s + used * 7 + tx.seq) & 0x3FFFFFF
         if w:
             f = tx.fe.sev
@@ -113,6 +116,8 @@ def run(steps=3000, measure=True, emit=None):
                                                      f[0], f[1], f[2], f[3])
             o = tx.orient
             line += " a %d %d %d" % (o.inc_cd, o.tf_cd, o.status)
+            # the package built at this window (classifier fields included)
+            line += " p " + binascii.hexlify(bytes(tx.pl_info)).decode()
         else:
             line = "%d %d %d %d %d %d" % (k, s, used, tx.windows, tx.sent, tx.seq)
         o = tx.orient
