@@ -216,8 +216,21 @@ def test_no_device_and_wrong_port(tmp_path, capsys):
     assert "no MicroPython raw REPL answered" in capsys.readouterr().err
 
 
-def test_hil_drives_the_flashed_board_with_the_cpython_digest(vboard, capsys):
-    repl, uart, flash_dir = vboard
+@pytest.fixture
+def fresh_vboard(tmp_path):
+    """A virtual board of its own: after a dozen soft reboots in one Node process the
+    WebAssembly interpreter has been seen to trap ("memory access out of bounds") in
+    the UART feed, so the HIL run does not inherit the other tests' reboots."""
+    log = tmp_path / "vboard-stderr.log"
+    with open(log, "w") as f:
+        proc, repl, uart = vboard_cmd.start(tmp_path / "vbflash", log=f)
+    yield repl, uart, tmp_path / "vbflash"
+    proc.terminate()
+    proc.wait(5)
+
+
+def test_hil_drives_the_flashed_board_with_the_cpython_digest(fresh_vboard, capsys):
+    repl, uart, flash_dir = fresh_vboard
     assert cli(["flash", "rig_controller", "--port", repl]) == 0      # (re)boots main.py
     capsys.readouterr()
     rc = cli(["hil", "run", str(SHORT), "--firmware", "micropython", "--port", uart, "--json", "--no-progress"])

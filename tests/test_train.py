@@ -345,7 +345,8 @@ def test_each_model_trains_and_reports(ds_dir, capsys, model):
 
 
 def test_json_report_keys_and_quality(ds_dir, capsys):
-    code, r, err = train_json(capsys, ds_dir, "--cv", "3", "--smooth", "3")
+    # the forest this quality bound was set with (the default is smaller, for the bit's memory)
+    code, r, err = train_json(capsys, ds_dir, "--cv", "3", "--smooth", "3", "--trees", "100", "--depth", "12")
     assert code == 0, err
     f = r["formation"]
     for k in ("accuracy", "macro_f1", "per_class_recall", "support", "confusion", "boundary_accuracy",
