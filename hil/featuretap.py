@@ -25,8 +25,6 @@ from .fwimport import module
 FE = module("tx_pipeline", "shorthop_tx")
 SENS = module("tx_sensors", "shorthop_tx")
 
-DECIMATION = 2            # the conditioner's 2 kHz -> 1 kHz
-
 
 class FeatureTap:
     def __init__(self, dh: DownholeConfig, plant_set: str, seed: int, tx_config: dict | None = None):
@@ -37,15 +35,12 @@ class FeatureTap:
         if len(set(self.names)) != len(self.names):
             dup = sorted({n for n in self.names if self.names.count(n) > 1})
             raise ValueError(f"the front end's feature names repeat ({', '.join(dup)}): choose other slots")
-        self.window_samples = self.fe.cond.n * DECIMATION     # raw 2 kHz samples per window
         self.rows: list[list[int]] = []
         self.end_sample: list[int] = []
         self.end_labels: list[tuple] = []
-        # per raw sample: layer index (-1 above rock) and depth; per block, appended
+        # per raw sample: layer index (-1 above rock) and time; per block, appended
         self._layer: list[np.ndarray] = []
         self._t: list[np.ndarray] = []
-        self._depth: list[float] = []
-        self._depth_idx: list[int] = []
         self.n = 0
         self.formations: dict[int, str] = {-1: "above_rock"}
 
@@ -65,8 +60,6 @@ class FeatureTap:
         self.formations[layer] = lab["formation"]
         self._layer.append(np.full(n, layer, dtype=np.int16))
         self._t.append(self.sensors.times)
-        self._depth.append(float(plant.depth_in_rock))
-        self._depth_idx.append(self.n + n - 1)
         truth = (lab["dysfunction"], int(lab["stick_slip"]), int(lab["whirl"]), int(lab["bounce"]),
                  bool(lab["drilling"]), float(plant.depth_in_rock))
         fe = self.fe

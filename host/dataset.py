@@ -37,7 +37,6 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
-import math
 import os
 import sys
 import time
@@ -189,7 +188,7 @@ def run_one(spec: RunSpec | dict) -> dict:
         spec = RunSpec(**spec)
     from rigloop_hil import runner as R
     from rigloop_hil import scenario as S
-    from rigloop_hil.downhole import Dysfunction, DownholeConfig, DownholeParams, lab_downhole
+    from rigloop_hil.downhole import Dysfunction, DownholeConfig, lab_downhole
     from rigloop_hil.featuretap import FeatureTap
     from rigloop_hil.rock import LIBRARY, Layer, RockColumn
     layers = [Layer(m, th, *LIBRARY[m], founder_doc_m=0.3e-3 if m == "asphalt" else None) for m, th in spec.layers]
@@ -204,7 +203,6 @@ def run_one(spec: RunSpec | dict) -> dict:
     noise = tuple(x * spec.noise_scale for x in lab_downhole().noise)
     ev = [Dysfunction(d["kind"], d["t"], d["until"], d["severity"]) for d in spec.dysfunctions]
     dh = DownholeConfig(overrides={"noise": noise}, events=ev, log=False)
-    assert isinstance(dh.params("lab"), DownholeParams)
     run = R.Run(sc, R.Options(progress=False))
     tap = FeatureTap(dh, "lab", spec.seed, TX_CONFIG)
     run.down = tap

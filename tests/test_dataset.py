@@ -13,7 +13,7 @@ import pytest
 from rigloop import dataset as D
 from rigloop.cli import main as cli
 from rigloop_hil.fwimport import module
-from rigloop_hil.rock import LIBRARY, TEXTURES, Layer, RockColumn
+from rigloop_hil.rock import TEXTURES
 
 TF = module("tx_features", "shorthop_tx")
 FE = module("tx_pipeline", "shorthop_tx")
