@@ -852,12 +852,11 @@ def export_parity(est, feat: dict, path: Path, X_test: np.ndarray, classes) -> d
         tt = tree_tables(est, feat["index"])
         thr_i = np.asarray(mod.THR, dtype=np.int64)
         thr_f = np.asarray(tt["thr_float"], dtype=np.float64)
-        fails = 0
-        for dx in (0, 1):
-            x = thr_i + dx
-            runtime_left = x <= thr_i                               # tx_model.Model.node_left
-            sklearn_left = x.astype(np.float32).astype(np.float64) <= thr_f
-            fails += int(np.count_nonzero(runtime_left != sklearn_left))
+        # the runtime sends x left iff x <= T (tx_model.Model.node_left): so scikit-learn
+        # must send T left and T + 1 right, at every node
+        def sk_left(x):
+            return x.astype(np.float32).astype(np.float64) <= thr_f
+        fails = int(np.count_nonzero(~sk_left(thr_i)) + np.count_nonzero(sk_left(thr_i + 1)))
         out.update(threshold_probes=int(2 * len(thr_i)), probe_failures=fails)
         ok = ok and fails == 0 and agree == 1.0
     out["ok"] = bool(ok)
