@@ -34,3 +34,4 @@ bench: setup
 	$(PY) tests/benchmarks/bench_orient.py
 	$(PY) tests/benchmarks/bench_model.py
 	$(PY) tests/benchmarks/bench_dataset.py
+	$(PY) tests/benchmarks/bench_analyze.py
