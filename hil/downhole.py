@@ -561,11 +561,12 @@ class DownholeSensors:
         mx, my = -mk * lat["ry"], mk * lat["rx"]
         axial = wob - p.below_mass_kg * self.g_h[2] + p.below_mass_kg * az
         torque = tob + p.below_inertia * al
-        u = self._texture(plant, wb)
-        if u is not None:
-            cv = p.texture_gain * self._tex_cv
+        tex = self._texture(plant, wb)
+        if tex is not None:
+            u, layer_tex = tex
+            cv = p.texture_gain * layer_tex.force_cv
             dw = cv * wob * u
-            dtq = cv * self._tex_tq * tob * u
+            dtq = cv * layer_tex.torque_ratio * tob * u
             axial = axial + dw
             torque = torque + dtq
             fz = fz + dw / p.texture_mass_kg
@@ -594,9 +595,9 @@ class DownholeSensors:
         self._label(plant, t1, wob, wb, wtd, lat["s"])
         return counts
 
-    def _texture(self, plant, wb: np.ndarray) -> np.ndarray | None:
-        """Unit-variance cutting-force fluctuation of the block's samples (None when the
-        bit does not cut: above the rock or not turning).
+    def _texture(self, plant, wb: np.ndarray):
+        """(unit-variance cutting-force fluctuation of the block's samples, the layer's
+        rock.Texture), or None when the bit does not cut (above the rock or not turning).
 
         Shot noise of chip events (rock.Texture): per sample a Poisson number of chips
         at the rate blades * v / chip (v = |omega| * 2/3 * bit radius, the block's mean),
@@ -613,8 +614,6 @@ class DownholeSensors:
             self._tex_y = None
             return None
         tex = plant.col.layers[plant.layer].cutting_texture()
-        self._tex_cv = tex.force_cv
-        self._tex_tq = tex.torque_ratio
         v = w * plant.p.bit_radius_m * 2.0 / 3.0
         lam = tex.chip_mm * 1e-3
         per_sample = self.blades * v / lam / p.fs_hz
@@ -630,7 +629,7 @@ class DownholeSensors:
         y0 = mean_y if self._tex_y is None else self._tex_y
         y, zf = lfilter([1.0], [1.0, -a], x, zi=[a * y0])
         self._tex_y = float(y[-1])
-        return (y - mean_y) / math.sqrt(var_x / (1.0 - a * a))
+        return (y - mean_y) / math.sqrt(var_x / (1.0 - a * a)), tex
 
     def to_counts(self, phys: np.ndarray) -> np.ndarray:
         """Engineering values (n, 13) -> int16 counts: scale error, bias, white noise,

@@ -105,18 +105,29 @@ def render_layout() -> str:
 
 
 # ---------------------------------------------------------------- campaigns
-def _rop_estimate(material: str, wob_n: float, rpm: float, rop_limit: float) -> float:
-    """Steady ROP (m/s) of the lab bit in ``material`` at this WOB and RPM (bitrock)."""
+ROP_LIMIT = 0.005          # m/s, the campaigns' ROP limit set point
+ROP_FLOOR = 0.2e-3         # m/s: hard rock at low WOB barely cuts; its layers are made thin
+
+
+def _rop_estimate(material: str, wob_n: float, rpm: float) -> float:
+    """Steady ROP (m/s) of the lab bit in ``material`` at this WOB and RPM (bitrock),
+    capped by the ROP limit and floored at ROP_FLOOR."""
     from rigloop_hil import bitrock, params
     from rigloop_hil.rock import LIBRARY
     ccs, _mu = LIBRARY[material]
     p = params.lab()
     founder = 0.3e-3 if material == "asphalt" else None
     d, _ = bitrock.depth_of_cut(wob_n, ccs, p, founder, 0.0)
-    return min(rop_limit, d * rpm / 60.0)
+    return max(min(ROP_LIMIT, d * rpm / 60.0), ROP_FLOOR)
 
 
-def _random_column(rng: np.random.Generator, n_layers: int, wob_n: float, rpm: float, rop_limit: float,
+def _duration(layers: list, wob_n: float, rpm: float, max_run_s: float) -> float:
+    """Run length (s): spud-in plus the column's estimated drilling time with 10 % spare."""
+    drill_s = sum(th / _rop_estimate(m, wob_n, rpm) for m, th in layers)
+    return float(min(max_run_s, 4.0 + drill_s * 1.1))
+
+
+def _random_column(rng: np.random.Generator, n_layers: int, wob_n: float, rpm: float,
                    min_s: float, max_s: float) -> list:
     """Layers of random materials (no two neighbours alike), each thick enough to be
     drilled for ``min_s``..``max_s`` seconds at the run's set points."""
@@ -125,8 +136,7 @@ def _random_column(rng: np.random.Generator, n_layers: int, wob_n: float, rpm: f
         m = prev
         while m == prev:
             m = MATERIALS[int(rng.integers(len(MATERIALS)))]
-        rop = max(_rop_estimate(m, wob_n, rpm, rop_limit), 0.2e-3)   # hard rock at low WOB: a thin layer
-        out.append((m, round(float(rop * rng.uniform(min_s, max_s)), 5)))
+        out.append((m, round(float(_rop_estimate(m, wob_n, rpm) * rng.uniform(min_s, max_s)), 5)))
         prev = m
     return out
 
@@ -137,9 +147,8 @@ def _runs(rng: np.random.Generator, n: int, split: str, run0: int, seed0: int, p
     for i in range(n):
         wob = float(rng.uniform(150.0, 280.0))
         rpm = float(rng.uniform(350.0, 900.0))
-        layers = _random_column(rng, int(rng.integers(4, 7)), wob, rpm, 0.005, 6.0, 12.0)
-        drill_s = sum(th / max(_rop_estimate(m, wob, rpm, 0.005), 0.2e-3) for m, th in layers)
-        dur = float(min(max_run_s, 4.0 + drill_s * 1.1))
+        layers = _random_column(rng, int(rng.integers(4, 7)), wob, rpm, 6.0, 12.0)
+        dur = _duration(layers, wob, rpm, max_run_s)
         changes = []
         if rng.random() < 0.5:        # one set-point change mid-run
             changes.append({"t": round(float(rng.uniform(0.3, 0.7) * dur), 2),
@@ -175,8 +184,7 @@ def default_campaign(n_train: int = 160, n_test: int = 20, seed: int = 2026, max
     th = test[0]
     th.column = "thesis"
     th.layers = [(lay.name, round(lay.thickness_m / 4, 5)) for lay in thesis_sample().layers]
-    drill_s = sum(t / max(_rop_estimate(m, th.wob_n, th.rpm, 0.005), 0.2e-3) for m, t in th.layers)
-    th.duration_s = round(min(max_run_s, 4.0 + drill_s * 1.1), 1)
+    th.duration_s = round(_duration(th.layers, th.wob_n, th.rpm, max_run_s), 1)
     return train + test
 
 
@@ -196,7 +204,7 @@ def run_one(spec: RunSpec | dict) -> dict:
     sc.rock = RockColumn(layers)
     sc.program.wob_n = spec.wob_n
     sc.program.rpm = spec.rpm
-    sc.program.rop_limit_m_s = 0.005
+    sc.program.rop_limit_m_s = ROP_LIMIT
     sc.program.target_depth_m = round(sc.rock.total_m - 0.0005, 5)
     sc.program.changes = [dict(c) for c in spec.changes]
     sc.stop_on_done = True

@@ -37,6 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import paths
 from . import train_metrics as TM
 
 WINDOW_S = 0.512
@@ -45,16 +46,11 @@ N_JOBS = 2                     # the machine's cores; never more
 # forest size (--trees, --depth): the exported tables must fit the bit's memory
 FOREST = {"n_estimators": 40, "max_depth": 10}
 
-# ---- firmware feature names (firmware/shorthop_tx/tx_features.py, tx_sensors.py; a
-# test checks these copies against the firmware)
-DRILL_NAMES = ("wob_mean", "wob_min", "wob_min_ratio", "wob_low_frac", "torque_mean", "rpm_mean",
-               "rpm_min", "rpm_max", "ssi", "lat_rms", "lat_peak", "ax_rms", "whirl_frac",
-               "whirl_freq", "sev_stickslip", "sev_whirl", "sev_bounce", "sev_shock", "status",
-               "sat_mask", "sat_count", "window", "wob_cv", "torque_cv", "bit_mu", "ax_fmean", "ax_fperrev")
-STAT_NAMES = ("mean", "rms", "max", "min", "std", "var", "skew", "kurt", "mad", "iqr", "energy",
-              "entropy", "domf", "peakp")
-SLOT_NAMES = ("acc_x", "acc_y", "acc_z", "gyro_x", "gyro_y", "gyro_z", "mag_x", "mag_y", "mag_z",
-              "wob", "torque", "bend_x", "bend_y", "latmag")   # latmag: the 'lat' slot
+# ---- firmware feature names, from the firmware itself (tx_features, tx_sensors)
+_TF = paths.firmware_module("tx_features", "shorthop_tx")
+DRILL_NAMES = tuple(_TF.DRILL_NAMES)
+STAT_NAMES = tuple(_TF.STAT_NAMES)
+SLOT_NAMES = tuple(c[0] for c in paths.firmware_module("tx_sensors", "shorthop_tx").CHANNELS) + ("latmag",)
 # never features: counters and status words (bookkeeping, not physics)
 BOOKKEEPING = ("window", "status", "sat_mask", "sat_count")
 # the firmware's own rule-based severity outputs: not for the formation task; optional

@@ -10,6 +10,7 @@ firmware/shorthop_tx/tx_model_formation.py and tx_model_dysfunction.py, written 
 """
 from __future__ import annotations
 
+import array
 import types
 
 import numpy as np
@@ -48,7 +49,7 @@ def _drive(tx, seconds, rng, wob=6000, rpm_counts=9800):
     """Feed the sub synthetic drilling samples; returns the ShInfo payloads it built."""
     infos = []
     S = module("tx_sensors", "shorthop_tx")
-    dac = __import__("array").array("h", [0] * 4)
+    dac = array.array("h", [0] * 4)
     for n in range(int(seconds * 2000)):
         row = [int(x) for x in rng.normal(0, 200, 13)]
         row[S.ACC_Z] -= 512          # gravity (1 g = 512 counts at +-64 g)

@@ -242,7 +242,6 @@ def test_firmware_feature_names_match():
     import tx_features as TF
     import tx_pipeline as TP
     import tx_sensors as S
-    assert T.DRILL_NAMES == TF.DRILL_NAMES and T.STAT_NAMES == TF.STAT_NAMES
     assert set(T.SLOT_NAMES) >= {c[0] for c in S.CHANNELS}
     for n in T.BOOKKEEPING + T.SEV_FEATURES + T.DYNAMIC_DRILL:
         assert n in TF.DRILL_NAMES
