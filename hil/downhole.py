@@ -231,6 +231,8 @@ class DownholeConfig:
     events: list = field(default_factory=list)
     log: bool = True
     plan: dict | None = None            # a [downhole.plan] table: the hole follows a drill plan
+    chain: bool = True                  # false: the sensors and truth labels only (no transmitter,
+                                        # channel, receiver or uplink) - for runs that only need the truth
 
     def params(self, plant_set: str) -> DownholeParams:
         name = self.set or plant_set
@@ -253,6 +255,8 @@ def parse_downhole(table: dict, where: str = "[downhole]") -> DownholeConfig:
         enabled = true              # default true when the table is there
         set = "lab"                 # lab | field; default: the scenario's plant_set
         log = true                  # write downhole.npy/csv with the run's outputs
+        chain = true                # false: sensors and truth labels only (no short hop,
+                                    # receiver or uplink): dysfunction time of surface-only runs
         hole_diameter_m = 0.030     # any DownholeParams field by name
         noise = [0.1, ...]          # 13 numbers for per-channel tuples
 
@@ -270,7 +274,7 @@ def parse_downhole(table: dict, where: str = "[downhole]") -> DownholeConfig:
     known = {f.name: f for f in fields(DownholeParams)}
     known.pop("name")
     for k, v in table.items():
-        if k == "enabled" or k == "log":
+        if k == "enabled" or k == "log" or k == "chain":
             if not isinstance(v, bool):
                 raise ValueError(f"{where}: key '{k}' must be true or false, got {v!r}")
             setattr(cfg, k, v)
@@ -307,7 +311,7 @@ def parse_downhole(table: dict, where: str = "[downhole]") -> DownholeConfig:
                     raise ValueError(f"{where}: key '{k}' = {v} must be {'>=' if lo_ok else '>'} 0")
                 cfg.overrides[k] = float(v)
         else:
-            raise ValueError(f"{where}: unknown key '{k}' (allowed: enabled, set, log, dysfunction, plan, "
+            raise ValueError(f"{where}: unknown key '{k}' (allowed: enabled, set, log, chain, dysfunction, plan, "
                              f"or a DownholeParams field: {', '.join(sorted(known))})")
     for k in ("whirl_mild", "whirl_severe", "shock_s0"):
         if k in cfg.overrides and not cfg.overrides[k] <= 1.0:

@@ -132,6 +132,7 @@ class DownLink:
     def __init__(self, dh: DownholeConfig, sh: ShortHopConfig, mwd: MwdParams, plant_set: str, seed: int,
                  field_rig: bool = False, duration_s: float = 60.0):
         self.params = dh.params(plant_set)
+        self.chain = dh.chain           # False: sensors and truth only
         self.sensors = DownholeSensors(self.params, seed + 101, dh.events)
         self.plan_att = None            # (update_hz, inclination (n,), azimuth (n,)) of a drill plan
         if dh.plan is not None:
@@ -195,6 +196,8 @@ class DownLink:
         if self.log is not None and n:
             self.log.add(self.sensors.times, counts, self.sensors.labels)
         self._truth(t_end)
+        if not self.chain:
+            return
         tx, dac, tmp = self.tx, self.dac, self.tmp
         nd = n * DAC_PER_SAMPLE
         if nd > len(dac):
@@ -314,6 +317,8 @@ class DownLink:
 
     # ------------------------------------------------------------ results
     def summary(self) -> dict:
+        if not self.chain:
+            return {"chain": False, "why": "[downhole] chain = false: sensors and truth labels only"}
         rx, tx, d = self.rx, self.tx, self.rx.dem
         lat = sorted(x["latency_s"] for x in self.latencies)
         missed = list(self.missed) + [{"kind": k, "t_s": round(p[0], 3), "present": p[1],

@@ -58,6 +58,127 @@ def lab_rig() -> dict:
         "defaults": {"wob_sp_n": 150.0, "rpm_sp": 600.0, "rop_limit_m_s": 0.003,
                      "torque_limit_nm": 2.5, "wob_limit_n": 300.0, "target_depth_m": 0.02},
         "filters": {"hook_tau_s": 0.05, "vel_tau_s": 0.1},
+        "autodrill": lab_autodrill(),
+    }
+
+
+def lab_autodrill() -> dict:
+    """The MSE auto-driller of the lab rig (firmware/rig_controller/rc_autodrill.py).
+
+    Envelope: WOB 40-280 N in 20 N steps, 300-1200 rpm in 100 rpm steps, 4 s per
+    step (2 s settling, 2 s measured).  The formation table gives each lithology
+    its starting point and ceilings (aggressive in the soft and medium rocks,
+    conservative in the hard ones); the mitigation table is the industry's
+    (thesis 4.1.5, domain notes): stick-slip raise RPM / lower WOB, whirl raise
+    WOB / lower RPM, bit bounce lower WOB and RPM, torque near the limit lower WOB.
+    Changes per severity level (mild 1x, severe 2x)."""
+    return {
+        "mode": "off", "use_downhole": True, "bit_diameter_m": 1.125 * 0.0254,
+        "wob_min_n": 40.0, "wob_max_n": 280.0, "wob_step_n": 20.0,
+        "rpm_min": 300.0, "rpm_max": 1200.0, "rpm_step": 100.0,
+        "settle_s": 2, "dwell_s": 4, "max_steps": 12,
+        "mse_tol": 0.03, "founder_ratio": 0.35, "torque_near": 0.92,
+        "ci_k": 3.0, "hold_n": 8, "out_n": 2, "band_min": 0.15,
+        "stale_s": 10, "form_confirm_s": 2, "min_conf": 0.5, "rop_min_m_s": 2e-5,
+        "formations": {
+            "soft_cement": {"wob_start_n": 240.0, "rpm_start": 1100.0},
+            "sandstone": {"wob_start_n": 260.0, "rpm_start": 1100.0},
+            "granular_cement": {"wob_start_n": 240.0, "rpm_start": 1100.0},
+            "limestone_tiles": {"wob_start_n": 260.0, "rpm_start": 1100.0},
+            "asphalt": {"wob_start_n": 120.0, "rpm_start": 1100.0},
+            "rubber": {"wob_start_n": 120.0, "rpm_start": 1000.0},
+            "shale": {"wob_start_n": 240.0, "rpm_start": 1000.0},
+            "porcelain": {"wob_start_n": 260.0, "rpm_start": 600.0, "rpm_max": 600.0},
+            "granite": {"wob_start_n": 260.0, "rpm_start": 600.0, "rpm_max": 600.0},
+        },
+        "mitigation": {"stick_slip": {"wob_n": -20.0, "rpm": 100.0}, "whirl": {"wob_n": 20.0, "rpm": -100.0},
+                       "bounce": {"wob_n": -20.0, "rpm": -100.0}, "torque": {"wob_n": -20.0, "rpm": 0.0}},
+    }
+
+
+AUTODRILL_MODES = {"off": 0, "advisory": 1, "autonomous": 2}
+MITIGATION_ROWS = ("stick_slip", "whirl", "bounce", "torque")
+
+
+def formation_classes() -> tuple:
+    """The near-bit formation classifier's class names, in the order of its ids
+    (``CLASSES`` of firmware/shorthop_tx/tx_model_formation.py): the ids that
+    DownholeResult carries and the formation table is indexed by."""
+    from . import paths
+    import ast
+    src = (paths.firmware_root() / "shorthop_tx" / "tx_model_formation.py").read_text()
+    for node in ast.parse(src).body:
+        if isinstance(node, ast.Assign) and getattr(node.targets[0], "id", "") == "CLASSES":
+            return tuple(ast.literal_eval(node.value))
+    raise ValueError("tx_model_formation.py has no CLASSES: export the classifier first (rigloop train --export)")
+
+
+def autodrill_to_firmware(a: dict, limits: dict, dt: float) -> dict:
+    """The auto-driller's engineering section -> firmware integers (see
+    rc_autodrill's docstring for the MSE constants).  Raises ValueError naming the
+    key for an envelope that is inverted or outside the rig's limits."""
+    import math
+    if a["mode"] not in AUTODRILL_MODES:
+        raise ValueError(f"autodrill.mode = {a['mode']!r}; choose one of {', '.join(AUTODRILL_MODES)}")
+    for lo, hi, st, lim, what in (("wob_min_n", "wob_max_n", "wob_step_n", limits["wob_max_n"], "WOB"),
+                                   ("rpm_min", "rpm_max", "rpm_step", limits["rpm_max"], "RPM")):
+        if not (0 < a[lo] < a[hi] <= lim):
+            raise ValueError(f"autodrill.{lo}/{hi} = {a[lo]}/{a[hi]}: the {what} envelope must satisfy "
+                             f"0 < min < max <= the rig's limit {lim}")
+        if not (0 < a[st] <= a[hi] - a[lo]):
+            raise ValueError(f"autodrill.{st} = {a[st]} must be > 0 and at most max - min")
+    if not (1 <= a["settle_s"] < a["dwell_s"] <= 120):
+        raise ValueError("autodrill: need 1 <= settle_s < dwell_s <= 120")
+    if not (3 <= a["hold_n"] <= 16):
+        raise ValueError("autodrill.hold_n must be within 3..16")
+    d = float(a["bit_diameter_m"])
+    if not d > 0:
+        raise ValueError("autodrill.bit_diameter_m must be > 0")
+    area = math.pi * d * d / 4
+    k1 = gain_from_float(1.0 / (10 * area * 1000))
+    c2 = 2 * math.pi / (60 * area)
+    tq_max = _i(limits["torque_trip_nm"] * 100 * 1.5)          # torque clamp, 0.01 N·m
+    p = 0
+    while p < 28 and tq_max * 2 ** (p + 1) <= 2 ** 29:
+        p += 1
+    g = 0
+    while g < 30 and tq_max * c2 * 2 ** (g + 1) < 2 ** 28:
+        g += 1
+    k2 = gain_from_float(c2 * 2 ** g / 2 ** p)
+    classes = formation_classes()
+    rows = [[] for _ in classes]
+    for name, r in a["formations"].items():
+        if name not in classes:
+            raise ValueError(f"autodrill.formations: {name!r} is not a class of the formation classifier "
+                             f"({', '.join(classes)})")
+        w0 = r.get("wob_start_n", 0.0)
+        r0 = r.get("rpm_start", 0.0)
+        w1 = r.get("wob_max_n", a["wob_max_n"])
+        r1 = r.get("rpm_max", a["rpm_max"])
+        for v, lo, hi, key in ((w0, a["wob_min_n"], w1, "wob_start_n"), (r0, a["rpm_min"], r1, "rpm_start"),
+                               (w1, a["wob_min_n"], a["wob_max_n"], "wob_max_n"),
+                               (r1, a["rpm_min"], a["rpm_max"], "rpm_max")):
+            if v and not (lo <= v <= hi):
+                raise ValueError(f"autodrill.formations.{name}.{key} = {v} outside the envelope {lo}..{hi}")
+        rows[classes.index(name)] = [_i(w0 * 10), _i(r0 * 10), _i(w1 * 10), _i(r1 * 10)]
+    mit = []
+    for k in MITIGATION_ROWS:
+        m = a["mitigation"].get(k, {"wob_n": 0.0, "rpm": 0.0})
+        mit.append([_i(m.get("wob_n", 0.0) * 10), _i(m.get("rpm", 0.0) * 10)])
+    q8 = lambda x: _i(x * 256)  # noqa: E731
+    return {
+        "mode": AUTODRILL_MODES[a["mode"]], "use_downhole": 1 if a["use_downhole"] else 0,
+        "wob_min_dn": _i(a["wob_min_n"] * 10), "wob_max_dn": _i(a["wob_max_n"] * 10),
+        "wob_step_dn": _i(a["wob_step_n"] * 10), "rpm_min_drpm": _i(a["rpm_min"] * 10),
+        "rpm_max_drpm": _i(a["rpm_max"] * 10), "rpm_step_drpm": _i(a["rpm_step"] * 10),
+        "settle_s": int(a["settle_s"]), "dwell_s": int(a["dwell_s"]), "max_steps": int(a["max_steps"]),
+        "tol_q8": q8(a["mse_tol"]), "founder_q8": q8(a["founder_ratio"]), "torque_near_q8": q8(a["torque_near"]),
+        "ci_k_q8": q8(a["ci_k"]), "hold_n": int(a["hold_n"]), "out_n": int(a["out_n"]),
+        "band_min_q8": q8(a["band_min"]), "stale_s": int(a["stale_s"]),
+        "form_confirm_s": int(a["form_confirm_s"]), "min_conf": _i(a["min_conf"] * 15),
+        "rop_min_umps": max(1, _i(a["rop_min_m_s"] * 1e6)),
+        "mse": {"k1": list(k1), "k2": list(k2), "g": g, "t_max_cnm": tq_max, "t_shift": p},
+        "formations": rows, "mitigation": mit,
     }
 
 
@@ -83,6 +204,14 @@ def field_rig() -> dict:
     e["rpm_pid"] = {"kp": 0.5 / 16384 * 10 * 10, "ki": 1.6 / 16384 * 10 * 10, "ff": 1.0 / 220.0}
     e["defaults"] = {"wob_sp_n": 80e3, "rpm_sp": 120.0, "rop_limit_m_s": 0.01,
                      "torque_limit_nm": 30e3, "wob_limit_n": 200e3, "target_depth_m": 1.0}
+    ad = e["autodrill"]
+    ad.update({"bit_diameter_m": 8.5 * 0.0254, "wob_min_n": 20e3, "wob_max_n": 180e3, "wob_step_n": 10e3,
+               "rpm_min": 60.0, "rpm_max": 180.0, "rpm_step": 10.0, "settle_s": 10, "dwell_s": 20,
+               "rop_min_m_s": 2e-4})
+    for r in ad["formations"].values():
+        r.clear()
+    ad["mitigation"] = {"stick_slip": {"wob_n": -10e3, "rpm": 10.0}, "whirl": {"wob_n": 10e3, "rpm": -10.0},
+                        "bounce": {"wob_n": -10e3, "rpm": -10.0}, "torque": {"wob_n": -10e3, "rpm": 0.0}}
     return e
 
 
@@ -209,6 +338,7 @@ def to_firmware(eng: dict) -> dict:
         },
         "filters": {"hook_alpha_q14": _alpha_q14(e["filters"]["hook_tau_s"], dt),
                     "vel_alpha_q14": _alpha_q14(e["filters"]["vel_tau_s"], dt)},
+        "autodrill": autodrill_to_firmware(e["autodrill"], L, dt),
     }
     return cfg
 

@@ -125,6 +125,43 @@ IDENT_DURATION = const(1048)  # bits 24+16, unsigned, scale 0.01 s
 IDENT_PARAM = const(552)  # bits 40+8, unsigned, scale 1
 IDENT_KP = const(1072)  # bits 48+16, unsigned, scale 3.90625e-08 m/s/N
 
+# AutoDrillCmd (HMI -> CTRL)
+ID_AUTO_DRILL_CMD = const(0x307)
+DLC_AUTO_DRILL_CMD = const(1)
+AD_MODE_CMD = const(128)  # bits 0+2, unsigned, scale 1
+AD_MODE_CMD_OFF = const(0)
+AD_MODE_CMD_ADVISORY = const(1)
+AD_MODE_CMD_AUTONOMOUS = const(2)
+AD_USE_DOWNHOLE = const(66)  # bits 2+1, unsigned, scale 1
+AD_RESTART = const(67)  # bits 3+1, unsigned, scale 1
+
+# AutoDrillWobEnv (HMI -> CTRL)
+ID_AUTO_DRILL_WOB_ENV = const(0x308)
+DLC_AUTO_DRILL_WOB_ENV = const(8)
+ENV_WOB_MIN = const(1536)  # bits 0+24, unsigned, scale 0.1 N
+ENV_WOB_MAX = const(1560)  # bits 24+24, unsigned, scale 0.1 N
+ENV_WOB_STEP = const(1072)  # bits 48+16, unsigned, scale 0.1 N
+
+# AutoDrillRpmEnv (HMI -> CTRL)
+ID_AUTO_DRILL_RPM_ENV = const(0x309)
+DLC_AUTO_DRILL_RPM_ENV = const(8)
+ENV_RPM_MIN = const(1024)  # bits 0+16, unsigned, scale 0.1 rpm
+ENV_RPM_MAX = const(1040)  # bits 16+16, unsigned, scale 0.1 rpm
+ENV_RPM_STEP = const(1056)  # bits 32+16, unsigned, scale 0.1 rpm
+ENV_DWELL = const(560)  # bits 48+8, unsigned, scale 1 s
+ENV_MAX_STEPS = const(568)  # bits 56+8, unsigned, scale 1
+
+# DownholeResult (SURFACE -> CTRL)
+ID_DOWNHOLE_RESULT = const(0x30A)
+DLC_DOWNHOLE_RESULT = const(3)
+DH_FORMATION = const(256)  # bits 0+4, unsigned, scale 1
+DH_FORMATION_CONF = const(260)  # bits 4+4, unsigned, scale 0.0666667
+DH_SEV_STICK_SLIP = const(136)  # bits 8+2, unsigned, scale 1
+DH_SEV_WHIRL = const(138)  # bits 10+2, unsigned, scale 1
+DH_SEV_BOUNCE = const(140)  # bits 12+2, unsigned, scale 1
+DH_SEV_SHOCK = const(142)  # bits 14+2, unsigned, scale 1
+DH_SEQ = const(528)  # bits 16+8, unsigned, scale 1
+
 # CtrlStatus (CTRL -> HMI)
 ID_CTRL_STATUS = const(0x400)
 DLC_CTRL_STATUS = const(8)
@@ -203,6 +240,57 @@ IDENT_U = const(3584)  # bits 0+24, signed, scale 1e-06 m/s
 IDENT_Y = const(3608)  # bits 24+24, signed, scale 0.1 N
 IDENT_STEP = const(1072)  # bits 48+16, unsigned, scale 1
 
+# AutoDrillStatus (CTRL -> HMI)
+ID_AUTO_DRILL_STATUS = const(0x406)
+DLC_AUTO_DRILL_STATUS = const(8)
+AD_MODE = const(128)  # bits 0+2, unsigned, scale 1
+AD_MODE_OFF = const(0)
+AD_MODE_ADVISORY = const(1)
+AD_MODE_AUTONOMOUS = const(2)
+AD_PHASE = const(258)  # bits 2+4, unsigned, scale 1
+AD_PHASE_IDLE = const(0)
+AD_PHASE_SETTLE = const(1)
+AD_PHASE_SEARCH_WOB = const(2)
+AD_PHASE_SEARCH_RPM = const(3)
+AD_PHASE_HOLD = const(4)
+AD_PHASE_MITIGATE = const(5)
+AD_REASON = const(262)  # bits 6+4, unsigned, scale 1
+AD_REASON_NONE = const(0)
+AD_REASON_START = const(1)
+AD_REASON_MSE_CHANGE = const(2)
+AD_REASON_FORMATION = const(3)
+AD_REASON_DYSFUNCTION = const(4)
+AD_REASON_TORQUE = const(5)
+AD_REASON_FOUNDER = const(6)
+AD_REASON_ENVELOPE = const(7)
+AD_REASON_DRILLER = const(8)
+AD_REASON_DOWNHOLE_STALE = const(9)
+AD_REASON_RESTART = const(10)
+AD_REASON_MAX_STEPS = const(11)
+AD_DOWNHOLE = const(138)  # bits 10+2, unsigned, scale 1
+AD_DOWNHOLE_NOT_USED = const(0)
+AD_DOWNHOLE_FRESH = const(1)
+AD_DOWNHOLE_STALE = const(2)
+AD_STEPS = const(524)  # bits 12+8, unsigned, scale 1
+REC_WOB = const(1556)  # bits 20+24, unsigned, scale 0.1 N
+REC_RPM = const(1068)  # bits 44+16, unsigned, scale 0.1 rpm
+
+# AutoDrillMse (CTRL -> HMI)
+ID_AUTO_DRILL_MSE = const(0x407)
+DLC_AUTO_DRILL_MSE = const(8)
+AD_MSE = const(1536)  # bits 0+24, unsigned, scale 1000 Pa
+AD_MSE_PRED = const(1560)  # bits 24+24, unsigned, scale 1000 Pa
+AD_MSE_BAND = const(1072)  # bits 48+16, unsigned, scale 10000 Pa
+
+# AutoDrillInfo (CTRL -> HMI)
+ID_AUTO_DRILL_INFO = const(0x408)
+DLC_AUTO_DRILL_INFO = const(8)
+AD_FOUNDER_WOB = const(1536)  # bits 0+24, unsigned, scale 0.1 N
+AD_FORMATION = const(280)  # bits 24+4, unsigned, scale 1
+AD_MITIGATING = const(284)  # bits 28+4, unsigned, scale 1
+AD_SEARCHES = const(1056)  # bits 32+16, unsigned, scale 1
+AD_RESTARTS = const(1072)  # bits 48+16, unsigned, scale 1
+
 # HilSync (HIL -> CTRL)
 ID_HIL_SYNC = const(0x700)
 DLC_HIL_SYNC = const(4)
@@ -216,4 +304,4 @@ DONE_STEP = const(1024)  # bits 0+16, unsigned, scale 1
 DONE_FRAMES = const(528)  # bits 16+8, unsigned, scale 1
 
 # id -> expected data length, for rejecting frames of the wrong size
-DLC = {ID_HOOK_LOAD: DLC_HOOK_LOAD, ID_BLOCK_POSITION: DLC_BLOCK_POSITION, ID_TACHO: DLC_TACHO, ID_TOP_DRIVE_FB: DLC_TOP_DRIVE_FB, ID_RIG_IO: DLC_RIG_IO, ID_DRAWWORKS_CMD: DLC_DRAWWORKS_CMD, ID_TOP_DRIVE_CMD: DLC_TOP_DRIVE_CMD, ID_SET_POINTS: DLC_SET_POINTS, ID_LIMITS: DLC_LIMITS, ID_DRILL_PLAN: DLC_DRILL_PLAN, ID_COMMAND: DLC_COMMAND, ID_MANUAL_CMD: DLC_MANUAL_CMD, ID_HEARTBEAT: DLC_HEARTBEAT, ID_IDENT_CONFIG: DLC_IDENT_CONFIG, ID_CTRL_STATUS: DLC_CTRL_STATUS, ID_CTRL_MEAS: DLC_CTRL_MEAS, ID_CTRL_MEAS2: DLC_CTRL_MEAS2, ID_CTRL_ACK: DLC_CTRL_ACK, ID_CTRL_DIAG: DLC_CTRL_DIAG, ID_IDENT_LOG: DLC_IDENT_LOG, ID_HIL_SYNC: DLC_HIL_SYNC, ID_HIL_SYNC_DONE: DLC_HIL_SYNC_DONE}
+DLC = {ID_HOOK_LOAD: DLC_HOOK_LOAD, ID_BLOCK_POSITION: DLC_BLOCK_POSITION, ID_TACHO: DLC_TACHO, ID_TOP_DRIVE_FB: DLC_TOP_DRIVE_FB, ID_RIG_IO: DLC_RIG_IO, ID_DRAWWORKS_CMD: DLC_DRAWWORKS_CMD, ID_TOP_DRIVE_CMD: DLC_TOP_DRIVE_CMD, ID_SET_POINTS: DLC_SET_POINTS, ID_LIMITS: DLC_LIMITS, ID_DRILL_PLAN: DLC_DRILL_PLAN, ID_COMMAND: DLC_COMMAND, ID_MANUAL_CMD: DLC_MANUAL_CMD, ID_HEARTBEAT: DLC_HEARTBEAT, ID_IDENT_CONFIG: DLC_IDENT_CONFIG, ID_AUTO_DRILL_CMD: DLC_AUTO_DRILL_CMD, ID_AUTO_DRILL_WOB_ENV: DLC_AUTO_DRILL_WOB_ENV, ID_AUTO_DRILL_RPM_ENV: DLC_AUTO_DRILL_RPM_ENV, ID_DOWNHOLE_RESULT: DLC_DOWNHOLE_RESULT, ID_CTRL_STATUS: DLC_CTRL_STATUS, ID_CTRL_MEAS: DLC_CTRL_MEAS, ID_CTRL_MEAS2: DLC_CTRL_MEAS2, ID_CTRL_ACK: DLC_CTRL_ACK, ID_CTRL_DIAG: DLC_CTRL_DIAG, ID_IDENT_LOG: DLC_IDENT_LOG, ID_AUTO_DRILL_STATUS: DLC_AUTO_DRILL_STATUS, ID_AUTO_DRILL_MSE: DLC_AUTO_DRILL_MSE, ID_AUTO_DRILL_INFO: DLC_AUTO_DRILL_INFO, ID_HIL_SYNC: DLC_HIL_SYNC, ID_HIL_SYNC_DONE: DLC_HIL_SYNC_DONE}

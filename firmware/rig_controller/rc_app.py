@@ -35,6 +35,7 @@ from siggen import SigGen
 from gainsched import GainSchedule, VAR_DEPTH
 from rc_wob import WobEstimator
 from rc_rpm import Tacho
+from rc_autodrill import AutoDriller, MODE_OFF, MODE_AUTONOMOUS, PH_IDLE
 from rc_codes import (IDLE, ARMED, DRILLING, HOLD, FAULT, ESTOP,
                       SEQ_NONE, SEQ_SETTLE, SEQ_TARE, SEQ_SPIN_UP, SEQ_LOWER, SEQ_DRILL, SEQ_PULL_OFF, SEQ_DONE,
                       SEQ_IDENT, CMD_IDENT, CMD_IDENT_STOP, ACK_OUT_OF_RANGE,
@@ -105,6 +106,10 @@ class RigController:
         self.rop_pid = _pid_from(cfg["rop_pid"], -vm, vm)
         self.tq_pid = _pid_from(cfg["torque_pid"], -vm, vm)
         self.rpm_pid = _pid_from(cfg["rpm_pid"], 0, self.duty_max)
+        # MSE auto-driller: the supervisory loop, ticked once a second while drilling
+        self.ad = AutoDriller(cfg["autodrill"], self.wob_max, self.rpm_max)
+        self.ad_every = 1000000 // self.dt_nom
+        self.ad_k = 0
         self.ff_m = cfg["rpm_pid"]["ff"][0]
         self.ff_s = cfg["rpm_pid"]["ff"][1]
         # --- inputs (written by the protocol layer) ---
@@ -449,6 +454,8 @@ class RigController:
                 self._safe_outputs()
         if self.limit_top and self.vel_cmd_umps < 0:
             self.vel_cmd_umps = 0
+        if self.state != DRILLING or self.seq != SEQ_DRILL:
+            self.ad.stop()            # the auto-driller only acts while drilling on bottom
         # final guarantee of the safe state
         if self.state == FAULT or self.state == ESTOP or self.state == IDLE:
             self._safe_outputs()
@@ -623,6 +630,7 @@ class RigController:
                 self.wob_sp_r = self.wob_dn
                 self._next(SEQ_DRILL)
         elif sq == SEQ_DRILL:
+            self._supervise()
             self._rpm_loop(self.rpm_sp)
             u = self._drill()
             if self.travel_dmm - self.tag_travel >= self.target_depth:
@@ -662,6 +670,28 @@ class RigController:
     def _next(self, sq):
         self.seq = sq
         self.seq_timer_us = 0
+
+    def _supervise(self):
+        """The MSE auto-driller (rc_autodrill): measurements every step, its tick once a
+        second.  Autonomous: its recommendations become the set points (never above
+        the driller's WOB limit); advisory: they are only reported."""
+        ad = self.ad
+        if ad.mode == MODE_OFF:
+            ad.stop()
+            return
+        if ad.phase == PH_IDLE:
+            ad.begin(self.wob_sp, self.rpm_sp)
+            self.ad_k = 0
+        ad.sample(self.wob_dn, self.torque_cnm, self.drpm, self.depth_dmm)
+        self.ad_k += 1
+        if self.ad_k < self.ad_every:
+            return
+        self.ad_k = 0
+        ad.tick(self.torque_limit, self.wob_sp, self.rpm_sp)
+        if ad.mode == MODE_AUTONOMOUS:
+            w = ad.rec_wob
+            self.wob_sp = w if w <= self.wob_limit else self.wob_limit
+            self.rpm_sp = ad.rec_rpm if ad.rec_rpm <= self.rpm_max else self.rpm_max
 
     def _drill(self):
         """Auto-driller: WOB, ROP and torque loops propose a block velocity; the

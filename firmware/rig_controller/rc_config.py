@@ -105,7 +105,61 @@ def validate(cfg):
     _gain(cfg["rpm_pid"].get("ff"), "rpm_pid.ff")
     if not isinstance(cfg.get("schedule"), dict):
         raise ValueError("section 'schedule' missing")
+    _autodrill(cfg.get("autodrill"), lim)
     return cfg
+
+
+_AD_INT = ("mode", "use_downhole", "wob_min_dn", "wob_max_dn", "wob_step_dn", "rpm_min_drpm", "rpm_max_drpm",
+           "rpm_step_drpm", "settle_s", "dwell_s", "max_steps", "tol_q8", "founder_q8", "torque_near_q8",
+           "ci_k_q8", "hold_n", "out_n", "band_min_q8", "stale_s", "form_confirm_s", "min_conf", "rop_min_umps")
+
+
+def _autodrill(a, lim):
+    """The MSE auto-driller section (rc_autodrill): envelope inside the rig's limits."""
+    if not isinstance(a, dict):
+        raise ValueError("section 'autodrill' missing")
+    for k in _AD_INT:
+        v = a.get(k)
+        if not isinstance(v, int) or not (0 <= v < (1 << 24)):
+            raise ValueError("autodrill.%s must be an integer within 0..2**24, got %r" % (k, v))
+    if a["mode"] > 2:
+        raise ValueError("autodrill.mode must be 0 off, 1 advisory or 2 autonomous")
+    for lo, hi, st, lk in (("wob_min_dn", "wob_max_dn", "wob_step_dn", "wob_max_dn"),
+                           ("rpm_min_drpm", "rpm_max_drpm", "rpm_step_drpm", "rpm_max_drpm")):
+        if not (0 < a[lo] < a[hi] <= lim[lk]) or not (0 < a[st] <= a[hi] - a[lo]):
+            raise ValueError("autodrill.%s/%s/%s: need 0 < min < max <= limits.%s and 0 < step <= max - min"
+                             % (lo, hi, st, lk))
+    if not (1 <= a["settle_s"] < a["dwell_s"] <= 120) or not (3 <= a["hold_n"] <= 16) or a["max_steps"] < 1:
+        raise ValueError("autodrill: need 1 <= settle_s < dwell_s <= 120, 3 <= hold_n <= 16, max_steps >= 1")
+    m = a.get("mse")
+    if not isinstance(m, dict):
+        raise ValueError("autodrill.mse missing")
+    _gain(m.get("k1"), "autodrill.mse.k1")
+    _gain(m.get("k2"), "autodrill.mse.k2")
+    for k in ("g", "t_max_cnm", "t_shift"):
+        if not isinstance(m.get(k), int) or m[k] < 0:
+            raise ValueError("autodrill.mse.%s must be a non-negative integer" % k)
+    if m["g"] > 40 or m["t_shift"] > 28 or (m["t_max_cnm"] << m["t_shift"]) > (1 << 29):
+        raise ValueError("autodrill.mse: t_max_cnm << t_shift must be <= 2**29 and g <= 40")
+    f = a.get("formations")
+    if not isinstance(f, list) or len(f) > 15:
+        raise ValueError("autodrill.formations must be a list of at most 15 rows")
+    for i in range(len(f)):
+        r = f[i]
+        if not isinstance(r, list) or len(r) not in (0, 4):
+            raise ValueError("autodrill.formations[%d] must be [] or [wob_start, rpm_start, wob_max, rpm_max]" % i)
+        for v in r:
+            if not isinstance(v, int) or v < 0:
+                raise ValueError("autodrill.formations[%d] must hold non-negative integers" % i)
+        if r and (r[2] > a["wob_max_dn"] or r[3] > a["rpm_max_drpm"] or r[0] > r[2] or r[1] > r[3]):
+            raise ValueError("autodrill.formations[%d] outside the envelope" % i)
+    mt = a.get("mitigation")
+    if not isinstance(mt, list) or len(mt) != 4:
+        raise ValueError("autodrill.mitigation must be 4 rows [dwob_dn, drpm_drpm]: stick-slip, whirl, bounce, torque")
+    for i in range(4):
+        r = mt[i]
+        if not isinstance(r, list) or len(r) != 2 or not all(isinstance(v, int) and abs(v) < (1 << 20) for v in r):
+            raise ValueError("autodrill.mitigation[%d] must be [dwob_dn, drpm_drpm] integers" % i)
 
 
 class Loaded:

@@ -4,6 +4,117 @@ The safe built-in configuration used when no valid rig_config.json is on the boa
 """
 
 BUILTIN = {
+ "autodrill": {
+  "band_min_q8": 38,
+  "ci_k_q8": 768,
+  "dwell_s": 4,
+  "form_confirm_s": 2,
+  "formations": [
+   [
+    1200,
+    11000,
+    2800,
+    12000
+   ],
+   [
+    2600,
+    6000,
+    2800,
+    6000
+   ],
+   [
+    2400,
+    11000,
+    2800,
+    12000
+   ],
+   [
+    2600,
+    11000,
+    2800,
+    12000
+   ],
+   [
+    2600,
+    6000,
+    2800,
+    6000
+   ],
+   [
+    1200,
+    10000,
+    2800,
+    12000
+   ],
+   [
+    2600,
+    11000,
+    2800,
+    12000
+   ],
+   [
+    2400,
+    10000,
+    2800,
+    12000
+   ],
+   [
+    2400,
+    11000,
+    2800,
+    12000
+   ]
+  ],
+  "founder_q8": 90,
+  "hold_n": 8,
+  "max_steps": 12,
+  "min_conf": 8,
+  "mitigation": [
+   [
+    -200,
+    1000
+   ],
+   [
+    200,
+    -1000
+   ],
+   [
+    -200,
+    -1000
+   ],
+   [
+    -200,
+    0
+   ]
+  ],
+  "mode": 0,
+  "mse": {
+   "g": 11,
+   "k1": [
+    10219,
+    16
+   ],
+   "k2": [
+    10451,
+    15
+   ],
+   "t_max_cnm": 450,
+   "t_shift": 20
+  },
+  "out_n": 2,
+  "rop_min_umps": 20,
+  "rpm_max_drpm": 12000,
+  "rpm_min_drpm": 3000,
+  "rpm_step_drpm": 1000,
+  "settle_s": 2,
+  "stale_s": 10,
+  "tol_q8": 8,
+  "torque_near_q8": 236,
+  "use_downhole": 1,
+  "wob_max_dn": 2800,
+  "wob_min_dn": 400,
+  "wob_step_dn": 200
+ },
  "defaults": {
   "rop_limit_umps": 3000,
   "rpm_sp_drpm": 6000,

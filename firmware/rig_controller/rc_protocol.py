@@ -12,7 +12,8 @@ counted in ``rejected``.
 """
 import rig_msgs as M
 from canpack import getsig, setsig
-from rc_codes import ACK_OK, ACK_OUT_OF_RANGE, ACK_BAD_STATE, ARMED
+from rc_codes import ACK_OK, ACK_OUT_OF_RANGE, ACK_BAD_STATE, ARMED, DRILLING
+from rc_autodrill import R_RESTART
 
 try:
     from micropython import const
@@ -21,8 +22,9 @@ except ImportError:
         return x
 
 STATUS_EVERY = const(10)  # status frames every 10th step (10 Hz at 100 Hz control)
+AD_STATUS_EVERY = const(100)  # auto-driller status every 100th step (1 Hz at 100 Hz control)
 ACK_SLOTS = const(4)
-MAX_TX = const(2 + 4 + 1 + ACK_SLOTS)
+MAX_TX = const(2 + 4 + 1 + 3 + ACK_SLOTS)
 
 
 class RigProtocol:
@@ -39,6 +41,9 @@ class RigProtocol:
         self.b_m2 = bytearray(M.DLC_CTRL_MEAS2)
         self.b_dg = bytearray(M.DLC_CTRL_DIAG)
         self.b_il = bytearray(M.DLC_IDENT_LOG)
+        self.b_as = bytearray(M.DLC_AUTO_DRILL_STATUS)
+        self.b_am = bytearray(M.DLC_AUTO_DRILL_MSE)
+        self.b_ai = bytearray(M.DLC_AUTO_DRILL_INFO)
         self.b_ack = [bytearray(M.DLC_CTRL_ACK) for _ in range(ACK_SLOTS)]
         self.n_ack = 0
         self.ack_count = 0
@@ -97,6 +102,37 @@ class RigProtocol:
                 c.wob_sp = w
                 c.rpm_sp = r
                 c.rop_limit = q
+                if c.state == DRILLING:
+                    c.ad.driller_override()     # the driller's set points win
+                self._ack(can_id, ACK_OK)
+        elif can_id == M.ID_DOWNHOLE_RESULT:
+            c.ad.on_downhole(getsig(d, M.DH_FORMATION), getsig(d, M.DH_FORMATION_CONF),
+                             getsig(d, M.DH_SEV_STICK_SLIP), getsig(d, M.DH_SEV_WHIRL),
+                             getsig(d, M.DH_SEV_BOUNCE), getsig(d, M.DH_SEV_SHOCK))
+        elif can_id == M.ID_AUTO_DRILL_CMD:
+            c.host_seen()
+            m = getsig(d, M.AD_MODE_CMD)
+            if m > 2:
+                self._reject(can_id)
+            else:
+                c.ad.mode = m
+                c.ad.use_dh = getsig(d, M.AD_USE_DOWNHOLE)
+                if getsig(d, M.AD_RESTART):
+                    c.ad.restart(R_RESTART)
+                self._ack(can_id, ACK_OK)
+        elif can_id == M.ID_AUTO_DRILL_WOB_ENV:
+            c.host_seen()
+            hi = getsig(d, M.ENV_WOB_MAX)
+            if hi > c.wob_limit or not c.ad.set_wob_env(getsig(d, M.ENV_WOB_MIN), hi, getsig(d, M.ENV_WOB_STEP)):
+                self._reject(can_id)
+            else:
+                self._ack(can_id, ACK_OK)
+        elif can_id == M.ID_AUTO_DRILL_RPM_ENV:
+            c.host_seen()
+            if not c.ad.set_rpm_env(getsig(d, M.ENV_RPM_MIN), getsig(d, M.ENV_RPM_MAX), getsig(d, M.ENV_RPM_STEP),
+                                    getsig(d, M.ENV_DWELL), getsig(d, M.ENV_MAX_STEPS)):
+                self._reject(can_id)
+            else:
                 self._ack(can_id, ACK_OK)
         elif can_id == M.ID_LIMITS:
             c.host_seen()
@@ -213,4 +249,27 @@ class RigProtocol:
             n = self._q(n, M.ID_CTRL_MEAS, self.b_m1)
             n = self._q(n, M.ID_CTRL_MEAS2, self.b_m2)
             n = self._q(n, M.ID_CTRL_DIAG, self.b_dg)
+        if c.steps % AD_STATUS_EVERY == 0:
+            a = c.ad
+            b = self.b_as
+            setsig(b, M.AD_MODE, a.mode)
+            setsig(b, M.AD_PHASE, a.phase)
+            setsig(b, M.AD_REASON, a.reason)
+            setsig(b, M.AD_DOWNHOLE, a.dh_state)
+            setsig(b, M.AD_STEPS, a.steps & 0xFF)
+            setsig(b, M.REC_WOB, a.rec_wob)
+            setsig(b, M.REC_RPM, a.rec_rpm)
+            b = self.b_am
+            setsig(b, M.AD_MSE, a.mse if a.mse < 0xFFFFFF else 0xFFFFFF)
+            setsig(b, M.AD_MSE_PRED, a.mse_pred if a.mse_pred < 0xFFFFFF else 0xFFFFFF)
+            setsig(b, M.AD_MSE_BAND, a.mse_band // 10 if a.mse_band < 655350 else 0xFFFF)
+            b = self.b_ai
+            setsig(b, M.AD_FOUNDER_WOB, a.founder_wob)
+            setsig(b, M.AD_FORMATION, a.formation)
+            setsig(b, M.AD_MITIGATING, a.mitigating)
+            setsig(b, M.AD_SEARCHES, a.searches & 0xFFFF)
+            setsig(b, M.AD_RESTARTS, a.restarts & 0xFFFF)
+            n = self._q(n, M.ID_AUTO_DRILL_STATUS, self.b_as)
+            n = self._q(n, M.ID_AUTO_DRILL_MSE, self.b_am)
+            n = self._q(n, M.ID_AUTO_DRILL_INFO, self.b_ai)
         return n
