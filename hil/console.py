@@ -39,11 +39,27 @@ class Program:
     changes: list[dict] = field(default_factory=list)     # {t, wob_n?, rpm?, rop_limit_m_s?}
     commands: list[dict] = field(default_factory=list)    # {t, cmd}
     ident: list[dict] = field(default_factory=list)       # identification runs, see IDENT_KEYS
+    depth_changes: list[dict] = field(default_factory=list)  # {depth_m, wob_n?, rpm?, rop_limit_m_s?}: set
+                                                          # points sent once the reported bit depth passes depth_m
+
+
+AUTODRILL_MODES = {"off": 0, "advisory": 1, "autonomous": 2}
+AUTODRILL_ENV_KEYS = ("wob_min_n", "wob_max_n", "wob_step_n", "rpm_min", "rpm_max", "rpm_step", "dwell_s",
+                      "max_steps")
+
+
+@dataclass
+class AutoDrill:
+    """A scenario's [autodrill] table: what the console tells the MSE auto-driller."""
+    mode: str = "off"                  # off | advisory | autonomous
+    downhole: bool = True              # use the DownholeResult frames
+    envelope: dict = field(default_factory=dict)   # AUTODRILL_ENV_KEYS (all of WOB or all of RPM)
 
 
 class Console:
-    def __init__(self, prog: Program, dt: float):
+    def __init__(self, prog: Program, dt: float, autodrill: AutoDrill | None = None):
         self.prog = prog
+        self.autodrill = autodrill
         self.dt = dt
         self.sp = SetPoints(prog.wob_n, prog.rpm, prog.rop_limit_m_s)
         self.events: list[tuple[float, str, dict]] = []
@@ -54,6 +70,11 @@ class Console:
         self.events.append((t0 + 0.1, "cmd", {"cmd": "ARM"}))
         if prog.auto:
             self.events.append((t0 + 0.2, "cmd", {"cmd": "START_AUTO"}))
+        if autodrill is not None:
+            # envelope first (refusals are acknowledged), then the mode, once drilling has started
+            if autodrill.envelope:
+                self.events.append((t0 + 0.15, "ad_env", {}))
+            self.events.append((t0 + 0.25, "ad_cmd", {}))
         for c in prog.changes:
             self.events.append((float(c["t"]), "setpoints", c))
         for c in prog.commands:
@@ -68,6 +89,8 @@ class Console:
         self.nacks: list[dict] = []
         self.cmd_seq = 0
         self.hb = 0
+        self.depth_m = 0.0               # bit depth the controller reports (CtrlMeas)
+        self.depth_pending = sorted(prog.depth_changes, key=lambda c: float(c["depth_m"]))
 
     def silent(self, t: float) -> bool:
         return any(a <= t < b for a, b in self.silent_windows)
@@ -79,9 +102,13 @@ class Console:
             while self.next_ev < len(self.events) and self.events[self.next_ev][0] <= t:
                 self.next_ev += 1   # a silent console sends nothing, queued actions are lost
             return out
+        due = []
+        while self.depth_pending and self.depth_m >= float(self.depth_pending[0]["depth_m"]):
+            due.append((t, "setpoints", self.depth_pending.pop(0)))
         while self.next_ev < len(self.events) and self.events[self.next_ev][0] <= t + 1e-9:
-            _, kind, arg = self.events[self.next_ev]
+            due.append(self.events[self.next_ev])
             self.next_ev += 1
+        for _, kind, arg in due:
             if kind == "limits":
                 b = bytearray(M.DLC_LIMITS)
                 setsig(b, M.TORQUE_LIMIT, int(round(self.prog.torque_limit_nm * 100)))
@@ -109,6 +136,13 @@ class Console:
                 setsig(b, M.IDENT_PARAM, int(arg.get("param", 5)))
                 setsig(b, M.IDENT_KP, int(round(float(arg.get("kp", 1e-4)) / 3.90625e-08)))
                 out.append((M.ID_IDENT_CONFIG, bytes(b)))
+            elif kind == "ad_env":
+                out.extend(self._ad_env(self.autodrill.envelope))
+            elif kind == "ad_cmd":
+                b = bytearray(M.DLC_AUTO_DRILL_CMD)
+                setsig(b, M.AD_MODE_CMD, AUTODRILL_MODES[self.autodrill.mode])
+                setsig(b, M.AD_USE_DOWNHOLE, 1 if self.autodrill.downhole else 0)
+                out.append((M.ID_AUTO_DRILL_CMD, bytes(b)))
             elif kind == "cmd":
                 self.cmd_seq = (self.cmd_seq + 1) & 0xFF
                 b = bytearray(M.DLC_COMMAND)
@@ -122,7 +156,29 @@ class Console:
             out.append((M.ID_HEARTBEAT, bytes(b)))
         return out
 
+    @staticmethod
+    def _ad_env(env: dict) -> list[tuple[int, bytes]]:
+        out = []
+        if "wob_min_n" in env:
+            b = bytearray(M.DLC_AUTO_DRILL_WOB_ENV)
+            setsig(b, M.ENV_WOB_MIN, int(round(env["wob_min_n"] * 10)))
+            setsig(b, M.ENV_WOB_MAX, int(round(env["wob_max_n"] * 10)))
+            setsig(b, M.ENV_WOB_STEP, int(round(env["wob_step_n"] * 10)))
+            out.append((M.ID_AUTO_DRILL_WOB_ENV, bytes(b)))
+        if "rpm_min" in env:
+            b = bytearray(M.DLC_AUTO_DRILL_RPM_ENV)
+            setsig(b, M.ENV_RPM_MIN, int(round(env["rpm_min"] * 10)))
+            setsig(b, M.ENV_RPM_MAX, int(round(env["rpm_max"] * 10)))
+            setsig(b, M.ENV_RPM_STEP, int(round(env["rpm_step"] * 10)))
+            setsig(b, M.ENV_DWELL, int(env["dwell_s"]))
+            setsig(b, M.ENV_MAX_STEPS, int(env["max_steps"]))
+            out.append((M.ID_AUTO_DRILL_RPM_ENV, bytes(b)))
+        return out
+
     def on_frame(self, can_id: int, data: bytes, t: float) -> None:
+        if can_id == M.ID_CTRL_MEAS and len(data) == M.DLC_CTRL_MEAS:
+            self.depth_m = getsig(data, M.BIT_DEPTH) * 1e-4
+            return
         if can_id == M.ID_CTRL_ACK and len(data) == M.DLC_CTRL_ACK:
             a = {"t_s": round(t, 3), "id": getsig(data, M.ACK_ID),
                  "result": ACK_NAMES.get(getsig(data, M.ACK_RESULT), "?")}

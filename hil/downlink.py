@@ -53,6 +53,8 @@ RX = module("rx_app", "shorthop_rx")
 T = module("tool_msgs", "shorthop_rx")
 U = module("uplink", "shorthop_rx")
 P = module("sh_packet", "shorthop_rx")
+RM = module("rig_msgs")
+RIO = module("canpack")
 
 KINDS = ("stick_slip", "whirl", "bounce")          # truth label keys, SEV word slots 0, 1, 2
 SEV_SLOT = {"stick_slip": 0, "whirl": 1, "bounce": 2}
@@ -177,6 +179,14 @@ class DownLink:
         self.toolbus_bad = 0
         self.dh_orient = None           # (t, inclination, toolface) of the last DhClass with angles
         self.cls_stats = {"windows": 0, "formation_windows": 0, "formation_agree": 0, "dysfunction_agree": 0}
+        # the surface end on the rig bus: DownholeResult frames for the rig controller
+        self.rig_form = 15              # formation index (15 unknown) and confidence 0..15
+        self.rig_conf = 0
+        self.rig_sev = [3, 3, 3, 3]     # stick-slip, whirl, bounce, shock (3 unknown)
+        self.rig_seq = 0
+        self.rig_next_t = None          # next periodic repeat
+        self.rig_out: list[tuple[int, bytes]] = []
+        self.rig_sent = 0
 
     def attach(self, plant) -> None:
         self.sensors.attach(plant)
@@ -224,6 +234,35 @@ class DownLink:
             w = self.surface.push(tb, bit)
             if w is not None and w.word_type == U.WORD_SEV:
                 self._surface_sev(tb, w.payload)
+                self.rig_sev = [(w.payload >> (2 * i)) & 3 for i in range(4)]
+                self._rig_frame(tb)
+            elif w is not None and w.word_type == U.WORD_FORMATION:
+                self.rig_form = w.payload & 15
+                self.rig_conf = w.payload >> 4
+                self._rig_frame(tb)
+        if self.rig_next_t is not None and t_end >= self.rig_next_t:
+            self._rig_frame(t_end)
+
+    def _rig_frame(self, t: float) -> None:
+        """Queue a DownholeResult (rig.dbc) with the latest decoded results; repeated
+        every second so the controller can tell a quiet link from a dead one."""
+        b = bytearray(RM.DLC_DOWNHOLE_RESULT)
+        RIO.setsig(b, RM.DH_FORMATION, self.rig_form)
+        RIO.setsig(b, RM.DH_FORMATION_CONF, self.rig_conf)
+        RIO.setsig(b, RM.DH_SEV_STICK_SLIP, self.rig_sev[0])
+        RIO.setsig(b, RM.DH_SEV_WHIRL, self.rig_sev[1])
+        RIO.setsig(b, RM.DH_SEV_BOUNCE, self.rig_sev[2])
+        RIO.setsig(b, RM.DH_SEV_SHOCK, self.rig_sev[3])
+        self.rig_seq = (self.rig_seq + 1) & 0xFF
+        RIO.setsig(b, RM.DH_SEQ, self.rig_seq)
+        self.rig_out.append((RM.ID_DOWNHOLE_RESULT, bytes(b)))
+        self.rig_sent += 1
+        self.rig_next_t = t + 1.0
+
+    def rig_frames(self) -> list[tuple[int, bytes]]:
+        """The DownholeResult frames decoded since the last call (for the rig bus)."""
+        out, self.rig_out = self.rig_out, []
+        return out
 
     def _classified(self, tx) -> None:
         """The transmitter's smoothed decisions of the window just completed, against the
@@ -340,6 +379,7 @@ class DownLink:
                        "words_aborted": self.mwd.aborted, "bits": self.mwd.bits_sent,
                        "bit_errors_applied": self.mwd.errors_applied, "preempts": rx.sched.preempts},
             "surface": self.surface.stats(),
+            "rig_bus": {"downhole_results_sent": self.rig_sent},
             "orientation": {"hole_inclination_deg": round(self.sensors.attitude[0], 3),
                             "hole_azimuth_deg": round(self.sensors.attitude[1], 3),
                             "followed_plan": self.plan_att is not None,

@@ -17,6 +17,14 @@ Metric definitions (all over the auto-driller's DRILL step, from true plant valu
   does, or if it enters the band less than 1 s before the segment ends (too short
   to call it settled).
 - ``time_per_layer_s``: time in DRILL with the hole bottom in each layer.
+- ``time_to_target_s``: run time (from the start of the run) until the hole first
+  reaches the target depth (within 1 mm); None if it never does.
+- ``dysfunction_s``: time in DRILL with a dysfunction (the downhole truth label:
+  stick-slip, whirl or bit bounce, mild or severe); None without downhole sensors.
+- ``twist_offs``: 1 if the pipe twisted off, else 0.
+- ``reopt_s``: for each layer boundary crossed, the time from the crossing until
+  the auto-driller next reached its hold phase (the optimum); ``reopt_s_mean``
+  their mean; None without an auto-driller.
 - ``stick_slip_index_max``: the largest stick-slip severity over 5 s windows of DRILL,
   SSI = (max - min) / (2 * mean) of bit RPM (the half-amplitude convention; some
   vendors use (max - min) / mean, twice as large).  < 0.5 mild, >= 1 the bit stops.
@@ -31,10 +39,15 @@ import numpy as np
 
 COLUMNS = ("t_s", "hole_depth_m", "bit_depth_m", "travel_m", "layer", "wob_n", "wob_meas_n", "wob_sp_n",
            "hook_n", "rpm_td", "rpm_bit", "rpm_sp", "torque_nm", "tob_nm", "rop_m_s", "doc_m", "mse_pa",
-           "whirl", "vel_cmd_m_s", "duty", "state", "seq", "selected", "fault_mask")
+           "whirl", "vel_cmd_m_s", "duty", "state", "seq", "selected", "fault_mask",
+           "dysfunction", "ad_mode", "ad_phase", "ad_reason")
 SEQ_DRILL = 5
 STATE_DRILLING = 2
 SEL_WOB = 1
+AD_HOLD = 4
+AD_PHASES = {0: "idle", 1: "settle", 2: "search_wob", 3: "search_rpm", 4: "hold", 5: "mitigate"}
+AD_REASONS = {0: "none", 1: "start", 2: "mse_change", 3: "formation", 4: "dysfunction", 5: "torque",
+              6: "founder", 7: "envelope", 8: "driller", 9: "downhole_stale", 10: "restart", 11: "max_steps"}
 
 
 class Log:
@@ -129,6 +142,37 @@ def metrics(log: Log, layer_names: list[str], boundaries_m: list[float], area_m2
         out.update({"rop_avg_m_per_h": 0.0, "mse_avg_pa": None, "wob_iae": 0.0, "wob_loop_pct": None,
                     "wob_overshoot_pct": None,
                     "wob_settle_s": None, "time_per_layer_s": {}, "stick_slip_index_max": None})
+    return out
+
+
+def drilling_metrics(log: Log, target_m: float, boundaries_m: list[float], dt: float, twisted_off: bool) -> dict:
+    """time_to_target_s, dysfunction_s, twist_offs, reopt_s (see the module docstring)."""
+    out: dict = {"time_to_target_s": None, "dysfunction_s": None, "twist_offs": 1 if twisted_off else 0,
+                 "reopt_s": None, "reopt_s_mean": None}
+    if len(log) == 0:
+        return out
+    a = log.arrays()
+    t, h = a["t_s"], a["hole_depth_m"]
+    hit = np.flatnonzero(h >= target_m - 0.001)
+    if len(hit):
+        out["time_to_target_s"] = _f(t[hit[0]], 2)
+    drill = (a["seq"] == SEQ_DRILL) & (a["state"] == STATE_DRILLING)
+    dys = a["dysfunction"]
+    if np.any(dys >= 0):
+        out["dysfunction_s"] = _f(float(np.sum(drill & (dys > 0))) * dt, 2)
+    ph = a["ad_phase"]
+    if np.any(ph > 0):
+        re = []
+        for b in boundaries_m:
+            cross = np.flatnonzero(h >= b)
+            if not len(cross) or b >= target_m:
+                continue
+            i0 = cross[0]
+            held = np.flatnonzero(ph[i0:] == AD_HOLD)
+            re.append(_f(held[0] * dt, 2) if len(held) else None)
+        out["reopt_s"] = re
+        ok = [x for x in re if x is not None]
+        out["reopt_s_mean"] = _f(sum(ok) / len(ok), 2) if ok else None
     return out
 
 

@@ -96,6 +96,20 @@ class CtrlView:
     unknown_ids: int = 0
     rejected: int = 0
     status_frames: int = 0
+    # the MSE auto-driller (AutoDrillStatus / AutoDrillMse / AutoDrillInfo)
+    ad_mode: int = 0
+    ad_phase: int = 0
+    ad_reason: int = 0
+    ad_downhole: int = 0
+    ad_wob_n: float = 0.0
+    ad_rpm: float = 0.0
+    ad_mse_pa: float = 0.0
+    ad_founder_n: float = 0.0
+    ad_formation: int = 15
+    ad_mitigating: int = 0
+    ad_searches: int = 0
+    ad_restarts: int = 0
+    ad_frames: int = 0
 
     def apply(self, can_id: int, data: bytes) -> None:
         if can_id == M.ID_CTRL_STATUS and len(data) == M.DLC_CTRL_STATUS:
@@ -110,6 +124,22 @@ class CtrlView:
             self.wob_n = getsig(data, M.WOB) * 0.1
             self.rpm = getsig(data, M.BIT_RPM) * 0.1
             self.depth_m = getsig(data, M.BIT_DEPTH) * 1e-4
+        elif can_id == M.ID_AUTO_DRILL_STATUS and len(data) == M.DLC_AUTO_DRILL_STATUS:
+            self.ad_mode = getsig(data, M.AD_MODE)
+            self.ad_phase = getsig(data, M.AD_PHASE)
+            self.ad_reason = getsig(data, M.AD_REASON)
+            self.ad_downhole = getsig(data, M.AD_DOWNHOLE)
+            self.ad_wob_n = getsig(data, M.REC_WOB) * 0.1
+            self.ad_rpm = getsig(data, M.REC_RPM) * 0.1
+            self.ad_frames += 1
+        elif can_id == M.ID_AUTO_DRILL_MSE and len(data) == M.DLC_AUTO_DRILL_MSE:
+            self.ad_mse_pa = getsig(data, M.AD_MSE) * 1000.0
+        elif can_id == M.ID_AUTO_DRILL_INFO and len(data) == M.DLC_AUTO_DRILL_INFO:
+            self.ad_founder_n = getsig(data, M.AD_FOUNDER_WOB) * 0.1
+            self.ad_formation = getsig(data, M.AD_FORMATION)
+            self.ad_mitigating = getsig(data, M.AD_MITIGATING)
+            self.ad_searches = getsig(data, M.AD_SEARCHES)
+            self.ad_restarts = getsig(data, M.AD_RESTARTS)
         elif can_id == M.ID_CTRL_DIAG and len(data) == M.DLC_CTRL_DIAG:
             self.bad_frames = getsig(data, M.BAD_FRAMES)
             self.unknown_ids = getsig(data, M.UNKNOWN_IDS)

@@ -29,10 +29,11 @@ from rigloop import fwconfig
 from . import links as L
 from .bitrock import mse_pa
 from .console import Console
+from .downhole import DYS_CODES
 from .downlink import DownLink
 from .params import by_name
 from .plant import Plant
-from .report import Log, metrics, plot
+from .report import AD_REASONS, Log, drilling_metrics, metrics, plot
 from .rigio import Actuators, CtrlView, M, RigIO, getsig
 from .scenario import Scenario
 from .sensors import Sensors
@@ -130,7 +131,7 @@ class Run:
             sc.sensors.counts_per_n = lc["counts_full_scale"] / lc["full_scale_n"]
         self.sensors = Sensors(sc.sensors, sc.sensor_faults, sc.seed, self.params.travel_max_m)
         self.rigio = RigIO()
-        self.console = Console(sc.program, self.dt)
+        self.console = Console(sc.program, self.dt, sc.autodrill)
         self.console.silent_windows = [(e.t, e.t + e.duration) for e in sc.events
                                        if e.kind == "silence" and e.what == "console"]
         self.all_silent = [(e.t, e.t + e.duration) for e in sc.events if e.kind == "silence" and e.what == "all"]
@@ -205,10 +206,18 @@ class Run:
     def _record(self, t: float) -> None:
         p, v, c = self.plant, self.view, self.console
         rop = p.rop
+        # the set points in force: the auto-driller's when it drives them (autonomous)
+        auto = v.ad_mode == 2 and v.ad_phase != 0
+        wsp = v.ad_wob_n if auto else c.sp.wob_n
+        rsp = v.ad_rpm if auto else c.sp.rpm
+        dys = -1
+        if self.down is not None and self.down.sensors.labels:
+            dys = DYS_CODES[self.down.sensors.labels.get("dysfunction", "none")]
         self.log.append((round(t, 4), p.depth_in_rock, p.bit_depth, p.x_blk, p.layer if p.depth_in_rock > 0 else -1,
-                         p.wob, v.wob_n, c.sp.wob_n, p.tension, p.rpm_td, p.rpm_bit, c.sp.rpm, p.pipe_torque,
+                         p.wob, v.wob_n, wsp, p.tension, p.rpm_td, p.rpm_bit, rsp, p.pipe_torque,
                          p.tob, rop, p.doc, mse_pa(p.wob, p.tob, p.rpm_bit, rop, self.params.bit_area_m2),
-                         p.whirl, self.acts.vel_cmd, self.acts.duty, v.state, v.seq, v.selected, v.fault_mask))
+                         p.whirl, self.acts.vel_cmd, self.acts.duty, v.state, v.seq, v.selected, v.fault_mask,
+                         dys, v.ad_mode, v.ad_phase, v.ad_reason))
 
     def _wait_for_board(self) -> None:
         """A board on its own clock: send the rig's idle sensor frames at the control
@@ -272,6 +281,8 @@ class Run:
                 self._events(t)
                 r = self.sensors.read(self.plant, t, self.dt)
                 frames = self.rigio.frames(r) + self.console.frames(k, t)
+                if self.down is not None:
+                    frames += self.down.rig_frames()     # the surface decoder's results on the rig bus
                 silent = any(a <= t < b for a, b in self.all_silent)
                 if silent:
                     frames = []
@@ -354,6 +365,14 @@ class Run:
         m = metrics(self.log, [lay.name for lay in sc.rock.layers], sc.rock.boundaries(),
                     self.params.bit_area_m2, self.dt, [float(c["t"]) for c in sc.program.changes if "wob_n" in c])
         tgt = sc.program.target_depth_m
+        m.update(drilling_metrics(self.log, tgt, sc.rock.boundaries(), self.dt, p.twisted_off))
+        if sc.autodrill is not None:
+            v = self.view
+            m["autodrill"] = {"mode": sc.autodrill.mode, "downhole": sc.autodrill.downhole,
+                              "status_frames": v.ad_frames, "searches": v.ad_searches, "restarts": v.ad_restarts,
+                              "founder_wob_n": round(v.ad_founder_n, 1) or None,
+                              "last_reason": AD_REASONS.get(v.ad_reason, str(v.ad_reason)),
+                              "downhole_state": ("not_used", "fresh", "stale", "?")[v.ad_downhole]}
         s = {
             "scenario": sc.name, "source": sc.source, "seed": sc.seed, "plant_set": sc.plant_set,
             "firmware": self.opt.firmware, "link": self.link.name if self.link else None,

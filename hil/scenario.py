@@ -42,11 +42,18 @@ where noted; units in the key names)::
     target_depth_m = 0.42
     start_s = 0.5
     changes = [{t = 120.0, wob_n = 180.0}]
+    depth_changes = [{depth_m = 0.178, wob_n = 250.0, rpm = 1100.0}]   # once the reported bit depth passes
     commands = [{t = 30.0, cmd = "RESET"}]
     ident = [{t = 40.0, signal = "prbs", loop = "p", amp_m_s = 0.0005, duration_s = 60.0,
               param = 5, kp = 1e-4}]   # identification run: PRBS (param = steps per bit),
                                        # step (param = steps before it) or chirp (param = f1 in 0.1 Hz),
                                        # open loop or added to a P WOB loop of gain kp ((m/s)/N)
+
+    [autodrill]                      # the MSE auto-driller (docs/autodrill.md)
+    mode = "autonomous"              # off | advisory | autonomous
+    downhole = true                  # use the downhole results (formation, dysfunctions)
+    wob_min_n = 40.0                 # operator envelope (optional): wob_min_n, wob_max_n, wob_step_n;
+                                     # rpm_min, rpm_max, rpm_step, dwell_s, max_steps
 
     [[faults]]                       # any number, see FAULT_KINDS
     kind = "stuck"
@@ -64,7 +71,8 @@ except ImportError:  # Python 3.10
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
-from .console import COMMANDS, IDENT_KEYS, IDENT_LOOPS, IDENT_SIGNALS, Program
+from .console import (AUTODRILL_ENV_KEYS, AUTODRILL_MODES, COMMANDS, IDENT_KEYS, IDENT_LOOPS, IDENT_SIGNALS, AutoDrill,
+                      Program)
 from .downhole import DownholeConfig, parse_downhole
 from .downlink import ShortHopConfig, parse_mwd, parse_shorthop
 from .mwd import MwdParams
@@ -123,11 +131,12 @@ class Scenario:
     downhole: DownholeConfig | None = None        # None: no downhole data path in this run
     shorthop: ShortHopConfig = field(default_factory=ShortHopConfig)
     mwd: MwdParams = field(default_factory=MwdParams)
+    autodrill: AutoDrill | None = None            # None: the console says nothing to the auto-driller
 
 
 _TOP = {"name": str, "description": str, "seed": int, "plant_set": str, "duration_s": float,
         "stop_on_done": bool, "stop_after_safe_s": float, "expect": str, "schedule_file": str, "firmware": dict, "plant": dict, "rock": list, "sensors": dict,
-        "program": dict, "faults": list, "downhole": dict, "shorthop": dict, "mwd": dict}
+        "program": dict, "faults": list, "downhole": dict, "shorthop": dict, "mwd": dict, "autodrill": dict}
 _PROGRAM = {f.name: f.type for f in fields(Program)}
 _FAULT_KEYS = {"kind": str, "t": float, "duration": float, "sensor": str, "magnitude": float, "p": float,
                "delay_s": float, "ramp_s": float, "what": str}
@@ -284,7 +293,14 @@ def parse(doc: dict, source: str = "<string>") -> Scenario:
         for k in ("amp_m_s", "duration_s", "kp"):
             if k in c and not c[k] > 0:
                 raise ScenarioError(f"{where}: key '{k}' must be > 0")
+    for i, c in enumerate(prog.get("depth_changes", [])):
+        where = f"{source} [program] depth_changes #{i + 1}"
+        if not isinstance(c, dict) or "depth_m" not in c:
+            raise ScenarioError(f"{where}: must be a table with 'depth_m'")
+        _table(where, c, {"depth_m": float, "wob_n": float, "rpm": float, "rop_limit_m_s": float})
     sc.program = Program(**prog)
+    if "autodrill" in top:
+        sc.autodrill = _autodrill(top["autodrill"], f"{source} [autodrill]")
     if not 0 < sc.program.target_depth_m:
         raise ScenarioError(f"{source} [program]: key 'target_depth_m' must be > 0")
     for i, f in enumerate(top.get("faults", [])):
@@ -325,6 +341,26 @@ def parse(doc: dict, source: str = "<string>") -> Scenario:
     if sc.expect == "downhole" and sc.downhole is None:
         raise ScenarioError(f"{source}: expect = 'downhole' needs a [downhole] table")
     return sc
+
+
+def _autodrill(t: dict, where: str) -> AutoDrill:
+    """``[autodrill]``: mode = "off" | "advisory" | "autonomous"; downhole = true
+    (use the downhole results; needs a [downhole] table with chain = true to have
+    any); an operator envelope sent before the mode: wob_min_n, wob_max_n,
+    wob_step_n (all three) and/or rpm_min, rpm_max, rpm_step, dwell_s, max_steps
+    (all five).  The controller refuses a bad envelope (acknowledged OUT_OF_RANGE)."""
+    schema = {"mode": str, "downhole": bool, **{k: float for k in AUTODRILL_ENV_KEYS}}
+    d = _table(where, t, schema)
+    mode = d.get("mode", "off")
+    if mode not in AUTODRILL_MODES:
+        raise ScenarioError(f"{where}: key 'mode' = {mode!r}; choose one of {', '.join(AUTODRILL_MODES)}")
+    env = {k: d[k] for k in AUTODRILL_ENV_KEYS if k in d}
+    for group in (AUTODRILL_ENV_KEYS[:3], AUTODRILL_ENV_KEYS[3:]):
+        have = [k for k in group if k in env]
+        if have and len(have) != len(group):
+            raise ScenarioError(f"{where}: give all of {', '.join(group)} or none (missing "
+                                f"{', '.join(k for k in group if k not in env)})")
+    return AutoDrill(mode, d.get("downhole", True), env)
 
 
 def load(name_or_path: str | None) -> Scenario:
