@@ -79,7 +79,7 @@ def lab_autodrill() -> dict:
         "settle_s": 2, "dwell_s": 4, "max_steps": 12,
         "mse_tol": 0.03, "founder_ratio": 0.35, "torque_near": 0.92,
         "ci_k": 3.0, "hold_n": 8, "out_n": 2, "band_min": 0.15,
-        "stale_s": 10, "form_confirm_s": 2, "min_conf": 0.5, "rop_min_m_s": 2e-5,
+        "stale_s": 10, "form_confirm_s": 2, "min_conf": 0.5, "rop_min_m_s": 2e-5, "mit_wait_s": 6,
         "formations": {
             "soft_cement": {"wob_start_n": 240.0, "rpm_start": 1100.0},
             "sandstone": {"wob_start_n": 260.0, "rpm_start": 1100.0},
@@ -87,11 +87,11 @@ def lab_autodrill() -> dict:
             "limestone_tiles": {"wob_start_n": 260.0, "rpm_start": 1100.0},
             "asphalt": {"wob_start_n": 120.0, "rpm_start": 1100.0},
             "rubber": {"wob_start_n": 120.0, "rpm_start": 1000.0},
-            "shale": {"wob_start_n": 240.0, "rpm_start": 1000.0},
+            "shale": {"wob_start_n": 260.0, "rpm_start": 1100.0},
             "porcelain": {"wob_start_n": 260.0, "rpm_start": 600.0, "rpm_max": 600.0},
             "granite": {"wob_start_n": 260.0, "rpm_start": 600.0, "rpm_max": 600.0},
         },
-        "mitigation": {"stick_slip": {"wob_n": -20.0, "rpm": 100.0}, "whirl": {"wob_n": 20.0, "rpm": -100.0},
+        "mitigation": {"stick_slip": {"wob_n": -20.0, "rpm": 100.0}, "whirl": {"wob_n": 20.0, "rpm": -50.0},
                        "bounce": {"wob_n": -20.0, "rpm": -100.0}, "torque": {"wob_n": -20.0, "rpm": 0.0}},
     }
 
@@ -176,7 +176,7 @@ def autodrill_to_firmware(a: dict, limits: dict, dt: float) -> dict:
         "ci_k_q8": q8(a["ci_k"]), "hold_n": int(a["hold_n"]), "out_n": int(a["out_n"]),
         "band_min_q8": q8(a["band_min"]), "stale_s": int(a["stale_s"]),
         "form_confirm_s": int(a["form_confirm_s"]), "min_conf": _i(a["min_conf"] * 15),
-        "rop_min_umps": max(1, _i(a["rop_min_m_s"] * 1e6)),
+        "rop_min_umps": max(1, _i(a["rop_min_m_s"] * 1e6)), "mit_wait_s": int(a["mit_wait_s"]),
         "mse": {"k1": list(k1), "k2": list(k2), "g": g, "t_max_cnm": tq_max, "t_shift": p},
         "formations": rows, "mitigation": mit,
     }
@@ -206,7 +206,7 @@ def field_rig() -> dict:
                      "torque_limit_nm": 30e3, "wob_limit_n": 200e3, "target_depth_m": 1.0}
     ad = e["autodrill"]
     ad.update({"bit_diameter_m": 8.5 * 0.0254, "wob_min_n": 20e3, "wob_max_n": 180e3, "wob_step_n": 10e3,
-               "rpm_min": 60.0, "rpm_max": 180.0, "rpm_step": 10.0, "settle_s": 10, "dwell_s": 20,
+               "rpm_min": 60.0, "rpm_max": 180.0, "rpm_step": 10.0, "settle_s": 10, "dwell_s": 20, "mit_wait_s": 30,
                "rop_min_m_s": 2e-4})
     for r in ad["formations"].values():
         r.clear()

@@ -12,6 +12,9 @@ examples::
     rigloop hil serve --interface pcan --channel PCAN_USBBUS1 --bitrate 500000
     rigloop hil scenarios                            # list the bundled scenarios
     rigloop hil check my.toml                        # schema check only
+    rigloop hil evaluate --json                      # the MSE auto-driller against fixed parameters and
+                                                     # a brute-force optimum on the default column and two others
+    rigloop hil evaluate column_hard --plot eval.png # one column, with the thesis fig. 4.9 plot
 
 Exit codes: 0 the run ended as the scenario expects (target reached, or a fault
 detected and the safe state reached for a fault scenario, or every dysfunction change
@@ -66,10 +69,98 @@ def add_subparser(sub):
                          formatter_class=argparse.RawDescriptionHelpFormatter), board=False)
     common(hs.add_parser("serve", help="real time with a real board on CAN or serial (the board runs "
                                        "its own clock)"), board=True)
+    e = hs.add_parser("evaluate", help="compare drilling strategies (fixed, optimiser, optimiser_downhole, "
+                                       "brute_force) on the same rock columns and seeds",
+                      description=EVALUATE_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
+    e.add_argument("scenarios", nargs="*", metavar="SCENARIO",
+                   help="bundled scenario names or TOML files (default: " + ", ".join(DEFAULT_COLUMNS) + ")")
+    e.add_argument("--strategies", default=",".join(("fixed", "optimiser", "optimiser_downhole", "brute_force")),
+                   help="comma-separated subset of the strategies (default: all four)")
+    e.add_argument("--workers", type=int, default=None, help="worker processes (default: the CPU count)")
+    e.add_argument("--plot", type=Path, default=None, help="write the selected WOB/RPM plot (PNG) here")
+    e.add_argument("--out", type=Path, default=None, help="write evaluation.json (with the 1 Hz traces) here")
+    e.add_argument("--json", action="store_true", help="print the results as JSON on stdout")
+    e.set_defaults(evaluate=True)
     hs.add_parser("scenarios", help="list the bundled scenarios")
     c = hs.add_parser("check", help="check a scenario file against the schema")
     c.add_argument("scenario")
     p.set_defaults(func=_do_hil, hil_parser=p)
+
+
+DEFAULT_COLUMNS = ("default", "column_interbedded", "column_hard")
+EVALUATE_HELP = """Compare drilling strategies on the same rock columns and seeds (docs/autodrill.md).
+
+Strategies: fixed (mid-envelope set points), optimiser (the MSE auto-driller on
+surface data), optimiser_downhole (the same with the whole downhole chain - classifier,
+short hop, MWD uplink, DownholeResult on the rig bus), brute_force (the best constant
+WOB/RPM per layer from a 5 x 4 grid of HIL runs over the envelope).
+
+--json prints a list with one entry per column: {"scenario", "strategies": {name:
+{time_to_target_s, mse_avg_pa, dysfunction_s, twist_offs, reopt_s_mean, ...}},
+"brute_force_grid", "checks"}.  Exit codes: 0 every column meets the criteria
+(optimiser_downhole >= 20 % faster than fixed, within 10 % of brute force, no
+twist-off, less time in dysfunction than the optimiser without downhole data); 1 a
+column does not (all results are still printed); 2 bad input.
+
+examples:
+  rigloop hil evaluate --json > eval.json
+  rigloop hil evaluate default --strategies fixed,optimiser --workers 1
+  rigloop hil evaluate my_column.toml --plot eval.png --out runs/eval
+"""
+
+
+def _do_evaluate(args) -> int:
+    from rigloop_hil import evaluate as E
+    from rigloop_hil import scenario as S
+    names = args.scenarios or list(DEFAULT_COLUMNS)
+    strategies = [x.strip() for x in args.strategies.split(",") if x.strip()]
+    bad = [x for x in strategies if x not in E.STRATEGIES]
+    if bad or not strategies:
+        print(f"rigloop hil evaluate: unknown strategy {', '.join(bad) or '(none given)'}; choose from "
+              f"{', '.join(E.STRATEGIES)}", file=sys.stderr)
+        return 2
+    if args.workers is not None and args.workers < 1:
+        print("rigloop hil evaluate: --workers must be >= 1", file=sys.stderr)
+        return 2
+    try:
+        scs = [S.load(n) for n in names]
+    except S.ScenarioError as e:
+        print(f"rigloop hil evaluate: {e}", file=sys.stderr)
+        return 2
+    results = []
+    from tqdm import tqdm
+    for sc in tqdm(scs, desc="evaluate", unit="column", disable=None, leave=False):
+        try:
+            results.append(E.evaluate(sc, args.workers, strategies))
+        except (ValueError, RuntimeError) as e:
+            print(f"rigloop hil evaluate: {sc.name}: {e}", file=sys.stderr)
+            return 2
+    if args.out is not None:
+        args.out.mkdir(parents=True, exist_ok=True)
+        (args.out / "evaluation.json").write_text(json.dumps(results, indent=1) + "\n")
+    if args.plot is not None:
+        E.plot(results, args.plot)
+    slim = [{k: v for k, v in r.items() if k != "traces"} for r in results]
+    if args.json:
+        print(json.dumps(slim, indent=1))
+    else:
+        for r in slim:
+            print(f"{r['scenario']}: {' / '.join(r['column'])}, target {r['target_depth_m']} m, seed {r['seed']}")
+            print(f"  {'strategy':20s} {'time (s)':>9s} {'MSE (MPa)':>10s} {'dysfunction (s)':>16s} "
+                  f"{'twist-offs':>10s} {'re-opt (s)':>10s}")
+            for name, m in r["strategies"].items():
+                tt = m["time_to_target_s"]
+                mse = m["mse_avg_pa"]
+                print(f"  {name:20s} {('%.1f' % tt) if tt else 'not reached':>9s} "
+                      f"{('%.1f' % (mse / 1e6)) if mse else '-':>10s} {str(m['dysfunction_s']):>16s} "
+                      f"{m['twist_offs']:>10d} {str(m['reopt_s_mean']):>10s}")
+            if "checks" in r:
+                c = r["checks"]
+                print(f"  optimiser_downhole: {c['faster_than_fixed_pct']} % faster than fixed, "
+                      f"{c['vs_brute_force_pct']:+} % vs brute force; criteria "
+                      + ("met" if all(v for k, v in c.items() if isinstance(v, bool)) else "NOT met"))
+    ok = all(all(v for k, v in r["checks"].items() if isinstance(v, bool)) for r in results if "checks" in r)
+    return 0 if ok else 1
 
 
 def _print_human(s: dict) -> None:
@@ -132,6 +223,8 @@ def _do_hil(args) -> int:
     if act is None:
         args.hil_parser.print_help()
         return 2
+    if act == "evaluate":
+        return _do_evaluate(args)
     if act == "scenarios":
         for name in S.bundled():
             sc = S.load(name)

@@ -51,7 +51,8 @@ that differs from the current one restarts the search from that formation's row 
 the envelope table (start WOB, start RPM, WOB max, RPM max; an empty row keeps the
 operator envelope); a dysfunction triggers the mitigation table (``MIT_*`` rows,
 ΔWOB and ΔRPM per severity level, which also narrow the search: see
-:meth:`_mitigate`).  No result for ``stale_s`` ticks: surface-only optimisation,
+:meth:`_mitigate`); a dysfunction still reported ``mit_wait_s`` ticks after an action
+(the uplink's latency plus settling) gets the next action.  No result for ``stale_s`` ticks: surface-only optimisation,
 reported (AdDownhole STALE), never a change of set points by itself.
 
 Errors: none raised by :meth:`sample` / :meth:`tick`; :meth:`set_wob_env` and
@@ -153,6 +154,7 @@ class AutoDriller:
         self.stale = cfg["stale_s"]
         self.form_confirm = cfg["form_confirm_s"]
         self.min_conf = cfg["min_conf"]
+        self.mit_wait = cfg["mit_wait_s"]
         # operator envelope (validated at config load and by set_*_env)
         self.e_wmin = cfg["wob_min_dn"]
         self.e_wmax = cfg["wob_max_dn"]
@@ -458,8 +460,8 @@ class AutoDriller:
                 self.hold_k = 0
                 self.out_count = 0
             return False
-        if self.phase == PH_MITIGATE and self.t_in < self.settle:
-            self.t_in += 1                # give the last action time to work
+        if self.phase == PH_MITIGATE and self.t_in < self.mit_wait:
+            self.t_in += 1                # give the last action time to work and to reach the surface
             return True
         self._mitigate(row, lvl)
         return True

@@ -122,6 +122,9 @@ def run(steps=3000, measure=True, emit=None):
     b_hb = bytearray(M.DLC_HEARTBEAT)
     b_dp = bytearray(M.DLC_DRILL_PLAN)
     b_id = bytearray(M.DLC_IDENT_CONFIG)
+    b_ad = bytearray(M.DLC_AUTO_DRILL_CMD)
+    b_re = bytearray(M.DLC_AUTO_DRILL_RPM_ENV)
+    b_dh = bytearray(M.DLC_DOWNHOLE_RESULT)
     garbage = bytearray(b"\x11\x00\x22\x00\x7f\x00\x05\x00")
     digest = 0xFFFF
     heap_bytes = 0
@@ -139,6 +142,30 @@ def run(steps=3000, measure=True, emit=None):
             _frame(tx, out, M.ID_DRILL_PLAN, b_dp, M.DLC_DRILL_PLAN, rx, proto)
         elif k == 10:
             cmd = C.CMD_START_AUTO
+        elif k == 12:
+            # the MSE auto-driller, autonomous, with downhole results; 2 s windows
+            setsig(b_ad, M.AD_MODE_CMD, 2)
+            setsig(b_ad, M.AD_USE_DOWNHOLE, 1)
+            _frame(tx, out, M.ID_AUTO_DRILL_CMD, b_ad, M.DLC_AUTO_DRILL_CMD, rx, proto)
+            setsig(b_re, M.ENV_RPM_MIN, 7000)          # inverted: refused
+            setsig(b_re, M.ENV_RPM_MAX, 3000)
+            setsig(b_re, M.ENV_RPM_STEP, 500)
+            setsig(b_re, M.ENV_DWELL, 2)
+            setsig(b_re, M.ENV_MAX_STEPS, 6)
+            _frame(tx, out, M.ID_AUTO_DRILL_RPM_ENV, b_re, M.DLC_AUTO_DRILL_RPM_ENV, rx, proto)
+            setsig(b_re, M.ENV_RPM_MIN, 3000)
+            setsig(b_re, M.ENV_RPM_MAX, 9000)
+            _frame(tx, out, M.ID_AUTO_DRILL_RPM_ENV, b_re, M.DLC_AUTO_DRILL_RPM_ENV, rx, proto)
+        elif k % 100 == 50 and 300 <= k < 1300:
+            # the surface decoder's results: mild whirl from 5 s to 7 s, a confident formation after
+            setsig(b_dh, M.DH_FORMATION, 6 if k >= 800 else 15)
+            setsig(b_dh, M.DH_FORMATION_CONF, 13)
+            setsig(b_dh, M.DH_SEV_STICK_SLIP, 0)
+            setsig(b_dh, M.DH_SEV_WHIRL, 1 if 500 <= k < 700 else 0)
+            setsig(b_dh, M.DH_SEV_BOUNCE, 0)
+            setsig(b_dh, M.DH_SEV_SHOCK, 3)
+            setsig(b_dh, M.DH_SEQ, k // 100)
+            _frame(tx, out, M.ID_DOWNHOLE_RESULT, b_dh, M.DLC_DOWNHOLE_RESULT, rx, proto)
         elif k == 700:
             setsig(b_sp, M.WOB_SP, 99999)          # beyond the WOB limit -> NACK
             setsig(b_sp, M.RPM_SP, 6000)
@@ -235,9 +262,10 @@ def run(steps=3000, measure=True, emit=None):
         t_us += ticks_diff(t1, t0)
         t_n += 1
         plant.step(ctrl.vel_cmd_umps, ctrl.duty_q14, ctrl.td_enable)
-        line = "%d %d %d %d %d %d %d %d %d %d" % (k, ctrl.vel_cmd_umps, ctrl.duty_q14, ctrl.state, ctrl.seq,
-                                                ctrl.selected, ctrl.fault_mask, ctrl.wob_dn, ctrl.drpm,
-                                                ctrl.depth_dmm)
+        ad = ctrl.ad
+        line = "%d %d %d %d %d %d %d %d %d %d %d %d %d %d %d %d" % (
+            k, ctrl.vel_cmd_umps, ctrl.duty_q14, ctrl.state, ctrl.seq, ctrl.selected, ctrl.fault_mask, ctrl.wob_dn,
+            ctrl.drpm, ctrl.depth_dmm, ad.phase, ad.reason, ad.rec_wob, ad.rec_rpm, ad.mse, ad.mitigating)
         if emit is not None:
             emit(line)
         else:
