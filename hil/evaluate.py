@@ -110,6 +110,7 @@ def grid_scenario(sc: Scenario, wob_n: float, rpm: float) -> Scenario:
     s = copy.deepcopy(sc)
     s.name = f"{sc.name}:grid:{wob_n:g}N:{rpm:g}rpm"
     s.stop_on_done = True
+    s.stall_s = 30.0                      # a point that cannot drill a layer: stop, it is not a candidate
     s.downhole = None                     # the grid needs times only: surface-only, fast
     s.autodrill = None
     s.program.changes = []

@@ -267,6 +267,7 @@ class Run:
         wall0 = time.perf_counter()
         done = 0                      # control steps completed
         safe_since = None
+        stall_ref = None              # (t, hole depth) of the last 0.5 mm of progress
         was_pulling = False
         try:
             link = self.link
@@ -321,6 +322,12 @@ class Run:
                 if self.sc.stop_on_done and was_pulling and st == 1 and self.view.seq == 0:
                     self.end_reason = "done"
                     break
+                if self.sc.stall_s > 0 and self.view.seq == 5:
+                    if stall_ref is None or self.plant.depth_in_rock > stall_ref[1] + 0.0005:
+                        stall_ref = (t, self.plant.depth_in_rock)
+                    elif t - stall_ref[0] >= self.sc.stall_s:
+                        self.end_reason = "stalled"
+                        break
                 if self.sc.stop_after_safe_s > 0:
                     if st in (3, 4, 5):
                         safe_since = t if safe_since is None else safe_since

@@ -9,6 +9,7 @@ where noted; units in the key names)::
     duration_s = 900.0               # simulated time limit
     stop_on_done = true              # end when the auto sequence is DONE
     stop_after_safe_s = 0.0          # > 0: end this long after FAULT/ESTOP/HOLD is reached
+    stall_s = 0.0                    # > 0: end when drilling makes less than 0.5 mm of hole in this long
     [firmware]                       # overrides of the rig's engineering firmware config
     "sequence.wob_ramp_n_s" = 1e4    # (rigloop.fwconfig.lab_rig() keys, dotted)
 
@@ -118,6 +119,7 @@ class Scenario:
     duration_s: float = 900.0
     stop_on_done: bool = True
     stop_after_safe_s: float = 0.0
+    stall_s: float = 0.0                          # > 0: end when DRILL makes < 0.5 mm of hole in this long
     expect: str = ""
     schedule_file: str | None = None
     firmware: dict = field(default_factory=dict)
@@ -135,7 +137,7 @@ class Scenario:
 
 
 _TOP = {"name": str, "description": str, "seed": int, "plant_set": str, "duration_s": float,
-        "stop_on_done": bool, "stop_after_safe_s": float, "expect": str, "schedule_file": str, "firmware": dict, "plant": dict, "rock": list, "sensors": dict,
+        "stop_on_done": bool, "stop_after_safe_s": float, "stall_s": float, "expect": str, "schedule_file": str, "firmware": dict, "plant": dict, "rock": list, "sensors": dict,
         "program": dict, "faults": list, "downhole": dict, "shorthop": dict, "mwd": dict, "autodrill": dict}
 _PROGRAM = {f.name: f.type for f in fields(Program)}
 _FAULT_KEYS = {"kind": str, "t": float, "duration": float, "sensor": str, "magnitude": float, "p": float,
@@ -192,7 +194,7 @@ def parse(doc: dict, source: str = "<string>") -> Scenario:
     top = _table(source, doc, _TOP)
     sc = Scenario(source=source)
     for k in ("name", "description", "seed", "plant_set", "duration_s", "stop_on_done", "stop_after_safe_s",
-              "expect"):
+              "stall_s", "expect"):
         if k in top:
             setattr(sc, k, top[k])
     if "firmware" in top:

@@ -81,15 +81,20 @@ def lab_autodrill() -> dict:
         "ci_k": 3.0, "hold_n": 8, "out_n": 2, "band_min": 0.15,
         "stale_s": 10, "form_confirm_s": 2, "min_conf": 0.5, "rop_min_m_s": 2e-5, "mit_wait_s": 6,
         "formations": {
-            "soft_cement": {"wob_start_n": 240.0, "rpm_start": 1100.0},
-            "sandstone": {"wob_start_n": 260.0, "rpm_start": 1100.0},
-            "granular_cement": {"wob_start_n": 240.0, "rpm_start": 1100.0},
-            "limestone_tiles": {"wob_start_n": 260.0, "rpm_start": 1100.0},
-            "asphalt": {"wob_start_n": 120.0, "rpm_start": 1100.0},
-            "rubber": {"wob_start_n": 120.0, "rpm_start": 1000.0},
-            "shale": {"wob_start_n": 260.0, "rpm_start": 1100.0},
-            "porcelain": {"wob_start_n": 260.0, "rpm_start": 600.0, "rpm_max": 600.0},
-            "granite": {"wob_start_n": 260.0, "rpm_start": 600.0, "rpm_max": 600.0},
+            # the medium rocks drill fastest at the torque-limited WOB and top RPM
+            # (below the founder, ROP ~ WOB x RPM): start there
+            "soft_cement": {"wob_start_n": 260.0, "rpm_start": 1200.0},
+            "sandstone": {"wob_start_n": 280.0, "rpm_start": 1200.0},
+            "granular_cement": {"wob_start_n": 280.0, "rpm_start": 1200.0},
+            "limestone_tiles": {"wob_start_n": 280.0, "rpm_start": 1200.0},
+            "shale": {"wob_start_n": 280.0, "rpm_start": 1200.0},
+            # soft and balling: ROP-limited at any RPM, so high RPM only costs energy and
+            # lets the WOB fall under the whirl threshold; asphalt founders early
+            "asphalt": {"wob_start_n": 120.0, "rpm_start": 600.0, "rpm_max": 800.0},
+            "rubber": {"wob_start_n": 120.0, "rpm_start": 600.0, "rpm_max": 800.0},
+            # hard: the bit bounces above ~600 rpm (natural bounce above 60 MPa)
+            "porcelain": {"wob_start_n": 280.0, "rpm_start": 600.0, "rpm_max": 600.0},
+            "granite": {"wob_start_n": 280.0, "rpm_start": 600.0, "rpm_max": 600.0},
         },
         "mitigation": {"stick_slip": {"wob_n": -20.0, "rpm": 100.0}, "whirl": {"wob_n": 20.0, "rpm": -50.0},
                        "bounce": {"wob_n": -20.0, "rpm": -100.0}, "torque": {"wob_n": -20.0, "rpm": 0.0}},

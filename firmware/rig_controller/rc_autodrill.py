@@ -50,9 +50,12 @@ formation reported with at least ``min_conf`` (of 15) for ``form_confirm_s`` tic
 that differs from the current one restarts the search from that formation's row of
 the envelope table (start WOB, start RPM, WOB max, RPM max; an empty row keeps the
 operator envelope); a dysfunction triggers the mitigation table (``MIT_*`` rows,
-ΔWOB and ΔRPM per severity level, which also narrow the search: see
-:meth:`_mitigate`); a dysfunction still reported ``mit_wait_s`` ticks after an action
-(the uplink's latency plus settling) gets the next action.  No result for ``stale_s`` ticks: surface-only optimisation,
+ΔWOB and ΔRPM per severity level, which also bound every later search until the
+formation changes, the results go stale or a restart command: see :meth:`_mitigate`); a dysfunction still reported ``mit_wait_s`` ticks after an action
+(the uplink's latency plus settling) gets the next action.  Lateral shocks reported
+without another dysfunction get the whirl row (wall impacts are whirl's signature).  Reports during the first
+``settle_s + mit_wait_s`` ticks after drilling starts are not acted on: the tag
+transient (WOB still ramping at full RPM) whirls any bit for a moment.  No result for ``stale_s`` ticks: surface-only optimisation,
 reported (AdDownhole STALE), never a change of set points by itself.
 
 Errors: none raised by :meth:`sample` / :meth:`tick`; :meth:`set_wob_env` and
@@ -162,7 +165,8 @@ class AutoDriller:
         self.e_rmin = cfg["rpm_min_drpm"]
         self.e_rmax = cfg["rpm_max_drpm"]
         self.e_rstep = cfg["rpm_step_drpm"]
-        self.settle = cfg["settle_s"]
+        self.settle_cfg = cfg["settle_s"]
+        self.settle = self.settle_cfg
         self.dwell = cfg["dwell_s"]
         self.max_steps = cfg["max_steps"]
         # formation table: N_FORM rows of (wob_start, rpm_start, wob_max, rpm_max); -1 = none
@@ -203,6 +207,8 @@ class AutoDriller:
         self.dh_sev = array.array("b", [0, 0, 0, 0])   # stick-slip, whirl, bounce, shock
         self.form_cand = FORM_UNKNOWN
         self.form_count = 0
+        self.dys_guard = 0
+        self._clear_mitigation()
         self._reset_state()
 
     # ------------------------------------------------------------- envelope
@@ -224,13 +230,15 @@ class AutoDriller:
         self.e_rmax = hi
         self.e_rstep = step
         self.dwell = dwell
-        if self.settle >= dwell:
-            self.settle = dwell - 1
+        # the configured settling time, shortened only while the dwell is too short for it
+        self.settle = self.settle_cfg if self.settle_cfg < dwell else dwell - 1
         self.max_steps = max_steps
         self._clamp_limits()
         return True
 
     def _clamp_limits(self):
+        """Limits of the search = operator envelope ∩ formation row (fresh downhole
+        only) ∩ mitigation bounds ∩ the torque ceiling."""
         self.w_lo = self.e_wmin
         self.w_hi = self.e_wmax
         self.r_lo = self.e_rmin
@@ -241,6 +249,14 @@ class AutoDriller:
                 self.w_hi = sat(self.ftab[b + 2], self.e_wmin, self.e_wmax)
             if self.ftab[b + 3] > 0:
                 self.r_hi = sat(self.ftab[b + 3], self.e_rmin, self.e_rmax)
+        # mitigation bounds (this formation's): the search does not walk back into the dysfunction
+        self.w_lo = sat(self.m_wlo, self.w_lo, self.w_hi)
+        self.w_hi = sat(self.m_whi, self.w_lo, self.w_hi)
+        self.r_lo = sat(self.m_rlo, self.r_lo, self.r_hi)
+        self.r_hi = sat(self.m_rhi, self.r_lo, self.r_hi)
+        # the torque ceiling belongs to the search: it outlives this reset (downhole
+        # going stale, a new operator envelope); only a new search clears it
+        self.w_hi = sat(self.tq_hi, self.w_lo, self.w_hi)
         self.rec_wob = sat(self.rec_wob, self.w_lo, self.w_hi)
         self.rec_rpm = sat(self.rec_rpm, self.r_lo, self.r_hi)
 
@@ -270,6 +286,15 @@ class AutoDriller:
         self.hold_ref = 0        # kPa of the first hold window
         self.out_count = 0
         self.tq_cool = 0
+        self.tq_hi = LIM         # WOB ceiling from torque back-offs in this search (LIM: none)
+
+    def _clear_mitigation(self):
+        """Drop the mitigation bounds (new formation, restart command, downhole lost)."""
+        self.m_wlo = 0
+        self.m_whi = LIM
+        self.m_rlo = 0
+        self.m_rhi = LIM
+        self.mitigating &= 1 << MIT_TORQUE
 
     def stop(self):
         """Not drilling (any state but DRILLING/DRILL): idle, nothing recommended."""
@@ -281,9 +306,14 @@ class AutoDriller:
         """Drilling started (or restarted) at the driller's set points."""
         self.rec_wob = wob_dn
         self.rec_rpm = drpm
+        self._clear_mitigation()
         self.mitigating = 0
+        self.tq_hi = LIM                  # a new search: no torque ceiling yet
         self._clamp_limits()
         self._start_search(R_START)
+        # the tag transient (WOB still ramping up at full RPM whirls the bit for a moment)
+        # is not a dysfunction of the set points: reports during it are not acted on
+        self.dys_guard = self.settle + self.mit_wait
 
     def driller_override(self):
         """A set point from the driller while autonomous: the driller wins; the
@@ -302,9 +332,11 @@ class AutoDriller:
         self._reset_state()
         self.rec_wob = keep_w
         self.rec_rpm = keep_r
+        if why == R_RESTART:
+            self._clear_mitigation()      # the operator asks for a fresh search
         if why == R_MSE or why == R_RESTART:
-            self.mitigating = 0
-            self._clamp_limits()          # new conditions: the old ceilings/floors no longer apply
+            self.mitigating &= ~(1 << MIT_TORQUE)
+            self._clamp_limits()          # new conditions: the torque ceiling goes (mitigation bounds stay)
         self.reason = why
         self.phase = PH_WOB
         self.searches += 1
@@ -410,14 +442,18 @@ class AutoDriller:
         if self.dh_age < LIM:
             self.dh_age += 1
         if not self.use_dh:
-            self.dh_state = DH_NOT_USED
+            if self.dh_state != DH_NOT_USED:
+                self.dh_state = DH_NOT_USED   # switched off: as if it had never been used
+                self.formation = FORM_UNKNOWN
+                self._clear_mitigation()
+                self._clamp_limits()
             return
         if self.dh_age > self.stale:
             if self.dh_state != DH_STALE:
                 self.dh_state = DH_STALE
                 self.reason = R_STALE
-                self.mitigating = 0
-                self._clamp_limits()       # the formation's row no longer applies
+                self._clear_mitigation()
+                self._clamp_limits()       # the formation's row and the mitigation bounds no longer apply
             return
         self.dh_state = DH_FRESH
         f = self.dh_form
@@ -431,18 +467,22 @@ class AutoDriller:
             self.form_count += 1
         if self.form_count >= self.form_confirm and f != self.formation:
             self.formation = f
-            self.mitigating = 0
+            self._clear_mitigation()
             b = 4 * f
             if self.ftab[b] > 0:
                 self.rec_wob = self.ftab[b]
             if self.ftab[b + 1] > 0:
                 self.rec_rpm = self.ftab[b + 1]
+            self.tq_hi = LIM              # a new search: the old torque ceiling goes
             self._clamp_limits()
             self._start_search(R_FORMATION)
 
     def _dysfunction(self):
         """Apply the mitigation table to a fresh downhole dysfunction; True if acted
         (the tick's measurement is then discarded)."""
+        if self.dys_guard > 0:
+            self.dys_guard -= 1
+            return False
         if self.dh_state != DH_FRESH:
             return False
         s = self.dh_sev
@@ -454,6 +494,9 @@ class AutoDriller:
                 row = i
                 lvl = v
                 break
+        if row < 0 and 0 < s[3] < 3:
+            row = MIT_WHIRL               # lateral shocks alone: the bit is hitting the wall, treated as whirl
+            lvl = s[3]
         if row < 0:
             if self.phase == PH_MITIGATE and self.t_in >= self.settle:
                 self.phase = PH_HOLD      # cleared: hold here and watch MSE
@@ -462,6 +505,10 @@ class AutoDriller:
             return False
         if self.phase == PH_MITIGATE and self.t_in < self.mit_wait:
             self.t_in += 1                # give the last action time to work and to reach the surface
+            # these ticks are not measured: the window's depth starts after them (else the
+            # first window after the wait - cleared or stale - counts the whole wait's depth
+            # over its few seconds: ROP several times too high, a bogus hold reference)
+            self.w_d0 = self.depth
             return True
         self._mitigate(row, lvl)
         return True
@@ -477,15 +524,16 @@ class AutoDriller:
         w = sat(self.rec_wob + dw, self.w_lo, self.w_hi)
         r = sat(self.rec_rpm + dr, self.r_lo, self.r_hi)
         if dw < 0:
-            self.w_hi = w
+            self.m_whi = w
         elif dw > 0:
-            self.w_lo = w
+            self.m_wlo = w
         if dr < 0:
-            self.r_hi = r
+            self.m_rhi = r
         elif dr > 0:
-            self.r_lo = r
+            self.m_rlo = r
         self.rec_wob = w
         self.rec_rpm = r
+        self._clamp_limits()
         self.mitigating |= 1 << row
         self.reason = R_DYS
         self.phase = PH_MITIGATE
@@ -495,9 +543,15 @@ class AutoDriller:
         dw = self.mtab[2 * MIT_TORQUE]
         if dw >= 0:
             dw = -self.e_wstep
-        w = sat(self.rec_wob + dw, self.w_lo, self.w_hi)
+        # bounded by the operator envelope's minimum, not by w_lo: a mitigation floor
+        # (a whirl's raised WOB) must not block the torque back-off
+        w = sat(self.rec_wob + dw, self.e_wmin, self.w_hi)
+        if w < self.w_lo:
+            self.w_lo = w
         if w < self.w_hi:
             self.w_hi = w
+        if w < self.tq_hi:
+            self.tq_hi = w
         self.rec_wob = w
         self.mitigating |= 1 << MIT_TORQUE
         self.tq_cool = self.settle + 1
@@ -522,14 +576,18 @@ class AutoDriller:
         else:
             self.rec_rpm = v
 
-    def _lims(self):
-        if self.phase == PH_WOB:
-            return self.w_lo, self.w_hi, self.e_wstep
-        return self.r_lo, self.r_hi, self.e_rstep
-
     def _step_to(self, d):
         """Step the parameter by d*step from the base; False at the envelope's edge."""
-        lo, hi, st = self._lims()
+        # the limits inline, not returned as a tuple: a tuple is a heap allocation on
+        # MicroPython (MemoryError under heap_lock in every judged search window)
+        if self.phase == PH_WOB:
+            lo = self.w_lo
+            hi = self.w_hi
+            st = self.e_wstep
+        else:
+            lo = self.r_lo
+            hi = self.r_hi
+            st = self.e_rstep
         v = self.base_val + d * st
         if v > hi:
             v = hi
@@ -641,8 +699,10 @@ class AutoDriller:
             band = (s * self.ci_k * 9) >> 11                  # ci_k Q8 x 1.125
             if band < self.band_min:
                 band = self.band_min
-            self.mse_pred = (pred * self.hold_ref) >> 8
-            self.mse_band = (band * self.hold_ref) >> 8
+            # status in kPa: mulsh (exact floor for shift < 15, saturating) instead of
+            # pred * hold_ref, which passes 2**30 once hold_ref is above ~4 GPa (slow ROP)
+            self.mse_pred = mulsh(self.hold_ref, sat(pred, -32767, 32767), 8)
+            self.mse_band = mulsh(self.hold_ref, sat(band, 0, 32767), 8)
             if y > pred + band or y < pred - band:
                 self.out_count += 1
                 if self.out_count >= self.out_n:
