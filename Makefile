@@ -35,3 +35,4 @@ bench: setup
 	$(PY) tests/benchmarks/bench_model.py
 	$(PY) tests/benchmarks/bench_dataset.py
 	$(PY) tests/benchmarks/bench_analyze.py
+	$(PY) tests/benchmarks/bench_autodrill.py

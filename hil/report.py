@@ -47,7 +47,7 @@ SEL_WOB = 1
 AD_HOLD = 4
 AD_PHASES = {0: "idle", 1: "settle", 2: "search_wob", 3: "search_rpm", 4: "hold", 5: "mitigate"}
 AD_REASONS = {0: "none", 1: "start", 2: "mse_change", 3: "formation", 4: "dysfunction", 5: "torque",
-              6: "founder", 7: "envelope", 8: "driller", 9: "downhole_stale", 10: "restart", 11: "max_steps"}
+              6: "founder", 7: "envelope", 8: "driller", 9: "downhole_stale", 10: "restart", 11: "max_steps", 12: "rop_limit"}
 
 
 class Log:

@@ -80,6 +80,9 @@ def lab_autodrill() -> dict:
         "mse_tol": 0.03, "founder_ratio": 0.35, "torque_near": 0.92,
         "ci_k": 3.0, "hold_n": 8, "out_n": 2, "band_min": 0.15,
         "stale_s": 10, "form_confirm_s": 2, "min_conf": 0.5, "rop_min_m_s": 2e-5, "mit_wait_s": 6,
+        # step RPM down while the ROP limiter binds with the WOB far under its set point
+        # (docs/autodrill.md "ROP limit": less dysfunction and MSE, slower in the next hard layer)
+        "rop_limit_rpm": False,
         "formations": {
             # the medium rocks drill fastest at the torque-limited WOB and top RPM
             # (below the founder, ROP ~ WOB x RPM): start there
@@ -182,6 +185,7 @@ def autodrill_to_firmware(a: dict, limits: dict, dt: float) -> dict:
         "band_min_q8": q8(a["band_min"]), "stale_s": int(a["stale_s"]),
         "form_confirm_s": int(a["form_confirm_s"]), "min_conf": _i(a["min_conf"] * 15),
         "rop_min_umps": max(1, _i(a["rop_min_m_s"] * 1e6)), "mit_wait_s": int(a["mit_wait_s"]),
+        "rop_limit_rpm": 1 if a["rop_limit_rpm"] else 0,
         "mse": {"k1": list(k1), "k2": list(k2), "g": g, "t_max_cnm": tq_max, "t_shift": p},
         "formations": rows, "mitigation": mit,
     }

@@ -1387,3 +1387,98 @@ def test_heap_lock_harness_detects_an_allocating_call():
     r = mp.run_micropython("rig_controller", script)
     assert r.returncode == 0, r.stderr[-3000:]
     assert r.stdout.splitlines()[-1] == "ALLOC 0 3 micropython"
+
+
+# ------------------------------------------------- bounds across restarts, switches
+def test_mitigation_bounds_survive_an_mse_restart_and_bound_the_new_search():
+    """After a whirl (+WOB floor, -RPM ceiling) a change of rock restarts the search
+    (MSE_CHANGE); the new search stays inside the mitigation bounds - the optimiser
+    does not walk back into the whirl - until the formation changes."""
+    mt = lab_mitigation()
+    ad, sim, box = at_hold()
+    deliver(sim, box, [sev(A.MIT_WHIRL, 1)] + [NO_DH] * 12)
+    w1, r1 = 1600 + mt[1][0], 8000 + mt[1][1]
+    assert (ad.rec_wob, ad.rec_rpm) == (w1, r1) and ad.phase == A.PH_HOLD
+    plant = sim.plant
+    sim.plant = lambda W, N: (plant(W, N)[0], plant(W, N)[1] / 2)     # harder rock: ROP halves
+    rows = deliver(sim, box, [NO_DH] * 120)
+    assert any(r.reason == A.R_MSE for r in rows)
+    i = next(k for k, r in enumerate(rows) if r.reason == A.R_MSE)
+    after = rows[i:]
+    assert any(r.phase in (A.PH_WOB, A.PH_RPM) for r in after)
+    assert all(r.rec_wob >= w1 and r.rec_rpm <= r1 for r in after)
+    # a confirmed formation clears them
+    rows = deliver(sim, box, [(3, 15, 0, 0, 0, 0)] * 4)
+    assert rows[-1].reason == A.R_FORMATION and ad.r_hi > r1 and ad.w_lo < w1
+
+
+def test_switching_downhole_off_drops_its_limits():
+    """AdUseDownhole 0 mid-run: the formation row and the mitigation bounds go, as when
+    the results go stale; the set points themselves do not jump."""
+    ad, sim, box = at_hold()
+    deliver(sim, box, [sev(A.MIT_WHIRL, 1)] + [NO_DH] * 12)
+    w, r = ad.rec_wob, ad.rec_rpm
+    assert ad.w_lo == w and ad.dh_state == A.DH_FRESH
+    ad.use_dh = 0
+    sim.second()
+    assert ad.dh_state == A.DH_NOT_USED and ad.formation == A.FORM_UNKNOWN
+    assert (ad.w_lo, ad.r_hi) == (ad.e_wmin, ad.e_rmax) and (ad.rec_wob, ad.rec_rpm) == (w, r)
+
+
+def test_a_short_dwell_shortens_settling_only_while_it_is_in_force():
+    ad, _ = make()
+    s0, lo, hi, st = ad.settle, ad.e_rmin, ad.e_rmax, ad.e_rstep
+    assert s0 >= 2
+    assert ad.set_rpm_env(lo, hi, st, 2, 5) and ad.settle == 1
+    assert ad.set_rpm_env(lo, hi, st, 10, 5) and ad.settle == s0
+
+
+def _second(ad, W, T, N, depth, limited, tl=LAB_TL):
+    for _ in range(SPS):
+        ad.sample(W, T, N, depth)
+        if limited:
+            ad.rl_n += 1
+    ad.tick(tl, ad.rec_wob, ad.rec_rpm)
+
+
+def test_rop_limit_binding_steps_rpm_down_until_wob_recovers_or_the_floor():
+    """The ROP limiter drives and the WOB is far under its set point (soft rock): RPM
+    goes one step down (reason ROP_LIMIT, hold), again after settle_s + 1 ticks, never
+    below the envelope's minimum; a WOB near its set point, or a limiter that drives
+    only part of the second, stops it."""
+    ad, _ = make(rop_limit_rpm=1)
+    ad.begin(2600, 12000)
+    depth = 0
+    rpms = []
+    for t in range(80):
+        depth += 50                                   # 5 mm/s: the ROP limit
+        _second(ad, 1200, 100, ad.rec_rpm, depth, True)
+        rpms.append(ad.rec_rpm)
+    steps = [b - a for a, b in zip(rpms, rpms[1:]) if b != a]
+    assert steps and all(d == -ad.e_rstep for d in steps)
+    assert rpms[-1] == ad.e_rmin and ad.reason == A.R_ROP_LIMIT and ad.phase == A.PH_HOLD
+    first = next(i for i, r in enumerate(rpms) if r < 12000)
+    second = next(i for i, r in enumerate(rpms) if r < rpms[first])
+    assert second - first == ad.settle + 2
+    # WOB at 85 % of its set point, or the limiter driving 80 % of the steps: no step
+    for near, frac in ((True, 1.0), (False, 0.8)):
+        ad, _ = make(rop_limit_rpm=1)
+        ad.begin(2600, 12000)
+        for t in range(20):
+            depth += 50
+            W = ad.rec_wob * 85 // 100 if near else 1200      # 85 % of the set point in force
+            for k in range(SPS):
+                ad.sample(W, 100, 12000, depth)
+                if k < frac * SPS:
+                    ad.rl_n += 1
+            ad.tick(LAB_TL, ad.rec_wob, ad.rec_rpm)
+            assert ad.reason != A.R_ROP_LIMIT
+
+
+def test_rop_limit_rule_is_off_by_default():
+    ad, _ = make()
+    assert ad.rl_rule == 0
+    ad.begin(2600, 12000)
+    for t in range(30):
+        _second(ad, 1200, 100, ad.rec_rpm, 50 * (t + 1), True)
+        assert ad.reason != A.R_ROP_LIMIT

@@ -267,6 +267,7 @@ AD_REASON_DRILLER = const(8)
 AD_REASON_DOWNHOLE_STALE = const(9)
 AD_REASON_RESTART = const(10)
 AD_REASON_MAX_STEPS = const(11)
+AD_REASON_ROP_LIMIT = const(12)
 AD_DOWNHOLE = const(138)  # bits 10+2, unsigned, scale 1
 AD_DOWNHOLE_NOT_USED = const(0)
 AD_DOWNHOLE_FRESH = const(1)

@@ -683,6 +683,8 @@ class RigController:
             ad.begin(self.wob_sp, self.rpm_sp)
             self.ad_k = 0
         ad.sample(self.wob_dn, self.torque_cnm, self.drpm, self.depth_dmm)
+        if self.selected == SEL_ROP:
+            ad.rl_n += 1
         self.ad_k += 1
         if self.ad_k < self.ad_every:
             return

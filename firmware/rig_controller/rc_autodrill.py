@@ -39,6 +39,11 @@ level before it, WOB search over.  **Torque**: a window whose mean torque is abo
 that level becomes the WOB ceiling of the search; this is checked every tick in
 every phase and mode.
 
+**ROP limit** (``rop_limit_rpm`` = 1, off by default): a second in which the ROP limiter drove (90 % of the steps) with the
+mean WOB below 80 % of the recommendation steps RPM down one step and holds (reason
+ROP_LIMIT): at a fixed ROP, less RPM is less rubbing energy and more depth of cut
+(away from whirl); again after ``settle_s`` + 1 ticks while it lasts.
+
 **Hold** at the optimum: each completed window's MSE (in Q8 of the first hold
 window's) goes into a least-squares line over the last ``hold_n`` windows; a window
 outside prediction ± max(ci_k·s·1.125, band_min) (s the residual standard error,
@@ -95,6 +100,7 @@ R_DRILLER = const(8)
 R_STALE = const(9)
 R_RESTART = const(10)
 R_MAX_STEPS = const(11)
+R_ROP_LIMIT = const(12)
 
 DH_NOT_USED = const(0)
 DH_FRESH = const(1)
@@ -158,6 +164,7 @@ class AutoDriller:
         self.form_confirm = cfg["form_confirm_s"]
         self.min_conf = cfg["min_conf"]
         self.mit_wait = cfg["mit_wait_s"]
+        self.rl_rule = cfg["rop_limit_rpm"]
         # operator envelope (validated at config load and by set_*_env)
         self.e_wmin = cfg["wob_min_dn"]
         self.e_wmax = cfg["wob_max_dn"]
@@ -286,6 +293,8 @@ class AutoDriller:
         self.hold_ref = 0        # kPa of the first hold window
         self.out_count = 0
         self.tq_cool = 0
+        self.rl_n = 0            # control steps of this second with the ROP limiter driving
+        self.rl_cool = 0
         self.tq_hi = LIM         # WOB ceiling from torque back-offs in this search (LIM: none)
 
     def _clear_mitigation(self):
@@ -360,7 +369,8 @@ class AutoDriller:
         s[3] = sh
 
     def sample(self, wob_dn, torque_cnm, drpm, depth_dmm):
-        """One control step's measurements (call every step while drilling)."""
+        """One control step's measurements (call every step while drilling).  The
+        controller also adds 1 to ``rl_n`` for each step its ROP limiter drives."""
         self.s_w += wob_dn
         self.s_t += torque_cnm
         self.s_r += drpm
@@ -385,6 +395,8 @@ class AutoDriller:
         mw = self.s_w // n
         mt = self.s_t // n
         mr = self.s_r // n
+        rl = self.rl_n
+        self.rl_n = 0
         self.sec_n = 0
         self.s_w = 0
         self.s_t = 0
@@ -399,6 +411,20 @@ class AutoDriller:
             self._torque_backoff()
             return
         if self._dysfunction():
+            return
+        # the ROP limiter binds with the WOB well under its set point: the ROP is fixed,
+        # and at a fixed ROP less RPM means less rubbing energy (lower MSE) and more
+        # WOB per revolution (away from whirl); step RPM down, hold and watch MSE
+        if self.rl_cool > 0:
+            self.rl_cool -= 1
+        elif self.rl_rule and rl * 10 >= n * 9 and mw * 10 < self.rec_wob * 8 and self.rec_rpm > self.r_lo:
+            self.rec_rpm = sat(self.rec_rpm - self.e_rstep, self.r_lo, self.r_hi)
+            self.reason = R_ROP_LIMIT
+            self.rl_cool = self.settle + 1
+            self.phase = PH_HOLD
+            self.hold_k = 0
+            self.out_count = 0
+            self._new_window()
             return
         if self.mode == MODE_ADVISORY and (wob_sp_dn != self.rec_wob or rpm_sp_drpm != self.rec_rpm):
             self._new_window()            # advisory: a level is judged only once the driller applies it

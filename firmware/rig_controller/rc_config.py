@@ -112,7 +112,7 @@ def validate(cfg):
 _AD_INT = ("mode", "use_downhole", "wob_min_dn", "wob_max_dn", "wob_step_dn", "rpm_min_drpm", "rpm_max_drpm",
            "rpm_step_drpm", "settle_s", "dwell_s", "max_steps", "tol_q8", "founder_q8", "torque_near_q8",
            "ci_k_q8", "hold_n", "out_n", "band_min_q8", "stale_s", "form_confirm_s", "min_conf", "rop_min_umps",
-           "mit_wait_s")
+           "mit_wait_s", "rop_limit_rpm")
 
 
 def _autodrill(a, lim):

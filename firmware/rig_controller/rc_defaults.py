@@ -103,6 +103,7 @@ BUILTIN = {
    "t_shift": 20
   },
   "out_n": 2,
+  "rop_limit_rpm": 0,
   "rop_min_umps": 20,
   "rpm_max_drpm": 12000,
   "rpm_min_drpm": 3000,
