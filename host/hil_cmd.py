@@ -175,6 +175,12 @@ def _print_human(s: dict) -> None:
     print(f"  twist-off: {s['twist_off']} (max pipe torque {s['max_pipe_torque_nm']} N*m)")
     print("  faults: " + (", ".join(f"{f['name']}({f['code']})@{f['t_s']}s" for f in s["faults"]) or "none"))
     print("  time per layer: " + ", ".join(f"{k} {v} s" for k, v in s["time_per_layer_s"].items()))
+    print(f"  time to target {s.get('time_to_target_s')} s, time in dysfunction {s.get('dysfunction_s')} s")
+    if s.get("autodrill"):
+        a = s["autodrill"]
+        print(f"  auto-driller ({a['mode']}, downhole {a['downhole_state']}): {a['searches']} searches, "
+              f"{a['restarts']} restarts, last reason {a['last_reason']}, founder WOB {a['founder_wob_n']} N, "
+              f"re-optimised {s.get('reopt_s')} s after the layer changes")
     print(f"  {s['sim_time_s']} s simulated in {s['wall_time_s']} s: real-time factor {s['realtime_factor']}")
     if "period_jitter_ms" in s:
         j = s["period_jitter_ms"]

@@ -112,3 +112,18 @@ def test_nothing_available_sends_severities():
     c = C.SeverityCompressor()
     s = C.UplinkScheduler(c, sev_every=100)
     assert s.next_word() == U.WORD_SEV and s.payload == 0xFF   # all unknown
+
+
+def test_formation_change_goes_before_the_periodic_refresh_and_confidence_alone_waits():
+    c = C.SeverityCompressor()
+    c.package(0, 0, 0, 0)
+    s = C.UplinkScheduler(c, sev_every=2)
+    s.set_value(U.WORD_WOB, 45)
+    assert s.next_word() == U.WORD_WOB          # since_sev 1: the next word would be a refresh
+    s.set_value(U.WORD_FORMATION, 0x52)
+    assert s.next_word() == U.WORD_FORMATION    # ... but a new formation goes first
+    assert s.next_word() == U.WORD_SEV          # then the refresh
+    s.set_value(U.WORD_FORMATION, 0x62)         # same formation (2), higher confidence
+    assert s.next_word() == U.WORD_WOB and s.formation_pending == 0
+    s.set_value(U.WORD_FORMATION, 0x63)         # formation 3
+    assert s.next_word() == U.WORD_FORMATION and s.payload == 0x63

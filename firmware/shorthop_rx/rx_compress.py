@@ -19,7 +19,8 @@ says when it is ready (tool bus MwdStatus). The words, first match wins:
    word that was itself sent urgently is aborted only in its first half, and only
    once. A burst of changes therefore aborts at most two words in a row. The
    latency stays below 1.5 words after the change reaches the receiver.
-2. A formation change reported by the classifier.
+2. A formation change reported by the classifier (a new formation; a change of its
+   confidence alone rides on the next formation word).
 3. A SEV refresh every ``sev_every`` words. A surface decoder that started late, or
    lost a word to noise, gets the state back without waiting for a change.
 4. Otherwise the data words in rotation: WOB, TORQUE, RPM, INCL, TOOLFACE, LINK.
@@ -143,7 +144,10 @@ class UplinkScheduler:
         self.preempts = 0
 
     def set_value(self, word_type, count):
-        if word_type == U.WORD_FORMATION and count != self.values[word_type]:
+        # a formation word is owed when the formation itself changes (low 4 bits), not
+        # when only its confidence moves: the next formation word carries the latest
+        if word_type == U.WORD_FORMATION and count >= 0 and (
+                self.values[word_type] < 0 or (count & 15) != (self.values[word_type] & 15)):
             self.formation_pending = 1
         self.values[word_type] = count
 
@@ -176,7 +180,9 @@ class UplinkScheduler:
 
     def next_word(self):
         pre = self.urgent()
-        if self.sev_pending or self.since_sev + 1 >= self.sev_every:
+        # the order of the module docstring: a severity change, then a formation
+        # change, then the periodic SEV refresh (which must not hold a formation back)
+        if self.sev_pending:
             t = U.WORD_SEV
             self.payload = self.comp.sev_word()
             self.sev_pending = 0
@@ -186,6 +192,10 @@ class UplinkScheduler:
             self.payload = self.values[t]
             self.formation_pending = 0
             self.since_sev += 1
+        elif self.since_sev + 1 >= self.sev_every:
+            t = U.WORD_SEV
+            self.payload = self.comp.sev_word()
+            self.since_sev = 0
         else:
             t = -1
             k = 0
