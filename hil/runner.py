@@ -264,6 +264,8 @@ class Run:
                        leave=False, disable=None)
         if self.down is not None:
             self.down.attach(self.plant)
+        # a DownLink puts its surface results on the rig bus; a FeatureTap (rigloop dataset) has none
+        rig_frames = getattr(self.down, "rig_frames", None)
         wall0 = time.perf_counter()
         done = 0                      # control steps completed
         safe_since = None
@@ -282,8 +284,8 @@ class Run:
                 self._events(t)
                 r = self.sensors.read(self.plant, t, self.dt)
                 frames = self.rigio.frames(r) + self.console.frames(k, t)
-                if self.down is not None:
-                    frames += self.down.rig_frames()     # the surface decoder's results on the rig bus
+                if rig_frames is not None:
+                    frames += rig_frames()               # the surface decoder's results on the rig bus
                 silent = any(a <= t < b for a, b in self.all_silent)
                 if silent:
                     frames = []
