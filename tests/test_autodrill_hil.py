@@ -233,3 +233,19 @@ def test_evaluate_cli_json(tmp_path, capsys):
     assert (tmp_path / "e.png").stat().st_size > 10000
     full = json.loads((tmp_path / "o" / "evaluation.json").read_text())
     assert len(full[0]["traces"]["optimiser"]["t"]) > 10
+
+
+def test_micropython_board_drills_the_same_with_the_auto_driller():
+    """The auto-driller in the loop on the MicroPython virtual board gives the command
+    stream of the CPython firmware, step for step (lockstep, same scenario and seed),
+    with the DownholeResult frames crossing the serial link."""
+    sc = scenario.load(str(AD))
+    sc.autodrill = AutoDrill("autonomous", True, {})
+    sc.downhole = DownholeConfig(log=False)
+    sc.program.target_depth_m = 0.02
+    a, _ = _run(copy.deepcopy(sc))
+    b, _ = _run(copy.deepcopy(sc), firmware="micropython")
+    assert b["link"] == "micropython/serial" and a["reached_target"] and b["reached_target"]
+    assert a["autodrill"]["status_frames"] > 5 and a["autodrill"]["downhole_state"] == "fresh"
+    assert a["command_digest"] == b["command_digest"]
+    assert a["autodrill"] == b["autodrill"]
