@@ -7,6 +7,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from rigloop.fwconfig import AUTODRILL_MODES   # AdModeCmd's values (one table, tested against rig.dbc)
+
 from .rigio import M, getsig, setsig
 
 COMMANDS = {"NONE": 0, "ARM": 1, "DISARM": 2, "START_AUTO": 3, "HOLD": 4, "RESUME": 5, "ABORT": 6,
@@ -43,7 +45,6 @@ class Program:
                                                           # points sent once the reported bit depth passes depth_m
 
 
-AUTODRILL_MODES = {"off": 0, "advisory": 1, "autonomous": 2}
 AUTODRILL_ENV_KEYS = ("wob_min_n", "wob_max_n", "wob_step_n", "rpm_min", "rpm_max", "rpm_step", "dwell_s",
                       "max_steps")
 

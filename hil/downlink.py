@@ -47,14 +47,13 @@ from .downhole import DownholeConfig, DownholeLog, DownholeSensors
 from .emchannel import EmChannel, EmChannelParams
 from .fwimport import module
 from .mwd import Mwd, MwdParams, Surface
+from .rigio import M as RM, setsig
 
 TX = module("tx_app", "shorthop_tx")
 RX = module("rx_app", "shorthop_rx")
 T = module("tool_msgs", "shorthop_rx")
 U = module("uplink", "shorthop_rx")
 P = module("sh_packet", "shorthop_rx")
-RM = module("rig_msgs")
-RIO = module("canpack")
 
 KINDS = ("stick_slip", "whirl", "bounce")          # truth label keys, SEV word slots 0, 1, 2
 SEV_SLOT = {"stick_slip": 0, "whirl": 1, "bounce": 2}
@@ -233,8 +232,7 @@ class DownLink:
                 self.bits.append(bit)
             w = self.surface.push(tb, bit)
             if w is not None and w.word_type == U.WORD_SEV:
-                self._surface_sev(tb, w.payload)
-                self.rig_sev = [(w.payload >> (2 * i)) & 3 for i in range(4)]
+                self.rig_sev = self._surface_sev(tb, w.payload)
                 self._rig_frame(tb)
             elif w is not None and w.word_type == U.WORD_FORMATION:
                 self.rig_form = w.payload & 15
@@ -247,14 +245,14 @@ class DownLink:
         """Queue a DownholeResult (rig.dbc) with the latest decoded results; repeated
         every second so the controller can tell a quiet link from a dead one."""
         b = bytearray(RM.DLC_DOWNHOLE_RESULT)
-        RIO.setsig(b, RM.DH_FORMATION, self.rig_form)
-        RIO.setsig(b, RM.DH_FORMATION_CONF, self.rig_conf)
-        RIO.setsig(b, RM.DH_SEV_STICK_SLIP, self.rig_sev[0])
-        RIO.setsig(b, RM.DH_SEV_WHIRL, self.rig_sev[1])
-        RIO.setsig(b, RM.DH_SEV_BOUNCE, self.rig_sev[2])
-        RIO.setsig(b, RM.DH_SEV_SHOCK, self.rig_sev[3])
+        setsig(b, RM.DH_FORMATION, self.rig_form)
+        setsig(b, RM.DH_FORMATION_CONF, self.rig_conf)
+        setsig(b, RM.DH_SEV_STICK_SLIP, self.rig_sev[0])
+        setsig(b, RM.DH_SEV_WHIRL, self.rig_sev[1])
+        setsig(b, RM.DH_SEV_BOUNCE, self.rig_sev[2])
+        setsig(b, RM.DH_SEV_SHOCK, self.rig_sev[3])
         self.rig_seq = (self.rig_seq + 1) & 0xFF
-        RIO.setsig(b, RM.DH_SEQ, self.rig_seq)
+        setsig(b, RM.DH_SEQ, self.rig_seq)
         self.rig_out.append((RM.ID_DOWNHOLE_RESULT, bytes(b)))
         self.rig_sent += 1
         self.rig_next_t = t + 1.0
@@ -336,7 +334,9 @@ class DownLink:
                                         "why": "the truth changed again before the surface showed it"})
                 self.pending[k] = (t, present)
 
-    def _surface_sev(self, t: float, payload: int) -> None:
+    def _surface_sev(self, t: float, payload: int) -> list[int]:
+        """A SEV word at the surface: flag changes and latencies; returns the four
+        severities (stick-slip, whirl, bounce, shock)."""
         sev = [(payload >> (2 * i)) & 3 for i in range(4)]
         if sev != self.last_sev:
             self.surface_sev.append({"t_s": round(t, 3), "stick_slip": sev[0], "whirl": sev[1], "bounce": sev[2],
@@ -353,6 +353,7 @@ class DownLink:
                 self.latencies.append({"kind": k, "t_s": round(p[0], 3), "present": p[1],
                                        "latency_s": round(t - p[0], 3)})
                 self.pending[k] = None
+        return sev
 
     # ------------------------------------------------------------ results
     def summary(self) -> dict:

@@ -62,18 +62,25 @@ def envelope(sc: Scenario) -> dict:
     return engineering_config(sc.plant_set, sc.firmware)["autodrill"]
 
 
-def _with(sc: Scenario, name: str, chain: bool) -> Scenario:
+def _base(sc: Scenario, name: str) -> Scenario:
+    """A copy of ``sc`` for one evaluation run: its own name, ends when the sequence
+    is done, no scripted set-point changes."""
     s = copy.deepcopy(sc)
     s.name = f"{sc.name}:{name}"
     s.stop_on_done = True
+    s.program.changes = []
+    s.program.depth_changes = []
+    return s
+
+
+def _with(sc: Scenario, name: str, chain: bool) -> Scenario:
+    s = _base(sc, name)
     dh = copy.deepcopy(sc.downhole) if sc.downhole is not None else DownholeConfig()
     dh.enabled = True
     dh.chain = chain
     dh.log = False
     dh.events = []            # natural dysfunctions only: what the parameters cause
     s.downhole = dh
-    s.program.changes = []
-    s.program.depth_changes = []
     return s
 
 
@@ -81,18 +88,13 @@ def strategy_scenario(sc: Scenario, strategy: str, per_layer: list | None = None
     """The scenario ``sc`` set up for ``strategy`` (``per_layer``: brute force's
     [(wob_n, rpm)] per layer)."""
     env = envelope(sc)
-    if strategy == "fixed":
-        s = _with(sc, strategy, chain=False)
-        s.program.wob_n = (env["wob_min_n"] + env["wob_max_n"]) / 2
-        s.program.rpm = (env["rpm_min"] + env["rpm_max"]) / 2
-        s.autodrill = None
-        return s
-    if strategy in ("optimiser", "optimiser_downhole"):
+    mid = ((env["wob_min_n"] + env["wob_max_n"]) / 2, (env["rpm_min"] + env["rpm_max"]) / 2)
+    if strategy in ("fixed", "optimiser", "optimiser_downhole"):
+        # fixed stays in the middle of the envelope; the optimisers start there
         dh = strategy == "optimiser_downhole"
         s = _with(sc, strategy, chain=dh)
-        s.program.wob_n = (env["wob_min_n"] + env["wob_max_n"]) / 2
-        s.program.rpm = (env["rpm_min"] + env["rpm_max"]) / 2
-        s.autodrill = AutoDrill("autonomous", dh, {})
+        s.program.wob_n, s.program.rpm = mid
+        s.autodrill = None if strategy == "fixed" else AutoDrill("autonomous", dh, {})
         return s
     if strategy == "brute_force":
         if per_layer is None:
@@ -107,14 +109,10 @@ def strategy_scenario(sc: Scenario, strategy: str, per_layer: list | None = None
 
 
 def grid_scenario(sc: Scenario, wob_n: float, rpm: float) -> Scenario:
-    s = copy.deepcopy(sc)
-    s.name = f"{sc.name}:grid:{wob_n:g}N:{rpm:g}rpm"
-    s.stop_on_done = True
+    s = _base(sc, f"grid:{wob_n:g}N:{rpm:g}rpm")
     s.stall_s = 30.0                      # a point that cannot drill a layer: stop, it is not a candidate
     s.downhole = None                     # the grid needs times only: surface-only, fast
     s.autodrill = None
-    s.program.changes = []
-    s.program.depth_changes = []
     s.program.wob_n, s.program.rpm = wob_n, rpm
     return s
 
@@ -225,6 +223,11 @@ def checks(f: dict, o: dict, od: dict, b: dict) -> dict:
         "no_twist_off": od["twist_offs"] == 0,
         "less_dysfunction_than_optimiser": (od["dysfunction_s"] or 0) < (o["dysfunction_s"] or 0),
     }
+
+
+def criteria_met(checks: dict) -> bool:
+    """All of :func:`checks`' pass/fail entries pass."""
+    return all(v for v in checks.values() if isinstance(v, bool))
 
 
 def plot(results: list[dict], path) -> None:

@@ -37,6 +37,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .rigio import M
+
 COLUMNS = ("t_s", "hole_depth_m", "bit_depth_m", "travel_m", "layer", "wob_n", "wob_meas_n", "wob_sp_n",
            "hook_n", "rpm_td", "rpm_bit", "rpm_sp", "torque_nm", "tob_nm", "rop_m_s", "doc_m", "mse_pa",
            "whirl", "vel_cmd_m_s", "duty", "state", "seq", "selected", "fault_mask",
@@ -44,10 +46,16 @@ COLUMNS = ("t_s", "hole_depth_m", "bit_depth_m", "travel_m", "layer", "wob_n", "
 SEQ_DRILL = 5
 STATE_DRILLING = 2
 SEL_WOB = 1
-AD_HOLD = 4
-AD_PHASES = {0: "idle", 1: "settle", 2: "search_wob", 3: "search_rpm", 4: "hold", 5: "mitigate"}
-AD_REASONS = {0: "none", 1: "start", 2: "mse_change", 3: "formation", 4: "dysfunction", 5: "torque",
-              6: "founder", 7: "envelope", 8: "driller", 9: "downhole_stale", 10: "restart", 11: "max_steps", 12: "rop_limit"}
+
+
+def _names(prefix: str) -> dict[int, str]:
+    """A rig.dbc value table, from the generated rig_msgs constants (PREFIX_NAME = value)."""
+    return {v: k[len(prefix):].lower() for k, v in vars(M).items() if k.startswith(prefix)}
+
+
+AD_HOLD = M.AD_PHASE_HOLD
+AD_REASONS = _names("AD_REASON_")          # AutoDrillStatus.AdReason
+AD_DOWNHOLE = _names("AD_DOWNHOLE_")       # AutoDrillStatus.AdDownhole
 
 
 class Log:

@@ -33,7 +33,7 @@ from .downhole import DYS_CODES
 from .downlink import DownLink
 from .params import by_name
 from .plant import Plant
-from .report import AD_REASONS, Log, drilling_metrics, metrics, plot
+from .report import AD_DOWNHOLE, AD_REASONS, Log, drilling_metrics, metrics, plot
 from .rigio import Actuators, CtrlView, M, RigIO, getsig
 from .scenario import Scenario
 from .sensors import Sensors
@@ -381,7 +381,7 @@ class Run:
                               "status_frames": v.ad_frames, "searches": v.ad_searches, "restarts": v.ad_restarts,
                               "founder_wob_n": round(v.ad_founder_n, 1) or None,
                               "last_reason": AD_REASONS.get(v.ad_reason, str(v.ad_reason)),
-                              "downhole_state": ("not_used", "fresh", "stale", "?")[v.ad_downhole]}
+                              "downhole_state": AD_DOWNHOLE.get(v.ad_downhole, str(v.ad_downhole))}
         s = {
             "scenario": sc.name, "source": sc.source, "seed": sc.seed, "plant_set": sc.plant_set,
             "firmware": self.opt.firmware, "link": self.link.name if self.link else None,

@@ -12,6 +12,7 @@ torque 0.01 N·m, duty Q14, time ms (or µs for dt).
 from __future__ import annotations
 
 import copy
+import functools
 import json
 from pathlib import Path
 
@@ -111,14 +112,23 @@ MITIGATION_ROWS = ("stick_slip", "whirl", "bounce", "torque")
 def formation_classes() -> tuple:
     """The near-bit formation classifier's class names, in the order of its ids
     (``CLASSES`` of firmware/shorthop_tx/tx_model_formation.py): the ids that
-    DownholeResult carries and the formation table is indexed by."""
+    DownholeResult carries and the formation table is indexed by.  Read from the
+    file's ``CLASSES = (...)`` line, once per version of the file (every HIL run
+    converts a config, and the model file is half a megabyte)."""
     from . import paths
+    f = paths.firmware_root() / "shorthop_tx" / "tx_model_formation.py"
+    return _classes_of(str(f), f.stat().st_mtime_ns)
+
+
+@functools.lru_cache(maxsize=4)
+def _classes_of(path: str, mtime_ns: int) -> tuple:
     import ast
-    src = (paths.firmware_root() / "shorthop_tx" / "tx_model_formation.py").read_text()
-    for node in ast.parse(src).body:
-        if isinstance(node, ast.Assign) and getattr(node.targets[0], "id", "") == "CLASSES":
-            return tuple(ast.literal_eval(node.value))
-    raise ValueError("tx_model_formation.py has no CLASSES: export the classifier first (rigloop train --export)")
+    import re
+    with open(path, encoding="utf-8") as fh:
+        m = re.search(r"^CLASSES = (.+)$", fh.read(), re.M)
+    if m is None:
+        raise ValueError(f"{path} has no CLASSES: export the classifier first (rigloop train --export)")
+    return tuple(ast.literal_eval(m.group(1)))
 
 
 def autodrill_to_firmware(a: dict, limits: dict, dt: float) -> dict:

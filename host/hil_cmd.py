@@ -158,8 +158,8 @@ def _do_evaluate(args) -> int:
                 c = r["checks"]
                 print(f"  optimiser_downhole: {c['faster_than_fixed_pct']} % faster than fixed, "
                       f"{c['vs_brute_force_pct']:+} % vs brute force; criteria "
-                      + ("met" if all(v for k, v in c.items() if isinstance(v, bool)) else "NOT met"))
-    ok = all(all(v for k, v in r["checks"].items() if isinstance(v, bool)) for r in results if "checks" in r)
+                      + ("met" if E.criteria_met(c) else "NOT met"))
+    ok = all(E.criteria_met(r["checks"]) for r in results if "checks" in r)
     return 0 if ok else 1
 
 

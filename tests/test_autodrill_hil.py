@@ -98,9 +98,9 @@ def test_driller_set_point_overrides_autonomous():
     late = (a["t_s"] > 32) & (a["seq"] == 5) & (a["state"] == 2)
     assert late.any()
     assert set(a["wob_sp_n"][late]) == {120.0} and set(a["rpm_sp"][late]) == {500.0}
-    assert r.view.ad_mode == 1 and s["autodrill"]["last_reason"] in ("driller", "founder", "envelope",
-                                                                      "max_steps", "none", "mse_change",
-                                                                      "torque", "start")
+    # the status reports advisory with reason DRILLER from the next 1 Hz status frame on
+    assert set(a["ad_mode"][late]) == {1} and set(a["ad_reason"][late]) == {8}
+    assert r.view.ad_mode == 1 and s["autodrill"]["last_reason"] == "driller"
 
 
 def test_inverted_envelope_is_refused_and_logged():

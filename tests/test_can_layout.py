@@ -7,6 +7,7 @@ from pathlib import Path
 import cantools
 
 import rig_msgs as M
+import rc_autodrill as A
 import rc_codes as C
 from canpack import getsig, setsig
 from rigloop import gen_msgs, paths
@@ -79,3 +80,20 @@ def test_golden_can_frames():
         for s in msg.signals:
             setsig(buf, _spec(s), v["raw"][s.name])
         assert bytes(buf) == data
+
+
+def test_auto_driller_codes_match_dbc_value_tables():
+    """rc_autodrill's modes, phases, reasons and downhole states, and the host's mode
+    names (fwconfig / the HIL console), are the values rig.dbc gives them."""
+    from rigloop.fwconfig import AUTODRILL_MODES
+    st = DB.get_message_by_name("AutoDrillStatus")
+    for sig, prefix in (("AdMode", "MODE_"), ("AdPhase", "PH_"), ("AdReason", "R_"), ("AdDownhole", "DH_")):
+        choices = {k: str(v) for k, v in st.get_signal_by_name(sig).choices.items()}
+        assert len(choices) >= 3
+        names = {"SETTLE": "SETTLE", "SEARCH_WOB": "WOB", "SEARCH_RPM": "RPM", "MSE_CHANGE": "MSE",
+                 "DYSFUNCTION": "DYS", "DOWNHOLE_STALE": "STALE", "FRESH": "FRESH", "STALE": "STALE",
+                 "NOT_USED": "NOT_USED"}
+        for k, v in choices.items():
+            assert getattr(A, prefix + names.get(v, v)) == k, (sig, v)
+    cmd = DB.get_message_by_name("AutoDrillCmd").get_signal_by_name("AdModeCmd").choices
+    assert {str(v).lower(): k for k, v in cmd.items()} == AUTODRILL_MODES

@@ -280,8 +280,6 @@ class AutoDriller:
         self.w_r = 0
         self.w_d0 = 0            # depth at the start of the window
         self.depth = 0
-        self.tq_sec = 0          # mean torque of the last second
-        self.param = 0           # 0 WOB, 1 RPM
         self.dir = 1
         self.first = True        # first step of this parameter's search
         self.base_val = 0
@@ -401,7 +399,6 @@ class AutoDriller:
         self.s_w = 0
         self.s_t = 0
         self.s_r = 0
-        self.tq_sec = mt
         self._downhole()
         # torque near the limit: always, in every phase and mode (after a back-off the
         # WOB loop gets settle_s to bring the torque down before the next one)
