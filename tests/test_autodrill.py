@@ -1275,7 +1275,8 @@ def test_rc_autodrill_compiles_with_mpy_cross(tmp_path):
 
 # A scripted scenario in integers only (both interpreters compute the plant alike):
 # founder point, the RPM search, the hold, a harder rock (MSE_CHANGE), stick-slip,
-# a formation (granite), a lower torque limit, the downhole going stale.  On MicroPython
+# whirl at the ROP limit, a formation (granite), a lower torque limit, the downhole
+# going stale.  On MicroPython
 # each second - its 100 sample() calls and the tick() - runs under heap_lock, with the
 # bound methods taken before and the allocations counted (gc.mem_alloc).
 SCENARIO = r"""
@@ -1297,18 +1298,21 @@ def rnd(n):
 tq = array("i", [0] * 100)          # this second's torque samples, 0.01 N.m
 dep = array("i", [0])               # depth, 0.01 um
 stats = array("i", [0, 0])          # bytes allocated, MemoryErrors
-def second(W, N, rop, tl):
+def second(W, N, rop, tl, lim):
     d = dep[0]
+    Wb = W // 2 if lim else W                        # at the ROP limit: half the WOB on bit
     for k in range(100):
         d += rop
-        sample(W, tq[k], N, d // 10000)
+        sample(Wb, tq[k], N, d // 10000)
     dep[0] = d
+    if lim:
+        ad.rl_n = 100                                # the ROP limiter drove every step
     tick(tl, W, N)
-def locked(W, N, rop, tl):
+def locked(W, N, rop, tl, lim):
     a0 = gc.mem_alloc()
     micropython.heap_lock()
     try:
-        second(W, N, rop, tl)
+        second(W, N, rop, tl, lim)
     except MemoryError:
         stats[1] += 1
     finally:
@@ -1323,21 +1327,22 @@ for t in range(TICKS):
     we = W if W <= 2000 else 2000 + (W - 2000) // 10  # founder at 200 N
     rop = soft * (we - 200) * N // 10800
     tl = 280 if t < 400 else 235
+    lim = 230 <= t < 233                             # whirl at the ROP limit
     if t < 440:
         f = 15
         ss = 1 if 250 <= t < 253 else 0
         if 320 <= t < 440:
             f = 1                                    # granite
-        on_dh(f, 15 if f != 15 else 0, ss, 0, 0, 0)
+        on_dh(f, 15 if f != 15 else 0, ss, 1 if lim else 0, 0, 0)
     for k in range(100):
         tq[k] = 20 + W * 8 // 100 + rnd(9) - 4
     if MP:
         gc.collect()
         gc.disable()
-        locked(W, N, rop, tl)
+        locked(W, N, rop, tl, lim)
         gc.enable()
     else:
-        second(W, N, rop, tl)
+        second(W, N, rop, tl, lim)
     out.append("%d %d %d %d %d %d %d %d %d %d %d %d %d" % (t, ad.rec_wob, ad.rec_rpm, ad.phase, ad.reason, ad.mse,
                ad.mse_pred, ad.mse_band, ad.dh_state, ad.mitigating, ad.formation, ad.founder_wob, ad.restarts))
 print("\n".join(out))
@@ -1368,6 +1373,9 @@ def test_scenario_bit_identical_on_micropython_and_cpython(scenario_runs):
     assert {A.R_START, A.R_FOUNDER, A.R_MSE, A.R_DYS, A.R_FORMATION, A.R_TORQUE, A.R_STALE} <= reasons
     assert any(r[6] > 0 and r[7] > 0 for r in rows) and rows[-1][11] == 2000 and rows[-1][12] >= 2
     assert len({r[5] for r in rows}) > 30
+    # the whirl at the ROP limit (t = 230) took its WOB through RPM: more than the row's RPM step
+    wh = lab_mitigation()[A.MIT_WHIRL][1]
+    assert rows[230][9] & (1 << A.MIT_WHIRL) and rows[230][2] - rows[229][2] < wh
 
 
 @pytest.mark.micropython
@@ -1482,3 +1490,54 @@ def test_rop_limit_rule_is_off_by_default():
     for t in range(30):
         _second(ad, 1200, 100, ad.rec_rpm, 50 * (t + 1), True)
         assert ad.reason != A.R_ROP_LIMIT
+
+
+def _whirl_at_rop_limit(level, W, limited=True, mitigation=None):
+    """Drill at 5 mm/s with WOB ``W`` (0.1 N) while the ROP limiter drives (or not),
+    past the start-up guard with empty downhole results, then report whirl at
+    ``level``; returns the auto-driller and the recommendation before the report."""
+    ad, _ = make(use_dh=1, **({"mitigation": mitigation} if mitigation else {}))
+    ad.begin(2000, 12000)
+    depth = 0
+    for t in range(ad.settle + ad.mit_wait + 1):
+        depth += 50
+        ad.on_downhole(*NO_DH)
+        _second(ad, W, 100, ad.rec_rpm, depth, limited)
+    before = (ad.rec_wob, ad.rec_rpm)
+    assert ad.mitigating == 0 and ad.dh_state == A.DH_FRESH
+    ad.on_downhole(*sev(A.MIT_WHIRL, level))
+    _second(ad, W, 100, ad.rec_rpm, depth + 50, limited)
+    assert ad.reason == A.R_DYS and ad.phase == A.PH_MITIGATE and ad.mitigating == 1 << A.MIT_WHIRL
+    return ad, before
+
+
+@pytest.mark.parametrize("level", [1, 2])
+def test_whirl_at_the_rop_limit_gets_its_wob_through_rpm(level):
+    """Whirl while the ROP limiter holds the WOB far under its set point (soft rock): a
+    higher WOB set point would change nothing, so the row's ΔWOB on the bit is asked
+    of RPM - at a fixed ROP the WOB goes as 1/RPM: RPM x W/(W + ΔW) - and that RPM
+    becomes the ceiling of what follows."""
+    (dw, dr) = lab_mitigation()[A.MIT_WHIRL]
+    W = 300                                               # 30 N on bit, set point 260 N
+    ad, (w0, r0) = _whirl_at_rop_limit(level, W)
+    want = r0 * W / (W + level * dw)
+    assert ad.rec_rpm < r0 + level * dr                   # more than the table's own RPM step
+    assert abs(ad.rec_rpm - want) <= 0.01 * want
+    assert ad.rec_wob == min(w0 + level * dw, ad.e_wmax) and ad.m_rhi == ad.rec_rpm and ad.r_hi <= ad.rec_rpm
+
+
+def test_whirl_rpm_through_wob_is_bounded_and_only_at_the_rop_limit():
+    (dw, dr) = lab_mitigation()[A.MIT_WHIRL]
+    # a tiny WOB on bit would ask for an RPM under the envelope: its minimum
+    ad, _ = _whirl_at_rop_limit(2, 20)
+    assert ad.rec_rpm == ad.e_rmin
+    # the limiter not driving, or the WOB near its set point: the table's row as it is
+    for W, limited in ((300, False), (2500, True)):
+        ad, (w0, r0) = _whirl_at_rop_limit(1, W, limited)
+        assert (ad.rec_wob, ad.rec_rpm) == (min(w0 + dw, ad.e_wmax), r0 + dr), (W, limited)
+    # a table whose RPM step is already the larger drop keeps it
+    ad, (w0, r0) = _whirl_at_rop_limit(1, 300, mitigation=[[-200, 1000], [200, -6000], [-200, -1000], [-200, 0]])
+    assert ad.rec_rpm == max(r0 - 6000, ad.e_rmin)
+    # a whirl row that does not raise WOB is left alone
+    ad, (w0, r0) = _whirl_at_rop_limit(1, 300, mitigation=[[-200, 1000], [0, -500], [-200, -1000], [-200, 0]])
+    assert (ad.rec_wob, ad.rec_rpm) == (w0, r0 - 500)

@@ -161,6 +161,32 @@ def test_downhole_results_reach_the_controller_over_the_rig_bus(tmp_path):
     assert s["reached_target"] and s["faults"] == []
 
 
+def test_whirl_at_the_rop_limit_is_ended_by_the_downhole_results():
+    """Rubber at 1200 rpm and the ROP limit: the bit whirls with about 30 N on it.  With
+    the whole downhole chain the whirl severity reaches the controller and the whirl
+    row, asked of RPM at the ROP limit, drops the RPM far in one action; the whirl ends
+    and the run spends less time in it than the surface-only optimiser, at the same
+    ROP (the limit) and so about the same time to target."""
+    base = scenario.load(str(HERE / "scenarios" / "autodrill_rubber_whirl.toml"))
+    res = {}
+    for dh in (False, True):
+        sc = copy.deepcopy(base)
+        sc.autodrill = AutoDrill("autonomous", dh, {})
+        sc.downhole = DownholeConfig(chain=dh, log=False)
+        s, r = _run(sc)
+        assert s["reached_target"] and s["faults"] == [] and s["twist_offs"] == 0
+        a = r.log.arrays()
+        drill = (a["seq"] == 5) & (a["state"] == 2)
+        res[dh] = (s, a["rpm_sp"][drill], a["whirl"][drill])
+    (s0, rpm0, wh0), (s1, rpm1, wh1) = res[False], res[True]
+    assert s0["dysfunction_s"] > 5.0                      # surface-only: it whirls on
+    assert s1["dysfunction_s"] < 0.5 * s0["dysfunction_s"]
+    assert rpm1.min() <= 800 < rpm0.min()                 # one action, far below the table's -50 rpm steps
+    assert wh1[-20:].max() < wh0[-20:].min()
+    assert abs(s1["time_to_target_s"] - s0["time_to_target_s"]) < 0.1 * s0["time_to_target_s"]
+    assert s1["autodrill"]["downhole_state"] == "fresh"
+
+
 # --------------------------------------------------------------------- evaluate
 def test_strategy_scenarios():
     sc = scenario.load(str(AD))

@@ -57,7 +57,9 @@ the envelope table (start WOB, start RPM, WOB max, RPM max; an empty row keeps t
 operator envelope); a dysfunction triggers the mitigation table (``MIT_*`` rows,
 ΔWOB and ΔRPM per severity level, which also bound every later search until the
 formation changes, the results go stale or a restart command: see :meth:`_mitigate`); a dysfunction still reported ``mit_wait_s`` ticks after an action
-(the uplink's latency plus settling) gets the next action.  Lateral shocks reported
+(the uplink's latency plus settling) gets the next action.  Whirl while the ROP
+limiter binds (the WOB on bit well under its set point) gets its ΔWOB through RPM:
+at a fixed ROP the WOB goes as 1/RPM, so RPM x W/(W + ΔW) when that is the lower RPM.  Lateral shocks reported
 without another dysfunction get the whirl row (wall impacts are whirl's signature).  Reports during the first
 ``settle_s + mit_wait_s`` ticks after drilling starts are not acted on: the tag
 transient (WOB still ramping at full RPM) whirls any bit for a moment.  No result for ``stale_s`` ticks: surface-only optimisation,
@@ -293,6 +295,8 @@ class AutoDriller:
         self.tq_cool = 0
         self.rl_n = 0            # control steps of this second with the ROP limiter driving
         self.rl_cool = 0
+        self.rl_bind = False     # last second: the ROP limiter drove with the WOB well under its set point
+        self.mw_s = 0            # last second's mean WOB, 0.1 N
         self.tq_hi = LIM         # WOB ceiling from torque back-offs in this search (LIM: none)
 
     def _clear_mitigation(self):
@@ -399,6 +403,10 @@ class AutoDriller:
         self.s_w = 0
         self.s_t = 0
         self.s_r = 0
+        # the ROP limiter drove (90 % of the steps) with the WOB well under (80 %) the
+        # recommendation: the ROP limit, not the WOB set point, decides the WOB on bit
+        self.rl_bind = rl * 10 >= n * 9 and mw * 10 < self.rec_wob * 8
+        self.mw_s = mw
         self._downhole()
         # torque near the limit: always, in every phase and mode (after a back-off the
         # WOB loop gets settle_s to bring the torque down before the next one)
@@ -414,7 +422,7 @@ class AutoDriller:
         # WOB per revolution (away from whirl); step RPM down, hold and watch MSE
         if self.rl_cool > 0:
             self.rl_cool -= 1
-        elif self.rl_rule and rl * 10 >= n * 9 and mw * 10 < self.rec_wob * 8 and self.rec_rpm > self.r_lo:
+        elif self.rl_rule and self.rl_bind and self.rec_rpm > self.r_lo:
             self.rec_rpm = sat(self.rec_rpm - self.e_rstep, self.r_lo, self.r_hi)
             self.reason = R_ROP_LIMIT
             self.rl_cool = self.settle + 1
@@ -545,7 +553,19 @@ class AutoDriller:
         dw = self.mtab[2 * row] * lvl
         dr = self.mtab[2 * row + 1] * lvl
         w = sat(self.rec_wob + dw, self.w_lo, self.w_hi)
-        r = sat(self.rec_rpm + dr, self.r_lo, self.r_hi)
+        r = self.rec_rpm + dr
+        if row == MIT_WHIRL and dw > 0 and self.rl_bind and self.mw_s > 0:
+            # whirl at the ROP limit: the WOB on bit is what the ROP limit leaves at this
+            # RPM, so a higher WOB set point changes nothing.  At a fixed ROP the depth of
+            # cut per revolution, and with it the WOB, goes as 1/RPM: the row's ΔWOB on
+            # the bit needs RPM x W/(W + ΔW) (Q8 ratio; W, ΔW <= 2**21 keeps it in range)
+            mw = sat(self.mw_s, 1, 1 << 21)
+            q = (mw << 8) // (mw + sat(dw, 0, 1 << 21))
+            r2 = (sat(self.rec_rpm, 0, 1 << 21) * q) >> 8
+            if r2 < r:
+                r = r2
+                dr = r - self.rec_rpm
+        r = sat(r, self.r_lo, self.r_hi)
         if dw < 0:
             self.m_whi = w
         elif dw > 0:
