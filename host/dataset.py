@@ -25,7 +25,7 @@ the window's centre to the nearest change between two rock layers, NaN when the 
 has none), then ``f_<name>`` for every firmware feature (int64, the firmware's units
 and Q formats, see tx_features).
 
-The default campaign (:func:`default_campaign`): 160 training runs over random
+The default campaign (:func:`default_campaign`): 400 training runs over random
 columns of the library's nine materials and 20 held-out runs: the thesis sample and
 random columns drawn from another stream, with seeds never used in training.
 
@@ -169,7 +169,7 @@ def _runs(rng: np.random.Generator, n: int, split: str, run0: int, seed0: int, p
     return specs
 
 
-def default_campaign(n_train: int = 160, n_test: int = 20, seed: int = 2026, max_run_s: float = 120.0) -> list:
+def default_campaign(n_train: int = 400, n_test: int = 20, seed: int = 2026, max_run_s: float = 120.0) -> list:
     """The documented campaign: ``n_train`` training runs and ``n_test`` held-out runs
     (the thesis sample first, then columns from a separate random stream; all seeds
     distinct from the training seeds).  Runs end at the bottom of their column or
@@ -357,7 +357,7 @@ def add_subparser(sub):
                               "  rigloop dataset --out data/small --train-runs 6 --test-runs 2 --workers 2\n"
                               "  rigloop dataset --out data/big --train-runs 400 --scheduler tcp://10.0.0.5:8786\n")
     p.add_argument("--out", type=Path, required=True, help="output directory (windows.parquet, meta.json)")
-    p.add_argument("--train-runs", type=int, default=160)
+    p.add_argument("--train-runs", type=int, default=400)
     p.add_argument("--test-runs", type=int, default=20)
     p.add_argument("--seed", type=int, default=2026, help="campaign seed (columns, set points, events, run seeds)")
     p.add_argument("--max-run-s", type=float, default=120.0, help="longest simulated run (s)")

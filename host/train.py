@@ -44,7 +44,8 @@ WINDOW_S = 0.512
 SEED = 0
 N_JOBS = 2                     # the machine's cores; never more
 # forest size (--trees, --depth): the exported tables must fit the bit's memory
-FOREST = {"n_estimators": 40, "max_depth": 10}
+FOREST_DEFAULT = {"n_estimators": 40, "max_depth": 12, "max_features": 0.4, "min_samples_leaf": 2}
+FOREST = dict(FOREST_DEFAULT)   # in force: set from the command line by each run_train
 
 # ---- firmware feature names, from the firmware itself (tx_features, tx_sensors)
 _TF = paths.firmware_module("tx_features", "shorthop_tx")
@@ -64,7 +65,7 @@ SEV_FEATURES = ("sev_stickslip", "sev_whirl", "sev_bounce", "sev_shock")
 # the higher moments / derived ones (var = std**2, energy = rms**2, skew, kurt, mad).
 DYNAMIC_DRILL = ("wob_mean", "wob_min", "wob_min_ratio", "wob_low_frac", "torque_mean", "rpm_mean",
                  "rpm_min", "rpm_max", "ssi", "lat_rms", "lat_peak", "ax_rms", "whirl_frac", "whirl_freq",
-                 "wob_cv", "torque_cv", "bit_mu")
+                 "wob_cv", "torque_cv", "bit_mu", "cv_ratio", "ax_per_wob")
 DYNAMIC_STATS = ("mean", "rms", "std", "max", "min")
 
 REQUIRED = ("run", "split", "t_s", "formation", "dysfunction", "drilling")
@@ -419,7 +420,9 @@ def make_model(kind: str, classes, seed: int = SEED):
     if kind == "forest":
         from sklearn.ensemble import RandomForestClassifier
         return RandomForestClassifier(n_estimators=FOREST["n_estimators"], max_depth=FOREST["max_depth"],
-                                      min_samples_leaf=2, class_weight="balanced", n_jobs=N_JOBS, random_state=seed)
+                                      max_features=FOREST["max_features"],
+                                      min_samples_leaf=FOREST["min_samples_leaf"], class_weight="balanced",
+                                      n_jobs=N_JOBS, random_state=seed)
     if kind == "tree":
         from sklearn.tree import DecisionTreeClassifier
         return DecisionTreeClassifier(max_depth=12, min_samples_leaf=5, class_weight="balanced", random_state=seed)
@@ -702,13 +705,27 @@ def _split_list(s, allowed=None, what=""):
     return list(dict.fromkeys(items))
 
 
+def _max_features(v: str):
+    """--max-features: 'sqrt' or a fraction in (0, 1]."""
+    if v == "sqrt":
+        return v
+    try:
+        f = float(v)
+    except ValueError:
+        f = -1.0
+    if not 0.0 < f <= 1.0:
+        raise InputError(f"--max-features {v!r}: give 'sqrt' or a fraction in (0, 1], e.g. 0.4")
+    return f
+
+
 def run_train(args, log) -> tuple:
     """The whole command; returns (report, exit code)."""
     t_start = time.perf_counter()
     reqs = [parse_require(r) for r in (args.require or [])]
-    if not 1 <= args.trees <= 500 or not 1 <= args.depth <= 30:
-        raise InputError("--trees must be 1..500 and --depth 1..30")
-    FOREST.update(n_estimators=args.trees, max_depth=args.depth)
+    if not 1 <= args.trees <= 500 or not 1 <= args.depth <= 30 or not 1 <= args.min_leaf <= 1000:
+        raise InputError("--trees must be 1..500, --depth 1..30 and --min-leaf 1..1000")
+    FOREST.update(n_estimators=args.trees, max_depth=args.depth, max_features=_max_features(args.max_features),
+                  min_samples_leaf=args.min_leaf)
     models = list(MODELS) if args.model == "all" else _split_list(args.model, MODELS + ("all",), "model")
     if "all" in models:
         models = list(MODELS)
@@ -743,7 +760,8 @@ def run_train(args, log) -> tuple:
             if a & b:
                 log(f"warning: test runs share {name} with training runs: {sorted(a & b)}")
     info["held_out_disjoint"] = disjoint
-    rep = {"dataset": info, "model": {}, "features": {}, "imbalance": {}, "cv": {}, "seed": args.seed}
+    rep = {"dataset": info, "model": {}, "features": {}, "imbalance": {}, "cv": {}, "seed": args.seed,
+           "forest": dict(FOREST)}
     fitted = {}
     for task in tasks:
         r, est, feat, imb, cv, ev = train_task(
@@ -829,6 +847,7 @@ def run_train(args, log) -> tuple:
 
 
 PARITY_MIN = 0.995
+TIE_EPS = 2.0 ** -12          # float probability ties (8 Q15 units: above the leaf rows' rounding)
 
 
 def export_parity(est, feat: dict, path: Path, X_test: np.ndarray, classes) -> dict:
@@ -841,8 +860,18 @@ def export_parity(est, feat: dict, path: Path, X_test: np.ndarray, classes) -> d
     Xf = np.asarray(X_test)[:, feat["index"]]
     got, _ = predict_int(mod, Xf)
     want = predict(est, Xf)
-    agree = float(np.mean(np.asarray(classes)[got] == want)) if len(want) else 1.0
-    out = {"test_windows": int(len(want)), "test_agreement": round(agree, 6)}
+    same = np.asarray(classes)[got] == want
+    out = {"test_windows": int(len(want))}
+    if mod.KIND in ("tree", "forest") and len(want):
+        # a window where the float model's top classes tie (within TIE_EPS of its mean
+        # probability: e.g. 1/3 each) has no preferred answer; scikit-learn takes the
+        # first, the tables' Q15 sums (rounded per leaf) may not - either tied class agrees
+        P = est.predict_proba(np.asarray(Xf, dtype=np.float64))
+        tied = P[np.arange(len(got)), got] >= P.max(axis=1) - TIE_EPS
+        out["test_ties"] = int(np.count_nonzero(tied & ~same))
+        same = same | tied
+    agree = float(np.mean(same)) if len(want) else 1.0
+    out["test_agreement"] = round(agree, 6)
     ok = agree >= PARITY_MIN
     if mod.KIND in ("tree", "forest"):
         tt = tree_tables(est, feat["index"])
@@ -912,9 +941,13 @@ def add_subparser(sub):
                    "when N > 1")
     p.add_argument("--stable", type=int, default=1, help="a change counts as detected when N consecutive "
                    "decisions equal the new formation (default 1)")
-    p.add_argument("--trees", type=int, default=FOREST["n_estimators"], help="forest: number of trees "
+    p.add_argument("--trees", type=int, default=FOREST_DEFAULT["n_estimators"], help="forest: number of trees "
                    "(default %(default)s; the exported tables grow with trees x 2**depth)")
-    p.add_argument("--depth", type=int, default=FOREST["max_depth"], help="forest: maximum depth (default %(default)s)")
+    p.add_argument("--depth", type=int, default=FOREST_DEFAULT["max_depth"], help="forest: maximum depth (default %(default)s)")
+    p.add_argument("--max-features", default=str(FOREST_DEFAULT["max_features"]), help="forest: features tried per split, "
+                   "'sqrt' or a fraction in (0, 1] (default %(default)s)")
+    p.add_argument("--min-leaf", type=int, default=FOREST_DEFAULT["min_samples_leaf"], help="forest: minimum windows "
+                   "per leaf (default %(default)s; larger leaves, smaller tables)")
     p.add_argument("--seed", type=int, default=SEED, help="random_state of models and folds (default 0)")
     p.add_argument("--no-sev-features", action="store_true", help="do not use the firmware severities sev_* "
                    "as dysfunction/severity features (never used for formation)")

@@ -43,9 +43,9 @@ def test_texture_force_has_the_layers_cv_and_the_firmware_sees_it():
 
 
 def test_texture_features_match_a_float_reference():
-    """wob_cv, torque_cv (std/mean of the conditioned window), bit_mu (3 T/(W D)) and
-    the axial spectral centroid (and per revolution) against numpy on the very window
-    buffers the firmware used."""
+    """wob_cv, torque_cv (std/mean of the conditioned window), bit_mu (3 T/(W D)), the
+    axial spectral centroid (and per revolution) and the texture ratios against numpy
+    on the very window buffers the firmware used."""
     rng = np.random.default_rng(4)
     fe = FE.TxFrontEnd()
     S = module("tx_sensors", "shorthop_tx")
@@ -76,6 +76,10 @@ def test_texture_features_match_a_float_reference():
             assert f[TF.F_AX_FMEAN] / 16 == pytest.approx(cent, rel=0.02)
             rot_hz = f[TF.F_RPM_MEAN] / 600
             assert f[TF.F_AX_FPERREV] / 16 == pytest.approx(f[TF.F_AX_FMEAN] / 16 / rot_hz, rel=0.01)
+            # the texture ratios: torque CV over WOB CV, axial rms per unit WOB
+            assert f[TF.F_CV_RATIO] / 4096 == pytest.approx((t.std() / t.mean()) / (w.std() / w.mean()), rel=0.02)
+            assert f[TF.F_AX_PER_WOB] / 4096 == pytest.approx(f[TF.F_AX_RMS] / f[TF.F_WOB_MEAN], rel=0.01)
+            assert f[TF.F_AX_RMS] > 0 and f[TF.F_CV_RATIO] > 0
             checked += 1
     assert checked == 4
 

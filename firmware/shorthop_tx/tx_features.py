@@ -43,13 +43,24 @@ Drilling block (fixed indices, units as in shorthop.dbc ShInfo):
                                       0 when acc_z is not a slot or has no AC power
 26  F_AX_FPERREV         Q4           F_AX_FMEAN / bit rotation frequency; 0 when the
                                       bit is stopped
+27  F_CV_RATIO           Q12          F_TORQUE_CV / F_WOB_CV, <= 65535 (0 if either
+                                      is 0)
+28  F_AX_PER_WOB         Q12          F_AX_RMS / F_WOB_MEAN (0.01 m/s2 per 0.1 N),
+                                      <= 65535 (0 if either is <= 0)
 ==  ===================  ===========  ==============================================
 
-The last five are the rock's texture and friction, independent of the set points:
+The last seven are the rock's texture and friction, independent of the set points:
 the cutting-force fluctuation scales with the force (so its CV does not), the torque
 per unit WOB is the bit's friction on the rock, and the axial spectrum's centroid per
 revolution is set by the chip length (chips come at a rate proportional to the
-cutting speed).  They feed the classifier.
+cutting speed).  The CV ratio is the torque's fluctuation over the WOB's: about 1
+where both follow the chips, above 1 for a balling material whose cuttings stick to
+the bit face and tear off (asphalt); a forest splits on one feature at a time, so it
+needs the ratio as a feature to use it.  The axial vibration per unit WOB is how
+hard the chips hit for the load on the bit.  They feed the classifier.
+
+Ratios are ``_ratio_q12``: floor(a * 4096 / b), a and b halved together first while
+a >= 2**17 (so a << 12 stays below 2**29).
 
 Per-channel statistics, for each configured slot s (default acc_x, acc_y, acc_z,
 gyro_z, lat) at ``F_STATS0 + s * N_ST + ST_*``, in the channel's counts (see
@@ -163,13 +174,15 @@ F_TORQUE_CV = const(23)
 F_BIT_MU = const(24)
 F_AX_FMEAN = const(25)
 F_AX_FPERREV = const(26)
-F_STATS0 = const(27)
+F_CV_RATIO = const(27)
+F_AX_PER_WOB = const(28)
+F_STATS0 = const(29)
 
 DRILL_NAMES = ("wob_mean", "wob_min", "wob_min_ratio", "wob_low_frac", "torque_mean", "rpm_mean",
                "rpm_min", "rpm_max", "ssi", "lat_rms", "lat_peak", "ax_rms", "whirl_frac",
                "whirl_freq", "sev_stickslip", "sev_whirl", "sev_bounce", "sev_shock", "status",
                "sat_mask", "sat_count", "window", "wob_cv", "torque_cv", "bit_mu", "ax_fmean",
-               "ax_fperrev")
+               "ax_fperrev", "cv_ratio", "ax_per_wob")
 
 # ---- per-slot statistics ----
 ST_MEAN = const(0)
@@ -1006,6 +1019,9 @@ class Features:
                 pk = lat[i]
         feat[F_LAT_PEAK] = mulsh(pk, self.acc_m, self.acc_s)
         feat[F_AX_RMS] = mulsh(self._ch_std_q4(S.ACC_Z), self.acc_m, self.acc_s + 4)
+        # ---- texture ratios (see the table): balling, and chip impact per unit load
+        feat[F_CV_RATIO] = _ratio_q12(feat[F_TORQUE_CV], feat[F_WOB_CV])
+        feat[F_AX_PER_WOB] = _ratio_q12(feat[F_AX_RMS], feat[F_WOB_MEAN])
         # ---- backward whirl share of the lateral spectrum
         m = self.m
         pz = self.pz

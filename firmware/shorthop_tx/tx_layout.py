@@ -2,5 +2,5 @@
 (tx_features, default configuration): do not edit.  An exported classifier
 (rigloop train --export) carries the hash of the layout it was trained on;
 tx_app runs it only when the two agree."""
-SCHEMA_HASH = "c91e1030a4d22091"
-N_FEATURES = 97
+SCHEMA_HASH = "5dced596394f55ee"
+N_FEATURES = 99
