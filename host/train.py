@@ -43,7 +43,7 @@ from . import train_metrics as TM
 WINDOW_S = 0.512
 SEED = 0
 N_JOBS = 2                     # the machine's cores; never more
-# forest size (--trees, --depth): the exported tables must fit the bit's memory
+# forest (--trees, --depth, --max-features, --min-leaf): the exported tables must fit the bit's memory
 FOREST_DEFAULT = {"n_estimators": 40, "max_depth": 12, "max_features": 0.4, "min_samples_leaf": 2}
 FOREST = dict(FOREST_DEFAULT)   # in force: set from the command line by each run_train
 
@@ -847,7 +847,7 @@ def run_train(args, log) -> tuple:
 
 
 PARITY_MIN = 0.995
-TIE_EPS = 2.0 ** -12          # float probability ties (8 Q15 units: above the leaf rows' rounding)
+TIE_EPS = 2.0 ** -12          # float probability ties: a few times the leaf rows' Q15 rounding (<= 2**-14 between two classes)
 
 
 def export_parity(est, feat: dict, path: Path, X_test: np.ndarray, classes) -> dict:
@@ -863,8 +863,8 @@ def export_parity(est, feat: dict, path: Path, X_test: np.ndarray, classes) -> d
     same = np.asarray(classes)[got] == want
     out = {"test_windows": int(len(want))}
     if mod.KIND in ("tree", "forest") and len(want):
-        # a window where the float model's top classes tie (within TIE_EPS of its mean
-        # probability: e.g. 1/3 each) has no preferred answer; scikit-learn takes the
+        # a window where the float model's top classes tie (the chosen class within
+        # TIE_EPS of the top probability: e.g. 1/3 each) has no preferred answer; scikit-learn takes the
         # first, the tables' Q15 sums (rounded per leaf) may not - either tied class agrees
         P = est.predict_proba(np.asarray(Xf, dtype=np.float64))
         tied = P[np.arange(len(got)), got] >= P.max(axis=1) - TIE_EPS

@@ -1492,10 +1492,11 @@ def test_rop_limit_rule_is_off_by_default():
         assert ad.reason != A.R_ROP_LIMIT
 
 
-def _whirl_at_rop_limit(level, W, limited=True, mitigation=None):
+def _whirl_at_rop_limit(level, W, limited=True, mitigation=None, frame=None):
     """Drill at 5 mm/s with WOB ``W`` (0.1 N) while the ROP limiter drives (or not),
     past the start-up guard with empty downhole results, then report whirl at
-    ``level``; returns the auto-driller and the recommendation before the report."""
+    ``level`` (or ``frame``); returns the auto-driller and the recommendation before
+    the report."""
     ad, _ = make(use_dh=1, **({"mitigation": mitigation} if mitigation else {}))
     ad.begin(2000, 12000)
     depth = 0
@@ -1505,7 +1506,7 @@ def _whirl_at_rop_limit(level, W, limited=True, mitigation=None):
         _second(ad, W, 100, ad.rec_rpm, depth, limited)
     before = (ad.rec_wob, ad.rec_rpm)
     assert ad.mitigating == 0 and ad.dh_state == A.DH_FRESH
-    ad.on_downhole(*sev(A.MIT_WHIRL, level))
+    ad.on_downhole(*(frame or sev(A.MIT_WHIRL, level)))
     _second(ad, W, 100, ad.rec_rpm, depth + 50, limited)
     assert ad.reason == A.R_DYS and ad.phase == A.PH_MITIGATE and ad.mitigating == 1 << A.MIT_WHIRL
     return ad, before
@@ -1518,11 +1519,11 @@ def test_whirl_at_the_rop_limit_gets_its_wob_through_rpm(level):
     of RPM - at a fixed ROP the WOB goes as 1/RPM: RPM x W/(W + ΔW) - and that RPM
     becomes the ceiling of what follows."""
     (dw, dr) = lab_mitigation()[A.MIT_WHIRL]
-    W = 300                                               # 30 N on bit, set point 260 N
+    W = 300                                               # 30 N on bit, the WOB search's set point 200-240 N
     ad, (w0, r0) = _whirl_at_rop_limit(level, W)
     want = r0 * W / (W + level * dw)
     assert ad.rec_rpm < r0 + level * dr                   # more than the table's own RPM step
-    assert abs(ad.rec_rpm - want) <= 0.01 * want
+    assert ad.rec_rpm == math.floor(want)                 # exact for lab WOBs
     assert ad.rec_wob == min(w0 + level * dw, ad.e_wmax) and ad.m_rhi == ad.rec_rpm and ad.r_hi <= ad.rec_rpm
 
 
@@ -1541,3 +1542,35 @@ def test_whirl_rpm_through_wob_is_bounded_and_only_at_the_rop_limit():
     # a whirl row that does not raise WOB is left alone
     ad, (w0, r0) = _whirl_at_rop_limit(1, 300, mitigation=[[-200, 1000], [0, -500], [-200, -1000], [-200, 0]])
     assert (ad.rec_wob, ad.rec_rpm) == (w0, r0 - 500)
+
+
+def test_whirl_at_the_rop_limit_from_lateral_shocks_alone_takes_the_same_path():
+    """Shocks without another dysfunction get the whirl row, so at the ROP limit also
+    its RPM-for-WOB action."""
+    (dw, dr) = lab_mitigation()[A.MIT_WHIRL]
+    ad, (w0, r0) = _whirl_at_rop_limit(1, 300, frame=(A.FORM_UNKNOWN, 0, 0, 0, 0, 1))
+    assert ad.rec_rpm == r0 * 300 // (300 + dw) < r0 + dr
+
+
+def test_whirl_reported_on_the_tick_a_new_formation_is_confirmed_still_sees_the_rop_limit():
+    """The tick that confirms a formation starts a new search; the last second's
+    measurements (ROP limiter bound, mean WOB) belong to the second, not to the search,
+    so a whirl in the same frame still gets its WOB through RPM - from the new
+    formation's start point."""
+    (dw, dr) = lab_mitigation()[A.MIT_WHIRL]
+    ad, _ = make(use_dh=1)
+    rubber = CLASSES.index("rubber")
+    ad.begin(2000, 12000)
+    depth = 0
+    for t in range(ad.settle + ad.mit_wait + 1):
+        depth += 50
+        ad.on_downhole(*NO_DH)
+        _second(ad, 300, 100, ad.rec_rpm, depth, True)
+    for t in range(ad.form_confirm):
+        depth += 50
+        ad.on_downhole(rubber, 15, 0, 1 if t == ad.form_confirm - 1 else 0, 0, 0)
+        _second(ad, 300, 100, ad.rec_rpm, depth, True)
+    start = ad.ftab[4 * rubber + 1]
+    assert ad.formation == rubber and start > 0
+    assert ad.reason == A.R_DYS and ad.mitigating == 1 << A.MIT_WHIRL
+    assert ad.rec_rpm == max(start * 300 // (300 + dw), ad.e_rmin) < start + dr

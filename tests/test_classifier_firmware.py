@@ -121,8 +121,10 @@ def test_train_export_checks_parity_on_held_out_windows_and_every_threshold(tmp_
     for task in ("formation", "dysfunction"):
         par = rep["export"][task]["parity"]
         assert par["test_windows"] > 0 and par["test_agreement"] == 1.0
-        # windows where the float forest's classes tie exactly are counted apart (this
-        # small forest has a 1/3-1/3-1/3 one); they are a few at most
-        assert 0 <= par["test_ties"] <= 0.1 * par["test_windows"]
+        # windows where the float forest's classes tie are counted apart; a few at most
+        assert par["test_ties"] <= 0.1 * par["test_windows"]
         assert par["threshold_probes"] == 2 * rep["export"][task]["n_nodes"] and par["probe_failures"] == 0
         assert (tmp_path / "fw" / f"tx_model_{task}.py").exists()
+    # this small forest on little data has a 1/3-1/3-1/3 window, where scikit-learn takes
+    # the first class and the Q15 sums another: the tie path is exercised
+    assert rep["export"]["formation"]["parity"]["test_ties"] >= 1

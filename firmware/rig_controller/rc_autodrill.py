@@ -217,6 +217,10 @@ class AutoDriller:
         self.form_cand = FORM_UNKNOWN
         self.form_count = 0
         self.dys_guard = 0
+        # last second's measurements, refreshed by every tick (not search state: a
+        # search that starts on the tick keeps them)
+        self.rl_bind = False     # the ROP limiter drove with the WOB well under its set point
+        self.mw_s = 0            # mean WOB, 0.1 N
         self._clear_mitigation()
         self._reset_state()
 
@@ -295,8 +299,6 @@ class AutoDriller:
         self.tq_cool = 0
         self.rl_n = 0            # control steps of this second with the ROP limiter driving
         self.rl_cool = 0
-        self.rl_bind = False     # last second: the ROP limiter drove with the WOB well under its set point
-        self.mw_s = 0            # last second's mean WOB, 0.1 N
         self.tq_hi = LIM         # WOB ceiling from torque back-offs in this search (LIM: none)
 
     def _clear_mitigation(self):
@@ -558,10 +560,14 @@ class AutoDriller:
             # whirl at the ROP limit: the WOB on bit is what the ROP limit leaves at this
             # RPM, so a higher WOB set point changes nothing.  At a fixed ROP the depth of
             # cut per revolution, and with it the WOB, goes as 1/RPM: the row's ΔWOB on
-            # the bit needs RPM x W/(W + ΔW) (Q8 ratio; W, ΔW <= 2**21 keeps it in range)
-            mw = sat(self.mw_s, 1, 1 << 21)
-            q = (mw << 8) // (mw + sat(dw, 0, 1 << 21))
-            r2 = (sat(self.rec_rpm, 0, 1 << 21) * q) >> 8
+            # the bit needs RPM x W/(W + ΔW).  W and ΔW are halved together below 2**14
+            # so that RPM (<= 2**16) x W stays under 2**30; exact for lab WOBs
+            mw = sat(self.mw_s, 1, LIM)
+            d = sat(dw, 0, LIM)
+            while mw >= 16384:
+                mw >>= 1
+                d >>= 1
+            r2 = sat(self.rec_rpm, 0, 65535) * mw // (mw + d)
             if r2 < r:
                 r = r2
                 dr = r - self.rec_rpm

@@ -46,10 +46,12 @@ Drilling block (fixed indices, units as in shorthop.dbc ShInfo):
 27  F_CV_RATIO           Q12          F_TORQUE_CV / F_WOB_CV, <= 65535 (0 if either
                                       is 0)
 28  F_AX_PER_WOB         Q12          F_AX_RMS / F_WOB_MEAN (0.01 m/s2 per 0.1 N),
-                                      <= 65535 (0 if either is <= 0)
+                                      <= 65535 (0 if either is <= 0); sized for the
+                                      lab sub: at field WOBs (1e5-1e6) it is 0..10
 ==  ===================  ===========  ==============================================
 
-The last seven are the rock's texture and friction, independent of the set points:
+The last seven are the rock's texture and friction, largely independent of the set
+points (the axial rms per unit WOB still rises with RPM):
 the cutting-force fluctuation scales with the force (so its CV does not), the torque
 per unit WOB is the bit's friction on the rock, and the axial spectrum's centroid per
 revolution is set by the chip length (chips come at a rate proportional to the
