@@ -595,6 +595,12 @@ def train_task(ds, task, models, feature_specs, cv_k, boundary_s=1.0, smooth=1, 
         rep.update(boundary_s=boundary_s, smooth=smooth, raw=raw, smoothed=sm)
     else:
         rep.update(TM.classification_metrics(yt, pred, labels))
+    if hasattr(est, "predict_proba") and len(tei):
+        # accuracy of the raw decisions by confidence (top-class probability)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            conf = est.predict_proba(np.asarray(ds.X[tei][:, feat["index"]], dtype=np.float64)).max(axis=1)
+        rep["calibration"] = TM.confidence_calibration(yt, pred, conf)
     return rep, est, feat, imb, cv, (tei, yt, pred)
 
 

@@ -64,6 +64,28 @@ def boundary_accuracy(y_true, y_pred, boundary_dt_s, within_s: float = 1.0) -> d
             "boundary_n_windows": n}
 
 
+CONF_EDGES = (0.0, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0)
+
+
+def confidence_calibration(y_true, y_pred, conf, edges=CONF_EDGES) -> list:
+    """Accuracy of the decisions by the model's confidence ``conf`` (its top-class
+    probability, 0..1): one row per bin ``[lo, hi)`` (the last bin includes ``hi``):
+    ``{"lo", "hi", "n", "accuracy"}``, accuracy ``None`` for an empty bin.  What a
+    consumer of the decisions needs to set a confidence threshold (the auto-driller's
+    ``min_conf``)."""
+    y_true = np.asarray(y_true)
+    y_pred = np.asarray(y_pred)
+    conf = np.asarray(conf, dtype=np.float64)
+    out = []
+    for i, (lo, hi) in enumerate(zip(edges[:-1], edges[1:])):
+        last = i == len(edges) - 2
+        sel = (conf >= lo) & ((conf <= hi) if last else (conf < hi))
+        n = int(sel.sum())
+        out.append({"lo": lo, "hi": hi, "n": n,
+                    "accuracy": _rnd(np.mean(y_true[sel] == y_pred[sel])) if n else None})
+    return out
+
+
 def _run_orders(groups, t_end):
     """Row indices of each run in time order, runs in order of first appearance."""
     groups = np.asarray(groups)

@@ -140,6 +140,19 @@ def train_json(capsys, *args):
 
 
 # ------------------------------------------------------------------ metrics, known answers
+def test_confidence_calibration_known_answer():
+    yt = np.array(list("aaaabbbb"))
+    yp = np.array(list("aaabbbba"))        # wrong at 3 and 7
+    conf = np.array([0.95, 1.0, 0.55, 0.45, 0.35, 0.58, 0.2, 0.41])
+    rows = {(r["lo"], r["hi"]): (r["n"], r["accuracy"]) for r in TM.confidence_calibration(yt, yp, conf)}
+    assert rows[(0.9, 1.0)] == (2, 1.0)                  # 1.0 falls in the last bin
+    assert rows[(0.5, 0.6)] == (2, 1.0)
+    assert rows[(0.4, 0.5)] == (2, 0.0)                  # 0.45 and 0.41: both wrong
+    assert rows[(0.3, 0.4)] == (1, 1.0) and rows[(0.0, 0.3)] == (1, 1.0)
+    assert rows[(0.6, 0.7)] == (0, None)
+    assert sum(n for n, _ in rows.values()) == len(yt)
+
+
 def test_boundary_accuracy_known_answer():
     yt = np.array(list("aaaabbbb"))
     yp = np.array(list("aaabbbab"))        # wrong at 3 and 6
@@ -356,8 +369,15 @@ def test_json_report_keys_and_quality(ds_dir, capsys):
         assert k in f, k
     assert "smoothed" in f["decision"] and f["accuracy"] == f["smoothed"]["accuracy"]
     assert f["raw"]["accuracy"] != f["smoothed"]["accuracy"] or f["raw"]["latency_s_median"] is not None
-    for k in ("accuracy", "macro_f1", "per_class_recall", "confusion"):
+    for k in ("accuracy", "macro_f1", "per_class_recall", "confusion", "calibration"):
         assert k in r["dysfunction"]
+    # every held-out window is in one confidence bin, and confident decisions are better
+    cal = f["calibration"]
+    assert sum(b["n"] for b in cal) == f["n_test"]
+    hi = [b for b in cal if b["lo"] >= 0.7 and b["n"]]
+    lo = [b for b in cal if b["hi"] <= 0.5 and b["n"]]
+    acc = lambda bins: sum(b["n"] * b["accuracy"] for b in bins) / sum(b["n"] for b in bins)
+    assert hi and lo and acc(hi) > acc(lo)
     assert set(f["per_class_recall"]) == set(FORMATIONS) and "above_rock" not in f["confusion"]["labels"]
     assert f["confusion"]["labels"] == sorted(FORMATIONS)
     assert sum(map(sum, f["confusion"]["matrix"])) == f["n_test"]
