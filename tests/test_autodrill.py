@@ -964,6 +964,15 @@ def test_first_hold_window_after_a_mitigation_measures_the_mitigated_set_points(
     assert all(r.mse == want for r in rows[-60:])
 
 
+def _surface_only(w0, r0, ticks):
+    """The log of a run without downhole results (use_downhole 0) on the Detournay
+    plant from (w0, r0): the reference the downhole-off and stale cases must equal."""
+    ad0, _ = make("lab", use_dh=0)
+    ref = SimRig(ad0, lab_detournay(None), LAB_TL)
+    ad0.begin(w0, r0)
+    return ref.run(ticks).log
+
+
 def test_use_downhole_off_ignores_formations_and_dysfunctions():
     """use_downhole = 0: confident granite and every dysfunction severe, every second:
     the run is the one without any downhole result."""
@@ -971,12 +980,8 @@ def test_use_downhole_off_ignores_formations_and_dysfunctions():
     sim = SimRig(ad, lab_detournay(None), LAB_TL, dh=lambda t: (GRANITE, 15, 2, 2, 2, 2))
     ad.begin(1600, 8000)
     sim.run(200)
-    ad0, _ = make("lab", use_dh=0)
-    ref = SimRig(ad0, lab_detournay(None), LAB_TL)
-    ad0.begin(1600, 8000)
-    ref.run(200)
     assert [(r.rec_wob, r.rec_rpm, r.phase, r.reason) for r in sim.log] == \
-        [(r.rec_wob, r.rec_rpm, r.phase, r.reason) for r in ref.log]
+        [(r.rec_wob, r.rec_rpm, r.phase, r.reason) for r in _surface_only(1600, 8000, 200)]
     assert ad.dh_state == A.DH_NOT_USED and ad.formation == A.FORM_UNKNOWN and ad.mitigating == 0
     assert ad.phase == A.PH_HOLD and ad.rec_rpm == 12000      # granite would have capped 600 rpm
 
@@ -1011,12 +1016,9 @@ def test_stale_downhole_is_reported_and_does_not_move_the_set_points():
     sim = SimRig(ad, lab_detournay(None), LAB_TL)
     ad.begin(1000, 6000)
     sim.run(150)
-    ad0, _ = make("lab", use_dh=0)
-    ref = SimRig(ad0, lab_detournay(None), LAB_TL)
-    ad0.begin(1000, 6000)
-    ref.run(150)
     assert ad.dh_state == A.DH_STALE
-    assert [(r.rec_wob, r.rec_rpm, r.phase) for r in sim.log] == [(r.rec_wob, r.rec_rpm, r.phase) for r in ref.log]
+    assert [(r.rec_wob, r.rec_rpm, r.phase) for r in sim.log] == \
+        [(r.rec_wob, r.rec_rpm, r.phase) for r in _surface_only(1000, 6000, 150)]
 
 
 # ================================================================= 7. formation table
@@ -1492,18 +1494,26 @@ def test_rop_limit_rule_is_off_by_default():
         assert ad.reason != A.R_ROP_LIMIT
 
 
-def _whirl_at_rop_limit(level, W, limited=True, mitigation=None, frame=None):
-    """Drill at 5 mm/s with WOB ``W`` (0.1 N) while the ROP limiter drives (or not),
-    past the start-up guard with empty downhole results, then report whirl at
-    ``level`` (or ``frame``); returns the auto-driller and the recommendation before
-    the report."""
-    ad, _ = make(use_dh=1, **({"mitigation": mitigation} if mitigation else {}))
+def _past_guard_at_rop_limit(ad, W, limited=True):
+    """From (200 N, 1200 rpm), drill at 5 mm/s with WOB ``W`` (0.1 N), the ROP limiter
+    driving (or not), through the start-up guard with empty downhole results; returns
+    the depth (0.01 µm)."""
     ad.begin(2000, 12000)
     depth = 0
     for t in range(ad.settle + ad.mit_wait + 1):
         depth += 50
         ad.on_downhole(*NO_DH)
         _second(ad, W, 100, ad.rec_rpm, depth, limited)
+    return depth
+
+
+def _whirl_at_rop_limit(level, W, limited=True, mitigation=None, frame=None):
+    """Drill at 5 mm/s with WOB ``W`` (0.1 N) while the ROP limiter drives (or not),
+    past the start-up guard with empty downhole results, then report whirl at
+    ``level`` (or ``frame``); returns the auto-driller and the recommendation before
+    the report."""
+    ad, _ = make(use_dh=1, **({"mitigation": mitigation} if mitigation else {}))
+    depth = _past_guard_at_rop_limit(ad, W, limited)
     before = (ad.rec_wob, ad.rec_rpm)
     assert ad.mitigating == 0 and ad.dh_state == A.DH_FRESH
     ad.on_downhole(*(frame or sev(A.MIT_WHIRL, level)))
@@ -1560,12 +1570,7 @@ def test_whirl_reported_on_the_tick_a_new_formation_is_confirmed_still_sees_the_
     (dw, dr) = lab_mitigation()[A.MIT_WHIRL]
     ad, _ = make(use_dh=1)
     rubber = CLASSES.index("rubber")
-    ad.begin(2000, 12000)
-    depth = 0
-    for t in range(ad.settle + ad.mit_wait + 1):
-        depth += 50
-        ad.on_downhole(*NO_DH)
-        _second(ad, 300, 100, ad.rec_rpm, depth, True)
+    depth = _past_guard_at_rop_limit(ad, 300)
     for t in range(ad.form_confirm):
         depth += 50
         ad.on_downhole(rubber, 15, 0, 1 if t == ad.form_confirm - 1 else 0, 0, 0)
