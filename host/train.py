@@ -463,6 +463,13 @@ def predict(est, X) -> np.ndarray:
         return est.predict(np.asarray(X, dtype=np.float64))
 
 
+def predict_proba(est, X) -> np.ndarray:
+    """Class probabilities (columns in ``est.classes_`` order)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return est.predict_proba(np.asarray(X, dtype=np.float64))
+
+
 # ------------------------------------------------------------------ splitting
 def grouped_folds(groups, y, k: int, seed: int = SEED) -> list:
     """StratifiedGroupKFold folds over runs: [(train_idx, val_idx)], no run in both
@@ -597,9 +604,7 @@ def train_task(ds, task, models, feature_specs, cv_k, boundary_s=1.0, smooth=1, 
         rep.update(TM.classification_metrics(yt, pred, labels))
     if hasattr(est, "predict_proba") and len(tei):
         # accuracy of the raw decisions by confidence (top-class probability)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            conf = est.predict_proba(np.asarray(ds.X[tei][:, feat["index"]], dtype=np.float64)).max(axis=1)
+        conf = predict_proba(est, ds.X[tei][:, feat["index"]]).max(axis=1)
         rep["calibration"] = TM.confidence_calibration(yt, pred, conf)
     return rep, est, feat, imb, cv, (tei, yt, pred)
 
@@ -872,7 +877,7 @@ def export_parity(est, feat: dict, path: Path, X_test: np.ndarray, classes) -> d
         # a window where the float model's top classes tie (the chosen class within
         # TIE_EPS of the top probability: e.g. 1/3 each) has no preferred answer; scikit-learn takes the
         # first, the tables' Q15 sums (rounded per leaf) may not - either tied class agrees
-        P = est.predict_proba(np.asarray(Xf, dtype=np.float64))
+        P = predict_proba(est, Xf)
         tied = P[np.arange(len(got)), got] >= P.max(axis=1) - TIE_EPS
         out["test_ties"] = int(np.count_nonzero(tied & ~same))
         same = same | tied
