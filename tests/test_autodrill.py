@@ -689,6 +689,50 @@ def test_torque_backoff_waits_settle_before_the_next_one():
     assert all(r.reason == A.R_TORQUE for r in sim.log)
 
 
+def test_torque_backoff_judges_the_torque_the_set_point_will_leave():
+    """Bit torque goes as WOB, so a second whose mean WOB overshoots the set point (the
+    bit entering a harder layer while the block still lowers) is judged at the set
+    point: 2.6 N·m at 310 N over a 260 N set point is 2.18 N·m there - no back-off.
+    The same torque at the set point backs off; a WOB under its set point (ROP
+    limiter, off bottom) is never scaled up."""
+    tq = LAB_TL * 94 // 100                          # 2.63 N·m: above 0.92 of the limit
+    assert tq * 2600 // 3100 < LAB_NEAR < tq
+    for W, backs_off in ((3100, False), (2600, True), (1200, True)):
+        ad, _ = make()
+        ad.begin(2600, 12000)
+        _second(ad, W, tq, 12000, 10, False)
+        assert (ad.reason == A.R_TORQUE) is backs_off, W
+        assert ad.rec_wob == (2400 if backs_off else 2600) and ad.w_hi == (2400 if backs_off else 2800)
+    # the scaling itself (a Q14 ratio, floored): within 2**-13 of the exact value at lab
+    # and field scale (WOBs halved below 2**15 first)
+    for t, w, sp in ((tq, 3100, 2600), (3_000_000, 2_400_000, 2_000_000), (40_000, 65_535, 65_534)):
+        exact = t * sp / w
+        assert abs(A._tq_at_sp(t, w, sp) - exact) <= exact * 2 ** -13 + 1, (t, w, sp)
+    assert A._tq_at_sp(tq, 0, 2600) == tq and A._tq_at_sp(tq, 3100, 0) == tq
+
+
+def test_mse_differences_within_the_depth_resolution_count_as_unchanged():
+    """MSE 10 % lower at each WOB step down, 10 % higher at each step up.  At 3 mm/s a
+    2 s window drills 60 LSB of depth (1.7 % resolution): the search follows the MSE
+    down.  At 0.3 mm/s it drills 6 LSB, and the quantisation alone can make 17 % of
+    difference: the 10 % is not a measurement, so the search prefers the larger WOB
+    and goes up to the envelope's edge."""
+    def plant(rop):
+        _, k1, c2 = bit_consts("lab")
+
+        def p(W, N):
+            mse = 3.0e4 * 1.1 ** ((W - 1000) / 200)
+            return (mse - k1 * W) * rop / (c2 * N), rop
+        return p
+
+    for rop, expect in ((3000, [1000, 1200, 800, 600, 400]), (300, list(range(1000, 2801, 200)))):
+        ad, _ = make("lab")
+        sim = SimRig(ad, plant(rop), LAB_TL)
+        ad.begin(1000, 6000)
+        sim.until(lambda r: r.phase != A.PH_WOB, 200)
+        assert levels(wob_part(sim)) == expect, rop
+
+
 # ================================================================= 5. change detection in the hold
 S0 = 0.977          # plant scale: ROP not a round number, so the 0.1 mm depth quantisation shows
 

@@ -23,7 +23,9 @@ at Tmax: every intermediate is inside ±2**30.
 **Step test** (one parameter at a time, WOB then RPM).  After each change the
 parameter *settles* for ``settle_s`` ticks, then the means of WOB, torque, RPM and
 the depth drilled are taken over the rest of the ``dwell_s`` window.  Against the
-previous level's MSE (``tol`` relative):
+previous level's MSE, with a tolerance of ``tol`` (relative) plus 1/dd, dd the depth
+drilled in the shallower window in 0.1 mm (what the depth's resolution alone can
+make of two windows' MSE):
 
 - lower: keep the new level and step again the same way;
 - unchanged: prefer the larger parameter - going up, keep the new level and go on;
@@ -34,10 +36,11 @@ A search of one parameter also stops at the envelope's edge and after
 ``max_steps`` steps.  **Founder point** (WOB): ROP per WOB over each step up is
 compared with the steepest slope seen in this search (the linear part); a step
 whose slope is below ``founder`` times it is past the founder point: back to the
-level before it, WOB search over.  **Torque**: a window whose mean torque is above
-``torque_near`` of the torque limit is never kept - WOB goes one step down and
-that level becomes the WOB ceiling of the search; this is checked every tick in
-every phase and mode.
+level before it, WOB search over.  **Torque**: a second whose mean torque - scaled
+by set point / mean WOB when the WOB overshoots its set point, see :func:`_tq_at_sp`
+- is above ``torque_near`` of the torque limit is never kept - WOB goes one step
+down and that level becomes the WOB ceiling of the search; this is checked every
+tick in every phase and mode.
 
 **ROP limit** (``rop_limit_rpm`` = 1, off by default): a second in which the ROP limiter drove (90 % of the steps) with the
 mean WOB below 80 % of the recommendation steps RPM down one step and holds (reason
@@ -130,6 +133,20 @@ def isqrt(n):
         x = y
         y = (x + n // x) >> 1
     return x
+
+
+def _tq_at_sp(t_cnm, w_dn, sp_dn):
+    """The torque the set point will leave once the WOB loop has settled: bit torque
+    goes as WOB (T = mu*W*D/3), so a second's mean torque ``t_cnm`` at a mean WOB
+    ``w_dn`` above the set point ``sp_dn`` (the overshoot as the bit enters a harder
+    layer) is scaled by sp/w.  Never scaled up: a WOB under its set point (the ROP
+    limiter, off bottom) leaves the torque as measured."""
+    if w_dn <= sp_dn or sp_dn <= 0:
+        return t_cnm
+    while w_dn >= 32768:              # keep sp << 14 inside 2**29 (field WOBs)
+        w_dn >>= 1
+        sp_dn >>= 1
+    return mulsh(t_cnm, (sp_dn << 14) // w_dn, 14)
 
 
 def mse_kpa(wob_dn, torque_cnm, drpm, rop_umps, k):
@@ -291,6 +308,7 @@ class AutoDriller:
         self.base_val = 0
         self.base_mse = -1
         self.base_rop = 0
+        self.base_dd = 0         # 0.1 mm drilled in the base window
         self.slope_max = 0       # steepest ROP/WOB slope of this search, Q8 µm/s per 0.1 N
         self.cand = 0
         self.hold_k = 0          # windows in the hold regression
@@ -414,7 +432,7 @@ class AutoDriller:
         # WOB loop gets settle_s to bring the torque down before the next one)
         if self.tq_cool > 0:
             self.tq_cool -= 1
-        elif mt * 256 > torque_limit_cnm * self.tq_near:
+        elif _tq_at_sp(mt, mw, wob_sp_dn) * 256 > torque_limit_cnm * self.tq_near:
             self._torque_backoff()
             return
         if self._dysfunction():
@@ -447,7 +465,8 @@ class AutoDriller:
         if self.t_in < self.dwell:
             return
         wn = self.w_n
-        rop = (self.depth - self.w_d0) * 100 // wn        # 0.1 mm over wn s -> µm/s
+        dd = self.depth - self.w_d0                       # 0.1 mm drilled in the window
+        rop = dd * 100 // wn                              # 0.1 mm over wn s -> µm/s
         W = self.w_w // wn
         T = self.w_t // wn
         N = self.w_r // wn
@@ -458,7 +477,7 @@ class AutoDriller:
         self.mse = e
         ph = self.phase
         if ph == PH_WOB or ph == PH_RPM:
-            self._search(e, rop)
+            self._search(e, rop, dd)
         elif ph == PH_HOLD or ph == PH_MITIGATE:
             self._hold(e)
 
@@ -649,12 +668,13 @@ class AutoDriller:
         self._set(v)
         return True
 
-    def _search(self, e, rop):
+    def _search(self, e, rop, dd):
         if self.base_mse < 0:
             # the level we are at becomes the base; make the first step up (or down)
             self.base_val = self._val()
             self.base_mse = e
             self.base_rop = rop
+            self.base_dd = dd
             if self.dir > 0 and self._step_to(1):
                 return
             if self._step_to(-1):
@@ -664,7 +684,13 @@ class AutoDriller:
             return
         self.steps += 1
         b = self.base_mse
-        tol = (b * self.tol) >> 8
+        # the relative tolerance plus what the depth's resolution alone can make of two
+        # windows: each ROP is the depth drilled over the window, read to 1 LSB (0.1 mm)
+        # at both ends (error within +-1 LSB, sd 0.41 LSB), and MSE's rotary term goes as
+        # 1/ROP; b/dd for the shallower window is about two standard deviations of the
+        # difference.  At 0.3 mm/s a 2 s window drills 6 LSB: 17 %; at 3 mm/s, 1.7 %.
+        dq = dd if dd < self.base_dd else self.base_dd
+        tol = ((b * self.tol) >> 8) + b // (dq if dq > 0 else 1)
         if self.phase == PH_WOB and self.dir > 0:
             dwob = self.cand - self.base_val
             slope = ((rop - self.base_rop) << 8) // dwob if dwob > 0 else 0     # Q8 µm/s per 0.1 N
@@ -682,6 +708,7 @@ class AutoDriller:
             self.base_val = self.cand
             self.base_mse = e
             self.base_rop = rop
+            self.base_dd = dd
             self.first = False
             if self.steps >= self.max_steps:
                 self._done(R_MAX_STEPS)
