@@ -381,7 +381,7 @@ def test_autodriller_intermediates_inside_2_30_at_the_rig_limits(checked, rig):
                 W, T, N, R = lim["wob_max_dn"], tl * 230 // 256, lim["rpm_max_drpm"], a["rop_min_umps"]
             elif scen == 1:      # the same with a varying ROP: the hold's regression at huge MSE
                 W, T, N = lim["wob_max_dn"], tl * 230 // 256, lim["rpm_max_drpm"]
-                R = a["rop_min_umps"] * (1 + (t // 60) % 5)
+                R = a["rop_min_umps"] * (1 + (t // 300) % 5)     # steps slower than a hold ring
             elif scen == 2:      # corners, each held for a dwell
                 if t % a["dwell_s"] == 0:
                     W = rnd.choice((0, lim["wob_max_dn"]))
@@ -731,6 +731,38 @@ def test_mse_differences_within_the_depth_resolution_count_as_unchanged():
         ad.begin(1000, 6000)
         sim.until(lambda r: r.phase != A.PH_WOB, 200)
         assert levels(wob_part(sim)) == expect, rop
+
+
+def test_a_step_down_that_drills_faster_voids_the_comparison_and_retests_upwards():
+    """The search starts at the top WOB (280 N) in hard rock and steps down; the bit
+    enters a soft rock with the 260 N step.  Its MSE is far lower, but the rock's, not
+    the step's: 260 N drilled six times faster than 280 N, which a lower WOB never
+    does.  The comparison is void, the 260 N window (soft rock) becomes the base, and
+    the step up to 280 N - the better level in the soft rock too - is kept.  Without
+    the rule the search walks on down (240 N, ...).  With no change of rock nothing
+    is voided."""
+    _, k1, c2 = bit_consts("lab")
+    rock = {"rop": 500, "mse": 2.0e5}
+
+    def plant(W, N):           # MSE 10 % lower per 20 N step up, in both rocks
+        mse = rock["mse"] * 1.1 ** (-(W - 1000) / 200)
+        return (mse - k1 * W) * rock["rop"] / (c2 * N), rock["rop"]
+
+    for change in (True, False):
+        rock.update(rop=500, mse=2.0e5)
+        ad, _ = make("lab")
+        sim = SimRig(ad, plant, LAB_TL)
+        ad.begin(2800, 6000)
+        for _ in range(60):
+            if change and sim.t == 4:            # the first tick at 260 N
+                rock.update(rop=3000, mse=3.0e4)
+            sim.second()
+        wl = levels(wob_part(sim))
+        if change:
+            assert wl == [2800, 2600, 2800] and ad.voids == 1, (wl, ad.voids)
+            assert ad.rec_wob == 2800 and ad.phase != A.PH_WOB
+        else:
+            assert wl == [2800, 2600] and ad.voids == 0 and ad.rec_wob == 2800, (wl, ad.voids)
 
 
 # ================================================================= 5. change detection in the hold
@@ -1320,7 +1352,8 @@ def test_rc_autodrill_compiles_with_mpy_cross(tmp_path):
 
 
 # A scripted scenario in integers only (both interpreters compute the plant alike):
-# founder point, the RPM search, the hold, a harder rock (MSE_CHANGE), stick-slip,
+# founder point, the RPM search, the hold, a harder rock (MSE_CHANGE), a soft stringer
+# under a step down (a voided comparison), stick-slip,
 # whirl at the ROP limit, a formation (granite), a lower torque limit, the downhole
 # going stale.  On MicroPython
 # each second - its 100 sample() calls and the tick() - runs under heap_lock, with the
@@ -1370,6 +1403,8 @@ for t in range(TICKS):
     W = ad.rec_wob
     N = ad.rec_rpm
     soft = 2 if t < 170 else 1                       # ROP halves at t = 170
+    if 184 <= t < 188:
+        soft = 4                                     # a soft stringer under the step to 180 N
     we = W if W <= 2000 else 2000 + (W - 2000) // 10  # founder at 200 N
     rop = soft * (we - 200) * N // 10800
     tl = 280 if t < 400 else 235
@@ -1389,8 +1424,9 @@ for t in range(TICKS):
         gc.enable()
     else:
         second(W, N, rop, tl, lim)
-    out.append("%d %d %d %d %d %d %d %d %d %d %d %d %d" % (t, ad.rec_wob, ad.rec_rpm, ad.phase, ad.reason, ad.mse,
-               ad.mse_pred, ad.mse_band, ad.dh_state, ad.mitigating, ad.formation, ad.founder_wob, ad.restarts))
+    out.append("%d %d %d %d %d %d %d %d %d %d %d %d %d %d" % (t, ad.rec_wob, ad.rec_rpm, ad.phase, ad.reason, ad.mse,
+               ad.mse_pred, ad.mse_band, ad.dh_state, ad.mitigating, ad.formation, ad.founder_wob, ad.restarts,
+               ad.voids))
 print("\n".join(out))
 print("ALLOC %d %d %s" % (stats[0], stats[1], sys.implementation.name))
 """
@@ -1419,6 +1455,8 @@ def test_scenario_bit_identical_on_micropython_and_cpython(scenario_runs):
     assert {A.R_START, A.R_FOUNDER, A.R_MSE, A.R_DYS, A.R_FORMATION, A.R_TORQUE, A.R_STALE} <= reasons
     assert any(r[6] > 0 and r[7] > 0 for r in rows) and rows[-1][11] == 2000 and rows[-1][12] >= 2
     assert len({r[5] for r in rows}) > 30
+    # the soft stringer under the step down to 180 N (t = 184..187) voided that comparison
+    assert rows[186][13] == 0 and rows[187][13] == 1 and rows[187][1] > rows[186][1]
     # the whirl at the ROP limit (t = 230) took its WOB through RPM: more than the row's RPM step
     wh = lab_mitigation()[A.MIT_WHIRL][1]
     assert rows[230][9] & (1 << A.MIT_WHIRL) and rows[230][2] - rows[229][2] < wh

@@ -30,7 +30,10 @@ make of two windows' MSE):
 - lower: keep the new level and step again the same way;
 - unchanged: prefer the larger parameter - going up, keep the new level and go on;
   going down, go back up and stop;
-- higher: go back; if it was the first step up, try down, else stop.
+- higher: go back; if it was the first step up, try down, else stop;
+- a step down that drilled faster than the base (beyond 1/dd): the rock got softer
+  under the test, the comparison is void - that window is the new base and the
+  search tries upwards again (``voids``).
 
 A search of one parameter also stops at the envelope's edge and after
 ``max_steps`` steps.  **Founder point** (WOB): ROP per WOB over each step up is
@@ -310,6 +313,7 @@ class AutoDriller:
         self.base_rop = 0
         self.base_dd = 0         # 0.1 mm drilled in the base window
         self.slope_max = 0       # steepest ROP/WOB slope of this search, Q8 µm/s per 0.1 N
+        self.voids = 0           # step comparisons voided by a softer rock (this search)
         self.cand = 0
         self.hold_k = 0          # windows in the hold regression
         self.hold_ref = 0        # kPa of the first hold window
@@ -690,7 +694,25 @@ class AutoDriller:
         # 1/ROP; b/dd for the shallower window is about two standard deviations of the
         # difference.  At 0.3 mm/s a 2 s window drills 6 LSB: 17 %; at 3 mm/s, 1.7 %.
         dq = dd if dd < self.base_dd else self.base_dd
-        tol = ((b * self.tol) >> 8) + b // (dq if dq > 0 else 1)
+        if dq < 1:
+            dq = 1
+        tol = ((b * self.tol) >> 8) + b // dq
+        br = self.base_rop
+        if self.dir < 0 and rop > br + br // dq + 1:
+            # a step down that drilled faster, beyond the depth's resolution: the rock
+            # got softer under the test (ROP never rises as WOB or RPM falls), so its
+            # lower MSE is the rock's, not the step's.  The comparison is void: this
+            # window, in the new rock, is the base, and the search tries upwards again.
+            self.base_val = self.cand
+            self.base_mse = e
+            self.base_rop = rop
+            self.base_dd = dd
+            self.first = True
+            self.slope_max = 0
+            self.voids += 1
+            if not self._step_to(1):
+                self._done(R_ENVELOPE)
+            return
         if self.phase == PH_WOB and self.dir > 0:
             dwob = self.cand - self.base_val
             slope = ((rop - self.base_rop) << 8) // dwob if dwob > 0 else 0     # Q8 µm/s per 0.1 N
