@@ -20,8 +20,17 @@ from pathlib import Path
 from . import fwconfig, paths
 
 
+# sections whose keys are optional by design: an override may add them (a formation
+# row, or a row's wob_max_n / rpm_max); fwconfig.autodrill_to_firmware checks them
+OPEN_SECTIONS = ("autodrill.formations.",)
+
+
 def _merge(base: dict, over: dict, where: str = "") -> dict:
     for k, v in over.items():
+        if k not in base and where.startswith(OPEN_SECTIONS):
+            base[k] = {} if isinstance(v, dict) else v
+            if not isinstance(v, dict):
+                continue
         if k not in base:
             raise KeyError(f"unknown key {where}{k!r}")
         if isinstance(base[k], dict) and isinstance(v, dict):

@@ -68,8 +68,8 @@ def lab_autodrill() -> dict:
 
     Envelope: WOB 40-280 N in 20 N steps, 300-1200 rpm in 100 rpm steps, 4 s per
     step (2 s settling, 2 s measured).  The formation table gives each lithology
-    its starting point and ceilings (aggressive in the soft and medium rocks,
-    conservative in the hard ones); the mitigation table is the industry's
+    its starting point and ceilings (the torque-limited WOB and top RPM in the medium
+    and hard rocks, conservative in the soft balling ones); the mitigation table is the industry's
     (thesis 4.1.5, domain notes): stick-slip raise RPM / lower WOB, whirl raise
     WOB / lower RPM, bit bounce lower WOB and RPM, torque near the limit lower WOB.
     Changes per severity level (mild 1x, severe 2x)."""
@@ -96,9 +96,12 @@ def lab_autodrill() -> dict:
             # lets the WOB fall under the whirl threshold; asphalt founders early
             "asphalt": {"wob_start_n": 120.0, "rpm_start": 600.0, "rpm_max": 800.0},
             "rubber": {"wob_start_n": 120.0, "rpm_start": 600.0, "rpm_max": 800.0},
-            # hard: the bit bounces above ~600 rpm (natural bounce above 60 MPa)
-            "porcelain": {"wob_start_n": 280.0, "rpm_start": 600.0, "rpm_max": 600.0},
-            "granite": {"wob_start_n": 280.0, "rpm_start": 600.0, "rpm_max": 600.0},
+            # hard: the same start.  A 600 rpm cap (the HIL's natural-bounce onset) drilled
+            # its granite 2.8x slower with no less dysfunction, and its porcelain 2 % slower
+            # with 0.5 s less bounce (examples/formation_rows.py; bit wear is not modelled):
+            # bounce is left to the mitigation table, which caps RPM once the sub reports it
+            "porcelain": {"wob_start_n": 280.0, "rpm_start": 1200.0},
+            "granite": {"wob_start_n": 280.0, "rpm_start": 1200.0},
         },
         "mitigation": {"stick_slip": {"wob_n": -20.0, "rpm": 100.0}, "whirl": {"wob_n": 20.0, "rpm": -50.0},
                        "bounce": {"wob_n": -20.0, "rpm": -100.0}, "torque": {"wob_n": -20.0, "rpm": 0.0}},
@@ -106,6 +109,7 @@ def lab_autodrill() -> dict:
 
 
 AUTODRILL_MODES = {"off": 0, "advisory": 1, "autonomous": 2}
+FORMATION_ROW_KEYS = ("wob_start_n", "rpm_start", "wob_max_n", "rpm_max")
 MITIGATION_ROWS = ("stick_slip", "whirl", "bounce", "torque")
 
 
@@ -169,6 +173,10 @@ def autodrill_to_firmware(a: dict, limits: dict, dt: float) -> dict:
         if name not in classes:
             raise ValueError(f"autodrill.formations: {name!r} is not a class of the formation classifier "
                              f"({', '.join(classes)})")
+        bad = sorted(set(r) - set(FORMATION_ROW_KEYS))
+        if bad:
+            raise ValueError(f"autodrill.formations.{name}: unknown key {bad[0]!r}; a row has "
+                             f"{', '.join(FORMATION_ROW_KEYS)} (each optional)")
         w0 = r.get("wob_start_n", 0.0)
         r0 = r.get("rpm_start", 0.0)
         w1 = r.get("wob_max_n", a["wob_max_n"])

@@ -1050,16 +1050,16 @@ def _surface_only(w0, r0, ticks):
 
 
 def test_use_downhole_off_ignores_formations_and_dysfunctions():
-    """use_downhole = 0: confident granite and every dysfunction severe, every second:
+    """use_downhole = 0: confident asphalt and every dysfunction severe, every second:
     the run is the one without any downhole result."""
     ad, _ = make("lab", use_dh=0)
-    sim = SimRig(ad, lab_detournay(None), LAB_TL, dh=lambda t: (GRANITE, 15, 2, 2, 2, 2))
+    sim = SimRig(ad, lab_detournay(None), LAB_TL, dh=lambda t: (ASPHALT, 15, 2, 2, 2, 2))
     ad.begin(1600, 8000)
     sim.run(200)
     assert [(r.rec_wob, r.rec_rpm, r.phase, r.reason) for r in sim.log] == \
         [(r.rec_wob, r.rec_rpm, r.phase, r.reason) for r in _surface_only(1600, 8000, 200)]
     assert ad.dh_state == A.DH_NOT_USED and ad.formation == A.FORM_UNKNOWN and ad.mitigating == 0
-    assert ad.phase == A.PH_HOLD and ad.rec_rpm == 12000      # granite would have capped 600 rpm
+    assert ad.phase == A.PH_HOLD and ad.rec_rpm == 12000      # asphalt's row would have capped 800 rpm
 
 
 def test_stale_downhole_is_reported_and_does_not_move_the_set_points():
@@ -1107,16 +1107,16 @@ def _form_run(frames, n, start=(1000, 8000), plant=None):
 
 
 def test_confirmed_formation_restarts_from_its_row_and_applies_its_ceiling():
-    ad, cfg, sim = _form_run(lambda t: NO_DH if t < 20 else (GRANITE, 15, 0, 0, 0, 0), 240)
-    row = cfg["autodrill"]["formations"][GRANITE]
-    assert row[3] == 6000 and row[1] == 6000            # granite: starts at and is capped at 600 rpm
+    ad, cfg, sim = _form_run(lambda t: NO_DH if t < 20 else (ASPHALT, 15, 0, 0, 0, 0), 240)
+    row = cfg["autodrill"]["formations"][ASPHALT]
+    assert row[3] == 8000 and row[1] == 6000            # asphalt: starts at 600 rpm, capped at 800 rpm
     cf = cfg["autodrill"]["form_confirm_s"]
     sw = sim.log[20 + cf - 1]                            # confirmed after form_confirm_s ticks
     assert sim.log[20 + cf - 2].formation == A.FORM_UNKNOWN
-    assert sw.formation == GRANITE and sw.reason == A.R_FORMATION and sw.phase == A.PH_WOB
-    assert (sw.rec_wob, sw.rec_rpm) == (row[0], row[1]) and ad.restarts == 1 and ad.r_hi == 6000
+    assert sw.formation == ASPHALT and sw.reason == A.R_FORMATION and sw.phase == A.PH_WOB
+    assert (sw.rec_wob, sw.rec_rpm) == (row[0], row[1]) and ad.restarts == 1 and ad.r_hi == 8000
     after = sim.log[20 + cf - 1:]
-    assert max(r.rec_rpm for r in after) == 6000        # the RPM search is capped at granite's max
+    assert max(r.rec_rpm for r in after) == 8000        # the RPM search is capped at asphalt's max
     assert any(r.phase == A.PH_RPM for r in after) and ad.phase == A.PH_HOLD
     # without the formation the same plant's RPM search goes to the top
     ad0, _, sim0 = _form_run(lambda t: NO_DH, 240)
@@ -1289,10 +1289,54 @@ def test_autodrill_to_firmware_formation_rows_and_good_configs():
     e["autodrill"]["formations"]["basalt"] = {"wob_start_n": 100.0}
     with pytest.raises(ValueError, match=r"autodrill\.formations: 'basalt'"):
         F.autodrill_to_firmware(e["autodrill"], e["limits"], e["dt_s"])
+    e = eng("lab")
+    e["autodrill"]["formations"]["granite"]["rpm_maxx"] = 600.0           # a typo is not ignored
+    with pytest.raises(ValueError, match=r"autodrill\.formations\.granite: unknown key 'rpm_maxx'"):
+        F.autodrill_to_firmware(e["autodrill"], e["limits"], e["dt_s"])
     for rig in ("lab", "field"):
         cfg = fw(rig)
         assert rc_config.validate(cfg) is cfg
         assert cfg["autodrill"] == F.to_firmware(F.RIGS[rig]())["autodrill"]
+
+
+def test_scenario_overrides_may_add_a_formation_row_or_its_optional_keys():
+    """A row's keys are optional, so a [firmware] override may add them (a ceiling on
+    the shipped granite row, a row for soft cement's neighbour); anything else that is
+    not in the config is still an unknown key, and a bad row key is refused by the
+    conversion, which names it."""
+    from rigloop_hil.scenario import engineering_config
+    e = engineering_config("lab", {"autodrill.formations.granite": {"rpm_start": 600.0, "rpm_max": 600.0},
+                                   "autodrill.formations.asphalt.rpm_max": 700.0})
+    assert e["autodrill"]["formations"]["granite"] == {"wob_start_n": 280.0, "rpm_start": 600.0, "rpm_max": 600.0}
+    assert e["autodrill"]["formations"]["asphalt"]["rpm_max"] == 700.0
+    assert F.to_firmware(e)["autodrill"]["formations"][GRANITE][3] == 6000
+    with pytest.raises(KeyError, match="unknown key autodrill.'rpm_maxx'"):
+        engineering_config("lab", {"autodrill.rpm_maxx": 1.0})
+    e = engineering_config("lab", {"autodrill.formations.granite.rpm_maxx": 600.0})
+    with pytest.raises(ValueError, match="rpm_maxx"):
+        F.to_firmware(e)
+
+
+def test_formation_rows_example_builds_its_columns_and_valid_rows():
+    """examples/formation_rows.py (the drill-off check behind the hard-rock rows):
+    its columns hold the hard bed between sandstones, and every row it compares is a
+    config the firmware accepts, with the ceiling it claims."""
+    import importlib.util
+    from rigloop_hil.scenario import engineering_config
+    f = Path(__file__).resolve().parents[1] / "examples" / "formation_rows.py"
+    spec = importlib.util.spec_from_file_location("formation_rows", f)
+    ex = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(ex)
+    for hard, th in ex.COLUMNS.items():
+        sc = ex.column(hard, th)
+        assert [lay.name for lay in sc.rock.layers] == ["sandstone", hard, "sandstone"]
+        assert sc.program.target_depth_m > sc.rock.tops[2]
+        for name, row in ex.ROWS.items():
+            over = {"autodrill.min_conf": 0.4}
+            if row is not None:
+                over[f"autodrill.formations.{hard}"] = row
+            r = F.to_firmware(engineering_config("lab", over))["autodrill"]["formations"][CLASSES.index(hard)]
+            assert r[3] == (6000 if name == "cap600" else 12000) and r[1] == {"cap600": 6000, "climb": 9000}.get(name, 12000)
 
 
 def _corrupt(path, value):
