@@ -25,15 +25,36 @@ from . import fwconfig, paths
 OPEN_SECTIONS = ("autodrill.formations.",)
 
 
+def _kind(v) -> str:
+    if isinstance(v, dict):
+        return "a table"
+    if isinstance(v, bool):
+        return "true/false"
+    if isinstance(v, (int, float)):
+        return "a number"
+    if isinstance(v, str):
+        return "a string"
+    return type(v).__name__
+
+
 def _merge(base: dict, over: dict, where: str = "") -> dict:
+    """Apply ``over`` to ``base`` in place.  KeyError names a key that ``base`` does
+    not have (outside OPEN_SECTIONS) or a value of another kind than the default's
+    (a table for a number, a string for a number, ...)."""
     for k, v in over.items():
         if k not in base and where.startswith(OPEN_SECTIONS):
+            if where.count(".") == 2 and not isinstance(v, dict):       # a whole formation row
+                raise KeyError(f"{where}{k} must be a table of {', '.join(fwconfig.FORMATION_ROW_KEYS)}")
+            if where.count(".") == 3 and (isinstance(v, bool) or not isinstance(v, (int, float))):
+                raise KeyError(f"{where}{k} must be a number, not {_kind(v)}")
             base[k] = {} if isinstance(v, dict) else v
             if not isinstance(v, dict):
                 continue
         if k not in base:
             raise KeyError(f"unknown key {where}{k!r}")
-        if isinstance(base[k], dict) and isinstance(v, dict):
+        if base[k] is not None and _kind(base[k]) != _kind(v):
+            raise KeyError(f"{where}{k} must be {_kind(base[k])}, not {_kind(v)} ({v!r})")
+        if isinstance(base[k], dict):
             _merge(base[k], v, f"{where}{k}.")
         else:
             base[k] = v

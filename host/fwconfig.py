@@ -98,7 +98,7 @@ def lab_autodrill() -> dict:
             "rubber": {"wob_start_n": 120.0, "rpm_start": 600.0, "rpm_max": 800.0},
             # hard: the same start.  A 600 rpm cap (the HIL's natural-bounce onset) drilled
             # its granite 2.8x slower with no less dysfunction, and its porcelain 2 % slower
-            # with 0.5 s less bounce (examples/formation_rows.py; bit wear is not modelled):
+            # with 0.5 s less dysfunction (examples/formation_rows.py; no bit wear in the HIL):
             # bounce is left to the mitigation table, which caps RPM once the sub reports it
             "porcelain": {"wob_start_n": 280.0, "rpm_start": 1200.0},
             "granite": {"wob_start_n": 280.0, "rpm_start": 1200.0},
@@ -153,6 +153,8 @@ def autodrill_to_firmware(a: dict, limits: dict, dt: float) -> dict:
         raise ValueError("autodrill: need 1 <= settle_s < dwell_s <= 120")
     if not (3 <= a["hold_n"] <= 16):
         raise ValueError("autodrill.hold_n must be within 3..16")
+    if not (1 / 256 <= a["mse_tol"] <= 0.5):
+        raise ValueError(f"autodrill.mse_tol = {a['mse_tol']} must be within 1/256..0.5 (a relative tolerance)")
     d = float(a["bit_diameter_m"])
     if not d > 0:
         raise ValueError("autodrill.bit_diameter_m must be > 0")
@@ -173,6 +175,9 @@ def autodrill_to_firmware(a: dict, limits: dict, dt: float) -> dict:
         if name not in classes:
             raise ValueError(f"autodrill.formations: {name!r} is not a class of the formation classifier "
                              f"({', '.join(classes)})")
+        if not isinstance(r, dict):
+            raise ValueError(f"autodrill.formations.{name} = {r!r}: a row is a table of "
+                             f"{', '.join(FORMATION_ROW_KEYS)} (each optional)")
         bad = sorted(set(r) - set(FORMATION_ROW_KEYS))
         if bad:
             raise ValueError(f"autodrill.formations.{name}: unknown key {bad[0]!r}; a row has "

@@ -381,7 +381,7 @@ def test_autodriller_intermediates_inside_2_30_at_the_rig_limits(checked, rig):
                 W, T, N, R = lim["wob_max_dn"], tl * 230 // 256, lim["rpm_max_drpm"], a["rop_min_umps"]
             elif scen == 1:      # the same with a varying ROP: the hold's regression at huge MSE
                 W, T, N = lim["wob_max_dn"], tl * 230 // 256, lim["rpm_max_drpm"]
-                R = a["rop_min_umps"] * (1 + (t // 300) % 5)     # steps slower than a hold ring
+                R = a["rop_min_umps"] * (1 + (t // 180) % 5)     # a ROP step every 180 s: holds of 9 windows (field)
             elif scen == 2:      # corners, each held for a dwell
                 if t % a["dwell_s"] == 0:
                     W = rnd.choice((0, lim["wob_max_dn"]))
@@ -692,16 +692,22 @@ def test_torque_backoff_waits_settle_before_the_next_one():
 def test_torque_backoff_judges_the_torque_the_set_point_will_leave():
     """Bit torque goes as WOB, so a second whose mean WOB overshoots the set point (the
     bit entering a harder layer while the block still lowers) is judged at the set
-    point: 2.6 N·m at 310 N over a 260 N set point is 2.18 N·m there - no back-off.
-    The same torque at the set point backs off; a WOB under its set point (ROP
-    limiter, off bottom) is never scaled up."""
+    point: 2.63 N·m at 310 N over a 260 N set point is 2.21 N·m there - no back-off.
+    The same torque at the set point backs off.  A WOB under its set point (ROP
+    limiter, off bottom) is never scaled up: 1.6 N·m at 120 N stays 1.6 N·m (3.5 N·m
+    scaled up).  The scale is bounded at 3/4: 3.6 N·m at twice the set point is
+    judged as 2.7 N·m, not 1.8 N·m, and backs off."""
     tq = LAB_TL * 94 // 100                          # 2.63 N·m: above 0.92 of the limit
-    assert tq * 2600 // 3100 < LAB_NEAR < tq
-    for W, backs_off in ((3100, False), (2600, True), (1200, True)):
+    low = LAB_TL * 57 // 100                         # 1.60 N·m: below it, but not x 2600/1200
+    big = LAB_TL * 130 // 100                        # 3.64 N·m
+    assert tq * 2600 // 3100 < LAB_NEAR < tq and low < LAB_NEAR < low * 2600 // 1200
+    assert big // 2 < LAB_NEAR < big * 3 // 4
+    for W, T, backs_off in ((3100, tq, False), (2600, tq, True), (1200, tq, True), (1200, low, False),
+                            (5200, big, True)):
         ad, _ = make()
         ad.begin(2600, 12000)
-        _second(ad, W, tq, 12000, 10, False)
-        assert (ad.reason == A.R_TORQUE) is backs_off, W
+        _second(ad, W, T, 12000, 10, False)
+        assert (ad.reason == A.R_TORQUE) is backs_off, (W, T)
         assert ad.rec_wob == (2400 if backs_off else 2600) and ad.w_hi == (2400 if backs_off else 2800)
     # the scaling itself (a Q14 ratio, floored): within 2**-13 of the exact value at lab
     # and field scale (WOBs halved below 2**15 first)
@@ -712,11 +718,14 @@ def test_torque_backoff_judges_the_torque_the_set_point_will_leave():
 
 
 def test_mse_differences_within_the_depth_resolution_count_as_unchanged():
-    """MSE 10 % lower at each WOB step down, 10 % higher at each step up.  At 3 mm/s a
-    2 s window drills 60 LSB of depth (1.7 % resolution): the search follows the MSE
-    down.  At 0.3 mm/s it drills 6 LSB, and the quantisation alone can make 17 % of
-    difference: the 10 % is not a measurement, so the search prefers the larger WOB
-    and goes up to the envelope's edge."""
+    """MSE 10 % higher at each 20 N step up (the optimum is the envelope's bottom).
+    At 3 mm/s a 2 s window drills 60 LSB of depth (1.7 % resolution): the first step
+    up is worse, and the search follows the MSE down to 40 N.  At 0.3 mm/s it drills
+    6 LSB, and quantisation alone can make 17 % of difference: the first 10 % is not a
+    measurement, so the step up is kept (prefer the larger).  The next step is 21 %
+    above the best level of the search, past its tolerance: back to 120 N and stop.
+    Judged against the last level only, each 10 % step would pass and the search
+    would climb to 280 N at 2.4 times the best MSE."""
     def plant(rop):
         _, k1, c2 = bit_consts("lab")
 
@@ -725,12 +734,13 @@ def test_mse_differences_within_the_depth_resolution_count_as_unchanged():
             return (mse - k1 * W) * rop / (c2 * N), rop
         return p
 
-    for rop, expect in ((3000, [1000, 1200, 800, 600, 400]), (300, list(range(1000, 2801, 200)))):
+    for rop, expect, final in ((3000, [1000, 1200, 800, 600, 400], 400), (300, [1000, 1200, 1400], 1200)):
         ad, _ = make("lab")
         sim = SimRig(ad, plant(rop), LAB_TL)
         ad.begin(1000, 6000)
-        sim.until(lambda r: r.phase != A.PH_WOB, 200)
+        end = sim.until(lambda r: r.phase != A.PH_WOB, 200)
         assert levels(wob_part(sim)) == expect, rop
+        assert end.rec_wob == final and ad.best_mse > 0, rop
 
 
 def test_a_step_down_that_drills_faster_voids_the_comparison_and_retests_upwards():
@@ -739,8 +749,10 @@ def test_a_step_down_that_drills_faster_voids_the_comparison_and_retests_upwards
     the step's: 260 N drilled six times faster than 280 N, which a lower WOB never
     does.  The comparison is void, the 260 N window (soft rock) becomes the base, and
     the step up to 280 N - the better level in the soft rock too - is kept.  Without
-    the rule the search walks on down (240 N, ...).  With no change of rock nothing
-    is voided."""
+    the rule the search keeps 260 N, steps on to 240 N (worse in the soft rock) and
+    stops at 260 N.  A step down that drills 10 % faster (one LSB of depth in the
+    window, within the resolution) is not a softer rock: nothing is voided, and
+    neither with no change of rock."""
     _, k1, c2 = bit_consts("lab")
     rock = {"rop": 500, "mse": 2.0e5}
 
@@ -748,21 +760,43 @@ def test_a_step_down_that_drills_faster_voids_the_comparison_and_retests_upwards
         mse = rock["mse"] * 1.1 ** (-(W - 1000) / 200)
         return (mse - k1 * W) * rock["rop"] / (c2 * N), rock["rop"]
 
-    for change in (True, False):
+    for change in ((3000, 3.0e4), (550, 2.0e5), None):
         rock.update(rop=500, mse=2.0e5)
         ad, _ = make("lab")
         sim = SimRig(ad, plant, LAB_TL)
         ad.begin(2800, 6000)
         for _ in range(60):
             if change and sim.t == 4:            # the first tick at 260 N
-                rock.update(rop=3000, mse=3.0e4)
+                rock.update(rop=change[0], mse=change[1])
             sim.second()
         wl = levels(wob_part(sim))
-        if change:
+        if change and change[0] == 3000:
             assert wl == [2800, 2600, 2800] and ad.voids == 1, (wl, ad.voids)
             assert ad.rec_wob == 2800 and ad.phase != A.PH_WOB
         else:
-            assert wl == [2800, 2600] and ad.voids == 0 and ad.rec_wob == 2800, (wl, ad.voids)
+            assert wl == [2800, 2600] and ad.voids == 0 and ad.rec_wob == 2800, (change, wl, ad.voids)
+
+
+def test_a_second_void_in_one_parameter_search_is_not_allowed():
+    """Where the rule's assumption fails - balling past the founder point, ROP falling
+    4 % per 20 N step up while MSE rises 15 % - every step down drills faster.  One
+    comparison is voided, and the search then follows the MSE down as usual, ending
+    by max_steps, instead of ping-ponging between levels."""
+    _, k1, c2 = bit_consts("lab")
+
+    def plant(W, N):
+        rop = 2000 * (1 - 0.04 * (W - 400) / 200)
+        mse = 4.0e4 * 1.15 ** ((W - 2800) / 200)
+        return (mse - k1 * W) * rop / (c2 * N), rop
+
+    ad, _ = make("lab")
+    sim = SimRig(ad, plant, LAB_TL)
+    ad.begin(2800, 6000)
+    end = sim.until(lambda r: r.phase != A.PH_WOB, 400)
+    wl = levels(wob_part(sim))
+    assert ad.voids == 1 and wl[:4] == [2800, 2600, 2400, 2600], (wl, ad.voids)
+    assert all(b < a for a, b in zip(wl[3:], wl[4:])), wl      # then only down
+    assert end.reason == A.R_MAX_STEPS and end.rec_wob == wl[-1] <= 800
 
 
 # ================================================================= 5. change detection in the hold
@@ -1267,6 +1301,8 @@ def test_set_rpm_env_refuses_bad_envelopes_and_changes_nothing():
     ("dwell_s", 2, "autodrill: need 1 <= settle_s < dwell_s"),
     ("hold_n", 2, "autodrill.hold_n"),
     ("bit_diameter_m", 0.0, "autodrill.bit_diameter_m"),
+    ("mse_tol", 0.0, "autodrill.mse_tol"),
+    ("mse_tol", 1.5, "autodrill.mse_tol"),
 ])
 def test_autodrill_to_firmware_refuses_and_names_the_key(key, value, named):
     e = eng("lab")
@@ -1293,6 +1329,10 @@ def test_autodrill_to_firmware_formation_rows_and_good_configs():
     e["autodrill"]["formations"]["granite"]["rpm_maxx"] = 600.0           # a typo is not ignored
     with pytest.raises(ValueError, match=r"autodrill\.formations\.granite: unknown key 'rpm_maxx'"):
         F.autodrill_to_firmware(e["autodrill"], e["limits"], e["dt_s"])
+    e = eng("lab")
+    e["autodrill"]["formations"]["granite"] = 600.0
+    with pytest.raises(ValueError, match=r"autodrill\.formations\.granite = 600.0: a row is a table"):
+        F.autodrill_to_firmware(e["autodrill"], e["limits"], e["dt_s"])
     for rig in ("lab", "field"):
         cfg = fw(rig)
         assert rc_config.validate(cfg) is cfg
@@ -1301,9 +1341,9 @@ def test_autodrill_to_firmware_formation_rows_and_good_configs():
 
 def test_scenario_overrides_may_add_a_formation_row_or_its_optional_keys():
     """A row's keys are optional, so a [firmware] override may add them (a ceiling on
-    the shipped granite row, a row for soft cement's neighbour); anything else that is
-    not in the config is still an unknown key, and a bad row key is refused by the
-    conversion, which names it."""
+    the shipped granite row); anything else that is not in the config is still an
+    unknown key, a bad row key is refused by the conversion, which names it, and a
+    value of the wrong kind is refused by name, not by a traceback."""
     from rigloop_hil.scenario import engineering_config
     e = engineering_config("lab", {"autodrill.formations.granite": {"rpm_start": 600.0, "rpm_max": 600.0},
                                    "autodrill.formations.asphalt.rpm_max": 700.0})
@@ -1315,6 +1355,17 @@ def test_scenario_overrides_may_add_a_formation_row_or_its_optional_keys():
     e = engineering_config("lab", {"autodrill.formations.granite.rpm_maxx": 600.0})
     with pytest.raises(ValueError, match="rpm_maxx"):
         F.to_firmware(e)
+    for over, named in (({"autodrill.formations.granite": 600.0}, "granite must be a table"),
+                        ({"autodrill.formations.sandstone": "rpm"}, "sandstone must be a table"),
+                        ({"autodrill.formations.granite.rpm_max": "600"}, "rpm_max must be a number"),
+                        ({"autodrill.formations.granite.rpm_max": True}, "rpm_max must be a number"),
+                        ({"autodrill.formations.granite.rpm_start": {"x": 1}}, "rpm_start must be a number"),
+                        ({"autodrill.mse_tol": "0.05"}, "mse_tol must be a number"),
+                        ({"autodrill.use_downhole": 1}, "use_downhole must be true/false"),
+                        ({"autodrill": 3}, "autodrill must be a table")):
+        with pytest.raises(KeyError, match=named):
+            engineering_config("lab", over)
+    assert engineering_config("lab", {"autodrill.mse_tol": 1})["autodrill"]["mse_tol"] == 1   # int for float
 
 
 def test_formation_rows_example_builds_its_columns_and_valid_rows():
@@ -1364,6 +1415,8 @@ def _corrupt(path, value):
     (("max_steps",), 0, "max_steps"),
     (("mode",), 3, "autodrill.mode"),
     (("tol_q8",), 8.0, "autodrill.tol_q8"),
+    (("tol_q8",), 129, "autodrill.tol_q8 must be within 1..128"),
+    (("tol_q8",), 0, "autodrill.tol_q8 must be within 1..128"),
     (("out_n",), -1, "autodrill.out_n"),
     (("stale_s",), KeyError, "autodrill.stale_s"),
     (("mse", "t_shift"), 21, "autodrill.mse"),                     # 450 << 21 > 2**29
@@ -1421,9 +1474,12 @@ def rnd(n):
 tq = array("i", [0] * 100)          # this second's torque samples, 0.01 N.m
 dep = array("i", [0])               # depth, 0.01 um
 stats = array("i", [0, 0])          # bytes allocated, MemoryErrors
+over = array("i", [0])              # 1: the WOB on bit overshoots its set point by a fifth
 def second(W, N, rop, tl, lim):
     d = dep[0]
     Wb = W // 2 if lim else W                        # at the ROP limit: half the WOB on bit
+    if over[0]:
+        Wb = W + W // 5                              # torque judged at the set point
     for k in range(100):
         d += rop
         sample(Wb, tq[k], N, d // 10000)
@@ -1453,6 +1509,7 @@ for t in range(TICKS):
     rop = soft * (we - 200) * N // 10800
     tl = 280 if t < 400 else 235
     lim = 230 <= t < 233                             # whirl at the ROP limit
+    over[0] = 1 if 405 <= t < 409 else 0             # an overshoot at the lower torque limit
     if t < 440:
         f = 15
         ss = 1 if 250 <= t < 253 else 0

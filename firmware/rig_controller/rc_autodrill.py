@@ -28,20 +28,22 @@ drilled in the shallower window in 0.1 mm (what the depth's resolution alone can
 make of two windows' MSE):
 
 - lower: keep the new level and step again the same way;
-- unchanged: prefer the larger parameter - going up, keep the new level and go on;
-  going down, go back up and stop;
+- unchanged: prefer the larger parameter - going up, keep the new level and go on
+  (unchanged against the best level of this search, so rises cannot add up); going
+  down, go back up and stop;
 - higher: go back; if it was the first step up, try down, else stop;
-- a step down that drilled faster than the base (beyond 1/dd): the rock got softer
-  under the test, the comparison is void - that window is the new base and the
-  search tries upwards again (``voids``).
+- a step down that drilled faster than the base (beyond 1/dd): taken as a softer
+  rock under the test, the comparison is void - that window is the new base and the
+  search tries upwards again (``voids``; once per parameter search, since balling
+  past the founder or a step that ends a whirl also drills faster).
 
 A search of one parameter also stops at the envelope's edge and after
 ``max_steps`` steps.  **Founder point** (WOB): ROP per WOB over each step up is
 compared with the steepest slope seen in this search (the linear part); a step
 whose slope is below ``founder`` times it is past the founder point: back to the
 level before it, WOB search over.  **Torque**: a second whose mean torque - scaled
-by set point / mean WOB when the WOB overshoots its set point, see :func:`_tq_at_sp`
-- is above ``torque_near`` of the torque limit is never kept - WOB goes one step
+by set point / mean WOB (at least 3/4) when the WOB overshoots its set point, see
+:func:`_tq_at_sp` - is above ``torque_near`` of the torque limit is never kept - WOB goes one step
 down and that level becomes the WOB ceiling of the search; this is checked every
 tick in every phase and mode.
 
@@ -138,18 +140,35 @@ def isqrt(n):
     return x
 
 
+TQ_SCALE_MIN = const(12288)   # Q14 0.75: the least _tq_at_sp scales a torque by
+VOID_MAX = const(1)           # voided comparisons allowed per parameter search
+
+
 def _tq_at_sp(t_cnm, w_dn, sp_dn):
     """The torque the set point will leave once the WOB loop has settled: bit torque
     goes as WOB (T = mu*W*D/3), so a second's mean torque ``t_cnm`` at a mean WOB
     ``w_dn`` above the set point ``sp_dn`` (the overshoot as the bit enters a harder
-    layer) is scaled by sp/w.  Never scaled up: a WOB under its set point (the ROP
-    limiter, off bottom) leaves the torque as measured."""
+    layer) is scaled by sp/w.  The scale is bounded at 3/4 (an overshoot of a third;
+    a larger one is not a transient the WOB loop is about to remove - a stuck bit, a
+    feed at its speed limit - and its torque counts); scaling the whole torque ignores
+    the off-bottom part, which that bound also limits.  Never scaled up: a WOB under
+    its set point (the ROP limiter, off bottom) leaves the torque as measured."""
     if w_dn <= sp_dn or sp_dn <= 0:
         return t_cnm
     while w_dn >= 32768:              # keep sp << 14 inside 2**29 (field WOBs)
         w_dn >>= 1
         sp_dn >>= 1
-    return mulsh(t_cnm, (sp_dn << 14) // w_dn, 14)
+    r = (sp_dn << 14) // w_dn         # Q14, below 1
+    if r < TQ_SCALE_MIN:
+        r = TQ_SCALE_MIN
+    return mulsh(t_cnm, r, 14)
+
+
+def _frac(b, tol_q8, dq):
+    """The step test's tolerance in kPa for a reference MSE ``b`` (kPa, >= 0):
+    b*tol_q8/256 + b/dq, the first split so that no product passes 2**30 (b up to
+    LIM, tol_q8 < 256)."""
+    return (b >> 8) * tol_q8 + (((b & 255) * tol_q8) >> 8) + b // dq
 
 
 def mse_kpa(wob_dn, torque_cnm, drpm, rop_umps, k):
@@ -314,6 +333,8 @@ class AutoDriller:
         self.base_dd = 0         # 0.1 mm drilled in the base window
         self.slope_max = 0       # steepest ROP/WOB slope of this search, Q8 µm/s per 0.1 N
         self.voids = 0           # step comparisons voided by a softer rock (this search)
+        self.void_par = 0        # the same, this parameter's (WOB or RPM) part of it
+        self.best_mse = -1       # kPa, the lowest window MSE kept in this parameter's search
         self.cand = 0
         self.hold_k = 0          # windows in the hold regression
         self.hold_ref = 0        # kPa of the first hold window
@@ -677,6 +698,7 @@ class AutoDriller:
             # the level we are at becomes the base; make the first step up (or down)
             self.base_val = self._val()
             self.base_mse = e
+            self.best_mse = e
             self.base_rop = rop
             self.base_dd = dd
             if self.dir > 0 and self._step_to(1):
@@ -690,27 +712,35 @@ class AutoDriller:
         b = self.base_mse
         # the relative tolerance plus what the depth's resolution alone can make of two
         # windows: each ROP is the depth drilled over the window, read to 1 LSB (0.1 mm)
-        # at both ends (error within +-1 LSB, sd 0.41 LSB), and MSE's rotary term goes as
-        # 1/ROP; b/dd for the shallower window is about two standard deviations of the
-        # difference.  At 0.3 mm/s a 2 s window drills 6 LSB: 17 %; at 3 mm/s, 1.7 %.
+        # at both ends (error within +-1 LSB, sd 0.41 LSB per window, so 0.58/dd for the
+        # relative difference of two), and MSE's rotary term goes as 1/ROP; 1/dd of the
+        # shallower window is about 1.7 standard deviations.  At 0.3 mm/s a 2 s window
+        # drills 6 LSB: 17 %; at 3 mm/s, 1.7 %.
         dq = dd if dd < self.base_dd else self.base_dd
         if dq < 1:
             dq = 1
-        tol = ((b * self.tol) >> 8) + b // dq
+        tol = _frac(b, self.tol, dq)
         br = self.base_rop
-        if self.dir < 0 and rop > br + br // dq + 1:
+        if self.dir < 0 and rop > br + br // dq + 1 and self.void_par < VOID_MAX:
             # a step down that drilled faster, beyond the depth's resolution: the rock
-            # got softer under the test (ROP never rises as WOB or RPM falls), so its
-            # lower MSE is the rock's, not the step's.  The comparison is void: this
-            # window, in the new rock, is the base, and the search tries upwards again.
+            # got softer under the test (an assumption: below the founder point ROP
+            # does not rise as WOB or RPM falls), so its lower MSE is the rock's, not
+            # the step's.  The comparison is void: this window, in the new rock, is the
+            # base, and the search tries upwards again.  Once per parameter search:
+            # where the assumption fails (balling past the founder, a step down that
+            # ends a whirl) a second one would ping-pong.
             self.base_val = self.cand
             self.base_mse = e
+            self.best_mse = e
             self.base_rop = rop
             self.base_dd = dd
             self.first = True
             self.slope_max = 0
             self.voids += 1
-            if not self._step_to(1):
+            self.void_par += 1
+            if self.steps >= self.max_steps:
+                self._done(R_MAX_STEPS)
+            elif not self._step_to(1):
                 self._done(R_ENVELOPE)
             return
         if self.phase == PH_WOB and self.dir > 0:
@@ -725,10 +755,15 @@ class AutoDriller:
                 return
             if slope > self.slope_max:
                 self.slope_max = slope
-        if e < b - tol or (e <= b + tol and self.dir > 0):
-            # better, or unchanged going up (prefer the larger): keep and go on
+        best = self.best_mse
+        if e < b - tol or (e <= best + _frac(best, self.tol, dq) and self.dir > 0):
+            # better, or unchanged going up (prefer the larger): keep and go on.
+            # "Unchanged" is judged against the best level of this search, not the last
+            # one, so that rises each inside the tolerance cannot add up.
             self.base_val = self.cand
             self.base_mse = e
+            if e < best:
+                self.best_mse = e
             self.base_rop = rop
             self.base_dd = dd
             self.first = False
@@ -754,6 +789,7 @@ class AutoDriller:
             self.dir = 1
             self.first = True
             self.steps = 0
+            self.void_par = 0
             return
         self.phase = PH_HOLD
         self.hold_k = 0

@@ -132,6 +132,9 @@ def _autodrill(a, lim):
                              % (lo, hi, st, lk))
     if not (1 <= a["settle_s"] < a["dwell_s"] <= 120) or not (3 <= a["hold_n"] <= 16) or a["max_steps"] < 1:
         raise ValueError("autodrill: need 1 <= settle_s < dwell_s <= 120, 3 <= hold_n <= 16, max_steps >= 1")
+    if not (1 <= a["tol_q8"] <= 128):
+        # rc_autodrill's tolerance takes (MSE >> 8) * tol_q8: inside 2**30 for MSE up to 2**30
+        raise ValueError("autodrill.tol_q8 must be within 1..128 (mse_tol 1/256..0.5)")
     m = a.get("mse")
     if not isinstance(m, dict):
         raise ValueError("autodrill.mse missing")
