@@ -47,9 +47,10 @@ def _merge(base: dict, over: dict, where: str = "") -> dict:
                 raise KeyError(f"{where}{k} must be a table of {', '.join(fwconfig.FORMATION_ROW_KEYS)}")
             if where.count(".") == 3 and (isinstance(v, bool) or not isinstance(v, (int, float))):
                 raise KeyError(f"{where}{k} must be a number, not {_kind(v)}")
-            base[k] = {} if isinstance(v, dict) else v
             if not isinstance(v, dict):
+                base[k] = v
                 continue
+            base[k] = {}
         if k not in base:
             raise KeyError(f"unknown key {where}{k!r}")
         if base[k] is not None and _kind(base[k]) != _kind(v):

@@ -43,9 +43,9 @@ compared with the steepest slope seen in this search (the linear part); a step
 whose slope is below ``founder`` times it is past the founder point: back to the
 level before it, WOB search over.  **Torque**: a second whose mean torque - scaled
 by set point / mean WOB (at least 3/4) when the WOB overshoots its set point, see
-:func:`_tq_at_sp` - is above ``torque_near`` of the torque limit is never kept - WOB goes one step
-down and that level becomes the WOB ceiling of the search; this is checked every
-tick in every phase and mode.
+:func:`_tq_at_sp` - is above ``torque_near`` of the torque limit is never kept: WOB
+goes one step down and that level becomes the WOB ceiling of the search; this is
+checked every tick in every phase and mode.
 
 **ROP limit** (``rop_limit_rpm`` = 1, off by default): a second in which the ROP limiter drove (90 % of the steps) with the
 mean WOB below 80 % of the recommendation steps RPM down one step and holds (reason
