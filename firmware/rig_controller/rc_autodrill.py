@@ -693,14 +693,19 @@ class AutoDriller:
         self._set(v)
         return True
 
+    def _rebase(self, v, e, rop, dd):
+        """The level ``v`` and its window (MSE kPa, ROP µm/s, 0.1 mm drilled) become
+        the base that the next step is compared with."""
+        self.base_val = v
+        self.base_mse = e
+        self.base_rop = rop
+        self.base_dd = dd
+
     def _search(self, e, rop, dd):
         if self.base_mse < 0:
             # the level we are at becomes the base; make the first step up (or down)
-            self.base_val = self._val()
-            self.base_mse = e
+            self._rebase(self._val(), e, rop, dd)
             self.best_mse = e
-            self.base_rop = rop
-            self.base_dd = dd
             if self.dir > 0 and self._step_to(1):
                 return
             if self._step_to(-1):
@@ -729,11 +734,8 @@ class AutoDriller:
             # base, and the search tries upwards again.  Once per parameter search:
             # where the assumption fails (balling past the founder, a step down that
             # ends a whirl) a second one would ping-pong.
-            self.base_val = self.cand
-            self.base_mse = e
+            self._rebase(self.cand, e, rop, dd)
             self.best_mse = e
-            self.base_rop = rop
-            self.base_dd = dd
             self.first = True
             self.slope_max = 0
             self.voids += 1
@@ -760,12 +762,9 @@ class AutoDriller:
             # better, or unchanged going up (prefer the larger): keep and go on.
             # "Unchanged" is judged against the best level of this search, not the last
             # one, so that rises each inside the tolerance cannot add up.
-            self.base_val = self.cand
-            self.base_mse = e
+            self._rebase(self.cand, e, rop, dd)
             if e < best:
                 self.best_mse = e
-            self.base_rop = rop
-            self.base_dd = dd
             self.first = False
             if self.steps >= self.max_steps:
                 self._done(R_MAX_STEPS)
