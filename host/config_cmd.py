@@ -20,9 +20,9 @@ from pathlib import Path
 from . import fwconfig, paths
 
 
-# sections whose keys are optional by design: an override may add them (a formation
-# row, or a row's wob_max_n / rpm_max); fwconfig.autodrill_to_firmware checks them
-OPEN_SECTIONS = ("autodrill.formations.",)
+# the one section whose keys are optional by design: an override may add a formation
+# row (a table) or a row's keys (numbers); fwconfig.autodrill_to_firmware checks the rest
+FORMATIONS = "autodrill.formations."
 
 
 def _kind(v) -> str:
@@ -39,13 +39,13 @@ def _kind(v) -> str:
 
 def _merge(base: dict, over: dict, where: str = "") -> dict:
     """Apply ``over`` to ``base`` in place.  KeyError names a key that ``base`` does
-    not have (outside OPEN_SECTIONS) or a value of another kind than the default's
+    not have (outside FORMATIONS) or a value of another kind than the default's
     (a table for a number, a string for a number, ...)."""
     for k, v in over.items():
-        if k not in base and where.startswith(OPEN_SECTIONS):
-            if where.count(".") == 2 and not isinstance(v, dict):       # a whole formation row
+        if k not in base and where.startswith(FORMATIONS):
+            if where == FORMATIONS and not isinstance(v, dict):          # a whole row
                 raise KeyError(f"{where}{k} must be a table of {', '.join(fwconfig.FORMATION_ROW_KEYS)}")
-            if where.count(".") == 3 and (isinstance(v, bool) or not isinstance(v, (int, float))):
+            if where != FORMATIONS and _kind(v) != "a number":          # a row's key
                 raise KeyError(f"{where}{k} must be a number, not {_kind(v)}")
             if not isinstance(v, dict):
                 base[k] = v
