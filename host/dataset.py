@@ -37,6 +37,7 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
+import inspect
 import os
 import sys
 import time
@@ -350,6 +351,8 @@ def default_dataset(progress: bool = True, root: Path | None = None) -> Path:
 
 # ---------------------------------------------------------------- CLI
 def add_subparser(sub):
+    # the campaign's defaults are default_campaign's own (one place to change them)
+    d = {k: v.default for k, v in inspect.signature(default_campaign).parameters.items()}
     p = sub.add_parser("dataset", help="generate labelled feature windows with the HIL (classifier data)",
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
                        epilog="examples:\n"
@@ -357,10 +360,12 @@ def add_subparser(sub):
                               "  rigloop dataset --out data/small --train-runs 6 --test-runs 2 --workers 2\n"
                               "  rigloop dataset --out data/big --train-runs 400 --scheduler tcp://10.0.0.5:8786\n")
     p.add_argument("--out", type=Path, required=True, help="output directory (windows.parquet, meta.json)")
-    p.add_argument("--train-runs", type=int, default=400)
-    p.add_argument("--test-runs", type=int, default=20)
-    p.add_argument("--seed", type=int, default=2026, help="campaign seed (columns, set points, events, run seeds)")
-    p.add_argument("--max-run-s", type=float, default=120.0, help="longest simulated run (s)")
+    p.add_argument("--train-runs", type=int, default=d["n_train"], help="training runs (default %(default)s)")
+    p.add_argument("--test-runs", type=int, default=d["n_test"], help="held-out runs (default %(default)s)")
+    p.add_argument("--seed", type=int, default=d["seed"],
+                   help="campaign seed (columns, set points, events, run seeds; default %(default)s)")
+    p.add_argument("--max-run-s", type=float, default=d["max_run_s"],
+                   help="longest simulated run (s, default %(default)s)")
     p.add_argument("--workers", type=int, default=None, help="local worker processes (default: CPU count)")
     p.add_argument("--scheduler", default=None, help="Dask scheduler address, e.g. tcp://HOST:8786")
     p.add_argument("--json", action="store_true", help="print the meta summary as JSON")
