@@ -179,14 +179,15 @@ def field_detournay(wf=None, scale=1.0, **kw):
     return detournay("field", scale * 10000.0 / ((1200000 - 20000) * 1200), 20000, wf, **kw)
 
 
-def shaped(mse_of, rig="lab", t_max=None):
-    """A plant whose MSE at (W, N) is ``mse_of(W, N)`` kPa: ROP linear in WOB (so the
-    founder test never fires) and a multiple of 50 µm/s (so the lab's 2 s window
-    measures it exactly); torque solved from Teale."""
+def shaped(mse_of, rig="lab", t_max=None, rop_of=None):
+    """A plant whose MSE at (W, N) is ``mse_of(W, N)`` kPa at the ROP ``rop_of(W, N)``
+    µm/s - by default linear in WOB (so the founder test never fires) and a multiple
+    of 50 µm/s (so the lab's 2 s window measures it exactly); torque solved from
+    Teale."""
     _, k1, c2 = bit_consts(rig)
 
     def plant(W, N):
-        rop = 1000 + 50 * ((W - 200) // 100)
+        rop = rop_of(W, N) if rop_of else 1000 + 50 * ((W - 200) // 100)
         T = (mse_of(W, N) - k1 * W) * rop / (c2 * N)
         assert 0 < T and (t_max is None or T < t_max), "plant design: torque out of range"
         return T, rop
@@ -727,12 +728,7 @@ def test_mse_differences_within_the_depth_resolution_count_as_unchanged():
     Judged against the last level only, each 10 % step would pass and the search
     would climb to 280 N at 2.4 times the best MSE."""
     def plant(rop):
-        _, k1, c2 = bit_consts("lab")
-
-        def p(W, N):
-            mse = 3.0e4 * 1.1 ** ((W - 1000) / 200)
-            return (mse - k1 * W) * rop / (c2 * N), rop
-        return p
+        return shaped(lambda W, N: 3.0e4 * 1.1 ** ((W - 1000) / 200), rop_of=lambda W, N: rop)
 
     for rop, expect, final in ((3000, [1000, 1200, 800, 600, 400], 400), (300, [1000, 1200, 1400], 1200)):
         ad, _ = make("lab")
@@ -753,12 +749,9 @@ def test_a_step_down_that_drills_faster_voids_the_comparison_and_retests_upwards
     stops at 260 N.  A step down that drills 10 % faster (one LSB of depth in the
     window, within the resolution) is not a softer rock: nothing is voided, and
     neither with no change of rock."""
-    _, k1, c2 = bit_consts("lab")
     rock = {"rop": 500, "mse": 2.0e5}
-
-    def plant(W, N):           # MSE 10 % lower per 20 N step up, in both rocks
-        mse = rock["mse"] * 1.1 ** (-(W - 1000) / 200)
-        return (mse - k1 * W) * rock["rop"] / (c2 * N), rock["rop"]
+    plant = shaped(lambda W, N: rock["mse"] * 1.1 ** (-(W - 1000) / 200),   # 10 % lower per step up
+                   rop_of=lambda W, N: rock["rop"])
 
     for change in ((3000, 3.0e4), (550, 2.0e5), None):
         rock.update(rop=500, mse=2.0e5)
@@ -782,13 +775,8 @@ def test_a_second_void_in_one_parameter_search_is_not_allowed():
     4 % per 20 N step up while MSE rises 15 % - every step down drills faster.  One
     comparison is voided, and the search then follows the MSE down as usual, ending
     by max_steps, instead of ping-ponging between levels."""
-    _, k1, c2 = bit_consts("lab")
-
-    def plant(W, N):
-        rop = 2000 * (1 - 0.04 * (W - 400) / 200)
-        mse = 4.0e4 * 1.15 ** ((W - 2800) / 200)
-        return (mse - k1 * W) * rop / (c2 * N), rop
-
+    plant = shaped(lambda W, N: 4.0e4 * 1.15 ** ((W - 2800) / 200),
+                   rop_of=lambda W, N: 2000 * (1 - 0.04 * (W - 400) / 200))
     ad, _ = make("lab")
     sim = SimRig(ad, plant, LAB_TL)
     ad.begin(2800, 6000)
