@@ -591,6 +591,77 @@ def step_setpoint(loop: Loop, n: int) -> np.ndarray:
     return y
 
 
+@dataclass(frozen=True)
+class Actuator:
+    """What the firmware does to the WOB loop's command before the drawworks sees it
+    (rc_app._apply_vel): saturation to +-``u_max`` (m/s) and a slew limit of
+    ``slew_step`` (m/s per control period), around the operating point's steady
+    command ``u0`` (m/s; in steady drilling it equals the ROP).  ``step`` is the
+    set-point step (N) the prediction is for: with a slew limit the response is no
+    longer proportional to it."""
+    step: float
+    slew_step: float
+    u_max: float
+    u0: float = 0.0
+
+
+def actuator_from_rig(step_n: float, dt: float, u0: float = 0.0, rig: str = "lab") -> Actuator:
+    """The firmware's own limits for ``rig`` (rigloop.fwconfig, rounded as the
+    firmware config is: the slew in whole um/s per period)."""
+    from . import fwconfig
+    lim = fwconfig.RIGS[rig]()["limits"]
+    slew_umps = max(1, int(round(lim["accel_max_m_s2"] * 1e6 * dt)))
+    return Actuator(step_n, slew_umps * 1e-6, lim["vel_max_m_s"], u0)
+
+
+def step_actuated(loop: Loop, n: int, act: Actuator) -> tuple[np.ndarray, int]:
+    """Set-point step of ``act.step`` (N) on the model with the firmware's actuator
+    limits; returns (y / step, the number of periods in which the command was
+    limited).  Same update order as :func:`step_setpoint`, plus what the firmware's
+    PID does about a limited command (firmware/lib/pid.py): its output saturates
+    at +-u_max, ``note_limited`` marks the side the slew or saturation cut, and
+    the integrator then does not integrate further into that side (conditional
+    integration).  The plant runs in deviations from the operating point; the
+    limits act on the absolute command u0 + u.  Not modelled: the min-select with
+    the ROP and torque loops (a set-point *decrease* is never overridden by them,
+    since they only ever lower the command), the set-point ramp, fixed point."""
+    A, B, C = (np.asarray(v, dtype=float).tolist() for v in loop.ss)
+    nx = len(A)
+    b = [B[i][0] for i in range(nx)]
+    c = C[0]
+    kp, kip, kdd, a = loop.pid
+    x = [0.0] * nx
+    buf = [0.0] * loop.d
+    y = np.empty(n)
+    i_abs = act.u0                    # the integrator holds the absolute command (tracking)
+    dterm = y_prev = 0.0
+    prev = act.u0                     # last applied command
+    sat_hi = sat_lo = False
+    limited = 0
+    for k in range(n):
+        yk = sum(c[i] * x[i] for i in range(nx))
+        y[k] = yk / act.step
+        e = act.step - yk
+        dterm = a * dterm - kdd * (yk - y_prev)
+        y_prev = yk
+        if not ((sat_hi and e > 0) or (sat_lo and e < 0)):
+            i_abs = min(max(i_abs + kip * e, -act.u_max), act.u_max)
+        u = kp * e + i_abs + dterm
+        sat_hi, sat_lo = u >= act.u_max, u <= -act.u_max
+        u = min(max(u, -act.u_max), act.u_max)
+        applied = min(max(u, prev - act.slew_step), prev + act.slew_step)
+        if applied < u:
+            sat_hi = True
+        elif applied > u:
+            sat_lo = True
+        limited += applied != u
+        prev = applied
+        buf.append(applied - act.u0)
+        u_dev = buf.pop(0)
+        x = [sum(A[i][j] * x[j] for j in range(nx)) + b[i] * u_dev for i in range(nx)]
+    return y, limited
+
+
 def step_metrics(y: np.ndarray, dt: float) -> tuple[float, float | None]:
     """Overshoot (%) over the final value 1 and the 2 % settling time (s: the time
     after which |y - 1| stays within 0.02), None if not settled in the record."""
@@ -636,8 +707,10 @@ def _finite(x) -> float | None:
     return x if math.isfinite(x) else None
 
 
-def check(m: Model, g: Gains, dt: float, tf_s: float, ms_max: float) -> dict:
-    """Tune-and-check record of one operating point (the JSON ``points[]`` entry)."""
+def check(m: Model, g: Gains, dt: float, tf_s: float, ms_max: float, act: Actuator | None = None) -> dict:
+    """Tune-and-check record of one operating point (the JSON ``points[]`` entry).
+    With ``act``, also the set-point step through the firmware's actuator limits
+    (``step_actuated``)."""
     kp, ki, kd = g.parallel()
     loop = make_loop(m, kp, ki, kd, tf_s, dt)
     mg = margins(loop.L, freq_grid(m, dt), nyquist=math.pi / dt)
@@ -645,9 +718,15 @@ def check(m: Model, g: Gains, dt: float, tf_s: float, ms_max: float) -> dict:
     rmax = float(np.max(np.abs(poles)))
     stable = rmax < 1.0 - 1e-9
     over, settle = (None, None)
+    stepped = None
     if stable:
         y = step_setpoint(loop, step_horizon(poles, dt, m))
         over, settle = step_metrics(y, dt)
+        if act is not None:
+            ya, limited = step_actuated(loop, step_horizon(poles, dt, m), act)
+            o_a, s_a = step_metrics(ya, dt)
+            stepped = {"step_n": act.step, "slew_m_s_per_step": act.slew_step, "u_max_m_s": act.u_max,
+                       "u0_m_s": act.u0, "overshoot_pct": o_a, "settling_s": s_a, "limited_periods": limited}
     if not stable:
         why = f"closed loop unstable on the model (largest pole |z| = {rmax:.4f})"
     elif mg["ms"] > ms_max:
@@ -670,7 +749,7 @@ def check(m: Model, g: Gains, dt: float, tf_s: float, ms_max: float) -> dict:
         "kp": kp, "ki": ki, "kd": kd, "tf_s": tf_s, "tau_c": g.tau_c,
         "gm": _finite(mg["gm"]), "pm_deg": _finite(mg["pm_deg"]), "ms": mg["ms"],
         "w180_rad_s": _finite(mg["w180"]), "wc_rad_s": _finite(mg["wc"]),
-        "stable": stable, "overshoot_pct": over, "settling_s": settle,
+        "stable": stable, "overshoot_pct": over, "settling_s": settle, "step_actuated": stepped,
         "pade": pade_margins(m, kp, ki, kd, tf_s),
         "ok": ok, "why": why, "notes": notes,
     }
@@ -765,7 +844,7 @@ def tau_c_for_ms(m: Model, ms_target: float, rule: str, controller: str, dt: flo
 
 def run(paths: list[Path], rule: str = "simc", controller: str = "pi", tau_c: float | None = None,
         tau_c_factor: float | None = None, ms_max: float = 1.7, tf_s: float = 0.05, dt: float = 0.01,
-        ats: list[str] | None = None, ms_target: float | None = None) -> dict:
+        ats: list[str] | None = None, ms_target: float | None = None, act: Actuator | None = None) -> dict:
     """Tune and check every model; the ``--json`` document (without ``schedule_file``).
 
     Raises
@@ -782,6 +861,12 @@ def run(paths: list[Path], rule: str = "simc", controller: str = "pi", tau_c: fl
     for name, v in (("--tau-c", tau_c), ("--tau-c-factor", tau_c_factor)):
         if v is not None and not (v > 0 and math.isfinite(v)):
             raise TuneError(f"{name} {v:g} must be > 0")
+    if act is not None:
+        for name, v in (("--step-n", act.step), ("--slew-m-s2", act.slew_step), ("--u-max-m-s", act.u_max)):
+            if not (math.isfinite(v) and v != 0 and (v > 0 or name == "--step-n")):
+                raise TuneError(f"{name} {v:g} must be {'non-zero' if name == '--step-n' else '> 0'}")
+        if not (math.isfinite(act.u0) and abs(act.u0) < act.u_max):
+            raise TuneError(f"--u0-m-s {act.u0:g} must be inside +-u_max ({act.u_max:g} m/s)")
     models = load_models(paths, ats, dt)
     if ms_target is not None:
         if not 1.0 < ms_target <= ms_max:
@@ -791,11 +876,12 @@ def run(paths: list[Path], rule: str = "simc", controller: str = "pi", tau_c: fl
         points = []
         for m in models:
             tc = tau_c_for_ms(m, ms_target, rule, controller, dt, tf_s)
-            pt = check(m, tune(m, rule, controller, tc, None, dt), dt, tf_s, ms_max)
+            pt = check(m, tune(m, rule, controller, tc, None, dt), dt, tf_s, ms_max, act)
             pt["tau_c_chosen_s"] = tc
             points.append(pt)
     else:
-        points = [check(m, tune(m, rule, controller, tau_c, tau_c_factor, dt), dt, tf_s, ms_max) for m in models]
+        points = [check(m, tune(m, rule, controller, tau_c, tau_c_factor, dt), dt, tf_s, ms_max, act)
+                  for m in models]
     variable = models[0].variable
     sched, note = schedule_eng(points, variable)
     notes = [note] if note else []
@@ -813,6 +899,8 @@ def run(paths: list[Path], rule: str = "simc", controller: str = "pi", tau_c: fl
     return {"rule": rule, "controller": controller, "form": form, "variable": variable,
             "unit": VARIABLES[variable], "dt_s": dt, "tf_s": tf_s, "ms_max": ms_max,
             "tau_c_s": tau_c, "tau_c_factor": tau_c_factor, "ms_target": ms_target, "margins_from": MARGINS_FROM,
+            "actuator": None if act is None else {"step_n": act.step, "slew_m_s_per_step": act.slew_step,
+                                                  "u_max_m_s": act.u_max, "u0_m_s": act.u0},
             "ok": all(p["ok"] for p in points), "points": points, "schedule": sched,
             "quantisation_pct": qerr, "firmware_error": fw_error, "notes": notes}
 
@@ -902,6 +990,12 @@ def table(res: dict) -> str:
                      f"{_fmt(p['pm_deg'], '6.1f')} {p['ms']:6.3f} {_fmt(p['overshoot_pct'], '6.1f')} "
                      f"{_fmt(p['settling_s'], '7.3f')}  {'yes' if p['ok'] else 'NO'}")
     for p in res["points"]:
+        sa = p.get("step_actuated")
+        if sa:
+            lines.append(f"  {res['variable']} = {p['at']:g}: a {sa['step_n']:g} N set-point step through the "
+                         f"slew limit ({sa['slew_m_s_per_step'] * 1e3:g} mm/s per period, limited "
+                         f"{sa['limited_periods']} periods): overshoot {_fmt(sa['overshoot_pct'], '.1f')} %, "
+                         f"settles in {_fmt(sa['settling_s'], '.3f')} s")
         for n in p["notes"] + ([] if p["ok"] else [p["why"]]):
             lines.append(f"  {res['variable']} = {p['at']:g}: {n}")
     lines.extend(f"  {n}" for n in res["notes"])
@@ -928,6 +1022,15 @@ def add_subparser(sub):
     p.add_argument("--force", action="store_true", help="write --schedule-out even if a point fails (exit is still 1)")
     p.add_argument("--plot", type=Path, default=None, metavar="OUT.png", help="Bode, |S| and step plots")
     p.add_argument("--json", action="store_true", help="machine-readable result on stdout")
+    p.add_argument("--step-n", type=float, default=None, metavar="N",
+                   help="also predict a set-point step of N newtons through the firmware's slew limit and "
+                        "saturation (points[].step_actuated); negative for a decrease")
+    p.add_argument("--slew-m-s2", type=float, default=None, metavar="A",
+                   help="command slew limit for --step-n, m/s^2 (default the lab rig's limits.accel_max_m_s2)")
+    p.add_argument("--u-max-m-s", type=float, default=None, metavar="V",
+                   help="command saturation for --step-n, m/s (default the lab rig's limits.vel_max_m_s)")
+    p.add_argument("--u0-m-s", type=float, default=0.0, metavar="V",
+                   help="steady command at the operating point for --step-n, m/s (about the ROP; default 0)")
     p.add_argument("--at", action="append", default=None, metavar="KEY=VALUE",
                    help="operating point per model file, in order (depth=M or wob=N); overrides the files'")
     p.set_defaults(func=_do_tune)
@@ -935,8 +1038,17 @@ def add_subparser(sub):
 
 def _do_tune(args) -> int:
     try:
+        act = None
+        if args.step_n is not None:
+            act = actuator_from_rig(args.step_n, args.dt, args.u0_m_s)
+            if args.slew_m_s2 is not None:
+                act = Actuator(act.step, args.slew_m_s2 * args.dt, act.u_max, act.u0)
+            if args.u_max_m_s is not None:
+                act = Actuator(act.step, act.slew_step, args.u_max_m_s, act.u0)
+        elif args.slew_m_s2 is not None or args.u_max_m_s is not None or args.u0_m_s:
+            raise TuneError("--slew-m-s2, --u-max-m-s and --u0-m-s describe the --step-n prediction: give --step-n")
         res = run(args.models, args.rule, args.controller, args.tau_c, args.tau_c_factor, args.ms_max,
-                  args.tf_s, args.dt, args.at, args.ms_target)
+                  args.tf_s, args.dt, args.at, args.ms_target, act)
         written = None
         if args.schedule_out and (res["ok"] or args.force) and not res["firmware_error"]:
             write_schedule(args.schedule_out, res, forced=not res["ok"])

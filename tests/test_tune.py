@@ -232,6 +232,100 @@ def test_firmware_pid_with_the_schedule_integers_follows_the_prediction(tmp_path
     assert (max(got) - 1) * 100 == pytest.approx(res["points"][0]["overshoot_pct"], abs=0.5)
 
 
+# ---------------------------------------------------------------- the step through the actuator limits
+
+def soft_cement_like():
+    """The soft-cement point of examples/gain_schedule.py: lag-dominant, K/tau = 18 kN/m."""
+    return T.Model("m.json", "fopdt", 4.745e4, 2.641, 0.0, 0.021, DT, "depth", 0.043)
+
+
+def test_actuated_step_without_limits_is_the_linear_step():
+    m = soft_cement_like()
+    g = T.tune(m, "simc", "pi", 0.08, None, DT)
+    loop = T.make_loop(m, *g.parallel(), TF, DT)
+    lin = T.step_setpoint(loop, 400)
+    for step in (10.0, -10.0):
+        y, limited = T.step_actuated(loop, 400, T.Actuator(step, 1.0, 1.0))
+        assert limited == 0
+        assert np.max(np.abs(y - lin)) < 1e-12
+
+
+def test_firmware_pid_and_slew_follow_the_actuated_prediction(tmp_path):
+    """The firmware's fixed-point PID (gains from the written schedule) behind the
+    firmware's slew limit (fx.slew, note_limited as rc_app does it) on the sampled
+    model follows step_actuated within 0.5 % of the step (50 N: the measurement's
+    0.1 N LSB is 0.2 % of it), for both signs and around a non-zero operating
+    command; and the slew really cuts in (the linear step is off by more than 5 %)."""
+    from fx import slew
+    from gainsched import GainSchedule
+    from pid import PID
+    m = soft_cement_like()
+    f = write_model(tmp_path / "m.json", K=m.K, tau=m.tau1, theta=m.theta)
+    res = T.run([f], tau_c=0.08, tf_s=TF, dt=DT)
+    T.write_schedule(tmp_path / "s.json", res)
+    pt = res["points"][0]
+    loop = T.make_loop(m, pt["kp"], pt["ki"], pt["kd"], TF, DT)
+    act0 = T.actuator_from_rig(10.0, DT)
+    assert act0.slew_step == pytest.approx(0.0005) and act0.u_max == pytest.approx(0.02)
+    n = 300
+    for step, u0 in ((50.0, 0.0), (-50.0, 0.003)):
+        act = T.Actuator(step, act0.slew_step, act0.u_max, u0)
+        pred, limited = T.step_actuated(loop, n, act)
+        assert limited >= 5
+        vmax, slew_umps = int(round(act.u_max * 1e6)), int(round(act.slew_step * 1e6))
+        pid = PID(-vmax, vmax)
+        GainSchedule(schedule.read(tmp_path / "s.json")).apply(430, pid)
+        y0 = 150.0                                   # operating point: WOB 150 N, command u0
+        pid.track(int(round(u0 * 1e6)))
+        prev = int(round(u0 * 1e6))
+        A, B, C = loop.ss
+        x = np.zeros(A.shape[0])
+        buf = [0] * loop.d
+        got = []
+        for _ in range(n):
+            y = float((C @ x)[0])
+            got.append(y / step)
+            u = pid.step(int(round((y0 + step) * 10)), int(round((y0 + y) * 10)), True)
+            applied = slew(u, prev, slew_umps)
+            pid.note_limited(applied)
+            prev = applied
+            buf.append(applied - int(round(u0 * 1e6)))
+            x = A @ x + B[:, 0] * (buf.pop(0) * 1e-6)
+        got = np.array(got)
+        assert np.max(np.abs(got - pred)) < 0.005, (step, np.max(np.abs(got - pred)))
+        assert np.max(np.abs(T.step_setpoint(loop, n) - pred)) > 0.05
+
+
+def test_slew_limit_lowers_the_overshoot_and_is_reported(tmp_path, capsys):
+    f = write_model(tmp_path / "m.json", K=4.745e4, tau=2.641, theta=0.021)
+    rc, so, se = tune_cli(capsys, f, "--tau-c", "0.08", "--step-n", "-10", "--u0-m-s", "0.003", "--json")
+    assert rc == 0, se
+    doc = json.loads(so)
+    p = doc["points"][0]
+    sa = p["step_actuated"]
+    assert doc["actuator"] == {"step_n": -10.0, "slew_m_s_per_step": pytest.approx(0.0005),
+                               "u_max_m_s": pytest.approx(0.02), "u0_m_s": 0.003}
+    assert sa["limited_periods"] > 0
+    assert 0 < sa["overshoot_pct"] < p["overshoot_pct"] - 2.0
+    rc, so, se = tune_cli(capsys, f, "--tau-c", "0.08", "--step-n", "-10", "--slew-m-s2", "1000")
+    assert rc == 0 and "limited 0 periods" in so
+    assert f"overshoot {p['overshoot_pct']:.1f} %" in so          # unlimited slew: the linear figure
+    rc, so, se = tune_cli(capsys, f, "--tau-c", "0.08", "--json")
+    assert rc == 0 and json.loads(so)["points"][0]["step_actuated"] is None
+
+
+@pytest.mark.parametrize("args, what", [
+    (["--slew-m-s2", "0.05"], "give --step-n"),
+    (["--u0-m-s", "0.003"], "give --step-n"),
+    (["--step-n", "0"], "--step-n 0 must be non-zero"),
+    (["--step-n", "10", "--slew-m-s2", "-1"], "--slew-m-s2"),
+    (["--step-n", "10", "--u0-m-s", "0.5"], "--u0-m-s 0.5 must be inside"),
+])
+def test_bad_actuator_options_are_exit_2(tmp_path, capsys, args, what):
+    rc, so, se = tune_cli(capsys, write_model(tmp_path / "m.json"), *args)
+    assert rc == 2 and what in se, se
+
+
 # ---------------------------------------------------------------- CLI, requirement and schedule
 
 def test_aggressive_tau_c_fails_ms_and_writes_nothing_unless_forced(tmp_path, capsys):
