@@ -1,14 +1,17 @@
 """Close the thesis's identification loop on the HIL (section 4.1.4), end to end:
 
 1. identification runs: ``rigloop hil run ident_<layer>`` for every layer of the
-   default column (PRBS on a proportional WOB loop, at the layer's depth);
+   default column (open-loop PRBS on the drawworks command, at the layer's depth);
 2. ``rigloop sysid`` per run: an FOPDT from the drawworks command to the WOB the
    controller measures, tagged with its operating point (depth in the column);
 3. ``rigloop tune`` (SIMC) over all models -> ``wob_schedule.json`` for the firmware;
 4. HIL runs of the default column: the scheduled controller against every single
    fixed gain the models suggest (and the hand-tuned default), compared on WOB IAE;
-5. a set-point step (150 -> 160 N) on the HIL in one layer with the scheduled gains:
-   measured overshoot against the overshoot tune predicted on that layer's model.
+5. per identified layer, four set-point decreases (150 -> 140 N) on the HIL with the
+   scheduled gains, averaged: the measured overshoot against the one ``rigloop tune
+   --step-n -10`` predicts on that layer's model through the firmware's slew limit;
+6. where the column's IAE comes from: per layer, and the parts no WOB gain changes
+   (the sequencer's set-point ramp after the tag, the measurement bias).
 
 usage::
 
@@ -28,7 +31,7 @@ import json
 import sys
 from pathlib import Path
 
-from rigloop import schedule
+from rigloop import fwconfig, schedule
 from rigloop.cli import main as cli
 from rigloop_hil import runner, scenario
 
@@ -89,7 +92,13 @@ def fixed_schedule(point: dict, path: Path, tf_s: float = 0.05) -> Path:
     return path
 
 
-STEP_N = 10.0   # N; small, so the loop stays near its operating point
+STEP_N = -10.0       # N: a set-point *decrease* - the ROP and torque loops only ever lower the
+                     # command, so the min-select never overrides it (an increase of 10 N asks for
+                     # 4 mm/s more at once, and the torque loop, 1.2 N*m from its limit, cuts that
+                     # in: then it is no longer the WOB loop alone that is measured)
+STEP_REPEATS = 4     # down-steps averaged: the bit-rock WOB ripple (~0.3 N) is 3 % of the step
+STEP_EVERY_S = 15.0  # each level held this long (the loop settles in ~1.5 s)
+STEP_T0_S = 30.0     # first step, once the identification scenario drills steadily
 
 
 def _fixed_gains(T, p):
@@ -97,25 +106,85 @@ def _fixed_gains(T, p):
     return T.Gains(p["kp"], p["kp"] / p["ki"], 0.0, "series", p.get("tau_c") or 0.0, {}, [])
 
 
-def step_test(sched_file: Path, layer: str, out: Path) -> float:
-    """Measured overshoot (% of the step) of a 150 -> 160 N set-point step in ``layer``
-    (the true WOB: the prediction is for the plant output, not the filtered estimate)."""
+def step_test(sched_file: Path, layer: str, out: Path) -> dict:
+    """Measured overshoot (% of the step) of ``STEP_REPEATS`` set-point decreases of
+    |STEP_N| in ``layer`` with the scheduled gains, the responses averaged: on the
+    true WOB (plant, 100 Hz) and on the WOB the rig reports (10 Hz status frames),
+    and the steady drawworks command before the first step (the operating point's
+    u0 for tune's prediction)."""
     sc = scenario.load(f"ident_{layer}")
     sc.program.ident = []
-    sc.program.changes = [{"t": 30.0, "wob_n": 150.0 + STEP_N}]
-    sc.duration_s = 45.0
+    base = sc.program.wob_n
+    ch = []
+    for i in range(STEP_REPEATS):
+        t = STEP_T0_S + 2 * i * STEP_EVERY_S
+        ch += [{"t": t, "wob_n": base + STEP_N}, {"t": t + STEP_EVERY_S, "wob_n": base}]
+    sc.program.changes = ch
+    sc.duration_s = STEP_T0_S + 2 * STEP_REPEATS * STEP_EVERY_S
     sc.schedule_file = str(sched_file)
-    # a true step, as tune predicts it, and no ROP limit taking over (a linear test)
+    # a true step, as tune predicts it, and no ROP limit in reach: the ROP loop proposes
+    # "applied + 0.2 * (limit - block velocity)", which caps how fast the command may
+    # rise back after the step whenever the limit (5 mm/s) is near the 3 mm/s drilled
     sc.firmware = {"sequence.wob_ramp_n_s": 1e5, "limits.rop_max_m_s": 0.02}
     sc.program.rop_limit_m_s = 0.02
     runner.run(sc, runner.Options(out=out / f"step_{layer}", progress=False))
     rows = _rows(out / f"step_{layer}" / "timeseries.csv")
-    w = [float(r["wob_n"]) for r in rows if 30.0 <= float(r["t_s"]) < 45.0]
-    sel = {r["selected"] for r in rows if 30.0 <= float(r["t_s"]) < 45.0}
-    if sel != {"1"}:
-        print(f"  note: loops other than WOB drove during the step ({sorted(sel)}): not a linear test",
+    t = [float(r["t_s"]) for r in rows]
+    cols = {"true": [float(r["wob_n"]) for r in rows], "reported": [float(r["wob_meas_n"]) for r in rows]}
+    n = int(round(STEP_EVERY_S / (t[1] - t[0])))
+    res = {"layer": layer, "step_n": STEP_N, "repeats": STEP_REPEATS}
+    for name, w in cols.items():
+        mean = [0.0] * n
+        for i in range(STEP_REPEATS):
+            k0 = next(k for k, tk in enumerate(t) if tk >= STEP_T0_S + 2 * i * STEP_EVERY_S - 1e-9)
+            before = sum(w[k0 - 100:k0]) / 100
+            for j in range(n):
+                mean[j] += (w[k0 + j] - before) / STEP_N / STEP_REPEATS
+        res[f"measured_overshoot_{name}_pct"] = round(max(0.0, (max(mean) - 1.0) * 100.0), 2)
+    during = [r for r, tk in zip(rows, t) if tk >= STEP_T0_S and (tk - STEP_T0_S) % (2 * STEP_EVERY_S) < STEP_EVERY_S]
+    others = sorted({r["selected"] for r in during} - {"1"})
+    if others:
+        print(f"  note: loops other than WOB drove during the measured steps ({others}): not a linear test",
               file=sys.stderr)
-    return max(0.0, (max(w) - 150.0 - STEP_N) / STEP_N * 100.0)
+    res["other_loops"] = others
+    pre = [float(r["vel_cmd_m_s"]) for r, tk in zip(rows, t) if STEP_T0_S - 5 <= tk < STEP_T0_S]
+    res["u0_m_s"] = sum(pre) / len(pre)
+    return res
+
+
+RUN_DIRS = {"scheduled": "scheduled", "default_gains": "default_gains"}   # table key -> run directory
+
+
+def iae_parts(run: Path) -> dict:
+    """The WOB IAE of a default-column run (hil/report.py's definition: |set point -
+    true WOB| over the DRILL step) per layer, and the two parts of it that no WOB
+    gain changes: the sequencer's set-point ramp after the tag (the loop follows a
+    reference rising at sequence.wob_ramp_n_s, while the IAE is taken against the
+    final set point: (sp - w0)**2 / (2 * rate)), and the measurement bias (the loop
+    zeroes the error of the WOB it measures, so a mean offset between the measured
+    and the true WOB stays in the IAE: |mean(reported - true)| per layer times the
+    layer's time; "reported" is the rig's 10 Hz status WOB)."""
+    import numpy as np
+    rows = _rows(run / "timeseries.csv")
+    a = {k: np.array([float(r[k]) for r in rows]) for k in ("t_s", "wob_n", "wob_meas_n", "wob_sp_n", "layer",
+                                                              "seq", "state")}
+    dt = a["t_s"][1] - a["t_s"][0]
+    drill = (a["seq"] == 5) & (a["state"] == 2)       # SEQ_DRILL in STATE_DRILLING, as hil/report.py
+    e = a["wob_sp_n"] - a["wob_n"]
+    per = {}
+    bias = 0.0
+    for L in sorted(set(a["layer"][drill].astype(int))):
+        m = drill & (a["layer"] == L)
+        per[LAYERS[L] if 0 <= L < len(LAYERS) else "above_rock"] = round(float(np.abs(e[m]).sum() * dt), 1)
+        if L >= 0:
+            bias += abs(float((a["wob_meas_n"] - a["wob_n"])[m].mean())) * float(m.sum() * dt)
+    i0 = int(np.flatnonzero(drill)[0])
+    ramp = (a["wob_sp_n"][i0] - a["wob_n"][i0]) ** 2 / (2 * RAMP_N_S)
+    return {"per_layer_n_s": per, "ramp_n_s": round(float(ramp), 1), "measurement_bias_n_s": round(bias, 1),
+            "common_n_s": round(float(ramp) + bias, 1)}
+
+
+RAMP_N_S = fwconfig.lab_rig()["sequence"]["wob_ramp_n_s"]    # the default scenario keeps the rig's ramp
 
 
 def main(argv=None) -> int:
@@ -140,6 +209,7 @@ def main(argv=None) -> int:
     for p in tune["points"]:
         f = fixed_schedule(p, out / f"fixed_{p['at']:.3f}.json")
         results[f"fixed_from_{p['at']:.3f}m"] = run_column(f, out, f"fixed_{p['at']:.3f}")
+        RUN_DIRS[f"fixed_from_{p['at']:.3f}m"] = f"fixed_{p['at']:.3f}"
     table = {k: {"wob_iae": v["wob_iae"], "reached_target": v["reached_target"], "faults": v["faults"],
                  "twist_off": v["twist_off"], "time_s": v["sim_time_s"]} for k, v in results.items()}
     # a fixed gain competes only if it meets the same requirement (Ms <= 1.7) on every model
@@ -159,16 +229,39 @@ def main(argv=None) -> int:
               f"{[f['code'] for f in v['faults']]}" + (f", worst Ms over the models {v['worst_ms']}"
                                                       if "worst_ms" in v else ""), file=sys.stderr)
     print(f"  schedule vs best fixed ({best}): {gain:.1f} % lower IAE", file=sys.stderr)
-    print("5. set-point step on the HIL vs tune's prediction", file=sys.stderr)
-    soft = min(tune["points"], key=lambda p: p["at"])
-    measured = step_test(sched, "soft_cement", out)
+    print("5. set-point steps on the HIL vs tune's prediction, per identified layer", file=sys.stderr)
+    steps = []
+    for mfile, p in zip(models, sorted(tune["points"], key=lambda p: p["at"])):
+        layer = Path(mfile).stem.removeprefix("model_")
+        meas = step_test(sched, layer, out)
+        # the prediction for the same step on this layer's model with the same gains:
+        # tune again on the one model (same rule, same Ms target) through the actuator
+        rc1, one = _cli_json(["tune", str(mfile), "--rule", "simc", "--ms-target", str(MS_TARGET),
+                              "--step-n", str(STEP_N), "--u0-m-s", f"{meas['u0_m_s']:.6f}", "--json"])
+        q = one["points"][0]
+        pred = q["step_actuated"]["overshoot_pct"]
+        got = meas["measured_overshoot_reported_pct"]
+        meas.update({"at": p["at"], "kp_same": abs(q["kp"] - p["kp"]) <= 1e-9 * abs(p["kp"]),
+                     "predicted_overshoot_pct": pred, "predicted_linear_overshoot_pct": q["overshoot_pct"],
+                     "agreement_pct": round(100.0 * abs(got - pred) / pred, 1) if pred else None})
+        steps.append(meas)
+        print(f"  {layer:16s} {STEP_N:g} N step: predicted {pred:.1f} % (linear model {q['overshoot_pct']:.1f} %), "
+              f"measured {got:.1f} % on the reported WOB, {meas['measured_overshoot_true_pct']:.1f} % on the "
+              f"true WOB: {meas['agreement_pct']} % apart", file=sys.stderr)
+    print("6. where the IAE comes from", file=sys.stderr)
+    parts = {k: iae_parts(out / k) for k in ("scheduled", RUN_DIRS[best])}
+    floor = parts[RUN_DIRS[best]]["common_n_s"]
+    for k, v in parts.items():
+        print(f"  {k:24s} " + ", ".join(f"{n} {x:.1f}" for n, x in v["per_layer_n_s"].items())
+              + f"; set-point ramp {v['ramp_n_s']:.1f}, measurement bias {v['measurement_bias_n_s']:.1f} N*s",
+              file=sys.stderr)
+    best_possible = 100.0 * (1 - floor / fixed[best]["wob_iae"])
+    print(f"  no WOB gain changes the ramp and the bias ({floor:.1f} N*s): a controller with no other error "
+          f"would be {best_possible:.1f} % better than {best}", file=sys.stderr)
     rep = {"models": [str(m) for m in models], "tune": tune, "runs": table, "best_fixed": best,
            "scheduled_wob_iae": sched_iae, "best_fixed_wob_iae": fixed[best]["wob_iae"],
-           "iae_improvement_pct": round(gain, 1),
-           "step": {"layer": "soft_cement", "at": soft["at"], "predicted_overshoot_pct": soft["overshoot_pct"],
-                    "measured_overshoot_pct": round(measured, 2)}}
-    print(f"  soft cement: predicted overshoot {soft['overshoot_pct']:.1f} %, measured {measured:.1f} %",
-          file=sys.stderr)
+           "iae_improvement_pct": round(gain, 1), "iae_parts": parts,
+           "iae_improvement_bound_pct": round(best_possible, 1), "steps": steps}
     (out / "report.json").write_text(json.dumps(rep, indent=1) + "\n")
     if a.json:
         print(json.dumps(rep, indent=1))
