@@ -563,15 +563,19 @@ def closed_loop_poles(loop: Loop) -> np.ndarray:
     return np.roots(loop.char_poly())
 
 
+def _plant_lists(loop: Loop):
+    """The ZOH plant's (A, b, c, order) as Python lists: the step simulations run
+    the firmware's per-sample recursion in plain floats."""
+    A, B, C = (np.asarray(v, dtype=float).tolist() for v in loop.ss)
+    return A, [row[0] for row in B], C[0], len(A)
+
+
 def step_setpoint(loop: Loop, n: int) -> np.ndarray:
     """Measured output for a unit set-point step at k = 0, ``n`` samples, simulated
     the way the firmware computes (float arithmetic, no saturation or set-point
     ramp): y_k read, u_k = P + I + D formed, u_k reaches the plant d samples later
     and is held for one period."""
-    A, B, C = (np.asarray(v, dtype=float).tolist() for v in loop.ss)
-    nx = len(A)
-    b = [B[i][0] for i in range(nx)]
-    c = C[0]
+    A, b, c, nx = _plant_lists(loop)
     kp, kip, kdd, a = loop.pid
     x = [0.0] * nx
     buf = [0.0] * loop.d           # commands in flight (the dead time)
@@ -625,10 +629,7 @@ def step_actuated(loop: Loop, n: int, act: Actuator) -> tuple[np.ndarray, int]:
     limits act on the absolute command u0 + u.  Not modelled: the min-select with
     the ROP and torque loops (a set-point *decrease* is never overridden by them,
     since they only ever lower the command), the set-point ramp, fixed point."""
-    A, B, C = (np.asarray(v, dtype=float).tolist() for v in loop.ss)
-    nx = len(A)
-    b = [B[i][0] for i in range(nx)]
-    c = C[0]
+    A, b, c, nx = _plant_lists(loop)
     kp, kip, kdd, a = loop.pid
     x = [0.0] * nx
     buf = [0.0] * loop.d
