@@ -54,23 +54,31 @@ def _rows(path: Path) -> list[dict]:
         return list(csv.DictReader(fh))
 
 
+def identify_layer(out: Path, layer: str) -> tuple[Path, dict, int]:
+    """Run ``ident_<layer>`` and ``rigloop sysid`` (FOPDT) on what the controller
+    logged; returns the model file, the sysid JSON and sysid's exit code."""
+    d = out / f"ident_{layer}"
+    s = runner.run(scenario.load(f"ident_{layer}"), runner.Options(out=d, progress=False))
+    rows = [r for r in _rows(d / "timeseries.csv") if r["seq"] == "8"]
+    depth = sum(float(r["travel_m"]) for r in rows) / len(rows) - ROCK_TOP_TRAVEL_M
+    n = s["ident_samples"]
+    model = out / f"model_{layer}.json"
+    rc, m = _cli_json(["sysid", str(d / "ident.csv"), "--time", "t_s", "--input", "vel_cmd_m_s",
+                       "--output", "wob_n", "--model", "fopdt", "--detrend", "mean",
+                       "--estimate", f"0:{n // 2}", "--validate", f"{n // 2}:",
+                       "--operating-point", f"depth={depth:.4f}", "--out", str(model), "--json"]
+                      + (["--delay", str(DELAY_S)] if DELAY_S else []))
+    return model, m, rc
+
+
 def identify(out: Path) -> list[Path]:
     models = []
     for layer in LAYERS:
-        d = out / f"ident_{layer}"
-        s = runner.run(scenario.load(f"ident_{layer}"), runner.Options(out=d, progress=False))
-        rows = [r for r in _rows(d / "timeseries.csv") if r["seq"] == "8"]
-        depth = sum(float(r["travel_m"]) for r in rows) / len(rows) - ROCK_TOP_TRAVEL_M
-        n = s["ident_samples"]
-        model = out / f"model_{layer}.json"
-        rc, m = _cli_json(["sysid", str(d / "ident.csv"), "--time", "t_s", "--input", "vel_cmd_m_s",
-                           "--output", "wob_n", "--model", "fopdt", "--detrend", "mean",
-                           "--estimate", f"0:{n // 2}", "--validate", f"{n // 2}:",
-                           "--operating-point", f"depth={depth:.4f}", "--out", str(model), "--json"]
-                          + (["--delay", str(DELAY_S)] if DELAY_S else []))
+        model, m, rc = identify_layer(out, layer)
+        par = m.get("params", {})
         fit = m.get("fit_percent", 0.0)
-        print(f"  {layer:16s} depth {depth:.3f} m: K {m.get('params', {}).get('K', 0):.4g} N/(m/s), "
-              f"tau {m.get('params', {}).get('tau', 0):.3f} s, theta {m.get('params', {}).get('theta', 0):.3f} s,"
+        print(f"  {layer:16s} depth {m.get('operating_point', {}).get('depth', 0):.3f} m: K {par.get('K', 0):.4g} "
+              f"N/(m/s), tau {par.get('tau', 0):.3f} s, theta {par.get('theta', 0):.3f} s,"
               f" validation fit {fit:.1f} %" + ("" if fit >= MIN_FIT else "  -> left out (poor fit)"),
               file=sys.stderr)
         if rc == 0 and fit >= MIN_FIT:
@@ -108,7 +116,7 @@ def _fixed_gains(T, p):
 
 def step_test(sched_file: Path, layer: str, out: Path) -> dict:
     """Measured overshoot (% of the step) of ``STEP_REPEATS`` set-point decreases of
-    |STEP_N| in ``layer`` with the scheduled gains, the responses averaged: on the
+    |STEP_N| in ``layer`` with the gains in ``sched_file``, the responses averaged: on the
     true WOB (plant, 100 Hz) and on the WOB the rig reports (10 Hz status frames),
     and the steady drawworks command before the first step (the operating point's
     u0 for tune's prediction)."""
@@ -187,6 +195,29 @@ def iae_parts(run: Path) -> dict:
 RAMP_N_S = fwconfig.lab_rig()["sequence"]["wob_ramp_n_s"]    # the default scenario keeps the rig's ramp
 
 
+def compare_step(mfile: Path, p: dict, layer: str, out: Path) -> dict:
+    """The HIL step test in ``layer`` with point ``p``'s gains held, against the
+    overshoot ``rigloop tune --step-n`` predicts on the model ``mfile`` for the same
+    step at the same operating command.  ``agreement_pct``: |measured on the
+    reported WOB - predicted| in % of the predicted."""
+    # the gains the schedule has at this layer's depth in the default column, held:
+    # the identification scenario starts on a thick sample of the rock, so the
+    # firmware's depth below the tag (the scheduling variable) is not the column's
+    meas = step_test(fixed_schedule(p, out / f"step_gains_{layer}.json"), layer, out)
+    # the prediction for the same step on this layer's model with the same gains:
+    # tune again on the one model (same rule, same Ms target) through the actuator
+    rc1, one = _cli_json(["tune", str(mfile), "--rule", "simc", "--ms-target", str(MS_TARGET),
+                          "--step-n", str(STEP_N), "--u0-m-s", f"{meas['u0_m_s']:.6f}", "--json"])
+    q = one["points"][0]
+    pred = q["step_actuated"]["overshoot_pct"]
+    got = meas["measured_overshoot_reported_pct"]
+    meas.update({"at": p["at"], "same_gains": abs(q["kp"] - p["kp"]) <= 1e-9 * abs(p["kp"])
+                 and abs(q["ki"] - p["ki"]) <= 1e-9 * abs(p["ki"]),
+                 "predicted_overshoot_pct": pred, "predicted_linear_overshoot_pct": q["overshoot_pct"],
+                 "agreement_pct": round(100.0 * abs(got - pred) / pred, 1) if pred else None})
+    return meas
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("out", type=Path)
@@ -233,21 +264,12 @@ def main(argv=None) -> int:
     steps = []
     for mfile, p in zip(models, sorted(tune["points"], key=lambda p: p["at"])):
         layer = Path(mfile).stem.removeprefix("model_")
-        meas = step_test(sched, layer, out)
-        # the prediction for the same step on this layer's model with the same gains:
-        # tune again on the one model (same rule, same Ms target) through the actuator
-        rc1, one = _cli_json(["tune", str(mfile), "--rule", "simc", "--ms-target", str(MS_TARGET),
-                              "--step-n", str(STEP_N), "--u0-m-s", f"{meas['u0_m_s']:.6f}", "--json"])
-        q = one["points"][0]
-        pred = q["step_actuated"]["overshoot_pct"]
-        got = meas["measured_overshoot_reported_pct"]
-        meas.update({"at": p["at"], "kp_same": abs(q["kp"] - p["kp"]) <= 1e-9 * abs(p["kp"]),
-                     "predicted_overshoot_pct": pred, "predicted_linear_overshoot_pct": q["overshoot_pct"],
-                     "agreement_pct": round(100.0 * abs(got - pred) / pred, 1) if pred else None})
+        meas = compare_step(mfile, p, layer, out)
         steps.append(meas)
-        print(f"  {layer:16s} {STEP_N:g} N step: predicted {pred:.1f} % (linear model {q['overshoot_pct']:.1f} %), "
-              f"measured {got:.1f} % on the reported WOB, {meas['measured_overshoot_true_pct']:.1f} % on the "
-              f"true WOB: {meas['agreement_pct']} % apart", file=sys.stderr)
+        print(f"  {layer:16s} {STEP_N:g} N step: predicted {meas['predicted_overshoot_pct']:.1f} % (linear model "
+              f"{meas['predicted_linear_overshoot_pct']:.1f} %), measured {meas['measured_overshoot_reported_pct']:.1f} "
+              f"% on the reported WOB, {meas['measured_overshoot_true_pct']:.1f} % on the true WOB: "
+              f"{meas['agreement_pct']} % apart", file=sys.stderr)
     print("6. where the IAE comes from", file=sys.stderr)
     parts = {k: iae_parts(out / k) for k in ("scheduled", RUN_DIRS[best])}
     floor = parts[RUN_DIRS[best]]["common_n_s"]
