@@ -8,6 +8,8 @@ examples::
     rigloop tune m1.json m2.json --rule imc --controller pid --json
     rigloop tune m1.json --tau-c-factor 2 --plot tune.png
     rigloop tune a.json b.json --at wob=100 --at wob=200       # operating points given here
+    rigloop tune m.json --ms-target 1.6 --step-n -10 --u0-m-s 0.003   # step through the slew limit
+    rigloop tune m1.json m2.json --robust-at depth=0.33       # a breakpoint for rock with no model
 
 Input: model files written by ``rigloop sysid --out`` with ``"model": "fopdt"``
 (params K, tau, theta) or ``"sopdt"`` (K, tau1, tau2, theta), each with its
@@ -117,18 +119,19 @@ def _number(v, where: str) -> float:
     return float(v)
 
 
-def parse_at(text: str) -> tuple[str, float]:
-    """``"depth=0.05"`` -> ``("depth", 0.05)``; raises TuneError for anything else."""
+def parse_at(text: str, flag: str = "--at") -> tuple[str, float]:
+    """``"depth=0.05"`` -> ``("depth", 0.05)``; raises TuneError (naming ``flag``)
+    for anything else."""
     key, sep, val = text.partition("=")
     key = key.strip()
     if not sep or key not in VARIABLES:
-        raise TuneError(f"--at {text!r}: expected depth=METRES or wob=NEWTONS")
+        raise TuneError(f"{flag} {text!r}: expected depth=METRES or wob=NEWTONS")
     try:
         x = float(val)
     except ValueError:
-        raise TuneError(f"--at {text!r}: {val!r} is not a number") from None
+        raise TuneError(f"{flag} {text!r}: {val!r} is not a number") from None
     if not math.isfinite(x):
-        raise TuneError(f"--at {text!r}: not a finite number")
+        raise TuneError(f"{flag} {text!r}: not a finite number")
     return key, x
 
 
@@ -758,15 +761,42 @@ def check(m: Model, g: Gains, dt: float, tf_s: float, ms_max: float, act: Actuat
 
 # --------------------------------------------------------------------------- schedule
 
-def schedule_eng(points: list[dict], variable: str) -> tuple[dict, str | None]:
+def robust_gains(points: list[dict], models: list[Model], dt: float, tf_s: float, ms_max: float) -> dict:
+    """The tuned gain set that is most robust over *every* model: for each point's
+    gains, the worst Ms (and stability) over all the models; the point with the
+    smallest worst Ms wins.  Returns {"from": its operating point, "worst_ms",
+    "kp", "ki", "kd", "tf_s"}.  Raises TuneError when no gain set meets the
+    requirement on every model: then there are no gains to trust where no model is."""
+    best = None
+    for p in points:
+        g = Gains(p["kc"], p["ti_s"], p["td_s"], p["form"], p["tau_c"], {}, [])
+        worst = 0.0
+        for m in models:
+            r = check(m, g, dt, tf_s, ms_max)
+            worst = max(worst, r["ms"] if r["stable"] and r["ms"] is not None else math.inf)
+        if best is None or worst < best["worst_ms"]:
+            best = {"from": p["at"], "worst_ms": worst, **{k: p[k] for k in ("kp", "ki", "kd", "tf_s")}}
+    if best["worst_ms"] > ms_max:
+        raise TuneError(f"--robust-at: no tuned gain set meets Ms <= {ms_max:g} on every model (the best "
+                        f"reaches {best['worst_ms']:.3g}): give a smaller --ms-target or a larger --tau-c")
+    return best
+
+
+def schedule_eng(points: list[dict], variable: str, robust: dict | None = None,
+                 robust_at: list[float] = ()) -> tuple[dict, str | None]:
     """Engineering schedule (``fwconfig.schedule_to_firmware`` input) from the
-    checked points, sorted by operating point.  A single point is duplicated at
-    x + 1 (m or N) because the firmware table needs two breakpoints; its gains are
-    then constant everywhere (outside the table the end values hold)."""
-    x = [p["at"] for p in points]
-    cols = {k: [p[k] for p in points] for k in ("kp", "ki", "kd", "tf_s")}
+    checked points, sorted by operating point, plus a breakpoint at each of
+    ``robust_at`` holding the ``robust`` gains (see :func:`robust_gains`).  A
+    single point is duplicated at x + 1 (m or N) because the firmware table needs
+    two breakpoints; its gains are then constant everywhere (outside the table the
+    end values hold)."""
+    rows = [(p["at"], [p[k] for k in ("kp", "ki", "kd", "tf_s")]) for p in points]
+    rows += [(x, [robust[k] for k in ("kp", "ki", "kd", "tf_s")]) for x in robust_at]
+    rows.sort(key=lambda r: r[0])
+    x = [r[0] for r in rows]
+    cols = {k: [r[1][i] for r in rows] for i, k in enumerate(("kp", "ki", "kd", "tf_s"))}
     note = None
-    if len(points) == 1:
+    if len(rows) == 1:
         x.append(x[0] + 1.0)
         for v in cols.values():
             v.append(v[0])
@@ -845,7 +875,8 @@ def tau_c_for_ms(m: Model, ms_target: float, rule: str, controller: str, dt: flo
 
 def run(paths: list[Path], rule: str = "simc", controller: str = "pi", tau_c: float | None = None,
         tau_c_factor: float | None = None, ms_max: float = 1.7, tf_s: float = 0.05, dt: float = 0.01,
-        ats: list[str] | None = None, ms_target: float | None = None, act: Actuator | None = None) -> dict:
+        ats: list[str] | None = None, ms_target: float | None = None, act: Actuator | None = None,
+        robust_at: list[str] | None = None) -> dict:
     """Tune and check every model; the ``--json`` document (without ``schedule_file``).
 
     Raises
@@ -884,7 +915,23 @@ def run(paths: list[Path], rule: str = "simc", controller: str = "pi", tau_c: fl
         points = [check(m, tune(m, rule, controller, tau_c, tau_c_factor, dt), dt, tf_s, ms_max, act)
                   for m in models]
     variable = models[0].variable
-    sched, note = schedule_eng(points, variable)
+    robust, r_at = None, []
+    if len(points) + len(robust_at or []) > MAX_POINTS:
+        raise TuneError(f"{len(points)} operating points and {len(robust_at)} --robust-at: the firmware "
+                        f"schedule holds at most {MAX_POINTS} breakpoints")
+    for text in robust_at or []:
+        key, val = parse_at(text, "--robust-at")
+        if val < 0:
+            raise TuneError(f"--robust-at {text}: the operating point must be >= 0")
+        if key != variable:
+            raise TuneError(f"--robust-at {text}: the schedule is on {variable}, not {key}")
+        if any(abs(val - q) < 1e-9 for q in [p["at"] for p in points] + r_at):
+            raise TuneError(f"--robust-at {text}: there is already a breakpoint at {variable} = {val:g}")
+        r_at.append(val)
+    if r_at:
+        robust = robust_gains(points, models, dt, tf_s, ms_max)
+        robust["at"] = sorted(r_at)
+    sched, note = schedule_eng(points, variable, robust, r_at)
     notes = [note] if note else []
     fw_error = _limit_error(points, variable, dt, tf_s)
     qerr = None
@@ -902,7 +949,7 @@ def run(paths: list[Path], rule: str = "simc", controller: str = "pi", tau_c: fl
             "tau_c_s": tau_c, "tau_c_factor": tau_c_factor, "ms_target": ms_target, "margins_from": MARGINS_FROM,
             "actuator": None if act is None else {"step_n": act.step, "slew_m_s_per_step": act.slew_step,
                                                   "u_max_m_s": act.u_max, "u0_m_s": act.u0},
-            "ok": all(p["ok"] for p in points), "points": points, "schedule": sched,
+            "ok": all(p["ok"] for p in points), "points": points, "robust": robust, "schedule": sched,
             "quantisation_pct": qerr, "firmware_error": fw_error, "notes": notes}
 
 
@@ -911,6 +958,7 @@ def source_of(res: dict, forced: bool) -> dict:
     return {"tool": "rigloop tune", "rule": res["rule"], "controller": res["controller"], "form": res["form"],
             "tau_c_s": res["tau_c_s"], "tau_c_factor": res["tau_c_factor"], "ms_max": res["ms_max"],
             "tf_s": res["tf_s"], "dt_s": res["dt_s"], "all_ok": res["ok"], "forced": forced,
+            "robust": res.get("robust"),
             "points": [{"at": p["at"], "file": p["model"]["file"], "model": p["model"]["type"],
                         "params": p["model"]["params"], "kp": p["kp"], "ki": p["ki"], "kd": p["kd"],
                         "ms": p["ms"], "ok": p["ok"]} for p in res["points"]]}
@@ -999,6 +1047,11 @@ def table(res: dict) -> str:
                          f"settles in {_fmt(sa['settling_s'], '.3f')} s")
         for n in p["notes"] + ([] if p["ok"] else [p["why"]]):
             lines.append(f"  {res['variable']} = {p['at']:g}: {n}")
+    rb = res.get("robust")
+    if rb:
+        lines.append(f"  robust breakpoints at {res['variable']} = {', '.join(f'{x:g}' for x in rb['at'])} "
+                     f"{res['unit']}: the gains of {res['variable']} = {rb['from']:g} (worst Ms over every model "
+                     f"{rb['worst_ms']:.3f})")
     lines.extend(f"  {n}" for n in res["notes"])
     return "\n".join(lines)
 
@@ -1032,6 +1085,10 @@ def add_subparser(sub):
                    help="command saturation for --step-n, m/s (default the lab rig's limits.vel_max_m_s)")
     p.add_argument("--u0-m-s", type=float, default=0.0, metavar="V",
                    help="steady command at the operating point for --step-n, m/s (about the ROP; default 0)")
+    p.add_argument("--robust-at", action="append", default=None, metavar="KEY=VALUE",
+                   help="add a breakpoint here holding the tuned gains that meet the requirement on every "
+                        "model (the smallest worst-case Ms): for rock or depths with no usable model, so the "
+                        "schedule does not carry the nearest point's gains into them; repeatable")
     p.add_argument("--at", action="append", default=None, metavar="KEY=VALUE",
                    help="operating point per model file, in order (depth=M or wob=N); overrides the files'")
     p.set_defaults(func=_do_tune)
@@ -1049,7 +1106,7 @@ def _do_tune(args) -> int:
         elif args.slew_m_s2 is not None or args.u_max_m_s is not None or args.u0_m_s:
             raise TuneError("--slew-m-s2, --u-max-m-s and --u0-m-s describe the --step-n prediction: give --step-n")
         res = run(args.models, args.rule, args.controller, args.tau_c, args.tau_c_factor, args.ms_max,
-                  args.tf_s, args.dt, args.at, args.ms_target, act)
+                  args.tf_s, args.dt, args.at, args.ms_target, act, args.robust_at)
         written = None
         if args.schedule_out and (res["ok"] or args.force) and not res["firmware_error"]:
             write_schedule(args.schedule_out, res, forced=not res["ok"])

@@ -326,6 +326,57 @@ def test_bad_actuator_options_are_exit_2(tmp_path, capsys, args, what):
     assert rc == 2 and what in se, se
 
 
+# ---------------------------------------------------------------- robust breakpoints
+
+def three_depths(tmp_path):
+    """Line stiffness K/tau falling with depth (as on the lab rig): 20, 14, 10 kN/m."""
+    return [write_model(tmp_path / f"m{i}.json", K=k * tau, tau=tau, theta=0.06, at={"depth": d})
+            for i, (d, k, tau) in enumerate(((0.05, 2.0e4, 1.0), (0.15, 1.4e4, 1.4), (0.30, 1.0e4, 2.0)))]
+
+
+def test_robust_breakpoint_holds_the_gains_robust_on_every_model(tmp_path):
+    files = three_depths(tmp_path)
+    res = T.run(files, ms_target=1.6, robust_at=["depth=0.40"])
+    models = T.load_models(files)
+    worst = []
+    for p in res["points"]:
+        g = T.Gains(p["kc"], p["ti_s"], p["td_s"], p["form"], p["tau_c"], {}, [])
+        worst.append(max(T.check(m, g, DT, TF, 1.7)["ms"] for m in models))
+    i = int(np.argmin(worst))
+    rb = res["robust"]
+    assert rb["from"] == res["points"][i]["at"] and rb["worst_ms"] == pytest.approx(worst[i], rel=1e-9)
+    assert rb["worst_ms"] <= 1.7 and max(worst) > 1.7          # the choice matters: not every set is robust
+    sch = res["schedule"]
+    assert sch["x"] == [0.05, 0.15, 0.30, 0.40]
+    assert (sch["kp"][3], sch["ki"][3]) == (res["points"][i]["kp"], res["points"][i]["ki"])
+    assert sch["kp"][:3] == [p["kp"] for p in res["points"]]
+    out = T.write_schedule(tmp_path / "s.json", res)
+    assert schedule.read(tmp_path / "s.json")["x"] == out["x"] and len(out["x"]) == 4
+    assert json.loads((tmp_path / "s.json").read_text())["source"]["robust"]["from"] == rb["from"]
+
+
+def test_robust_breakpoint_between_points_is_sorted_in(tmp_path, capsys):
+    files = three_depths(tmp_path)
+    rc, so, se = tune_cli(capsys, *files, "--ms-target", "1.6", "--robust-at", "depth=0.2", "--json")
+    assert rc == 0, se
+    doc = json.loads(so)
+    assert doc["schedule"]["x"] == [0.05, 0.15, 0.2, 0.30]
+    rc, so, se = tune_cli(capsys, *files, "--ms-target", "1.6", "--robust-at", "depth=0.2")
+    assert "robust breakpoints at depth = 0.2 m" in so
+
+
+@pytest.mark.parametrize("args, what", [
+    (["--ms-target", "1.6", "--robust-at", "wob=100"], "the schedule is on depth, not wob"),
+    (["--ms-target", "1.6", "--robust-at", "depth=0.15"], "already a breakpoint at depth = 0.15"),
+    (["--ms-target", "1.6", "--robust-at", "depth=-1"], "must be >= 0"),
+    (["--ms-target", "1.6", "--robust-at", "depth"], "--robust-at 'depth': expected depth=METRES"),
+    (["--tau-c", "0.003", "--robust-at", "depth=0.4", "--force"], "no tuned gain set meets Ms <= 1.7 on every model"),
+])
+def test_bad_robust_breakpoints_are_exit_2(tmp_path, capsys, args, what):
+    rc, so, se = tune_cli(capsys, *three_depths(tmp_path), *args)
+    assert rc == 2 and what in se, se
+
+
 # ---------------------------------------------------------------- CLI, requirement and schedule
 
 def test_aggressive_tau_c_fails_ms_and_writes_nothing_unless_forced(tmp_path, capsys):
