@@ -4,7 +4,8 @@
    default column (open-loop PRBS on the drawworks command, at the layer's depth);
 2. ``rigloop sysid`` per run: an FOPDT from the drawworks command to the WOB the
    controller measures, tagged with its operating point (depth in the column);
-3. ``rigloop tune`` (SIMC) over all models -> ``wob_schedule.json`` for the firmware;
+3. ``rigloop tune`` (SIMC) over all models -> ``wob_schedule.json`` for the firmware,
+   with ``--robust-at`` the top of each layer that has no usable model;
 4. HIL runs of the default column: the scheduled controller against every single
    fixed gain the models suggest (and the hand-tuned default), compared on WOB IAE;
 5. per identified layer, four set-point decreases (150 -> 140 N) on the HIL with the
@@ -229,8 +230,17 @@ def main(argv=None) -> int:
     models = identify(out)
     print("3. tune (SIMC) -> wob_schedule.json", file=sys.stderr)
     sched = out / "wob_schedule.json"
+    # layers with no usable model get a breakpoint at their top holding the gains that
+    # are robust on every model, so the schedule does not carry the last point's
+    # gains into rock nobody identified (the depth below the tag = depth in the column)
+    tops = scenario.load("default").rock.tops
+    names = [Path(m).stem.removeprefix("model_") for m in models]
+    robust = [f"depth={tops[i]:.4f}" for i, layer in enumerate(LAYERS) if layer not in names]
     rc, tune = _cli_json(["tune", *map(str, models), "--rule", "simc", "--ms-target", str(MS_TARGET),
-                          "--schedule-out", str(sched), "--json"])
+                          *[a for r in robust for a in ("--robust-at", r)], "--schedule-out", str(sched), "--json"])
+    if tune.get("robust"):
+        print(f"  robust breakpoints at {tune['robust']['at']} m (layers without a model): the gains of "
+              f"depth {tune['robust']['from']} m, worst Ms {tune['robust']['worst_ms']:.3f}", file=sys.stderr)
     if not sched.exists():
         print(f"tune wrote no schedule (exit {rc}): {json.dumps(tune)[:400]}", file=sys.stderr)
         return 1
