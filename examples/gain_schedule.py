@@ -16,7 +16,7 @@
 
 usage::
 
-    python examples/gain_schedule.py OUT_DIR [--json]
+    python examples/gain_schedule.py OUT_DIR [--seeds N] [--json]
 
 Prints a report (and OUT_DIR/report.json): models, gains, IAE of each controller,
 the improvement of the schedule over the best fixed gain, predicted vs measured
@@ -87,10 +87,31 @@ def identify(out: Path) -> list[Path]:
     return models
 
 
-def run_column(sched_file: Path | None, out: Path, name: str) -> dict:
+def run_column(sched_file: Path | None, out: Path, name: str, seed: int | None = None) -> dict:
     sc = scenario.load("default")
     sc.schedule_file = str(sched_file) if sched_file else None
+    if seed is not None:
+        sc.seed = seed
     return runner.run(sc, runner.Options(out=out / name, progress=False))
+
+
+def seed_runs(name: str, seeds: int) -> list[tuple[str, int]]:
+    """(run directory, seed) of each run of :func:`run_seeds`: the scenario's seed,
+    then +1, +2, ...; the first run's directory is ``name`` itself."""
+    base = scenario.load("default").seed
+    return [(name if i == 0 else f"{name}_seed{base + i}", base + i) for i in range(seeds)]
+
+
+def run_seeds(sched_file: Path | None, out: Path, name: str, seeds: int) -> dict:
+    """The default column ``seeds`` times (the scenario's seed, then +1, +2, ...:
+    sensor noise and rock texture change) with one gain set; the table row: mean
+    WOB IAE, every run's, and whether all reached the target without faults."""
+    runs = [run_column(sched_file, out, d, seed) for d, seed in seed_runs(name, seeds)]
+    iae = [r["wob_iae"] for r in runs]
+    return {"wob_iae": round(sum(iae) / len(iae), 2), "wob_iae_runs": iae,
+            "reached_target": all(r["reached_target"] for r in runs),
+            "faults": [f for r in runs for f in r["faults"]], "twist_off": any(r["twist_off"] for r in runs),
+            "time_s": runs[0]["sim_time_s"]}
 
 
 def fixed_schedule(point: dict, path: Path, tf_s: float = 0.05) -> Path:
@@ -193,6 +214,15 @@ def iae_parts(run: Path) -> dict:
             "common_n_s": round(float(ramp) + bias, 1)}
 
 
+def mean_parts(out: Path, name: str, seeds: int) -> dict:
+    """:func:`iae_parts` averaged over the runs of :func:`run_seeds`."""
+    ps = [iae_parts(out / d) for d, _ in seed_runs(name, seeds)]
+    avg = {k: round(sum(q[k] for q in ps) / len(ps), 1) for k in ("ramp_n_s", "measurement_bias_n_s", "common_n_s")}
+    layers = ps[0]["per_layer_n_s"]
+    avg["per_layer_n_s"] = {n: round(sum(q["per_layer_n_s"].get(n, 0.0) for q in ps) / len(ps), 1) for n in layers}
+    return avg
+
+
 RAMP_N_S = fwconfig.lab_rig()["sequence"]["wob_ramp_n_s"]    # the default scenario keeps the rig's ramp
 
 
@@ -223,7 +253,12 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("out", type=Path)
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--seeds", type=int, default=1, metavar="N",
+                    help="run the default column N times per gain set (noise and texture seeds) and compare "
+                         "mean IAE (default 1; about 15 s per run)")
     a = ap.parse_args(argv)
+    if a.seeds < 1:
+        ap.error("--seeds must be >= 1")
     out = a.out
     out.mkdir(parents=True, exist_ok=True)
     print("1-2. identification runs and sysid per layer", file=sys.stderr)
@@ -244,15 +279,12 @@ def main(argv=None) -> int:
     if not sched.exists():
         print(f"tune wrote no schedule (exit {rc}): {json.dumps(tune)[:400]}", file=sys.stderr)
         return 1
-    print("4. HIL runs of the default column", file=sys.stderr)
-    results = {"scheduled": run_column(sched, out, "scheduled")}
-    results["default_gains"] = run_column(None, out, "default_gains")
+    print(f"4. HIL runs of the default column ({a.seeds} seed{'s' if a.seeds > 1 else ''} each)", file=sys.stderr)
+    files = {"scheduled": sched, "default_gains": None}
     for p in tune["points"]:
-        f = fixed_schedule(p, out / f"fixed_{p['at']:.3f}.json")
-        results[f"fixed_from_{p['at']:.3f}m"] = run_column(f, out, f"fixed_{p['at']:.3f}")
+        files[f"fixed_from_{p['at']:.3f}m"] = fixed_schedule(p, out / f"fixed_{p['at']:.3f}.json")
         RUN_DIRS[f"fixed_from_{p['at']:.3f}m"] = f"fixed_{p['at']:.3f}"
-    table = {k: {"wob_iae": v["wob_iae"], "reached_target": v["reached_target"], "faults": v["faults"],
-                 "twist_off": v["twist_off"], "time_s": v["sim_time_s"]} for k, v in results.items()}
+    table = {k: run_seeds(f, out, RUN_DIRS[k], a.seeds) for k, f in files.items()}
     # a fixed gain competes only if it meets the same requirement (Ms <= 1.7) on every model
     from rigloop import tune as T
     mods = T.load_models(models)
@@ -266,7 +298,9 @@ def main(argv=None) -> int:
     sched_iae = table["scheduled"]["wob_iae"]
     gain = 100.0 * (1 - sched_iae / fixed[best]["wob_iae"])
     for k, v in table.items():
-        print(f"  {k:24s} WOB IAE {v['wob_iae']:9.1f} N*s, reached {v['reached_target']}, faults "
+        spread = (f" ({min(v['wob_iae_runs']):.1f}..{max(v['wob_iae_runs']):.1f})" if len(v["wob_iae_runs"]) > 1
+                  else "")
+        print(f"  {k:24s} WOB IAE {v['wob_iae']:9.1f} N*s{spread}, reached {v['reached_target']}, faults "
               f"{[f['code'] for f in v['faults']]}" + (f", worst Ms over the models {v['worst_ms']}"
                                                       if "worst_ms" in v else ""), file=sys.stderr)
     print(f"  schedule vs best fixed ({best}): {gain:.1f} % lower IAE", file=sys.stderr)
@@ -281,7 +315,7 @@ def main(argv=None) -> int:
               f"% on the reported WOB, {meas['measured_overshoot_true_pct']:.1f} % on the true WOB: "
               f"{meas['agreement_pct']} % apart", file=sys.stderr)
     print("6. where the IAE comes from", file=sys.stderr)
-    parts = {k: iae_parts(out / k) for k in ("scheduled", RUN_DIRS[best])}
+    parts = {k: mean_parts(out, k, a.seeds) for k in ("scheduled", RUN_DIRS[best])}   # averaged over the seeds
     floor = parts[RUN_DIRS[best]]["common_n_s"]
     for k, v in parts.items():
         print(f"  {k:24s} " + ", ".join(f"{n} {x:.1f}" for n, x in v["per_layer_n_s"].items())
