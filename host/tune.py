@@ -630,8 +630,9 @@ def step_actuated(loop: Loop, n: int, act: Actuator) -> tuple[np.ndarray, int]:
     the integrator then does not integrate further into that side (conditional
     integration).  The plant runs in deviations from the operating point; the
     limits act on the absolute command u0 + u.  Not modelled: the min-select with
-    the ROP and torque loops (a set-point *decrease* is never overridden by them,
-    since they only ever lower the command), the set-point ramp, fixed point."""
+    the ROP and torque loops (they only ever lower the command, so a set-point
+    *decrease* is not cut on its way down; on the way back up to the ROP it can be),
+    the derivative clamp, the set-point ramp, fixed point."""
     A, b, c, nx = _plant_lists(loop)
     kp, kip, kdd, a = loop.pid
     x = [0.0] * nx
@@ -650,15 +651,15 @@ def step_actuated(loop: Loop, n: int, act: Actuator) -> tuple[np.ndarray, int]:
         y_prev = yk
         if not ((sat_hi and e > 0) or (sat_lo and e < 0)):
             i_abs = min(max(i_abs + kip * e, -act.u_max), act.u_max)
-        u = kp * e + i_abs + dterm
-        sat_hi, sat_lo = u >= act.u_max, u <= -act.u_max
-        u = min(max(u, -act.u_max), act.u_max)
+        u_want = kp * e + i_abs + dterm
+        sat_hi, sat_lo = u_want >= act.u_max, u_want <= -act.u_max
+        u = min(max(u_want, -act.u_max), act.u_max)
         applied = min(max(u, prev - act.slew_step), prev + act.slew_step)
         if applied < u:
             sat_hi = True
         elif applied > u:
             sat_lo = True
-        limited += applied != u
+        limited += applied != u_want          # slew-limited or saturated
         prev = applied
         buf.append(applied - act.u0)
         u_dev = buf.pop(0)
@@ -896,7 +897,7 @@ def run(paths: list[Path], rule: str = "simc", controller: str = "pi", tau_c: fl
     if act is not None:
         for name, v in (("--step-n", act.step), ("--slew-m-s2", act.slew_step), ("--u-max-m-s", act.u_max)):
             if not (math.isfinite(v) and v != 0 and (v > 0 or name == "--step-n")):
-                raise TuneError(f"{name} {v:g} must be {'non-zero' if name == '--step-n' else '> 0'}")
+                raise TuneError(f"{name} {v:g} must be {'finite and non-zero' if name == '--step-n' else '> 0'}")
         if not (math.isfinite(act.u0) and abs(act.u0) < act.u_max):
             raise TuneError(f"--u0-m-s {act.u0:g} must be inside +-u_max ({act.u_max:g} m/s)")
     models = load_models(paths, ats, dt)
@@ -925,8 +926,11 @@ def run(paths: list[Path], rule: str = "simc", controller: str = "pi", tau_c: fl
             raise TuneError(f"--robust-at {text}: the operating point must be >= 0")
         if key != variable:
             raise TuneError(f"--robust-at {text}: the schedule is on {variable}, not {key}")
-        if any(abs(val - q) < 1e-9 for q in [p["at"] for p in points] + r_at):
-            raise TuneError(f"--robust-at {text}: there is already a breakpoint at {variable} = {val:g}")
+        unit = 1e-4 if variable == "depth" else 0.1          # the firmware's breakpoint LSB
+        near = [q for q in [p["at"] for p in points] + r_at if abs(round(val / unit) - round(q / unit)) < 2]
+        if near:
+            raise TuneError(f"--robust-at {text}: there is already a breakpoint at {variable} = {near[0]:g}; "
+                            f"the firmware needs breakpoints at least {2 * unit:g} {VARIABLES[variable]} apart")
         r_at.append(val)
     if r_at:
         robust = robust_gains(points, models, dt, tf_s, ms_max)
@@ -1042,9 +1046,11 @@ def table(res: dict) -> str:
         sa = p.get("step_actuated")
         if sa:
             lines.append(f"  {res['variable']} = {p['at']:g}: a {sa['step_n']:g} N set-point step through the "
-                         f"slew limit ({sa['slew_m_s_per_step'] * 1e3:g} mm/s per period, limited "
+                         f"slew limit and saturation ({sa['slew_m_s_per_step'] * 1e3:g} mm/s per period, "
+                         f"+-{sa['u_max_m_s'] * 1e3:g} mm/s; limited "
                          f"{sa['limited_periods']} periods): overshoot {_fmt(sa['overshoot_pct'], '.1f')} %, "
-                         f"settles in {_fmt(sa['settling_s'], '.3f')} s")
+                         + (f"settles in {sa['settling_s']:.3f} s" if sa["settling_s"] is not None
+                            else "not settled within the simulated time"))
         for n in p["notes"] + ([] if p["ok"] else [p["why"]]):
             lines.append(f"  {res['variable']} = {p['at']:g}: {n}")
     rb = res.get("robust")
@@ -1097,13 +1103,18 @@ def add_subparser(sub):
 def _do_tune(args) -> int:
     try:
         act = None
+        for name, v in (("--slew-m-s2", args.slew_m_s2), ("--u-max-m-s", args.u_max_m_s)):
+            if v is not None and not (math.isfinite(v) and v > 0):
+                raise TuneError(f"{name} {v:g} must be > 0")
         if args.step_n is not None:
             act = actuator_from_rig(args.step_n, args.dt, args.u0_m_s)
             if args.slew_m_s2 is not None:
-                act = Actuator(act.step, args.slew_m_s2 * args.dt, act.u_max, act.u0)
+                # whole um/s per period, as the firmware config holds it (fwconfig.to_firmware)
+                act = Actuator(act.step, max(1, int(round(args.slew_m_s2 * 1e6 * args.dt))) * 1e-6,
+                               act.u_max, act.u0)
             if args.u_max_m_s is not None:
                 act = Actuator(act.step, act.slew_step, args.u_max_m_s, act.u0)
-        elif args.slew_m_s2 is not None or args.u_max_m_s is not None or args.u0_m_s:
+        elif args.slew_m_s2 is not None or args.u_max_m_s is not None or args.u0_m_s != 0.0:
             raise TuneError("--slew-m-s2, --u-max-m-s and --u0-m-s describe the --step-n prediction: give --step-n")
         res = run(args.models, args.rule, args.controller, args.tau_c, args.tau_c_factor, args.ms_max,
                   args.tf_s, args.dt, args.at, args.ms_target, act, args.robust_at)

@@ -235,7 +235,7 @@ def test_firmware_pid_with_the_schedule_integers_follows_the_prediction(tmp_path
 # ---------------------------------------------------------------- the step through the actuator limits
 
 def soft_cement_like():
-    """The soft-cement point of examples/gain_schedule.py: lag-dominant, K/tau = 18 kN/m."""
+    """A soft-cement FOPDT from the HIL (the free-delay fit): lag-dominant, K/tau = 18 kN/m."""
     return T.Model("m.json", "fopdt", 4.745e4, 2.641, 0.0, 0.021, DT, "depth", 0.043)
 
 
@@ -312,13 +312,17 @@ def test_slew_limit_lowers_the_overshoot_and_is_reported(tmp_path, capsys):
     assert f"overshoot {p['overshoot_pct']:.1f} %" in so          # unlimited slew: the linear figure
     rc, so, se = tune_cli(capsys, f, "--tau-c", "0.08", "--json")
     assert rc == 0 and json.loads(so)["points"][0]["step_actuated"] is None
+    # saturation counts as limited too: a 200 N step's P kick is 0.11 m/s, past the 0.02 m/s
+    rc, so, se = tune_cli(capsys, f, "--tau-c", "0.08", "--step-n", "200", "--slew-m-s2", "1000", "--json")
+    assert rc == 0 and json.loads(so)["points"][0]["step_actuated"]["limited_periods"] > 0
 
 
 @pytest.mark.parametrize("args, what", [
     (["--slew-m-s2", "0.05"], "give --step-n"),
     (["--u0-m-s", "0.003"], "give --step-n"),
-    (["--step-n", "0"], "--step-n 0 must be non-zero"),
-    (["--step-n", "10", "--slew-m-s2", "-1"], "--slew-m-s2"),
+    (["--step-n", "0"], "--step-n 0 must be finite and non-zero"),
+    (["--step-n", "10", "--slew-m-s2", "-1"], "--slew-m-s2 -1 must be > 0"),
+    (["--step-n", "nan"], "must be finite and non-zero"),
     (["--step-n", "10", "--u0-m-s", "0.5"], "--u0-m-s 0.5 must be inside"),
 ])
 def test_bad_actuator_options_are_exit_2(tmp_path, capsys, args, what):
@@ -368,6 +372,7 @@ def test_robust_breakpoint_between_points_is_sorted_in(tmp_path, capsys):
 @pytest.mark.parametrize("args, what", [
     (["--ms-target", "1.6", "--robust-at", "wob=100"], "the schedule is on depth, not wob"),
     (["--ms-target", "1.6", "--robust-at", "depth=0.15"], "already a breakpoint at depth = 0.15"),
+    (["--ms-target", "1.6", "--robust-at", "depth=0.15008"], "at least 0.0002 m apart"),
     (["--ms-target", "1.6", "--robust-at", "depth=-1"], "must be >= 0"),
     (["--ms-target", "1.6", "--robust-at", "depth"], "--robust-at 'depth': expected depth=METRES"),
     (["--tau-c", "0.003", "--robust-at", "depth=0.4", "--force"], "no tuned gain set meets Ms <= 1.7 on every model"),
