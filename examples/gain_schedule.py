@@ -9,10 +9,11 @@
 4. HIL runs of the default column: the scheduled controller against every single
    fixed gain the models suggest (and the hand-tuned default), compared on WOB IAE;
 5. per identified layer, four set-point decreases (150 -> 140 N) on the HIL with the
-   scheduled gains, averaged: the measured overshoot against the one ``rigloop tune
+   layer's scheduled gains held, averaged: the measured overshoot against the one ``rigloop tune
    --step-n -10`` predicts on that layer's model through the firmware's slew limit;
-6. where the column's IAE comes from: per layer, and the parts no WOB gain changes
-   (the sequencer's set-point ramp after the tag, the measurement bias).
+6. where the column's IAE comes from: per layer, and what a loop that tracked its
+   reference perfectly would still have (the sequencer's set-point ramp after the
+   tag, the measurement bias).
 
 usage::
 
@@ -20,7 +21,8 @@ usage::
 
 Prints a report (and OUT_DIR/report.json): models, gains, IAE of each controller,
 the improvement of the schedule over the best fixed gain, predicted vs measured
-overshoot.  Everything runs lockstep with the CPython firmware; about 2-3 minutes.
+overshoot.  Everything runs lockstep with the CPython firmware; about 3.5 minutes
+(10 with --seeds 5).
 """
 from __future__ import annotations
 
@@ -187,37 +189,60 @@ RUN_DIRS = {"scheduled": "scheduled", "default_gains": "default_gains"}   # tabl
 
 def iae_parts(run: Path) -> dict:
     """The WOB IAE of a default-column run (hil/report.py's definition: |set point -
-    true WOB| over the DRILL step) per layer, and the two parts of it that no WOB
-    gain changes: the sequencer's set-point ramp after the tag (the loop follows a
-    reference rising at sequence.wob_ramp_n_s, while the IAE is taken against the
-    final set point: (sp - w0)**2 / (2 * rate)), and the measurement bias (the loop
-    zeroes the error of the WOB it measures, so a mean offset between the measured
-    and the true WOB stays in the IAE: |mean(reported - true)| per layer times the
-    layer's time; "reported" is the rig's 10 Hz status WOB)."""
+    true WOB| over the DRILL step) per layer, and an estimate of what a loop that
+    tracked its reference perfectly would still have (``ideal_n_s``), in two parts:
+
+    - ``ramp_n_s``: the sequencer's set-point ramp after the tag.  The loop follows a
+      reference rising at sequence.wob_ramp_n_s from the measured WOB w0 while the
+      IAE is taken against the final set point; the true WOB leads the measured one
+      by rate * L, L the estimate filter's lag (filters.hook_tau_s), so
+      (sp - w0 - rate * L)**2 / (2 * rate);
+    - ``measurement_bias_n_s``: the loop zeroes the error of the WOB it measures, so a
+      steady offset between the measured and the true WOB stays in the IAE: per layer
+      the mean of (reported - true) over settled samples (WOB loop driving, 5 s after
+      the tag, |error| < 2 N; "reported" is the rig's 10 Hz status WOB, a subsample of
+      the firmware's estimate), times the time the WOB loop drove there after the ramp.
+
+    An estimate, not a bound: a loop that leaves its reference (overshoots the ramp)
+    or hands the command to another loop is not covered.  ``bias_signed_n`` holds the
+    per-layer means with their sign."""
     import numpy as np
     rows = _rows(run / "timeseries.csv")
     a = {k: np.array([float(r[k]) for r in rows]) for k in ("t_s", "wob_n", "wob_meas_n", "wob_sp_n", "layer",
-                                                              "seq", "state")}
+                                                              "seq", "state", "selected")}
     dt = a["t_s"][1] - a["t_s"][0]
     drill = (a["seq"] == 5) & (a["state"] == 2)       # SEQ_DRILL in STATE_DRILLING, as hil/report.py
     e = a["wob_sp_n"] - a["wob_n"]
-    per = {}
+    i0 = int(np.flatnonzero(drill)[0])
+    t0 = a["t_s"][i0]
+    rise = a["wob_sp_n"][i0] - a["wob_meas_n"][i0]      # the ramp starts from the measured WOB
+    t_ramp = t0 + max(0.0, rise) / RAMP_N_S
+    per, signed = {}, {}
     bias = 0.0
     for L in sorted(set(a["layer"][drill].astype(int))):
         m = drill & (a["layer"] == L)
-        per[LAYERS[L] if 0 <= L < len(LAYERS) else "above_rock"] = round(float(np.abs(e[m]).sum() * dt), 1)
-        if L >= 0:
-            bias += abs(float((a["wob_meas_n"] - a["wob_n"])[m].mean())) * float(m.sum() * dt)
-    i0 = int(np.flatnonzero(drill)[0])
-    ramp = (a["wob_sp_n"][i0] - a["wob_n"][i0]) ** 2 / (2 * RAMP_N_S)
+        name = LAYERS[L] if 0 <= L < len(LAYERS) else "above_rock"
+        per[name] = round(float(np.abs(e[m]).sum() * dt), 1)
+        wob_loop = m & (a["selected"] == 1) & (a["t_s"] >= t_ramp)    # the ramp's own time is in ramp_n_s
+        settled = wob_loop & (a["t_s"] > t0 + SETTLED_AFTER_S) & (np.abs(e) < 2.0)
+        if L >= 0 and settled.sum() * dt > 2.0:
+            off = float((a["wob_meas_n"] - a["wob_n"])[settled].mean())
+            signed[name] = round(off, 3)
+            bias += abs(off) * float(wob_loop.sum() * dt)
+    lead = RAMP_N_S * HOOK_LAG_S                         # N: the true WOB ahead of the measured one
+    ramp = max(0.0, rise - lead) ** 2 / (2 * RAMP_N_S)
     return {"per_layer_n_s": per, "ramp_n_s": round(float(ramp), 1), "measurement_bias_n_s": round(bias, 1),
-            "common_n_s": round(float(ramp) + bias, 1)}
+            "bias_signed_n": signed, "ideal_n_s": round(float(ramp) + bias, 1)}
+
+
+SETTLED_AFTER_S = 5.0    # after the tag: the ramp (1.4 s) and the first approach are over
+HOOK_LAG_S = fwconfig.lab_rig()["filters"]["hook_tau_s"]      # the WOB estimate's filter
 
 
 def mean_parts(out: Path, name: str, seeds: int) -> dict:
     """:func:`iae_parts` averaged over the runs of :func:`run_seeds`."""
     ps = [iae_parts(out / d) for d, _ in seed_runs(name, seeds)]
-    avg = {k: round(sum(q[k] for q in ps) / len(ps), 1) for k in ("ramp_n_s", "measurement_bias_n_s", "common_n_s")}
+    avg = {k: round(sum(q[k] for q in ps) / len(ps), 1) for k in ("ramp_n_s", "measurement_bias_n_s", "ideal_n_s")}
     layers = ps[0]["per_layer_n_s"]
     avg["per_layer_n_s"] = {n: round(sum(q["per_layer_n_s"].get(n, 0.0) for q in ps) / len(ps), 1) for n in layers}
     return avg
@@ -239,6 +264,8 @@ def compare_step(mfile: Path, p: dict, layer: str, out: Path) -> dict:
     # tune again on the one model (same rule, same Ms target) through the actuator
     rc1, one = _cli_json(["tune", str(mfile), "--rule", "simc", "--ms-target", str(MS_TARGET),
                           "--step-n", str(STEP_N), "--u0-m-s", f"{meas['u0_m_s']:.6f}", "--json"])
+    if rc1 != 0:
+        raise SystemExit(f"rigloop tune on {mfile} failed (exit {rc1}): {json.dumps(one)[:300]}")
     q = one["points"][0]
     pred = q["step_actuated"]["overshoot_pct"]
     got = meas["measured_overshoot_reported_pct"]
@@ -306,8 +333,9 @@ def main(argv=None) -> int:
     print(f"  schedule vs best fixed ({best}): {gain:.1f} % lower IAE", file=sys.stderr)
     print("5. set-point steps on the HIL vs tune's prediction, per identified layer", file=sys.stderr)
     steps = []
-    for mfile, p in zip(models, sorted(tune["points"], key=lambda p: p["at"])):
-        layer = Path(mfile).stem.removeprefix("model_")
+    for p in tune["points"]:
+        mfile = Path(p["model"]["file"])
+        layer = mfile.stem.removeprefix("model_")
         meas = compare_step(mfile, p, layer, out)
         steps.append(meas)
         print(f"  {layer:16s} {STEP_N:g} N step: predicted {meas['predicted_overshoot_pct']:.1f} % (linear model "
@@ -316,18 +344,18 @@ def main(argv=None) -> int:
               f"{meas['agreement_pct']} % apart", file=sys.stderr)
     print("6. where the IAE comes from", file=sys.stderr)
     parts = {k: mean_parts(out, k, a.seeds) for k in ("scheduled", RUN_DIRS[best])}   # averaged over the seeds
-    floor = parts[RUN_DIRS[best]]["common_n_s"]
+    ideal = parts[RUN_DIRS[best]]["ideal_n_s"]
     for k, v in parts.items():
         print(f"  {k:24s} " + ", ".join(f"{n} {x:.1f}" for n, x in v["per_layer_n_s"].items())
               + f"; set-point ramp {v['ramp_n_s']:.1f}, measurement bias {v['measurement_bias_n_s']:.1f} N*s",
               file=sys.stderr)
-    best_possible = 100.0 * (1 - floor / fixed[best]["wob_iae"])
-    print(f"  no WOB gain changes the ramp and the bias ({floor:.1f} N*s): a controller with no other error "
-          f"would be {best_possible:.1f} % better than {best}", file=sys.stderr)
+    ideal_gain = 100.0 * (1 - ideal / fixed[best]["wob_iae"])
+    print(f"  a loop that tracked its reference perfectly would still have the ramp and the bias ({ideal:.1f} "
+          f"N*s): {ideal_gain:.1f} % less IAE than {best}", file=sys.stderr)
     rep = {"models": [str(m) for m in models], "tune": tune, "runs": table, "best_fixed": best,
            "scheduled_wob_iae": sched_iae, "best_fixed_wob_iae": fixed[best]["wob_iae"],
            "iae_improvement_pct": round(gain, 1), "iae_parts": parts,
-           "iae_improvement_bound_pct": round(best_possible, 1), "steps": steps}
+           "iae_ideal_improvement_pct": round(ideal_gain, 1), "steps": steps}
     (out / "report.json").write_text(json.dumps(rep, indent=1) + "\n")
     if a.json:
         print(json.dumps(rep, indent=1))

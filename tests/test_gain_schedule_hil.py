@@ -52,24 +52,46 @@ def _write_run(path: Path, rows: list[dict]) -> None:
         w.writerows(rows)
 
 
-def test_iae_parts_of_a_constructed_run(ex, tmp_path):
-    """10 s in layer 0 and 10 s in layer 1 at a 150 N set point.  The true WOB rises
-    from 10 N on the rig's ramp, then sits 0.3 N above the set point; the measured
-    WOB reads 0.2 N under the true one in layer 0 and 0.1 N in layer 1."""
-    dt, rate = 0.01, ex.RAMP_N_S
+def test_iae_parts_match_an_ideal_loop_with_a_lagging_measurement(ex, tmp_path):
+    """A loop that tracks its reference perfectly, constructed: the measured WOB
+    follows the set-point ramp from 10 N at the rig's rate and then holds 150 N
+    exactly.  The true WOB leads it by the estimate filter's lag during the ramp
+    (true = measured + L * d(measured)/dt) and sits 0.2 N above it in layer 0 and
+    0.1 N below it in layer 1 (the measurement bias).  iae_parts' ideal estimate
+    must be this loop's actual IAE, and must not exceed it: it is meant as what a
+    perfect tracker still has, and an over-count would overstate the floor."""
+    dt, rate, lag = 0.01, ex.RAMP_N_S, ex.HOOK_LAG_S
     rows = []
     for k in range(2000):
         t = k * dt
         layer = 0 if t < 10 else 1
-        true = min(10.0 + rate * t, 150.3)
-        rows.append({"t_s": f"{t:.2f}", "wob_n": true, "wob_meas_n": true - (0.2 if layer == 0 else 0.1),
-                     "wob_sp_n": 150.0, "layer": layer, "seq": 5, "state": 2})
+        ramping = 10.0 + rate * t < 150.0
+        meas = 10.0 + rate * t if ramping else 150.0
+        true = meas + (rate * lag if ramping else 0.0) + (0.2 if layer == 0 else -0.1)
+        rows.append({"t_s": f"{t:.2f}", "wob_n": true, "wob_meas_n": meas, "wob_sp_n": 150.0, "layer": layer,
+                     "seq": 5, "state": 2, "selected": 1})
     rows.append(dict(rows[-1], seq=6))                  # pulled off: not DRILL, not counted
     _write_run(tmp_path / "run", rows)
     parts = ex.iae_parts(tmp_path / "run")
-    assert parts["ramp_n_s"] == pytest.approx(140.0 ** 2 / (2 * rate), abs=0.1)
-    assert parts["measurement_bias_n_s"] == pytest.approx(0.2 * 10 + 0.1 * 10, abs=0.05)
-    assert parts["common_n_s"] == pytest.approx(parts["ramp_n_s"] + parts["measurement_bias_n_s"], abs=0.1)
-    e = [abs(r["wob_sp_n"] - r["wob_n"]) * dt for r in rows[:-1]]
-    assert parts["per_layer_n_s"]["soft_cement"] == pytest.approx(sum(e[:1000]), abs=0.1)
-    assert parts["per_layer_n_s"]["sandstone"] == pytest.approx(0.3 * 10, abs=0.1)
+    actual = sum(abs(r["wob_sp_n"] - r["wob_n"]) * dt for r in rows[:-1])
+    assert parts["ideal_n_s"] == pytest.approx(actual, abs=1.0)
+    assert parts["ideal_n_s"] <= actual + 0.2
+    assert parts["bias_signed_n"] == {"soft_cement": pytest.approx(-0.2), "sandstone": pytest.approx(0.1)}
+    assert parts["measurement_bias_n_s"] == pytest.approx(0.2 * (10 - 1.4) + 0.1 * 10, abs=0.05)
+    assert parts["ramp_n_s"] == pytest.approx((140.0 - rate * lag) ** 2 / (2 * rate), abs=0.2)
+    assert parts["per_layer_n_s"]["sandstone"] == pytest.approx(0.1 * 10, abs=0.05)
+
+
+def test_iae_parts_leave_out_time_another_loop_drove(ex, tmp_path):
+    """The bias counts only while the WOB loop drives: the same run with layer 1
+    torque-limited (selected = 3) has no bias there."""
+    rows = []
+    for k in range(2000):
+        t = k * 0.01
+        layer = 0 if t < 10 else 1
+        rows.append({"t_s": f"{t:.2f}", "wob_n": 150.3, "wob_meas_n": 150.0, "wob_sp_n": 150.0, "layer": layer,
+                     "seq": 5, "state": 2, "selected": 1 if layer == 0 else 3})
+    _write_run(tmp_path / "run", rows)
+    parts = ex.iae_parts(tmp_path / "run")
+    assert parts["bias_signed_n"] == {"soft_cement": pytest.approx(-0.3)}
+    assert parts["measurement_bias_n_s"] == pytest.approx(0.3 * 10, abs=0.05)
