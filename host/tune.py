@@ -612,13 +612,20 @@ class Actuator:
     u0: float = 0.0
 
 
-def actuator_from_rig(step_n: float, dt: float, u0: float = 0.0, rig: str = "lab") -> Actuator:
-    """The firmware's own limits for ``rig`` (rigloop.fwconfig, rounded as the
-    firmware config is: the slew in whole um/s per period)."""
+def actuator_from_rig(step_n: float, dt: float, u0: float = 0.0, rig: str = "lab",
+                      accel_m_s2: float | None = None, u_max_m_s: float | None = None) -> Actuator:
+    """The firmware's own limits for ``rig`` (rigloop.fwconfig ``limits``), or the
+    ``accel_m_s2`` / ``u_max_m_s`` given instead; the slew rounded as the firmware
+    config holds it (fwconfig.to_firmware: whole um/s per period, at least 1).
+    Raises TuneError for an override that is not > 0."""
     from . import fwconfig
+    for name, v in (("--slew-m-s2", accel_m_s2), ("--u-max-m-s", u_max_m_s)):
+        if v is not None and not (math.isfinite(v) and v > 0):
+            raise TuneError(f"{name} {v:g} must be > 0")
     lim = fwconfig.RIGS[rig]()["limits"]
-    slew_umps = max(1, int(round(lim["accel_max_m_s2"] * 1e6 * dt)))
-    return Actuator(step_n, slew_umps * 1e-6, lim["vel_max_m_s"], u0)
+    accel = lim["accel_max_m_s2"] if accel_m_s2 is None else accel_m_s2
+    slew_umps = max(1, int(round(accel * 1e6 * dt)))
+    return Actuator(step_n, slew_umps * 1e-6, lim["vel_max_m_s"] if u_max_m_s is None else u_max_m_s, u0)
 
 
 def step_actuated(loop: Loop, n: int, act: Actuator) -> tuple[np.ndarray, int]:
@@ -712,23 +719,41 @@ def _finite(x) -> float | None:
     return x if math.isfinite(x) else None
 
 
+def _sampled(m: Model, kp: float, ki: float, kd: float, tf_s: float, dt: float):
+    """The sampled loop of ``m`` with these gains, its margins (:func:`margins`), its
+    closed-loop poles, the largest pole radius and whether it is stable."""
+    loop = make_loop(m, kp, ki, kd, tf_s, dt)
+    mg = margins(loop.L, freq_grid(m, dt), nyquist=math.pi / dt)
+    poles = closed_loop_poles(loop)
+    rmax = float(np.max(np.abs(poles)))
+    return loop, mg, poles, rmax, rmax < 1.0 - 1e-9
+
+
+def worst_ms(kp: float, ki: float, kd: float, models: list[Model], dt: float, tf_s: float) -> float:
+    """The largest Ms of these parallel gains over ``models`` (inf where the closed
+    loop is unstable): what :func:`check` reports as ``ms``, without its step
+    simulations and Pade cross-check."""
+    worst = 0.0
+    for m in models:
+        _, mg, _, _, stable = _sampled(m, kp, ki, kd, tf_s, dt)
+        worst = max(worst, mg["ms"] if stable and mg["ms"] is not None else math.inf)
+    return worst
+
+
 def check(m: Model, g: Gains, dt: float, tf_s: float, ms_max: float, act: Actuator | None = None) -> dict:
     """Tune-and-check record of one operating point (the JSON ``points[]`` entry).
     With ``act``, also the set-point step through the firmware's actuator limits
     (``step_actuated``)."""
     kp, ki, kd = g.parallel()
-    loop = make_loop(m, kp, ki, kd, tf_s, dt)
-    mg = margins(loop.L, freq_grid(m, dt), nyquist=math.pi / dt)
-    poles = closed_loop_poles(loop)
-    rmax = float(np.max(np.abs(poles)))
-    stable = rmax < 1.0 - 1e-9
+    loop, mg, poles, rmax, stable = _sampled(m, kp, ki, kd, tf_s, dt)
     over, settle = (None, None)
     stepped = None
     if stable:
-        y = step_setpoint(loop, step_horizon(poles, dt, m))
+        n = step_horizon(poles, dt, m)
+        y = step_setpoint(loop, n)
         over, settle = step_metrics(y, dt)
         if act is not None:
-            ya, limited = step_actuated(loop, step_horizon(poles, dt, m), act)
+            ya, limited = step_actuated(loop, n, act)
             o_a, s_a = step_metrics(ya, dt)
             stepped = {"step_n": act.step, "slew_m_s_per_step": act.slew_step, "u_max_m_s": act.u_max,
                        "u0_m_s": act.u0, "overshoot_pct": o_a, "settling_s": s_a, "limited_periods": limited}
@@ -770,11 +795,7 @@ def robust_gains(points: list[dict], models: list[Model], dt: float, tf_s: float
     requirement on every model: then there are no gains to trust where no model is."""
     best = None
     for p in points:
-        g = Gains(p["kc"], p["ti_s"], p["td_s"], p["form"], p["tau_c"], {}, [])
-        worst = 0.0
-        for m in models:
-            r = check(m, g, dt, tf_s, ms_max)
-            worst = max(worst, r["ms"] if r["stable"] and r["ms"] is not None else math.inf)
+        worst = worst_ms(p["kp"], p["ki"], p["kd"], models, dt, tf_s)
         if best is None or worst < best["worst_ms"]:
             best = {"from": p["at"], "worst_ms": worst, **{k: p[k] for k in ("kp", "ki", "kd", "tf_s")}}
     if best["worst_ms"] > ms_max:
@@ -856,8 +877,7 @@ def tau_c_for_ms(m: Model, ms_target: float, rule: str, controller: str, dt: flo
     each point gets the fastest loop the requirement allows.  Raises TuneError when
     even the slowest candidate misses the target."""
     def ms_of(tc: float) -> float:
-        r = check(m, tune(m, rule, controller, tc, None, dt), dt, tf_s, ms_target)
-        return r["ms"] if r["stable"] and r["ms"] is not None else math.inf
+        return worst_ms(*tune(m, rule, controller, tc, None, dt).parallel(), [m], dt, tf_s)
     lo, hi = 0.5 * dt, 50.0 * (m.tau1 + m.tau2 + m.theta)
     if ms_of(hi) > ms_target:
         raise TuneError(f"{m.file}: no tau_c up to {hi:.3g} s reaches Ms <= {ms_target:g}")
@@ -872,6 +892,29 @@ def tau_c_for_ms(m: Model, ms_target: float, rule: str, controller: str, dt: flo
         if hi / lo < 1.002:
             break
     return hi
+
+
+def _robust_points(texts: list[str], variable: str, ats: list[float]) -> list[float]:
+    """The ``--robust-at`` breakpoints, checked against the models' operating points
+    ``ats``: on the schedule's variable, >= 0, at least two firmware LSBs (0.1 mm or
+    0.1 N) from every other breakpoint, and within the table's size."""
+    if len(ats) + len(texts) > MAX_POINTS:
+        raise TuneError(f"{len(ats)} operating points and {len(texts)} --robust-at: the firmware "
+                        f"schedule holds at most {MAX_POINTS} breakpoints")
+    unit = 1e-4 if variable == "depth" else 0.1          # the firmware's breakpoint LSB
+    out: list[float] = []
+    for text in texts:
+        key, val = parse_at(text, "--robust-at")
+        if val < 0:
+            raise TuneError(f"--robust-at {text}: the operating point must be >= 0")
+        if key != variable:
+            raise TuneError(f"--robust-at {text}: the schedule is on {variable}, not {key}")
+        near = [q for q in ats + out if abs(round(val / unit) - round(q / unit)) < 2]
+        if near:
+            raise TuneError(f"--robust-at {text}: there is already a breakpoint at {variable} = {near[0]:g}; "
+                            f"the firmware needs breakpoints at least {2 * unit:g} {VARIABLES[variable]} apart")
+        out.append(val)
+    return out
 
 
 def run(paths: list[Path], rule: str = "simc", controller: str = "pi", tau_c: float | None = None,
@@ -901,6 +944,8 @@ def run(paths: list[Path], rule: str = "simc", controller: str = "pi", tau_c: fl
         if not (math.isfinite(act.u0) and abs(act.u0) < act.u_max):
             raise TuneError(f"--u0-m-s {act.u0:g} must be inside +-u_max ({act.u_max:g} m/s)")
     models = load_models(paths, ats, dt)
+    variable = models[0].variable
+    r_at = _robust_points(robust_at or [], variable, [m.at for m in models])
     if ms_target is not None:
         if not 1.0 < ms_target <= ms_max:
             raise TuneError(f"--ms-target {ms_target:g} must be within 1..--ms-max ({ms_max:g})")
@@ -915,23 +960,7 @@ def run(paths: list[Path], rule: str = "simc", controller: str = "pi", tau_c: fl
     else:
         points = [check(m, tune(m, rule, controller, tau_c, tau_c_factor, dt), dt, tf_s, ms_max, act)
                   for m in models]
-    variable = models[0].variable
-    robust, r_at = None, []
-    if len(points) + len(robust_at or []) > MAX_POINTS:
-        raise TuneError(f"{len(points)} operating points and {len(robust_at)} --robust-at: the firmware "
-                        f"schedule holds at most {MAX_POINTS} breakpoints")
-    for text in robust_at or []:
-        key, val = parse_at(text, "--robust-at")
-        if val < 0:
-            raise TuneError(f"--robust-at {text}: the operating point must be >= 0")
-        if key != variable:
-            raise TuneError(f"--robust-at {text}: the schedule is on {variable}, not {key}")
-        unit = 1e-4 if variable == "depth" else 0.1          # the firmware's breakpoint LSB
-        near = [q for q in [p["at"] for p in points] + r_at if abs(round(val / unit) - round(q / unit)) < 2]
-        if near:
-            raise TuneError(f"--robust-at {text}: there is already a breakpoint at {variable} = {near[0]:g}; "
-                            f"the firmware needs breakpoints at least {2 * unit:g} {VARIABLES[variable]} apart")
-        r_at.append(val)
+    robust = None
     if r_at:
         robust = robust_gains(points, models, dt, tf_s, ms_max)
         robust["at"] = sorted(r_at)
@@ -1103,17 +1132,9 @@ def add_subparser(sub):
 def _do_tune(args) -> int:
     try:
         act = None
-        for name, v in (("--slew-m-s2", args.slew_m_s2), ("--u-max-m-s", args.u_max_m_s)):
-            if v is not None and not (math.isfinite(v) and v > 0):
-                raise TuneError(f"{name} {v:g} must be > 0")
         if args.step_n is not None:
-            act = actuator_from_rig(args.step_n, args.dt, args.u0_m_s)
-            if args.slew_m_s2 is not None:
-                # whole um/s per period, as the firmware config holds it (fwconfig.to_firmware)
-                act = Actuator(act.step, max(1, int(round(args.slew_m_s2 * 1e6 * args.dt))) * 1e-6,
-                               act.u_max, act.u0)
-            if args.u_max_m_s is not None:
-                act = Actuator(act.step, act.slew_step, args.u_max_m_s, act.u0)
+            act = actuator_from_rig(args.step_n, args.dt, args.u0_m_s, accel_m_s2=args.slew_m_s2,
+                                    u_max_m_s=args.u_max_m_s)
         elif args.slew_m_s2 is not None or args.u_max_m_s is not None or args.u0_m_s != 0.0:
             raise TuneError("--slew-m-s2, --u-max-m-s and --u0-m-s describe the --step-n prediction: give --step-n")
         res = run(args.models, args.rule, args.controller, args.tau_c, args.tau_c_factor, args.ms_max,
