@@ -35,14 +35,19 @@ import sys
 from pathlib import Path
 
 from rigloop import fwconfig, schedule
+from rigloop import tune as T
 from rigloop.cli import main as cli
 from rigloop_hil import runner, scenario
+from rigloop_hil.report import SEL_WOB, SEQ_DRILL, STATE_DRILLING
 
 LAYERS = ("soft_cement", "sandstone", "granular_cement", "limestone_tiles", "asphalt")
 ROCK_TOP_TRAVEL_M = 0.06        # block travel where the bit tags the rock in the default scenario
 DELAY_S = 0.06                  # known loop delay: one step + hold + the WOB estimate's 50 ms filter
 MS_TARGET = 1.6                 # SIMC tau_c chosen per point for this Ms: equal robustness everywhere
 MIN_FIT = 85.0                  # models below this validation fit are left out of the schedule
+RAMP_N_S = fwconfig.lab_rig()["sequence"]["wob_ramp_n_s"]    # the default scenario keeps the rig's ramp
+HOOK_LAG_S = fwconfig.lab_rig()["filters"]["hook_tau_s"]      # the WOB estimate's filter
+SETTLED_AFTER_S = 5.0           # after the tag: the ramp (1.4 s) and the first approach are over
 
 
 def _cli_json(args: list[str]) -> tuple[int, dict]:
@@ -133,11 +138,6 @@ STEP_EVERY_S = 15.0  # each level held this long (the loop settles in ~1.5 s)
 STEP_T0_S = 30.0     # first step, once the identification scenario drills steadily
 
 
-def _fixed_gains(T, p):
-    """tune.Gains holding point ``p``'s parallel gains (a PI: kc = kp, ti = kp/ki)."""
-    return T.Gains(p["kp"], p["kp"] / p["ki"], 0.0, "series", p.get("tau_c") or 0.0, {}, [])
-
-
 def step_test(sched_file: Path, layer: str, out: Path) -> dict:
     """Measured overshoot (% of the step) of ``STEP_REPEATS`` set-point decreases of
     |STEP_N| in ``layer`` with the gains in ``sched_file``, the responses averaged: on the
@@ -164,17 +164,18 @@ def step_test(sched_file: Path, layer: str, out: Path) -> dict:
     t = [float(r["t_s"]) for r in rows]
     cols = {"true": [float(r["wob_n"]) for r in rows], "reported": [float(r["wob_meas_n"]) for r in rows]}
     n = int(round(STEP_EVERY_S / (t[1] - t[0])))
+    nb = int(round(1.0 / (t[1] - t[0])))              # the second before each step is its baseline
     res = {"layer": layer, "step_n": STEP_N, "repeats": STEP_REPEATS}
     for name, w in cols.items():
         mean = [0.0] * n
         for i in range(STEP_REPEATS):
             k0 = next(k for k, tk in enumerate(t) if tk >= STEP_T0_S + 2 * i * STEP_EVERY_S - 1e-9)
-            before = sum(w[k0 - 100:k0]) / 100
+            before = sum(w[k0 - nb:k0]) / nb
             for j in range(n):
                 mean[j] += (w[k0 + j] - before) / STEP_N / STEP_REPEATS
         res[f"measured_overshoot_{name}_pct"] = round(max(0.0, (max(mean) - 1.0) * 100.0), 2)
     during = [r for r, tk in zip(rows, t) if tk >= STEP_T0_S and (tk - STEP_T0_S) % (2 * STEP_EVERY_S) < STEP_EVERY_S]
-    others = sorted({r["selected"] for r in during} - {"1"})
+    others = sorted({r["selected"] for r in during} - {str(SEL_WOB)})
     if others:
         print(f"  note: loops other than WOB drove during the measured steps ({others}): not a linear test",
               file=sys.stderr)
@@ -182,9 +183,6 @@ def step_test(sched_file: Path, layer: str, out: Path) -> dict:
     pre = [float(r["vel_cmd_m_s"]) for r, tk in zip(rows, t) if STEP_T0_S - 5 <= tk < STEP_T0_S]
     res["u0_m_s"] = sum(pre) / len(pre)
     return res
-
-
-RUN_DIRS = {"scheduled": "scheduled", "default_gains": "default_gains"}   # table key -> run directory
 
 
 def iae_parts(run: Path) -> dict:
@@ -211,7 +209,7 @@ def iae_parts(run: Path) -> dict:
     a = {k: np.array([float(r[k]) for r in rows]) for k in ("t_s", "wob_n", "wob_meas_n", "wob_sp_n", "layer",
                                                               "seq", "state", "selected")}
     dt = a["t_s"][1] - a["t_s"][0]
-    drill = (a["seq"] == 5) & (a["state"] == 2)       # SEQ_DRILL in STATE_DRILLING, as hil/report.py
+    drill = (a["seq"] == SEQ_DRILL) & (a["state"] == STATE_DRILLING)       # as hil/report.py
     e = a["wob_sp_n"] - a["wob_n"]
     i0 = int(np.flatnonzero(drill)[0])
     t0 = a["t_s"][i0]
@@ -223,7 +221,7 @@ def iae_parts(run: Path) -> dict:
         m = drill & (a["layer"] == L)
         name = LAYERS[L] if 0 <= L < len(LAYERS) else "above_rock"
         per[name] = round(float(np.abs(e[m]).sum() * dt), 1)
-        wob_loop = m & (a["selected"] == 1) & (a["t_s"] >= t_ramp)    # the ramp's own time is in ramp_n_s
+        wob_loop = m & (a["selected"] == SEL_WOB) & (a["t_s"] >= t_ramp)   # the ramp's own time is in ramp_n_s
         settled = wob_loop & (a["t_s"] > t0 + SETTLED_AFTER_S) & (np.abs(e) < 2.0)
         if L >= 0 and settled.sum() * dt > 2.0:
             off = float((a["wob_meas_n"] - a["wob_n"])[settled].mean())
@@ -235,10 +233,6 @@ def iae_parts(run: Path) -> dict:
             "bias_signed_n": signed, "ideal_n_s": round(float(ramp) + bias, 1)}
 
 
-SETTLED_AFTER_S = 5.0    # after the tag: the ramp (1.4 s) and the first approach are over
-HOOK_LAG_S = fwconfig.lab_rig()["filters"]["hook_tau_s"]      # the WOB estimate's filter
-
-
 def mean_parts(out: Path, name: str, seeds: int) -> dict:
     """:func:`iae_parts` averaged over the runs of :func:`run_seeds`."""
     ps = [iae_parts(out / d) for d, _ in seed_runs(name, seeds)]
@@ -246,9 +240,6 @@ def mean_parts(out: Path, name: str, seeds: int) -> dict:
     layers = ps[0]["per_layer_n_s"]
     avg["per_layer_n_s"] = {n: round(sum(q["per_layer_n_s"].get(n, 0.0) for q in ps) / len(ps), 1) for n in layers}
     return avg
-
-
-RAMP_N_S = fwconfig.lab_rig()["sequence"]["wob_ramp_n_s"]    # the default scenario keeps the rig's ramp
 
 
 def compare_step(mfile: Path, p: dict, layer: str, out: Path) -> dict:
@@ -308,15 +299,15 @@ def main(argv=None) -> int:
         return 1
     print(f"4. HIL runs of the default column ({a.seeds} seed{'s' if a.seeds > 1 else ''} each)", file=sys.stderr)
     files = {"scheduled": sched, "default_gains": None}
+    dirs = {"scheduled": "scheduled", "default_gains": "default_gains"}   # table key -> run directory
     for p in tune["points"]:
         files[f"fixed_from_{p['at']:.3f}m"] = fixed_schedule(p, out / f"fixed_{p['at']:.3f}.json")
-        RUN_DIRS[f"fixed_from_{p['at']:.3f}m"] = f"fixed_{p['at']:.3f}"
-    table = {k: run_seeds(f, out, RUN_DIRS[k], a.seeds) for k, f in files.items()}
+        dirs[f"fixed_from_{p['at']:.3f}m"] = f"fixed_{p['at']:.3f}"
+    table = {k: run_seeds(f, out, dirs[k], a.seeds) for k, f in files.items()}
     # a fixed gain competes only if it meets the same requirement (Ms <= 1.7) on every model
-    from rigloop import tune as T
     mods = T.load_models(models)
     for p in tune["points"]:
-        worst = max(T.check(m, _fixed_gains(T, p), 0.01, 0.05, 1.7)["ms"] or float("inf") for m in mods)
+        worst = T.worst_ms(p["kp"], p["ki"], p["kd"], mods, tune["dt_s"], tune["tf_s"])
         table[f"fixed_from_{p['at']:.3f}m"]["worst_ms"] = round(worst, 3)
         table[f"fixed_from_{p['at']:.3f}m"]["robust"] = worst <= 1.7
     fixed = {k: v for k, v in table.items() if k != "scheduled" and v["reached_target"] and not v["faults"]
@@ -343,8 +334,8 @@ def main(argv=None) -> int:
               f"% on the reported WOB, {meas['measured_overshoot_true_pct']:.1f} % on the true WOB: "
               f"{meas['agreement_pct']} % apart", file=sys.stderr)
     print("6. where the IAE comes from", file=sys.stderr)
-    parts = {k: mean_parts(out, k, a.seeds) for k in ("scheduled", RUN_DIRS[best])}   # averaged over the seeds
-    ideal = parts[RUN_DIRS[best]]["ideal_n_s"]
+    parts = {k: mean_parts(out, k, a.seeds) for k in ("scheduled", dirs[best])}   # averaged over the seeds
+    ideal = parts[dirs[best]]["ideal_n_s"]
     for k, v in parts.items():
         print(f"  {k:24s} " + ", ".join(f"{n} {x:.1f}" for n, x in v["per_layer_n_s"].items())
               + f"; set-point ramp {v['ramp_n_s']:.1f}, measurement bias {v['measurement_bias_n_s']:.1f} N*s",
