@@ -2,7 +2,9 @@
 ``rigloop tune --step-n`` predicts on an identified model agrees with the HIL's
 (the issue asks for agreement within 20 %), and the split of a run's WOB IAE into
 the parts no gain changes.  One identification run and one step run in soft
-cement: about 10 s."""
+cement: about 10 s.  Also examples/gain_schedule_oracle.py's grid, its
+piecewise-constant schedule (through the firmware's GainSchedule) and its
+bookkeeping on synthetic run results (no HIL runs)."""
 from __future__ import annotations
 
 import csv
@@ -95,3 +97,92 @@ def test_iae_parts_leave_out_time_another_loop_drove(ex, tmp_path):
     parts = ex.iae_parts(tmp_path / "run")
     assert parts["bias_signed_n"] == {"soft_cement": pytest.approx(-0.3)}
     assert parts["measurement_bias_n_s"] == pytest.approx(0.3 * 10, abs=0.05)
+
+
+ORACLE = EXAMPLE.with_name("gain_schedule_oracle.py")
+
+
+@pytest.fixture(scope="module")
+def oracle():
+    spec = importlib.util.spec_from_file_location("gain_schedule_oracle", ORACLE)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_oracle_grid_scales_kp_and_ti(oracle):
+    sets = oracle.grid({"kp": 4e-4, "ki": 8e-4}, [0.5, 2.0], [1.0, 4.0])
+    assert [s["name"] for s in sets] == ["kp0.5_ti1", "kp0.5_ti4", "kp2_ti1", "kp2_ti4"]
+    for s, (a, b) in zip(sets, [(0.5, 1), (0.5, 4), (2, 1), (2, 4)]):
+        assert s["kp"] == pytest.approx(4e-4 * a)
+        assert s["kp"] / s["ki"] == pytest.approx(0.5 * b)          # Ti = kp / ki, centre Ti 0.5 s
+        assert s["kd"] == 0.0
+
+
+def test_oracle_schedule_holds_each_layers_gains_inside_the_layer(oracle, tmp_path):
+    """The piecewise-constant schedule, read back through the firmware's validator
+    and run by the firmware's GainSchedule: in the middle of every layer of the
+    default column the interpolated gains are exactly that layer's, and they change
+    only within STEP_GAP_M above each top."""
+    from gainsched import GainSchedule
+    from rigloop import schedule
+    from rigloop_hil import scenario
+    sets = oracle.grid({"kp": 4e-4, "ki": 8e-4}, [0.5, 1.0, 1.4, 2.0, 0.7], [1.0])
+    per = dict(zip(("soft_cement", "sandstone", "granular_cement", "limestone_tiles", "asphalt"), sets))
+    sched = GainSchedule(schedule.read(oracle.piecewise_schedule(per, tmp_path / "o.json")))
+    tops = scenario.load("default").rock.tops
+    ends = tops[1:] + [tops[-1] + 0.05]
+
+    def kp_at(depth_m):
+        sched.locate(int(round(depth_m * 1e4)))                     # firmware depth: 0.1 mm
+        return sched._col(sched.kp) * 2.0 ** -sched.kp_s
+
+    ref = kp_at((tops[0] + ends[0]) / 2) / per["soft_cement"]["kp"]
+    for (layer, g), top, end in zip(per.items(), tops, ends):
+        for d in (top + 0.0002, (top + end) / 2, end - oracle.STEP_GAP_M - 0.0002):
+            assert kp_at(d) / g["kp"] == pytest.approx(ref, rel=2e-3), (layer, d)
+
+
+def test_oracle_picks_per_layer_minima_and_drops_faulted_sets(oracle, tmp_path, monkeypatch):
+    """main()'s bookkeeping on synthetic run results (the HIL runs replaced): the
+    oracle fixed set is the lowest mean total among sets that never faulted; the
+    schedule takes each layer's lowest mean, and above the rock the first layer's
+    winner's value (the gains the schedule holds there); the improvements follow."""
+    layers = ("soft_cement", "sandstone", "granular_cement", "limestone_tiles", "asphalt")
+    # set name -> per-layer IAE (same on every seed)
+    table = {"kp0.5_ti1": dict(above_rock=9.0, soft_cement=100.0, sandstone=20.0, granular_cement=8.0,
+                               limestone_tiles=20.0, asphalt=30.0),
+             "kp1_ti1": dict(above_rock=7.0, soft_cement=104.0, sandstone=15.0, granular_cement=9.0,
+                             limestone_tiles=18.0, asphalt=20.0),
+             "kp2_ti1": dict(above_rock=1.0, soft_cement=50.0, sandstone=1.0, granular_cement=1.0,
+                             limestone_tiles=1.0, asphalt=1.0)}       # best everywhere, but it faults
+    measured = 160.0
+
+    def fake_run_all(jobs, n_jobs):
+        out = []
+        for _sched, _out, name, seed in jobs:
+            if name.startswith("oracle_schedule"):
+                out.append((name, seed, dict(above_rock=0.0, _bad=False, _ideal=0.0), measured))
+                continue
+            per = dict(table[name.rsplit("_s", 1)[0]])
+            out.append((name, seed, per | {"_bad": name.startswith("kp2") and seed == 2, "_ideal": 120.0},
+                        sum(per.values())))
+        return out
+
+    monkeypatch.setattr(oracle, "run_all", fake_run_all)
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        assert oracle.main([str(tmp_path), "--kp-factors", "0.5,1,2", "--ti-factors", "1", "--seeds", "2",
+                            "--json"]) == 0
+    doc = json.loads(buf.getvalue())
+    assert doc["sets"]["kp2_ti1"]["faulted"] and doc["oracle_fixed"] == "kp1_ti1"     # 173 < 187
+    assert doc["oracle_schedule"] == {"soft_cement": "kp0.5_ti1", "sandstone": "kp1_ti1",
+                                      "granular_cement": "kp0.5_ti1", "limestone_tiles": "kp1_ti1",
+                                      "asphalt": "kp1_ti1"}
+    est = 9.0 + 100.0 + 15.0 + 8.0 + 18.0 + 20.0        # above the rock: the soft-cement winner's 9, not 7
+    assert doc["oracle_schedule_estimated_wob_iae"] == pytest.approx(est)
+    assert doc["estimated_improvement_pct"] == pytest.approx(round(100 * (1 - est / 173.0), 1))
+    assert doc["measured_improvement_pct"] == pytest.approx(round(100 * (1 - measured / 173.0), 1))
+    assert doc["loop_error_improvement_pct"] == pytest.approx(round(100 * (1 - (est - 120) / 53.0), 1))
+    assert json.loads((tmp_path / "oracle.json").read_text()) == doc
+    assert set(layers) <= set(doc["sets"]["kp1_ti1"]["per_layer_n_s"])

@@ -1,0 +1,220 @@
+"""What the best possible WOB gain schedule could gain over the best single fixed gain
+on the default rock column, found by direct search on the HIL itself (an oracle: it
+knows the rig, which no identification does).
+
+For every PI gain set of a grid around a centre (by default the best fixed gain of
+``examples/gain_schedule.py``'s report), the default column is run lockstep with
+the CPython firmware ``--seeds`` times and its WOB IAE taken per layer
+(``gain_schedule.iae_parts``: hil/report.py's |set point - true WOB| over the DRILL
+step).  Then:
+
+- **oracle fixed**: the grid's set with the lowest mean column IAE;
+- **oracle schedule**: per layer, the set with the lowest mean IAE *in that layer*,
+  switched at the layer tops (a piecewise-constant schedule: two breakpoints 1 mm
+  apart at each top, since the firmware interpolates linearly between breakpoints),
+  its IAE estimated as the sum of the per-layer minima and then measured by running
+  that schedule on the same seeds.
+
+The schedule's gain over the fixed gain is what *any* PI gain schedule over the
+layers could reach on this column (within the grid), whatever the identification
+and the tuning rule.  No robustness requirement is applied to either (the search
+is about IAE alone; ``worst_ms`` over the report's models is printed for each).
+
+usage::
+
+    python examples/gain_schedule_oracle.py OUT_DIR [--report GS_OUT/report.json]
+        [--kp-factors 0.5,0.7,1,1.4] [--ti-factors 0.18,0.25,0.5,1,2] [--seeds N] [--jobs J] [--json]
+
+Prints a table and writes OUT_DIR/oracle.json.  About 15 s per run, so the default
+grid (20 sets, 3 seeds: 60 runs + the 3 schedule runs) takes ~8 minutes on 2 cores.
+Exit 2 on bad options or a report without the needed keys.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import gain_schedule as gs  # noqa: E402  (the example next to this one)
+from rigloop import schedule  # noqa: E402
+from rigloop import tune as T  # noqa: E402
+from rigloop_hil import scenario  # noqa: E402
+
+STEP_GAP_M = 0.001     # m: the two breakpoints at a layer top (firmware depth LSBs are far finer)
+CENTRE = {"kp": 3.938e-4, "ki": 6.975e-4}   # the soft-cement SIMC point when no report is given
+
+
+def _factors(text: str, flag: str) -> list[float]:
+    try:
+        f = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise SystemExit(f"{flag}: expected comma-separated numbers, got {text!r}") from None
+    if not f or any(v <= 0 for v in f):
+        raise SystemExit(f"{flag}: factors must be > 0, got {text!r}")
+    return f
+
+
+def grid(centre: dict, kp_f: list[float], ti_f: list[float]) -> list[dict]:
+    """PI sets: kp = centre kp * a, Ti = centre Ti * b (ki = kp / Ti), kd = 0."""
+    ti0 = centre["kp"] / centre["ki"]
+    return [{"name": f"kp{a:g}_ti{b:g}", "kp": centre["kp"] * a, "ki": centre["kp"] * a / (ti0 * b), "kd": 0.0}
+            for a in kp_f for b in ti_f]
+
+
+def piecewise_schedule(per_layer: dict, path: Path) -> Path:
+    """Schedule file switching to ``per_layer[layer]`` gains at each layer's top of the
+    default column (depth below the tag = column depth there); above the rock the
+    first layer's gains."""
+    tops = scenario.load("default").rock.tops
+    x, sets = [], []
+    for i, layer in enumerate(gs.LAYERS):
+        g = per_layer[layer]
+        if i > 0:
+            x.append(tops[i] - STEP_GAP_M)
+            sets.append(per_layer[gs.LAYERS[i - 1]])
+        x.append(tops[i])
+        sets.append(g)
+    x.append(max(0.5, tops[-1] + 0.1))
+    sets.append(sets[-1])
+    schedule.write(path, {"variable": "depth", "x": x, "kp": [g["kp"] for g in sets],
+                          "ki": [g["ki"] for g in sets], "kd": [g["kd"] for g in sets],
+                          "tf_s": [0.05] * len(x)}, 0.01,
+                   {"oracle": {layer: per_layer[layer]["name"] for layer in gs.LAYERS}})
+    return path
+
+
+def _run(job: tuple[str, str, str, int]) -> tuple[str, int, dict, float]:
+    sched, out, name, seed = job
+    s = gs.run_column(Path(sched), Path(out), name, seed)
+    bad = bool(s["faults"]) or not s["reached_target"]
+    parts = gs.iae_parts(Path(out) / name)
+    return name, seed, parts["per_layer_n_s"] | {"_bad": bad, "_ideal": parts["ideal_n_s"]}, s["wob_iae"]
+
+
+def run_all(jobs: list[tuple[str, str, str, int]], n_jobs: int) -> list[tuple[str, int, dict, float]]:
+    if n_jobs <= 1:
+        return [_run(j) for j in jobs]
+    with ProcessPoolExecutor(n_jobs) as ex:
+        return list(ex.map(_run, jobs))
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("out", type=Path)
+    ap.add_argument("--report", type=Path, help="gain_schedule.py's report.json: centre on its best fixed gain "
+                    "and print each set's worst Ms over its models")
+    ap.add_argument("--kp-factors", default="0.5,0.7,1,1.4")
+    ap.add_argument("--ti-factors", default="0.18,0.25,0.5,1,2")
+    ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1))
+    ap.add_argument("--json", action="store_true")
+    a = ap.parse_args(argv)
+    if a.seeds < 1 or a.jobs < 1:
+        ap.error("--seeds and --jobs must be >= 1")
+    try:
+        kp_f, ti_f = _factors(a.kp_factors, "--kp-factors"), _factors(a.ti_factors, "--ti-factors")
+    except SystemExit as e:
+        ap.error(str(e))
+    centre, models, dt_s, tf_s = dict(CENTRE), [], 0.01, 0.05   # the lab rig's period, fixed_schedule's Tf
+    if a.report:
+        try:
+            rep = json.loads(a.report.read_text())
+            best = rep["best_fixed"]
+            points = rep["tune"]["points"]
+            dt_s, tf_s = rep["tune"]["dt_s"], rep["tune"]["tf_s"]
+            models = T.load_models([Path(m) for m in rep["models"]])
+        except (OSError, ValueError, KeyError, TypeError) as e:
+            print(f"gain_schedule_oracle: {a.report}: not a gain_schedule.py report ({e!r}); run "
+                  f"examples/gain_schedule.py first or leave out --report", file=sys.stderr)
+            return 2
+        if not best.startswith("fixed_from_"):
+            print(f"gain_schedule_oracle: {a.report}: the best fixed gain there is {best!r}, not a tuned point; "
+                  f"leave out --report to centre on the default", file=sys.stderr)
+            return 2
+        at = float(best.removeprefix("fixed_from_").removesuffix("m"))
+        p = min(points, key=lambda q: abs(q["at"] - at))
+        centre = {"kp": p["kp"], "ki": p["ki"]}
+    out = a.out
+    out.mkdir(parents=True, exist_ok=True)
+    sets = grid(centre, kp_f, ti_f)
+    seeds = [s for _, s in gs.seed_runs("x", a.seeds)]
+    print(f"grid: {len(sets)} PI sets around kp {centre['kp']:.4g} m/s/N, ki {centre['ki']:.4g} m/s/(N*s); "
+          f"{a.seeds} seed(s), {a.jobs} job(s)", file=sys.stderr)
+    jobs = []
+    for g in sets:
+        f = gs.fixed_schedule({"at": 0.0, **g}, out / f"{g['name']}.json")
+        jobs += [(str(f), str(out), f"{g['name']}_s{s}", s) for s in seeds]
+    res = run_all(jobs, a.jobs)
+    by = {g["name"]: {"set": g, "layers": {}, "total": [], "ideal": [], "bad": False} for g in sets}
+    for name, seed, per, total in res:
+        e = by[name.rsplit("_s", 1)[0]]
+        e["bad"] |= per.pop("_bad")
+        e["ideal"].append(per.pop("_ideal"))
+        e["total"].append(total)
+        for layer, v in per.items():
+            e["layers"].setdefault(layer, []).append(v)
+    mean = lambda v: sum(v) / len(v)   # noqa: E731
+    ok = {k: e for k, e in by.items() if not e["bad"]}
+    if not ok:
+        print("every gain set faulted or missed the target", file=sys.stderr)
+        return 1
+    fixed = min(ok, key=lambda k: mean(ok[k]["total"]))
+    per_layer, est, winner = {}, 0.0, {}
+    for layer in gs.LAYERS:
+        cand = {k: mean(e["layers"][layer]) for k, e in ok.items() if layer in e["layers"]}
+        if cand:
+            winner[layer] = min(cand, key=cand.get)
+            est += cand[winner[layer]]
+        else:                                      # not reached: any gains; keep the fixed winner's
+            winner[layer] = fixed
+        per_layer[layer] = ok[winner[layer]]["set"]
+    # above the rock the schedule holds the first layer's gains (piecewise_schedule)
+    est += mean(ok[winner[gs.LAYERS[0]]]["layers"].get("above_rock", [0.0]))
+    for k, e in by.items():
+        e["worst_ms"] = T.worst_ms(e["set"]["kp"], e["set"]["ki"], 0.0, models, dt_s, tf_s) if models else None
+        wm = f", worst Ms {e['worst_ms']:.2f}" if models else ""
+        print(f"  {k:14s} kp {e['set']['kp']:.3e} ki {e['set']['ki']:.3e}: IAE {mean(e['total']):7.1f} N*s "
+              f"(" + ", ".join(f"{n} {mean(v):.1f}" for n, v in e["layers"].items()) + ")"
+              + (" FAULT/NOT REACHED" if e["bad"] else "") + wm, file=sys.stderr)
+    sched = piecewise_schedule(per_layer, out / "oracle_schedule.json")
+    sres = run_all([(str(sched), str(out), f"oracle_schedule_s{s}", s) for s in seeds], a.jobs)
+    meas = mean([t for *_, t in sres])
+    sched_bad = any(per["_bad"] for _, _, per, _ in sres)
+    fixed_iae = mean(ok[fixed]["total"])
+    ideal = mean(ok[fixed]["ideal"])     # iae_parts' estimate of what a perfect tracker still has
+    doc = {"centre": centre, "seeds": seeds, "sets": {k: {"kp": e["set"]["kp"], "ki": e["set"]["ki"],
+                                                           "wob_iae": round(mean(e["total"]), 2),
+                                                           "per_layer_n_s": {n: round(mean(v), 2)
+                                                                             for n, v in e["layers"].items()},
+                                                           "worst_ms": e["worst_ms"],
+                                                           "faulted": e["bad"]} for k, e in by.items()},
+           "oracle_fixed": fixed, "oracle_fixed_wob_iae": round(fixed_iae, 2),
+           "oracle_schedule": {layer: g["name"] for layer, g in per_layer.items()},
+           "oracle_schedule_estimated_wob_iae": round(est, 2),
+           "oracle_schedule_measured_wob_iae": round(meas, 2), "oracle_schedule_faulted": sched_bad,
+           "estimated_improvement_pct": round(100 * (1 - est / fixed_iae), 1),
+           "measured_improvement_pct": round(100 * (1 - meas / fixed_iae), 1),
+           "oracle_fixed_ideal_n_s": round(ideal, 2),
+           "ideal_improvement_pct": round(100 * (1 - ideal / fixed_iae), 1),
+           "loop_error_improvement_pct": (round(100 * (1 - (est - ideal) / (fixed_iae - ideal)), 1)
+                                          if fixed_iae > ideal else None)}
+    print(f"oracle fixed: {fixed} {fixed_iae:.1f} N*s; oracle schedule "
+          + ", ".join(f"{n}={g['name']}" for n, g in per_layer.items())
+          + f": estimated {est:.1f} N*s ({doc['estimated_improvement_pct']} % lower), measured {meas:.1f} N*s "
+          f"({doc['measured_improvement_pct']} % lower)" + (" FAULTED" if sched_bad else ""), file=sys.stderr)
+    print(f"of the fixed gain's IAE, {ideal:.1f} N*s is the set-point ramp and the measurement bias "
+          f"(gain_schedule.iae_parts): a perfect tracker would be {doc['ideal_improvement_pct']} % lower; of the "
+          f"rest, the estimated oracle schedule removes {doc['loop_error_improvement_pct']} %", file=sys.stderr)
+    (out / "oracle.json").write_text(json.dumps(doc, indent=1) + "\n")
+    if a.json:
+        print(json.dumps(doc, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
