@@ -17,7 +17,7 @@
 
 usage::
 
-    python examples/gain_schedule.py OUT_DIR [--seeds N] [--json]
+    python examples/gain_schedule.py OUT_DIR [--seeds N] [--plant KEY=VALUE ...] [--json]
 
 Prints a report (and OUT_DIR/report.json): models, gains, IAE of each controller,
 the improvement of the schedule over the best fixed gain, predicted vs measured
@@ -62,11 +62,20 @@ def _rows(path: Path) -> list[dict]:
         return list(csv.DictReader(fh))
 
 
-def identify_layer(out: Path, layer: str) -> tuple[Path, dict, int]:
+def _scenario(name: str, plant: dict | None) -> scenario.Scenario:
+    """Built-in scenario ``name`` with the plant parameter overrides ``plant``
+    (rigloop_hil.params.PlantParams fields) on top of its own."""
+    sc = scenario.load(name)
+    if plant:
+        sc.plant = {**sc.plant, **plant}
+    return sc
+
+
+def identify_layer(out: Path, layer: str, plant: dict | None = None) -> tuple[Path, dict, int]:
     """Run ``ident_<layer>`` and ``rigloop sysid`` (FOPDT) on what the controller
     logged; returns the model file, the sysid JSON and sysid's exit code."""
     d = out / f"ident_{layer}"
-    s = runner.run(scenario.load(f"ident_{layer}"), runner.Options(out=d, progress=False))
+    s = runner.run(_scenario(f"ident_{layer}", plant), runner.Options(out=d, progress=False))
     rows = [r for r in _rows(d / "timeseries.csv") if r["seq"] == "8"]
     depth = sum(float(r["travel_m"]) for r in rows) / len(rows) - ROCK_TOP_TRAVEL_M
     n = s["ident_samples"]
@@ -79,10 +88,10 @@ def identify_layer(out: Path, layer: str) -> tuple[Path, dict, int]:
     return model, m, rc
 
 
-def identify(out: Path) -> list[Path]:
+def identify(out: Path, plant: dict | None = None) -> list[Path]:
     models = []
     for layer in LAYERS:
-        model, m, rc = identify_layer(out, layer)
+        model, m, rc = identify_layer(out, layer, plant)
         par = m.get("params", {})
         fit = m.get("fit_percent", 0.0)
         print(f"  {layer:16s} depth {m.get('operating_point', {}).get('depth', 0):.3f} m: K {par.get('K', 0):.4g} "
@@ -94,8 +103,9 @@ def identify(out: Path) -> list[Path]:
     return models
 
 
-def run_column(sched_file: Path | None, out: Path, name: str, seed: int | None = None) -> dict:
-    sc = scenario.load("default")
+def run_column(sched_file: Path | None, out: Path, name: str, seed: int | None = None,
+               plant: dict | None = None) -> dict:
+    sc = _scenario("default", plant)
     sc.schedule_file = str(sched_file) if sched_file else None
     if seed is not None:
         sc.seed = seed
@@ -109,11 +119,11 @@ def seed_runs(name: str, seeds: int) -> list[tuple[str, int]]:
     return [(name if i == 0 else f"{name}_seed{base + i}", base + i) for i in range(seeds)]
 
 
-def run_seeds(sched_file: Path | None, out: Path, name: str, seeds: int) -> dict:
+def run_seeds(sched_file: Path | None, out: Path, name: str, seeds: int, plant: dict | None = None) -> dict:
     """The default column ``seeds`` times (the scenario's seed, then +1, +2, ...:
     sensor noise and rock texture change) with one gain set; the table row: mean
     WOB IAE, every run's, and whether all reached the target without faults."""
-    runs = [run_column(sched_file, out, d, seed) for d, seed in seed_runs(name, seeds)]
+    runs = [run_column(sched_file, out, d, seed, plant) for d, seed in seed_runs(name, seeds)]
     iae = [r["wob_iae"] for r in runs]
     return {"wob_iae": round(sum(iae) / len(iae), 2), "wob_iae_runs": iae,
             "reached_target": all(r["reached_target"] for r in runs),
@@ -138,13 +148,17 @@ STEP_EVERY_S = 15.0  # each level held this long (the loop settles in ~1.5 s)
 STEP_T0_S = 30.0     # first step, once the identification scenario drills steadily
 
 
-def step_test(sched_file: Path, layer: str, out: Path) -> dict:
+class StepTestError(ValueError):
+    """A step test that could not be measured (the run ended early)."""
+
+
+def step_test(sched_file: Path, layer: str, out: Path, plant: dict | None = None) -> dict:
     """Measured overshoot (% of the step) of ``STEP_REPEATS`` set-point decreases of
     |STEP_N| in ``layer`` with the gains in ``sched_file``, the responses averaged: on the
     true WOB (plant, 100 Hz) and on the WOB the rig reports (10 Hz status frames),
     and the steady drawworks command before the first step (the operating point's
     u0 for tune's prediction)."""
-    sc = scenario.load(f"ident_{layer}")
+    sc = _scenario(f"ident_{layer}", plant)
     sc.program.ident = []
     base = sc.program.wob_n
     ch = []
@@ -166,6 +180,10 @@ def step_test(sched_file: Path, layer: str, out: Path) -> dict:
     n = int(round(STEP_EVERY_S / (t[1] - t[0])))
     nb = int(round(1.0 / (t[1] - t[0])))              # the second before each step is its baseline
     res = {"layer": layer, "step_n": STEP_N, "repeats": STEP_REPEATS}
+    if t[-1] < STEP_T0_S + (2 * STEP_REPEATS - 1) * STEP_EVERY_S:
+        raise StepTestError(f"the step run in {layer} ended at {t[-1]:.1f} s (it drilled through the sample or "
+                            f"stopped: see {out / f'step_{layer}' / 'summary.json'}), before its last step's "
+                            f"{STEP_EVERY_S:g} s window at {STEP_T0_S + (2 * STEP_REPEATS - 2) * STEP_EVERY_S:g} s")
     for name, w in cols.items():
         mean = [0.0] * n
         for i in range(STEP_REPEATS):
@@ -242,7 +260,7 @@ def mean_parts(out: Path, name: str, seeds: int) -> dict:
     return avg
 
 
-def compare_step(mfile: Path, p: dict, layer: str, out: Path) -> dict:
+def compare_step(mfile: Path, p: dict, layer: str, out: Path, plant: dict | None = None) -> dict:
     """The HIL step test in ``layer`` with point ``p``'s gains held, against the
     overshoot ``rigloop tune --step-n`` predicts on the model ``mfile`` for the same
     step at the same operating command.  ``agreement_pct``: |measured on the
@@ -250,7 +268,7 @@ def compare_step(mfile: Path, p: dict, layer: str, out: Path) -> dict:
     # the gains the schedule has at this layer's depth in the default column, held:
     # the identification scenario starts on a thick sample of the rock, so the
     # firmware's depth below the tag (the scheduling variable) is not the column's
-    meas = step_test(fixed_schedule(p, out / f"step_gains_{layer}.json"), layer, out)
+    meas = step_test(fixed_schedule(p, out / f"step_gains_{layer}.json"), layer, out, plant)
     # the prediction for the same step on this layer's model with the same gains:
     # tune again on the one model (same rule, same Ms target) through the actuator
     rc1, one = _cli_json(["tune", str(mfile), "--rule", "simc", "--ms-target", str(MS_TARGET),
@@ -267,6 +285,28 @@ def compare_step(mfile: Path, p: dict, layer: str, out: Path) -> dict:
     return meas
 
 
+def parse_plant(items: list[str]) -> dict:
+    """``KEY=VALUE`` plant overrides -> {key: float}; ValueError naming a bad item or
+    an unknown key (the PlantParams fields)."""
+    from dataclasses import fields
+
+    from rigloop_hil.params import PlantParams
+    kinds = {f.name: int if f.type in (int, "int") else float for f in fields(PlantParams)
+             if f.type in (int, float, "int", "float")}
+    out = {}
+    for item in items:
+        key, sep, val = item.partition("=")
+        if not sep or key not in kinds:
+            raise ValueError(f"--plant {item!r}: expected KEY=VALUE with KEY a numeric plant parameter "
+                             f"({', '.join(sorted(kinds))})")
+        try:
+            out[key] = kinds[key](val)
+        except ValueError:
+            raise ValueError(f"--plant {item!r}: {val!r} is not a{'n integer' if kinds[key] is int else ' number'}"
+                             ) from None
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("out", type=Path)
@@ -274,13 +314,20 @@ def main(argv=None) -> int:
     ap.add_argument("--seeds", type=int, default=1, metavar="N",
                     help="run the default column N times per gain set (noise and texture seeds) and compare "
                          "mean IAE (default 1; about 15 s per run)")
+    ap.add_argument("--plant", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a plant parameter (rigloop_hil.params.PlantParams, e.g. line_free_m=0.02 for a "
+                         "stiffer line) in every run: identification, column and steps; repeatable")
     a = ap.parse_args(argv)
     if a.seeds < 1:
         ap.error("--seeds must be >= 1")
+    try:
+        plant = parse_plant(a.plant)
+    except ValueError as e:
+        ap.error(str(e))
     out = a.out
     out.mkdir(parents=True, exist_ok=True)
     print("1-2. identification runs and sysid per layer", file=sys.stderr)
-    models = identify(out)
+    models = identify(out, plant)
     print("3. tune (SIMC) -> wob_schedule.json", file=sys.stderr)
     sched = out / "wob_schedule.json"
     # layers with no usable model get a breakpoint at their top holding the gains that
@@ -303,7 +350,7 @@ def main(argv=None) -> int:
     for p in tune["points"]:
         files[f"fixed_from_{p['at']:.3f}m"] = fixed_schedule(p, out / f"fixed_{p['at']:.3f}.json")
         dirs[f"fixed_from_{p['at']:.3f}m"] = f"fixed_{p['at']:.3f}"
-    table = {k: run_seeds(f, out, dirs[k], a.seeds) for k, f in files.items()}
+    table = {k: run_seeds(f, out, dirs[k], a.seeds, plant) for k, f in files.items()}
     # a fixed gain competes only if it meets the same requirement (Ms <= 1.7) on every model
     mods = T.load_models(models)
     for p in tune["points"]:
@@ -327,7 +374,12 @@ def main(argv=None) -> int:
     for p in tune["points"]:
         mfile = Path(p["model"]["file"])
         layer = mfile.stem.removeprefix("model_")
-        meas = compare_step(mfile, p, layer, out)
+        try:
+            meas = compare_step(mfile, p, layer, out, plant)
+        except StepTestError as e:
+            print(f"  {layer:16s} no step comparison: {e}", file=sys.stderr)
+            steps.append({"layer": layer, "error": str(e)})
+            continue
         steps.append(meas)
         print(f"  {layer:16s} {STEP_N:g} N step: predicted {meas['predicted_overshoot_pct']:.1f} % (linear model "
               f"{meas['predicted_linear_overshoot_pct']:.1f} %), measured {meas['measured_overshoot_reported_pct']:.1f} "
@@ -343,7 +395,7 @@ def main(argv=None) -> int:
     ideal_gain = 100.0 * (1 - ideal / fixed[best]["wob_iae"])
     print(f"  a loop that tracked its reference perfectly would still have the ramp and the bias ({ideal:.1f} "
           f"N*s): {ideal_gain:.1f} % less IAE than {best}", file=sys.stderr)
-    rep = {"models": [str(m) for m in models], "tune": tune, "runs": table, "best_fixed": best,
+    rep = {"plant": plant, "models": [str(m) for m in models], "tune": tune, "runs": table, "best_fixed": best,
            "scheduled_wob_iae": sched_iae, "best_fixed_wob_iae": fixed[best]["wob_iae"],
            "iae_improvement_pct": round(gain, 1), "iae_parts": parts,
            "iae_ideal_improvement_pct": round(ideal_gain, 1), "steps": steps}

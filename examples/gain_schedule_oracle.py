@@ -23,7 +23,8 @@ is about IAE alone; ``worst_ms`` over the report's models is printed for each).
 usage::
 
     python examples/gain_schedule_oracle.py OUT_DIR [--report GS_OUT/report.json]
-        [--kp-factors 0.5,0.7,1,1.4] [--ti-factors 0.18,0.25,0.5,1,2] [--seeds N] [--jobs J] [--json]
+        [--kp-factors 0.5,0.7,1,1.4] [--ti-factors 0.18,0.25,0.5,1,2] [--seeds N] [--jobs J]
+        [--plant KEY=VALUE ...] [--json]
 
 Prints a table and writes OUT_DIR/oracle.json.  About 15 s per run, so the default
 grid (20 sets, 3 seeds: 60 runs + the 3 schedule runs) takes ~8 minutes on 2 cores.
@@ -88,15 +89,15 @@ def piecewise_schedule(per_layer: dict, path: Path) -> Path:
     return path
 
 
-def _run(job: tuple[str, str, str, int]) -> tuple[str, int, dict, float]:
-    sched, out, name, seed = job
-    s = gs.run_column(Path(sched), Path(out), name, seed)
+def _run(job: tuple[str, str, str, int, dict]) -> tuple[str, int, dict, float]:
+    sched, out, name, seed, plant = job
+    s = gs.run_column(Path(sched), Path(out), name, seed, plant)
     bad = bool(s["faults"]) or not s["reached_target"]
     parts = gs.iae_parts(Path(out) / name)
     return name, seed, parts["per_layer_n_s"] | {"_bad": bad, "_ideal": parts["ideal_n_s"]}, s["wob_iae"]
 
 
-def run_all(jobs: list[tuple[str, str, str, int]], n_jobs: int) -> list[tuple[str, int, dict, float]]:
+def run_all(jobs: list[tuple[str, str, str, int, dict]], n_jobs: int) -> list[tuple[str, int, dict, float]]:
     if n_jobs <= 1:
         return [_run(j) for j in jobs]
     with ProcessPoolExecutor(n_jobs) as ex:
@@ -112,19 +113,23 @@ def main(argv=None) -> int:
     ap.add_argument("--ti-factors", default="0.18,0.25,0.5,1,2")
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1))
+    ap.add_argument("--plant", action="append", default=[], metavar="KEY=VALUE",
+                    help="plant parameter override, as gain_schedule.py's (on top of --report's own)")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
     if a.seeds < 1 or a.jobs < 1:
         ap.error("--seeds and --jobs must be >= 1")
     try:
         kp_f, ti_f = _factors(a.kp_factors, "--kp-factors"), _factors(a.ti_factors, "--ti-factors")
-    except SystemExit as e:
+        plant = gs.parse_plant(a.plant)
+    except (SystemExit, ValueError) as e:
         ap.error(str(e))
     centre, models, dt_s, tf_s = dict(CENTRE), [], 0.01, 0.05   # the lab rig's period, fixed_schedule's Tf
     if a.report:
         try:
             rep = json.loads(a.report.read_text())
             best = rep["best_fixed"]
+            plant = {**rep.get("plant", {}), **plant}
             points = rep["tune"]["points"]
             dt_s, tf_s = rep["tune"]["dt_s"], rep["tune"]["tf_s"]
             models = T.load_models([Path(m) for m in rep["models"]])
@@ -144,11 +149,11 @@ def main(argv=None) -> int:
     sets = grid(centre, kp_f, ti_f)
     seeds = [s for _, s in gs.seed_runs("x", a.seeds)]
     print(f"grid: {len(sets)} PI sets around kp {centre['kp']:.4g} m/s/N, ki {centre['ki']:.4g} m/s/(N*s); "
-          f"{a.seeds} seed(s), {a.jobs} job(s)", file=sys.stderr)
+          f"{a.seeds} seed(s), {a.jobs} job(s)" + (f", plant {plant}" if plant else ""), file=sys.stderr)
     jobs = []
     for g in sets:
         f = gs.fixed_schedule({"at": 0.0, **g}, out / f"{g['name']}.json")
-        jobs += [(str(f), str(out), f"{g['name']}_s{s}", s) for s in seeds]
+        jobs += [(str(f), str(out), f"{g['name']}_s{s}", s, plant) for s in seeds]
     res = run_all(jobs, a.jobs)
     by = {g["name"]: {"set": g, "layers": {}, "total": [], "ideal": [], "bad": False} for g in sets}
     for name, seed, per, total in res:
@@ -182,12 +187,12 @@ def main(argv=None) -> int:
               f"(" + ", ".join(f"{n} {mean(v):.1f}" for n, v in e["layers"].items()) + ")"
               + (" FAULT/NOT REACHED" if e["bad"] else "") + wm, file=sys.stderr)
     sched = piecewise_schedule(per_layer, out / "oracle_schedule.json")
-    sres = run_all([(str(sched), str(out), f"oracle_schedule_s{s}", s) for s in seeds], a.jobs)
+    sres = run_all([(str(sched), str(out), f"oracle_schedule_s{s}", s, plant) for s in seeds], a.jobs)
     meas = mean([t for *_, t in sres])
     sched_bad = any(per["_bad"] for _, _, per, _ in sres)
     fixed_iae = mean(ok[fixed]["total"])
     ideal = mean(ok[fixed]["ideal"])     # iae_parts' estimate of what a perfect tracker still has
-    doc = {"centre": centre, "seeds": seeds, "sets": {k: {"kp": e["set"]["kp"], "ki": e["set"]["ki"],
+    doc = {"plant": plant, "centre": centre, "seeds": seeds, "sets": {k: {"kp": e["set"]["kp"], "ki": e["set"]["ki"],
                                                            "wob_iae": round(mean(e["total"]), 2),
                                                            "per_layer_n_s": {n: round(mean(v), 2)
                                                                              for n, v in e["layers"].items()},

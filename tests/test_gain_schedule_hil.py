@@ -160,7 +160,7 @@ def test_oracle_picks_per_layer_minima_and_drops_faulted_sets(oracle, tmp_path, 
 
     def fake_run_all(jobs, n_jobs):
         out = []
-        for _sched, _out, name, seed in jobs:
+        for _sched, _out, name, seed, _plant in jobs:
             if name.startswith("oracle_schedule"):
                 out.append((name, seed, dict(above_rock=0.0, _bad=False, _ideal=0.0), measured))
                 continue
@@ -186,3 +186,21 @@ def test_oracle_picks_per_layer_minima_and_drops_faulted_sets(oracle, tmp_path, 
     assert doc["loop_error_improvement_pct"] == pytest.approx(round(100 * (1 - (est - 120) / 53.0), 1))
     assert json.loads((tmp_path / "oracle.json").read_text()) == doc
     assert set(layers) <= set(doc["sets"]["kp1_ti1"]["per_layer_n_s"])
+
+
+def test_plant_overrides_are_checked_and_reach_every_run(ex):
+    assert ex.parse_plant(["line_free_m=0.02", "blades=4"]) == {"line_free_m": 0.02, "blades": 4}
+    for bad in (["line_free_m"], ["nosuch=1"], ["line_free_m=soft"], ["blades=1.5"], ["name=lab"]):
+        with pytest.raises(ValueError, match="--plant"):
+            ex.parse_plant(bad)
+    sc = ex._scenario("ident_asphalt", {"line_free_m": 0.02})
+    assert sc.plant["line_free_m"] == 0.02
+
+
+def test_a_step_run_that_ends_early_is_reported_not_averaged(ex, tmp_path):
+    """With a stiff line (line_free_m 0.02) the asphalt step run drills through its
+    sample before the fourth step is over: a StepTestError naming the layer and the
+    time, not an IndexError or an average over missing samples."""
+    p = {"at": 0.37, "kp": 3.9e-4, "ki": 7e-4, "kd": 0.0}
+    with pytest.raises(ex.StepTestError, match=r"asphalt ended at \d+\.\d s"):
+        ex.step_test(ex.fixed_schedule(p, tmp_path / "g.json"), "asphalt", tmp_path, {"line_free_m": 0.02})
