@@ -37,11 +37,10 @@ from pathlib import Path
 from rigloop import fwconfig, schedule
 from rigloop import tune as T
 from rigloop.cli import main as cli
-from rigloop_hil import runner, scenario
+from rigloop_hil import params, runner, scenario
 from rigloop_hil.report import SEL_WOB, SEQ_DRILL, STATE_DRILLING
 
 LAYERS = ("soft_cement", "sandstone", "granular_cement", "limestone_tiles", "asphalt")
-ROCK_TOP_TRAVEL_M = 0.06        # block travel where the bit tags the rock in the default scenario
 DELAY_S = 0.06                  # known loop delay: one step + hold + the WOB estimate's 50 ms filter
 MS_TARGET = 1.6                 # SIMC tau_c chosen per point for this Ms: equal robustness everywhere
 MIN_FIT = 85.0                  # models below this validation fit are left out of the schedule
@@ -77,7 +76,9 @@ def identify_layer(out: Path, layer: str, plant: dict | None = None) -> tuple[Pa
     d = out / f"ident_{layer}"
     s = runner.run(_scenario(f"ident_{layer}", plant), runner.Options(out=d, progress=False))
     rows = [r for r in _rows(d / "timeseries.csv") if r["seq"] == "8"]
-    depth = sum(float(r["travel_m"]) for r in rows) / len(rows) - ROCK_TOP_TRAVEL_M
+    # the operating point: depth below the tag the default column's firmware would
+    # see at this block travel (the ident scenarios start on a thick sample)
+    depth = sum(float(r["travel_m"]) for r in rows) / len(rows) - rock_top_travel_m(plant)
     n = s["ident_samples"]
     model = out / f"model_{layer}.json"
     rc, m = _cli_json(["sysid", str(d / "ident.csv"), "--time", "t_s", "--input", "vel_cmd_m_s",
@@ -157,7 +158,8 @@ def step_test(sched_file: Path, layer: str, out: Path, plant: dict | None = None
     |STEP_N| in ``layer`` with the gains in ``sched_file``, the responses averaged: on the
     true WOB (plant, 100 Hz) and on the WOB the rig reports (10 Hz status frames),
     and the steady drawworks command before the first step (the operating point's
-    u0 for tune's prediction)."""
+    u0 for tune's prediction).  Raises StepTestError when the run ends before the
+    last step's window (the bit drilled through the sample)."""
     sc = _scenario(f"ident_{layer}", plant)
     sc.program.ident = []
     base = sc.program.wob_n
@@ -177,13 +179,13 @@ def step_test(sched_file: Path, layer: str, out: Path, plant: dict | None = None
     rows = _rows(out / f"step_{layer}" / "timeseries.csv")
     t = [float(r["t_s"]) for r in rows]
     cols = {"true": [float(r["wob_n"]) for r in rows], "reported": [float(r["wob_meas_n"]) for r in rows]}
+    if len(t) < 2 or t[-1] < STEP_T0_S + (2 * STEP_REPEATS - 1) * STEP_EVERY_S:
+        raise StepTestError(f"the step run in {layer} ended at {t[-1] if t else 0.0:.1f} s (it drilled through the "
+                            f"sample or stopped: see {out / f'step_{layer}' / 'summary.json'}), before its last "
+                            f"step's {STEP_EVERY_S:g} s window at {STEP_T0_S + (2 * STEP_REPEATS - 2) * STEP_EVERY_S:g} s")
     n = int(round(STEP_EVERY_S / (t[1] - t[0])))
     nb = int(round(1.0 / (t[1] - t[0])))              # the second before each step is its baseline
     res = {"layer": layer, "step_n": STEP_N, "repeats": STEP_REPEATS}
-    if t[-1] < STEP_T0_S + (2 * STEP_REPEATS - 1) * STEP_EVERY_S:
-        raise StepTestError(f"the step run in {layer} ended at {t[-1]:.1f} s (it drilled through the sample or "
-                            f"stopped: see {out / f'step_{layer}' / 'summary.json'}), before its last step's "
-                            f"{STEP_EVERY_S:g} s window at {STEP_T0_S + (2 * STEP_REPEATS - 2) * STEP_EVERY_S:g} s")
     for name, w in cols.items():
         mean = [0.0] * n
         for i in range(STEP_REPEATS):
@@ -203,7 +205,7 @@ def step_test(sched_file: Path, layer: str, out: Path, plant: dict | None = None
     return res
 
 
-def iae_parts(run: Path) -> dict:
+def iae_parts(run: Path, ndigits: int | None = 1) -> dict:
     """The WOB IAE of a default-column run (hil/report.py's definition: |set point -
     true WOB| over the DRILL step) per layer, and an estimate of what a loop that
     tracked its reference perfectly would still have (``ideal_n_s``), in two parts:
@@ -221,7 +223,8 @@ def iae_parts(run: Path) -> dict:
 
     An estimate, not a bound: a loop that leaves its reference (overshoots the ramp)
     or hands the command to another loop is not covered.  ``bias_signed_n`` holds the
-    per-layer means with their sign."""
+    per-layer means with their sign.  Figures are rounded to ``ndigits`` (None:
+    unrounded, for sums and differences)."""
     import numpy as np
     rows = _rows(run / "timeseries.csv")
     a = {k: np.array([float(r[k]) for r in rows]) for k in ("t_s", "wob_n", "wob_meas_n", "wob_sp_n", "layer",
@@ -238,7 +241,7 @@ def iae_parts(run: Path) -> dict:
     for L in sorted(set(a["layer"][drill].astype(int))):
         m = drill & (a["layer"] == L)
         name = LAYERS[L] if 0 <= L < len(LAYERS) else "above_rock"
-        per[name] = round(float(np.abs(e[m]).sum() * dt), 1)
+        per[name] = _round(float(np.abs(e[m]).sum() * dt), ndigits)
         wob_loop = m & (a["selected"] == SEL_WOB) & (a["t_s"] >= t_ramp)   # the ramp's own time is in ramp_n_s
         settled = wob_loop & (a["t_s"] > t0 + SETTLED_AFTER_S) & (np.abs(e) < 2.0)
         if L >= 0 and settled.sum() * dt > 2.0:
@@ -247,8 +250,13 @@ def iae_parts(run: Path) -> dict:
             bias += abs(off) * float(wob_loop.sum() * dt)
     lead = RAMP_N_S * HOOK_LAG_S                         # N: the true WOB ahead of the measured one
     ramp = max(0.0, rise - lead) ** 2 / (2 * RAMP_N_S)
-    return {"per_layer_n_s": per, "ramp_n_s": round(float(ramp), 1), "measurement_bias_n_s": round(bias, 1),
-            "bias_signed_n": signed, "ideal_n_s": round(float(ramp) + bias, 1)}
+    return {"per_layer_n_s": per, "ramp_n_s": _round(float(ramp), ndigits),
+            "measurement_bias_n_s": _round(bias, ndigits), "bias_signed_n": signed,
+            "ideal_n_s": _round(float(ramp) + bias, ndigits)}
+
+
+def _round(x: float, ndigits: int | None) -> float:
+    return x if ndigits is None else round(x, ndigits)
 
 
 def mean_parts(out: Path, name: str, seeds: int) -> dict:
@@ -286,25 +294,43 @@ def compare_step(mfile: Path, p: dict, layer: str, out: Path, plant: dict | None
 
 
 def parse_plant(items: list[str]) -> dict:
-    """``KEY=VALUE`` plant overrides -> {key: float}; ValueError naming a bad item or
-    an unknown key (the PlantParams fields)."""
-    from dataclasses import fields
-
-    from rigloop_hil.params import PlantParams
-    kinds = {f.name: int if f.type in (int, "int") else float for f in fields(PlantParams)
-             if f.type in (int, float, "int", "float")}
-    out = {}
+    """``KEY=VALUE`` plant overrides -> {key: value}, checked the way a scenario
+    file's ``[plant]`` table is (names, types, ranges: rigloop_hil.scenario.parse);
+    ValueError naming the bad item."""
+    raw = {}
     for item in items:
         key, sep, val = item.partition("=")
-        if not sep or key not in kinds:
-            raise ValueError(f"--plant {item!r}: expected KEY=VALUE with KEY a numeric plant parameter "
-                             f"({', '.join(sorted(kinds))})")
+        if not sep:
+            raise ValueError(f"--plant {item!r}: expected KEY=VALUE (a rigloop_hil.params.PlantParams field)")
         try:
-            out[key] = kinds[key](val)
+            raw[key] = int(val)
         except ValueError:
-            raise ValueError(f"--plant {item!r}: {val!r} is not a{'n integer' if kinds[key] is int else ' number'}"
-                             ) from None
-    return out
+            try:
+                raw[key] = float(val)
+            except ValueError:
+                raise ValueError(f"--plant {item!r}: {val!r} is not a number") from None
+    try:
+        return scenario.parse({"plant": raw}, "--plant").plant
+    except scenario.ScenarioError as e:
+        raise ValueError(str(e)) from None
+
+
+def add_plant_arg(ap: argparse.ArgumentParser, extra: str = "") -> None:
+    ap.add_argument("--plant", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a plant parameter (rigloop_hil.params.PlantParams, e.g. line_free_m=0.02 for a "
+                         "stiffer line) in every run" + extra + "; repeatable")
+
+
+def rock_top_travel_m(plant: dict | None) -> float:
+    """Block travel (m) where the bit tags the rock in the default scenario: the
+    rig's start travel plus the standoff above the rock (rigloop_hil.params)."""
+    p = params.by_name(scenario.load("default").plant_set, {**scenario.load("default").plant, **(plant or {})})
+    return p.start_travel_m + p.standoff_m
+
+
+def run_ok(summary: dict) -> bool:
+    """A run that reached its target depth without a fault."""
+    return summary["reached_target"] and not summary["faults"]
 
 
 def main(argv=None) -> int:
@@ -314,9 +340,7 @@ def main(argv=None) -> int:
     ap.add_argument("--seeds", type=int, default=1, metavar="N",
                     help="run the default column N times per gain set (noise and texture seeds) and compare "
                          "mean IAE (default 1; about 15 s per run)")
-    ap.add_argument("--plant", action="append", default=[], metavar="KEY=VALUE",
-                    help="override a plant parameter (rigloop_hil.params.PlantParams, e.g. line_free_m=0.02 for a "
-                         "stiffer line) in every run: identification, column and steps; repeatable")
+    add_plant_arg(ap, ": identification, column and steps")
     a = ap.parse_args(argv)
     if a.seeds < 1:
         ap.error("--seeds must be >= 1")
@@ -395,7 +419,7 @@ def main(argv=None) -> int:
     ideal_gain = 100.0 * (1 - ideal / fixed[best]["wob_iae"])
     print(f"  a loop that tracked its reference perfectly would still have the ramp and the bias ({ideal:.1f} "
           f"N*s): {ideal_gain:.1f} % less IAE than {best}", file=sys.stderr)
-    rep = {"plant": plant, "models": [str(m) for m in models], "tune": tune, "runs": table, "best_fixed": best,
+    rep = {"plant": plant, "models": [str(Path(m).resolve()) for m in models], "tune": tune, "runs": table, "best_fixed": best,
            "scheduled_wob_iae": sched_iae, "best_fixed_wob_iae": fixed[best]["wob_iae"],
            "iae_improvement_pct": round(gain, 1), "iae_parts": parts,
            "iae_ideal_improvement_pct": round(ideal_gain, 1), "steps": steps}

@@ -27,13 +27,14 @@ usage::
         [--plant KEY=VALUE ...] [--json]
 
 Prints a table and writes OUT_DIR/oracle.json.  About 15 s per run, so the default
-grid (20 sets, 3 seeds: 60 runs + the 3 schedule runs) takes ~8 minutes on 2 cores.
+grid (20 sets, 3 seeds: 60 runs + the 3 schedule runs) takes ~7 minutes on 2 cores.
 Exit 2 on bad options or a report without the needed keys.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 from concurrent.futures import ProcessPoolExecutor
@@ -51,23 +52,28 @@ CENTRE = {"kp": 3.938e-4, "ki": 6.975e-4}   # the soft-cement SIMC point when no
 
 
 def _factors(text: str, flag: str) -> list[float]:
+    """Comma-separated factors > 0, repeats dropped (order kept); ValueError otherwise."""
     try:
         f = [float(v) for v in text.split(",") if v.strip()]
     except ValueError:
-        raise SystemExit(f"{flag}: expected comma-separated numbers, got {text!r}") from None
-    if not f or any(v <= 0 for v in f):
-        raise SystemExit(f"{flag}: factors must be > 0, got {text!r}")
-    return f
+        raise ValueError(f"{flag}: expected comma-separated numbers, got {text!r}") from None
+    if not f or any(not v > 0 or v == float("inf") for v in f):
+        raise ValueError(f"{flag}: factors must be finite and > 0, got {text!r}")
+    return list(dict.fromkeys(f))
 
 
 def grid(centre: dict, kp_f: list[float], ti_f: list[float]) -> list[dict]:
     """PI sets: kp = centre kp * a, Ti = centre Ti * b (ki = kp / Ti), kd = 0."""
     ti0 = centre["kp"] / centre["ki"]
-    return [{"name": f"kp{a:g}_ti{b:g}", "kp": centre["kp"] * a, "ki": centre["kp"] * a / (ti0 * b), "kd": 0.0}
+    sets = [{"name": f"kp{a:g}_ti{b:g}", "kp": centre["kp"] * a, "ki": centre["kp"] * a / (ti0 * b), "kd": 0.0}
             for a in kp_f for b in ti_f]
+    names = [g["name"] for g in sets]
+    if len(set(names)) != len(names):     # the name is the run directory: two sets must not share one
+        raise ValueError(f"factors too close to tell apart in the set names: {sorted(names)}")
+    return sets
 
 
-def piecewise_schedule(per_layer: dict, path: Path) -> Path:
+def piecewise_schedule(per_layer: dict, path: Path, tf_s: float = 0.05) -> Path:
     """Schedule file switching to ``per_layer[layer]`` gains at each layer's top of the
     default column (depth below the tag = column depth there); above the rock the
     first layer's gains."""
@@ -84,7 +90,7 @@ def piecewise_schedule(per_layer: dict, path: Path) -> Path:
     sets.append(sets[-1])
     schedule.write(path, {"variable": "depth", "x": x, "kp": [g["kp"] for g in sets],
                           "ki": [g["ki"] for g in sets], "kd": [g["kd"] for g in sets],
-                          "tf_s": [0.05] * len(x)}, 0.01,
+                          "tf_s": [tf_s] * len(x)}, 0.01,
                    {"oracle": {layer: per_layer[layer]["name"] for layer in gs.LAYERS}})
     return path
 
@@ -92,8 +98,8 @@ def piecewise_schedule(per_layer: dict, path: Path) -> Path:
 def _run(job: tuple[str, str, str, int, dict]) -> tuple[str, int, dict, float]:
     sched, out, name, seed, plant = job
     s = gs.run_column(Path(sched), Path(out), name, seed, plant)
-    bad = bool(s["faults"]) or not s["reached_target"]
-    parts = gs.iae_parts(Path(out) / name)
+    bad = not gs.run_ok(s)
+    parts = gs.iae_parts(Path(out) / name, ndigits=None)
     return name, seed, parts["per_layer_n_s"] | {"_bad": bad, "_ideal": parts["ideal_n_s"]}, s["wob_iae"]
 
 
@@ -113,8 +119,7 @@ def main(argv=None) -> int:
     ap.add_argument("--ti-factors", default="0.18,0.25,0.5,1,2")
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1))
-    ap.add_argument("--plant", action="append", default=[], metavar="KEY=VALUE",
-                    help="plant parameter override, as gain_schedule.py's (on top of --report's own)")
+    gs.add_plant_arg(ap, " (on top of --report's own)")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
     if a.seeds < 1 or a.jobs < 1:
@@ -122,7 +127,8 @@ def main(argv=None) -> int:
     try:
         kp_f, ti_f = _factors(a.kp_factors, "--kp-factors"), _factors(a.ti_factors, "--ti-factors")
         plant = gs.parse_plant(a.plant)
-    except (SystemExit, ValueError) as e:
+        sets = grid(dict(CENTRE), kp_f, ti_f)          # the names do not depend on the centre
+    except ValueError as e:
         ap.error(str(e))
     centre, models, dt_s, tf_s = dict(CENTRE), [], 0.01, 0.05   # the lab rig's period, fixed_schedule's Tf
     if a.report:
@@ -132,7 +138,7 @@ def main(argv=None) -> int:
             plant = {**rep.get("plant", {}), **plant}
             points = rep["tune"]["points"]
             dt_s, tf_s = rep["tune"]["dt_s"], rep["tune"]["tf_s"]
-            models = T.load_models([Path(m) for m in rep["models"]])
+            models = T.load_models([_model_path(Path(m), a.report) for m in rep["models"]])
         except (OSError, ValueError, KeyError, TypeError) as e:
             print(f"gain_schedule_oracle: {a.report}: not a gain_schedule.py report ({e!r}); run "
                   f"examples/gain_schedule.py first or leave out --report", file=sys.stderr)
@@ -152,56 +158,47 @@ def main(argv=None) -> int:
           f"{a.seeds} seed(s), {a.jobs} job(s)" + (f", plant {plant}" if plant else ""), file=sys.stderr)
     jobs = []
     for g in sets:
-        f = gs.fixed_schedule({"at": 0.0, **g}, out / f"{g['name']}.json")
+        f = gs.fixed_schedule({"at": 0.0, **g}, out / f"{g['name']}.json", tf_s)
         jobs += [(str(f), str(out), f"{g['name']}_s{s}", s, plant) for s in seeds]
-    res = run_all(jobs, a.jobs)
-    by = {g["name"]: {"set": g, "layers": {}, "total": [], "ideal": [], "bad": False} for g in sets}
-    for name, seed, per, total in res:
-        e = by[name.rsplit("_s", 1)[0]]
-        e["bad"] |= per.pop("_bad")
-        e["ideal"].append(per.pop("_ideal"))
-        e["total"].append(total)
-        for layer, v in per.items():
-            e["layers"].setdefault(layer, []).append(v)
-    mean = lambda v: sum(v) / len(v)   # noqa: E731
+    by = collect(sets, run_all(jobs, a.jobs))
     ok = {k: e for k, e in by.items() if not e["bad"]}
     if not ok:
         print("every gain set faulted or missed the target", file=sys.stderr)
         return 1
-    fixed = min(ok, key=lambda k: mean(ok[k]["total"]))
-    per_layer, est, winner = {}, 0.0, {}
+    fixed = min(ok, key=lambda k: _mean(ok[k]["total"]))
+    fixed_iae = _mean(ok[fixed]["total"])
+    # per layer, the set with the lowest mean IAE there; above the rock the schedule
+    # holds the first layer's gains (piecewise_schedule).  The estimate is the fixed
+    # set's measured total plus the per-layer differences (unrounded parts), so it is
+    # on the same footing as the totals it is compared with.
+    winner, est = {}, fixed_iae
     for layer in gs.LAYERS:
-        cand = {k: mean(e["layers"][layer]) for k, e in ok.items() if layer in e["layers"]}
-        if cand:
-            winner[layer] = min(cand, key=cand.get)
-            est += cand[winner[layer]]
-        else:                                      # not reached: any gains; keep the fixed winner's
-            winner[layer] = fixed
-        per_layer[layer] = ok[winner[layer]]["set"]
-    # above the rock the schedule holds the first layer's gains (piecewise_schedule)
-    est += mean(ok[winner[gs.LAYERS[0]]]["layers"].get("above_rock", [0.0]))
+        cand = {k: _mean(e["layers"][layer]) for k, e in ok.items() if layer in e["layers"]}
+        winner[layer] = min(cand, key=cand.get) if cand else fixed     # a layer not reached: any gains
+        est += cand.get(winner[layer], 0.0) - _mean(ok[fixed]["layers"].get(layer, [0.0]))
+    first = ok[winner[gs.LAYERS[0]]]["layers"].get("above_rock", [0.0])
+    est += _mean(first) - _mean(ok[fixed]["layers"].get("above_rock", [0.0]))
+    per_layer = {layer: ok[winner[layer]]["set"] for layer in gs.LAYERS}
     for k, e in by.items():
-        e["worst_ms"] = T.worst_ms(e["set"]["kp"], e["set"]["ki"], 0.0, models, dt_s, tf_s) if models else None
-        wm = f", worst Ms {e['worst_ms']:.2f}" if models else ""
-        print(f"  {k:14s} kp {e['set']['kp']:.3e} ki {e['set']['ki']:.3e}: IAE {mean(e['total']):7.1f} N*s "
-              f"(" + ", ".join(f"{n} {mean(v):.1f}" for n, v in e["layers"].items()) + ")"
+        ms = T.worst_ms(e["set"]["kp"], e["set"]["ki"], 0.0, models, dt_s, tf_s) if models else None
+        e["worst_ms"] = None if ms is None or not math.isfinite(ms) else round(ms, 3)   # None: unstable/no models
+        wm = (f", worst Ms {e['worst_ms']:.2f}" if e["worst_ms"] is not None
+              else ", unstable on a model" if models else "")
+        print(f"  {k:14s} kp {e['set']['kp']:.3e} ki {e['set']['ki']:.3e}: IAE {_mean(e['total']):7.1f} N*s "
+              f"(" + ", ".join(f"{n} {_mean(v):.1f}" for n, v in e["layers"].items()) + ")"
               + (" FAULT/NOT REACHED" if e["bad"] else "") + wm, file=sys.stderr)
-    sched = piecewise_schedule(per_layer, out / "oracle_schedule.json")
-    sres = run_all([(str(sched), str(out), f"oracle_schedule_s{s}", s, plant) for s in seeds], a.jobs)
-    meas = mean([t for *_, t in sres])
-    sched_bad = any(per["_bad"] for _, _, per, _ in sres)
-    fixed_iae = mean(ok[fixed]["total"])
-    ideal = mean(ok[fixed]["ideal"])     # iae_parts' estimate of what a perfect tracker still has
-    doc = {"plant": plant, "centre": centre, "seeds": seeds, "sets": {k: {"kp": e["set"]["kp"], "ki": e["set"]["ki"],
-                                                           "wob_iae": round(mean(e["total"]), 2),
-                                                           "per_layer_n_s": {n: round(mean(v), 2)
-                                                                             for n, v in e["layers"].items()},
-                                                           "worst_ms": e["worst_ms"],
-                                                           "faulted": e["bad"]} for k, e in by.items()},
+    sched = piecewise_schedule(per_layer, out / "oracle_schedule.json", tf_s)
+    oracle = {"set": {"name": "oracle_schedule"}}
+    sres = collect([oracle["set"]], run_all([(str(sched), str(out), f"oracle_schedule_s{s}", s, plant)
+                                             for s in seeds], a.jobs))["oracle_schedule"]
+    meas = _mean(sres["total"])
+    ideal = _mean(ok[fixed]["ideal"])     # iae_parts' estimate of what a perfect tracker still has
+    doc = {"plant": plant, "centre": centre, "seeds": seeds, "sets": {k: _row(e) for k, e in by.items()},
            "oracle_fixed": fixed, "oracle_fixed_wob_iae": round(fixed_iae, 2),
            "oracle_schedule": {layer: g["name"] for layer, g in per_layer.items()},
            "oracle_schedule_estimated_wob_iae": round(est, 2),
-           "oracle_schedule_measured_wob_iae": round(meas, 2), "oracle_schedule_faulted": sched_bad,
+           "oracle_schedule_measured_wob_iae": round(meas, 2), "oracle_schedule_faulted": sres["bad"],
+           "oracle_schedule_runs": _row(sres),
            "estimated_improvement_pct": round(100 * (1 - est / fixed_iae), 1),
            "measured_improvement_pct": round(100 * (1 - meas / fixed_iae), 1),
            "oracle_fixed_ideal_n_s": round(ideal, 2),
@@ -210,8 +207,8 @@ def main(argv=None) -> int:
                                           if fixed_iae > ideal else None)}
     print(f"oracle fixed: {fixed} {fixed_iae:.1f} N*s; oracle schedule "
           + ", ".join(f"{n}={g['name']}" for n, g in per_layer.items())
-          + f": estimated {est:.1f} N*s ({doc['estimated_improvement_pct']} % lower), measured {meas:.1f} N*s "
-          f"({doc['measured_improvement_pct']} % lower)" + (" FAULTED" if sched_bad else ""), file=sys.stderr)
+          + f": estimated {est:.1f} N*s ({_lower(doc['estimated_improvement_pct'])}), measured {meas:.1f} N*s "
+          f"({_lower(doc['measured_improvement_pct'])})" + (" FAULTED" if sres["bad"] else ""), file=sys.stderr)
     print(f"of the fixed gain's IAE, {ideal:.1f} N*s is the set-point ramp and the measurement bias "
           f"(gain_schedule.iae_parts): a perfect tracker would be {doc['ideal_improvement_pct']} % lower; of the "
           f"rest, the estimated oracle schedule removes {doc['loop_error_improvement_pct']} %", file=sys.stderr)
@@ -219,6 +216,43 @@ def main(argv=None) -> int:
     if a.json:
         print(json.dumps(doc, indent=1))
     return 0
+
+
+def _mean(v: list[float]) -> float:
+    return sum(v) / len(v)
+
+
+def _lower(pct: float) -> str:
+    return f"{pct} % lower" if pct >= 0 else f"{-pct} % higher"
+
+
+def _model_path(m: Path, report: Path) -> Path:
+    """A model file named in ``report``: as written, else next to the report (a
+    report written with a relative OUT_DIR, read from another directory)."""
+    return m if m.is_file() or not (report.parent / m.name).is_file() else report.parent / m.name
+
+
+def collect(sets: list[dict], results: list[tuple[str, int, dict, float]]) -> dict:
+    """Run results (name ``<set>_s<seed>``) grouped per set: per-layer IAE lists,
+    totals, iae_parts' ideal, and whether any seed faulted or missed the target."""
+    by = {g["name"]: {"set": g, "layers": {}, "total": [], "ideal": [], "bad": False} for g in sets}
+    for name, _seed, per, total in results:
+        e = by[name.rsplit("_s", 1)[0]]
+        per = dict(per)
+        e["bad"] |= per.pop("_bad")
+        e["ideal"].append(per.pop("_ideal"))
+        e["total"].append(total)
+        for layer, v in per.items():
+            e["layers"].setdefault(layer, []).append(v)
+    return by
+
+
+def _row(e: dict) -> dict:
+    row = {"wob_iae": round(_mean(e["total"]), 2), "wob_iae_runs": e["total"],
+           "per_layer_n_s": {n: round(_mean(v), 2) for n, v in e["layers"].items()}, "faulted": e["bad"]}
+    if "kp" in e["set"]:
+        row = {"kp": e["set"]["kp"], "ki": e["set"]["ki"], **row, "worst_ms": e.get("worst_ms")}
+    return row
 
 
 if __name__ == "__main__":

@@ -2,7 +2,7 @@
 ``rigloop tune --step-n`` predicts on an identified model agrees with the HIL's
 (the issue asks for agreement within 20 %), and the split of a run's WOB IAE into
 the parts no gain changes.  One identification run and one step run in soft
-cement: about 10 s.  Also examples/gain_schedule_oracle.py's grid, its
+cement, and one (short) step run in asphalt on a stiff line: about 15 s.  Also examples/gain_schedule_oracle.py's grid, its
 piecewise-constant schedule (through the firmware's GainSchedule) and its
 bookkeeping on synthetic run results (no HIL runs)."""
 from __future__ import annotations
@@ -133,14 +133,16 @@ def test_oracle_schedule_holds_each_layers_gains_inside_the_layer(oracle, tmp_pa
     tops = scenario.load("default").rock.tops
     ends = tops[1:] + [tops[-1] + 0.05]
 
-    def kp_at(depth_m):
+    def gains_at(depth_m):
         sched.locate(int(round(depth_m * 1e4)))                     # firmware depth: 0.1 mm
-        return sched._col(sched.kp) * 2.0 ** -sched.kp_s
+        return (sched._col(sched.kp) * 2.0 ** -sched.kp_s, sched._col(sched.ki) * 2.0 ** -sched.ki_s)
 
-    ref = kp_at((tops[0] + ends[0]) / 2) / per["soft_cement"]["kp"]
+    kp0, ki0 = gains_at((tops[0] + ends[0]) / 2)
     for (layer, g), top, end in zip(per.items(), tops, ends):
         for d in (top + 0.0002, (top + end) / 2, end - oracle.STEP_GAP_M - 0.0002):
-            assert kp_at(d) / g["kp"] == pytest.approx(ref, rel=2e-3), (layer, d)
+            kp, ki = gains_at(d)
+            assert kp / g["kp"] == pytest.approx(kp0 / per["soft_cement"]["kp"], rel=2e-3), (layer, d)
+            assert ki / g["ki"] == pytest.approx(ki0 / per["soft_cement"]["ki"], rel=2e-3), (layer, d)
 
 
 def test_oracle_picks_per_layer_minima_and_drops_faulted_sets(oracle, tmp_path, monkeypatch):
@@ -157,10 +159,12 @@ def test_oracle_picks_per_layer_minima_and_drops_faulted_sets(oracle, tmp_path, 
              "kp2_ti1": dict(above_rock=1.0, soft_cement=50.0, sandstone=1.0, granular_cement=1.0,
                              limestone_tiles=1.0, asphalt=1.0)}       # best everywhere, but it faults
     measured = 160.0
+    plants = []
 
     def fake_run_all(jobs, n_jobs):
         out = []
-        for _sched, _out, name, seed, _plant in jobs:
+        for _sched, _out, name, seed, plant in jobs:
+            plants.append(plant)
             if name.startswith("oracle_schedule"):
                 out.append((name, seed, dict(above_rock=0.0, _bad=False, _ideal=0.0), measured))
                 continue
@@ -172,9 +176,10 @@ def test_oracle_picks_per_layer_minima_and_drops_faulted_sets(oracle, tmp_path, 
     monkeypatch.setattr(oracle, "run_all", fake_run_all)
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
-        assert oracle.main([str(tmp_path), "--kp-factors", "0.5,1,2", "--ti-factors", "1", "--seeds", "2",
-                            "--json"]) == 0
+        assert oracle.main([str(tmp_path), "--kp-factors", "0.5,1,2,1", "--ti-factors", "1", "--seeds", "2",
+                            "--plant", "line_free_m=0.02", "--json"]) == 0
     doc = json.loads(buf.getvalue())
+    assert len(plants) == 3 * 2 + 2 and all(p == {"line_free_m": 0.02} for p in plants)   # repeat dropped
     assert doc["sets"]["kp2_ti1"]["faulted"] and doc["oracle_fixed"] == "kp1_ti1"     # 173 < 187
     assert doc["oracle_schedule"] == {"soft_cement": "kp0.5_ti1", "sandstone": "kp1_ti1",
                                       "granular_cement": "kp0.5_ti1", "limestone_tiles": "kp1_ti1",
@@ -193,8 +198,34 @@ def test_plant_overrides_are_checked_and_reach_every_run(ex):
     for bad in (["line_free_m"], ["nosuch=1"], ["line_free_m=soft"], ["blades=1.5"], ["name=lab"]):
         with pytest.raises(ValueError, match="--plant"):
             ex.parse_plant(bad)
-    sc = ex._scenario("ident_asphalt", {"line_free_m": 0.02})
-    assert sc.plant["line_free_m"] == 0.02
+    for bad in (["line_free_m=-1"], ["blades=0"], ["plant_hz=nan"]):        # ranges as a scenario file's
+        with pytest.raises(ValueError, match="--plant"):
+            ex.parse_plant(bad)
+
+
+def test_plant_overrides_reach_every_run_of_the_chain(ex, tmp_path, monkeypatch):
+    """identify_layer, run_seeds (run_column) and step_test all hand the overrides
+    to the scenario they run (the HIL runner replaced by a recorder)."""
+    seen = []
+
+    class Stop(Exception):
+        pass
+
+    def fake_run(sc, opts):
+        seen.append((sc.name, dict(sc.plant)))
+        raise Stop
+
+    monkeypatch.setattr(ex.runner, "run", fake_run)
+    plant = {"line_free_m": 0.02}
+    for call in (lambda: ex.identify_layer(tmp_path, "sandstone", plant),
+                 lambda: ex.run_seeds(None, tmp_path, "x", 1, plant),
+                 lambda: ex.step_test(tmp_path / "g.json", "sandstone", tmp_path, plant)):
+        with pytest.raises(Stop):
+            call()
+    assert [n for n, _ in seen] == ["ident_sandstone", "default", "ident_sandstone"]
+    assert all(p.get("line_free_m") == 0.02 for _, p in seen)
+    assert ex.rock_top_travel_m(None) == pytest.approx(0.06)               # the lab rig: 0.05 + 0.01 standoff
+    assert ex.rock_top_travel_m({"standoff_m": 0.02}) == pytest.approx(0.07)
 
 
 def test_a_step_run_that_ends_early_is_reported_not_averaged(ex, tmp_path):
@@ -204,3 +235,44 @@ def test_a_step_run_that_ends_early_is_reported_not_averaged(ex, tmp_path):
     p = {"at": 0.37, "kp": 3.9e-4, "ki": 7e-4, "kd": 0.0}
     with pytest.raises(ex.StepTestError, match=r"asphalt ended at \d+\.\d s"):
         ex.step_test(ex.fixed_schedule(p, tmp_path / "g.json"), "asphalt", tmp_path, {"line_free_m": 0.02})
+
+
+def test_oracle_centres_on_the_reports_best_fixed_gain_and_keeps_its_plant(oracle, tmp_path, monkeypatch):
+    """--report: the grid is centred on the report's best fixed point, the plant
+    overrides come from the report (a --plant on top wins), a model path relative to
+    another directory is found next to the report, and a report whose best is not a
+    tuned point, or that is not a report at all, exits 2."""
+    rep_dir = tmp_path / "gs"
+    rep_dir.mkdir()
+    (rep_dir / "model_soft_cement.json").write_text(json.dumps(
+        {"model": "fopdt", "params": {"K": 4.4e4, "tau": 2.4, "theta": 0.06}, "stderr": {}, "ts": 0.01,
+         "input": "vel_cmd_m_s", "output": "wob_n", "fit_percent": 92.0, "operating_point": {"depth": 0.043}}))
+    rep = {"plant": {"line_free_m": 0.02, "blades": 4}, "models": ["elsewhere/gs/model_soft_cement.json"],
+           "best_fixed": "fixed_from_0.043m",
+           "tune": {"dt_s": 0.01, "tf_s": 0.05, "points": [{"at": 0.0426, "kp": 2e-4, "ki": 4e-4},
+                                                           {"at": 0.19, "kp": 5e-4, "ki": 9e-4}]}}
+    (rep_dir / "report.json").write_text(json.dumps(rep))
+    seen = {}
+
+    def fake_run_all(jobs, n_jobs):
+        seen.setdefault("sched", [j[0] for j in jobs])
+        seen.setdefault("plant", jobs[0][4])
+        per = dict(above_rock=1.0, soft_cement=1.0, sandstone=1.0, granular_cement=1.0, limestone_tiles=1.0,
+                   asphalt=1.0)
+        return [(name, seed, per | {"_bad": False, "_ideal": 0.5}, 6.0) for _, _, name, seed, _ in jobs]
+
+    monkeypatch.setattr(oracle, "run_all", fake_run_all)
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        assert oracle.main([str(tmp_path / "o"), "--report", str(rep_dir / "report.json"), "--kp-factors", "2",
+                            "--ti-factors", "1", "--seeds", "1", "--plant", "blades=3", "--json"]) == 0
+    doc = json.loads(buf.getvalue())
+    assert doc["centre"] == {"kp": 2e-4, "ki": 4e-4}
+    assert doc["sets"]["kp2_ti1"]["kp"] == pytest.approx(4e-4) and doc["sets"]["kp2_ti1"]["ki"] == pytest.approx(8e-4)
+    assert seen["plant"] == {"line_free_m": 0.02, "blades": 3}
+    assert isinstance(doc["sets"]["kp2_ti1"]["worst_ms"], float)          # the model was found and used
+    rep["best_fixed"] = "default_gains"
+    (rep_dir / "report.json").write_text(json.dumps(rep))
+    assert oracle.main([str(tmp_path / "o"), "--report", str(rep_dir / "report.json")]) == 2
+    (rep_dir / "report.json").write_text("not json")
+    assert oracle.main([str(tmp_path / "o"), "--report", str(rep_dir / "report.json")]) == 2
