@@ -127,7 +127,7 @@ def main(argv=None) -> int:
     try:
         kp_f, ti_f = _factors(a.kp_factors, "--kp-factors"), _factors(a.ti_factors, "--ti-factors")
         plant = gs.parse_plant(a.plant)
-        sets = grid(dict(CENTRE), kp_f, ti_f)          # the names do not depend on the centre
+        grid(dict(CENTRE), kp_f, ti_f)    # clashing set names refused now, not after the runs
     except ValueError as e:
         ap.error(str(e))
     centre, models, dt_s, tf_s = dict(CENTRE), [], 0.01, 0.05   # the lab rig's period, fixed_schedule's Tf
@@ -188,9 +188,8 @@ def main(argv=None) -> int:
               f"(" + ", ".join(f"{n} {_mean(v):.1f}" for n, v in e["layers"].items()) + ")"
               + (" FAULT/NOT REACHED" if e["bad"] else "") + wm, file=sys.stderr)
     sched = piecewise_schedule(per_layer, out / "oracle_schedule.json", tf_s)
-    oracle = {"set": {"name": "oracle_schedule"}}
-    sres = collect([oracle["set"]], run_all([(str(sched), str(out), f"oracle_schedule_s{s}", s, plant)
-                                             for s in seeds], a.jobs))["oracle_schedule"]
+    sjobs = [(str(sched), str(out), f"oracle_schedule_s{s}", s, plant) for s in seeds]
+    sres = collect([{"name": "oracle_schedule"}], run_all(sjobs, a.jobs))["oracle_schedule"]
     meas = _mean(sres["total"])
     ideal = _mean(ok[fixed]["ideal"])     # iae_parts' estimate of what a perfect tracker still has
     doc = {"plant": plant, "centre": centre, "seeds": seeds, "sets": {k: _row(e) for k, e in by.items()},

@@ -19,14 +19,20 @@ import pytest
 from rigloop import cli
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "gain_schedule.py"
+ORACLE = EXAMPLE.with_name("gain_schedule_oracle.py")
+
+
+def _load(path: Path):
+    """An example script as a module (examples/ is not a package)."""
+    spec = importlib.util.spec_from_file_location(path.stem, path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
 
 
 @pytest.fixture(scope="module")
 def ex():
-    spec = importlib.util.spec_from_file_location("gain_schedule", EXAMPLE)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return _load(EXAMPLE)
 
 
 def test_predicted_step_overshoot_agrees_with_the_hil(ex, tmp_path):
@@ -99,15 +105,9 @@ def test_iae_parts_leave_out_time_another_loop_drove(ex, tmp_path):
     assert parts["measurement_bias_n_s"] == pytest.approx(0.3 * 10, abs=0.05)
 
 
-ORACLE = EXAMPLE.with_name("gain_schedule_oracle.py")
-
-
 @pytest.fixture(scope="module")
 def oracle():
-    spec = importlib.util.spec_from_file_location("gain_schedule_oracle", ORACLE)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return _load(ORACLE)
 
 
 def test_oracle_grid_scales_kp_and_ti(oracle):
