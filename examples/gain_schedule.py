@@ -324,12 +324,13 @@ def add_plant_arg(ap: argparse.ArgumentParser, extra: str = "") -> None:
 def rock_top_travel_m(plant: dict | None) -> float:
     """Block travel (m) where the bit tags the rock in the default scenario: the
     rig's start travel plus the standoff above the rock (rigloop_hil.params)."""
-    p = params.by_name(scenario.load("default").plant_set, {**scenario.load("default").plant, **(plant or {})})
+    sc = _scenario("default", plant)
+    p = params.by_name(sc.plant_set, sc.plant)
     return p.start_travel_m + p.standoff_m
 
 
 def run_ok(summary: dict) -> bool:
-    """A run that reached its target depth without a fault."""
+    """A run (or a :func:`run_seeds` row) that reached its target depth without a fault."""
     return summary["reached_target"] and not summary["faults"]
 
 
@@ -381,8 +382,7 @@ def main(argv=None) -> int:
         worst = T.worst_ms(p["kp"], p["ki"], p["kd"], mods, tune["dt_s"], tune["tf_s"])
         table[f"fixed_from_{p['at']:.3f}m"]["worst_ms"] = round(worst, 3)
         table[f"fixed_from_{p['at']:.3f}m"]["robust"] = worst <= 1.7
-    fixed = {k: v for k, v in table.items() if k != "scheduled" and v["reached_target"] and not v["faults"]
-             and v.get("robust", True)}
+    fixed = {k: v for k, v in table.items() if k != "scheduled" and run_ok(v) and v.get("robust", True)}
     best = min(fixed, key=lambda k: fixed[k]["wob_iae"])
     sched_iae = table["scheduled"]["wob_iae"]
     gain = 100.0 * (1 - sched_iae / fixed[best]["wob_iae"])

@@ -12,12 +12,12 @@ step).  Then:
 - **oracle schedule**: per layer, the set with the lowest mean IAE *in that layer*,
   switched at the layer tops (a piecewise-constant schedule: two breakpoints 1 mm
   apart at each top, since the firmware interpolates linearly between breakpoints),
-  its IAE estimated as the sum of the per-layer minima and then measured by running
-  that schedule on the same seeds.
+  its IAE estimated as the oracle fixed set's total plus the per-layer differences
+  to each layer's best, and then measured by running that schedule on the same seeds.
 
-The schedule's gain over the fixed gain is what *any* PI gain schedule over the
-layers could reach on this column (within the grid), whatever the identification
-and the tuning rule.  No robustness requirement is applied to either (the search
+The schedule's gain over the fixed gain is what a per-layer PI gain schedule from
+the grid could reach on this column, whatever the identification and the tuning
+rule.  No robustness requirement is applied to either (the search
 is about IAE alone; ``worst_ms`` over the report's models is printed for each).
 
 usage::
@@ -95,15 +95,19 @@ def piecewise_schedule(per_layer: dict, path: Path, tf_s: float = 0.05) -> Path:
     return path
 
 
-def _run(job: tuple[str, str, str, int, dict]) -> tuple[str, int, dict, float]:
+def _run(job: tuple[str, str, str, int, dict]) -> dict:
+    """One default-column run (job: schedule file, out dir, run name ``<set>_s<seed>``,
+    seed, plant overrides) -> {"name", "per_layer" (N*s, unrounded), "ideal" (iae_parts'
+    perfect-tracker estimate), "bad" (faulted or short of the target), "total" (the
+    run's WOB IAE)}."""
     sched, out, name, seed, plant = job
     s = gs.run_column(Path(sched), Path(out), name, seed, plant)
-    bad = not gs.run_ok(s)
     parts = gs.iae_parts(Path(out) / name, ndigits=None)
-    return name, seed, parts["per_layer_n_s"] | {"_bad": bad, "_ideal": parts["ideal_n_s"]}, s["wob_iae"]
+    return {"name": name, "per_layer": parts["per_layer_n_s"], "ideal": parts["ideal_n_s"],
+            "bad": not gs.run_ok(s), "total": s["wob_iae"]}
 
 
-def run_all(jobs: list[tuple[str, str, str, int, dict]], n_jobs: int) -> list[tuple[str, int, dict, float]]:
+def run_all(jobs: list[tuple[str, str, str, int, dict]], n_jobs: int) -> list[dict]:
     if n_jobs <= 1:
         return [_run(j) for j in jobs]
     with ProcessPoolExecutor(n_jobs) as ex:
@@ -231,17 +235,16 @@ def _model_path(m: Path, report: Path) -> Path:
     return m if m.is_file() or not (report.parent / m.name).is_file() else report.parent / m.name
 
 
-def collect(sets: list[dict], results: list[tuple[str, int, dict, float]]) -> dict:
-    """Run results (name ``<set>_s<seed>``) grouped per set: per-layer IAE lists,
-    totals, iae_parts' ideal, and whether any seed faulted or missed the target."""
+def collect(sets: list[dict], results: list[dict]) -> dict:
+    """:func:`_run` results grouped per set: per-layer IAE lists, totals, iae_parts'
+    ideal, and whether any seed faulted or missed the target."""
     by = {g["name"]: {"set": g, "layers": {}, "total": [], "ideal": [], "bad": False} for g in sets}
-    for name, _seed, per, total in results:
-        e = by[name.rsplit("_s", 1)[0]]
-        per = dict(per)
-        e["bad"] |= per.pop("_bad")
-        e["ideal"].append(per.pop("_ideal"))
-        e["total"].append(total)
-        for layer, v in per.items():
+    for r in results:
+        e = by[r["name"].rsplit("_s", 1)[0]]
+        e["bad"] |= r["bad"]
+        e["ideal"].append(r["ideal"])
+        e["total"].append(r["total"])
+        for layer, v in r["per_layer"].items():
             e["layers"].setdefault(layer, []).append(v)
     return by
 

@@ -605,11 +605,25 @@ class Actuator:
     ``slew_step`` (m/s per control period), around the operating point's steady
     command ``u0`` (m/s; in steady drilling it equals the ROP).  ``step`` is the
     set-point step (N) the prediction is for: with a slew limit the response is no
-    longer proportional to it."""
+    longer proportional to it.  Raises TuneError (naming the CLI option) for a step
+    that is 0 or not finite, a slew or saturation that is not > 0, or a u0 outside
+    +-u_max."""
     step: float
     slew_step: float
     u_max: float
     u0: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name, v in (("--step-n", self.step), ("--slew-m-s2", self.slew_step), ("--u-max-m-s", self.u_max)):
+            if not (math.isfinite(v) and v != 0 and (v > 0 or name == "--step-n")):
+                raise TuneError(f"{name} {v:g} must be {'finite and non-zero' if name == '--step-n' else '> 0'}")
+        if not (math.isfinite(self.u0) and abs(self.u0) < self.u_max):
+            raise TuneError(f"--u0-m-s {self.u0:g} must be inside +-u_max ({self.u_max:g} m/s)")
+
+    def record(self) -> dict:
+        """The JSON form (``actuator``, and the head of ``points[].step_actuated``)."""
+        return {"step_n": self.step, "slew_m_s_per_step": self.slew_step, "u_max_m_s": self.u_max,
+                "u0_m_s": self.u0}
 
 
 def actuator_from_rig(step_n: float, dt: float, u0: float = 0.0, rig: str = "lab",
@@ -755,8 +769,7 @@ def check(m: Model, g: Gains, dt: float, tf_s: float, ms_max: float, act: Actuat
         if act is not None:
             ya, limited = step_actuated(loop, n, act)
             o_a, s_a = step_metrics(ya, dt)
-            stepped = {"step_n": act.step, "slew_m_s_per_step": act.slew_step, "u_max_m_s": act.u_max,
-                       "u0_m_s": act.u0, "overshoot_pct": o_a, "settling_s": s_a, "limited_periods": limited}
+            stepped = {**act.record(), "overshoot_pct": o_a, "settling_s": s_a, "limited_periods": limited}
     if not stable:
         why = f"closed loop unstable on the model (largest pole |z| = {rmax:.4f})"
     elif mg["ms"] > ms_max:
@@ -937,12 +950,6 @@ def run(paths: list[Path], rule: str = "simc", controller: str = "pi", tau_c: fl
     for name, v in (("--tau-c", tau_c), ("--tau-c-factor", tau_c_factor)):
         if v is not None and not (v > 0 and math.isfinite(v)):
             raise TuneError(f"{name} {v:g} must be > 0")
-    if act is not None:
-        for name, v in (("--step-n", act.step), ("--slew-m-s2", act.slew_step), ("--u-max-m-s", act.u_max)):
-            if not (math.isfinite(v) and v != 0 and (v > 0 or name == "--step-n")):
-                raise TuneError(f"{name} {v:g} must be {'finite and non-zero' if name == '--step-n' else '> 0'}")
-        if not (math.isfinite(act.u0) and abs(act.u0) < act.u_max):
-            raise TuneError(f"--u0-m-s {act.u0:g} must be inside +-u_max ({act.u_max:g} m/s)")
     models = load_models(paths, ats, dt)
     variable = models[0].variable
     r_at = _robust_points(robust_at or [], variable, [m.at for m in models])
@@ -980,8 +987,7 @@ def run(paths: list[Path], rule: str = "simc", controller: str = "pi", tau_c: fl
     return {"rule": rule, "controller": controller, "form": form, "variable": variable,
             "unit": VARIABLES[variable], "dt_s": dt, "tf_s": tf_s, "ms_max": ms_max,
             "tau_c_s": tau_c, "tau_c_factor": tau_c_factor, "ms_target": ms_target, "margins_from": MARGINS_FROM,
-            "actuator": None if act is None else {"step_n": act.step, "slew_m_s_per_step": act.slew_step,
-                                                  "u_max_m_s": act.u_max, "u0_m_s": act.u0},
+            "actuator": None if act is None else act.record(),
             "ok": all(p["ok"] for p in points), "points": points, "robust": robust, "schedule": sched,
             "quantisation_pct": qerr, "firmware_error": fw_error, "notes": notes}
 

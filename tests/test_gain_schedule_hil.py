@@ -166,11 +166,12 @@ def test_oracle_picks_per_layer_minima_and_drops_faulted_sets(oracle, tmp_path, 
         for _sched, _out, name, seed, plant in jobs:
             plants.append(plant)
             if name.startswith("oracle_schedule"):
-                out.append((name, seed, dict(above_rock=0.0, _bad=False, _ideal=0.0), measured))
+                out.append({"name": name, "per_layer": {"above_rock": 0.0}, "ideal": 0.0, "bad": False,
+                            "total": measured})
                 continue
-            per = dict(table[name.rsplit("_s", 1)[0]])
-            out.append((name, seed, per | {"_bad": name.startswith("kp2") and seed == 2, "_ideal": 120.0},
-                        sum(per.values())))
+            per = table[name.rsplit("_s", 1)[0]]
+            out.append({"name": name, "per_layer": per, "ideal": 120.0,
+                        "bad": name.startswith("kp2") and seed == 2, "total": sum(per.values())})
         return out
 
     monkeypatch.setattr(oracle, "run_all", fake_run_all)
@@ -259,7 +260,8 @@ def test_oracle_centres_on_the_reports_best_fixed_gain_and_keeps_its_plant(oracl
         seen.setdefault("plant", jobs[0][4])
         per = dict(above_rock=1.0, soft_cement=1.0, sandstone=1.0, granular_cement=1.0, limestone_tiles=1.0,
                    asphalt=1.0)
-        return [(name, seed, per | {"_bad": False, "_ideal": 0.5}, 6.0) for _, _, name, seed, _ in jobs]
+        return [{"name": name, "per_layer": per, "ideal": 0.5, "bad": False, "total": 6.0}
+                for _, _, name, _, _ in jobs]
 
     monkeypatch.setattr(oracle, "run_all", fake_run_all)
     buf = io.StringIO()
