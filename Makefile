@@ -10,7 +10,7 @@ setup: $(VENV)/.installed node_modules/.installed
 $(VENV)/.installed: pyproject.toml
 	python3 -m venv $(VENV)
 	$(PY) -m pip install --quiet -e '.[test]'
-	$(PY) -m rigloop.marg_c          # the C build of the MARG filter (rigloop orient)
+	$(PY) -m rigloop.downhole.marg_c          # the C build of the MARG filter (rigloop orient)
 	touch $@
 
 # the MicroPython WebAssembly interpreter, pinned in package.json / package-lock.json

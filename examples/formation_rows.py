@@ -7,7 +7,7 @@ columns.  Each runs closed loop with the whole downhole chain (the
 ``optimiser_downhole`` strategy of ``rigloop hil evaluate``) under three versions of
 the hard rock's row:
 
-- ``shipped``: the lab config's row (rigloop.fwconfig.lab_autodrill);
+- ``shipped``: the lab config's row (rigloop.firmware_tools.fwconfig.lab_autodrill);
 - ``cap600``: start at 280 N / 600 rpm and never above 600 rpm (the HIL's onset of
   natural bounce);
 - ``climb``: start at 280 N / 900 rpm, the step test free to climb to 1200 rpm.

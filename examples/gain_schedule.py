@@ -34,8 +34,9 @@ import json
 import sys
 from pathlib import Path
 
-from rigloop import fwconfig, schedule
-from rigloop import tune as T
+from rigloop.firmware_tools import fwconfig
+from rigloop.control import schedule
+from rigloop.control import tune as T
 from rigloop.cli import main as cli
 from rigloop_hil import params, runner, scenario
 from rigloop_hil.report import SEL_WOB, SEQ_DRILL, STATE_DRILLING

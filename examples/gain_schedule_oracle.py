@@ -43,8 +43,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import gain_schedule as gs  # noqa: E402  (the example next to this one)
-from rigloop import schedule  # noqa: E402
-from rigloop import tune as T  # noqa: E402
+from rigloop.control import schedule  # noqa: E402
+from rigloop.control import tune as T  # noqa: E402
 from rigloop_hil import scenario  # noqa: E402
 
 STEP_GAP_M = 0.001     # m: the two breakpoints at a layer top (firmware depth LSBs are far finer)

@@ -26,7 +26,8 @@ import sys
 
 import numpy as np
 
-from rigloop import marg, marg_c
+from rigloop.downhole import marg
+from rigloop.downhole import marg_c
 from rigloop_hil import drillplan as D
 
 CRITERIA = {"inclination_rmse_deg": 0.5, "toolface_rmse_deg": 2.0, "azimuth_rmse_deg": 1.0,

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from rigloop.fwconfig import AUTODRILL_MODES   # AdModeCmd's values (one table, tested against rig.dbc)
+from rigloop.firmware_tools.fwconfig import AUTODRILL_MODES   # AdModeCmd's values (one table, tested against rig.dbc)
 
 from .rigio import M, getsig, setsig
 

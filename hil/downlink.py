@@ -157,7 +157,7 @@ class DownLink:
         self.bus_rx = can.Bus(interface="virtual", channel=chan, receive_own_messages=False)
         self.bus_mwd = can.Bus(interface="virtual", channel=chan, receive_own_messages=False)
         import cantools
-        from rigloop import paths
+        from rigloop.firmware_tools import paths
         self.db = cantools.database.load_file(str(paths.firmware_root() / "lib" / "toolbus.dbc"))
         self.m_status = self.db.get_message_by_name("MwdStatus")
         self.dac = array.array("h", [0] * 4096)

@@ -42,7 +42,7 @@ from pathlib import Path
 import can
 import serial
 
-from rigloop.serial_link import FrameDecoder, encode_frame
+from rigloop.boards.serial_link import FrameDecoder, encode_frame
 
 from .fwimport import module
 from .rigio import M, setsig
@@ -388,8 +388,8 @@ class VBoardProcess:
 
     def __init__(self, cfg: dict, clock: str = "lockstep", log_path: Path | None = None,
                  files: dict[str, Path] | None = None):
-        from rigloop import build as B
-        from rigloop import vboard_cmd
+        from rigloop.firmware_tools import build as B
+        from rigloop.boards import vboard as vboard_cmd
         self.tmp = Path(tempfile.mkdtemp(prefix="rigloop-vboard-"))
         cfg_path = self.tmp / "rig_config.json"
         cfg_path.write_text(json.dumps(cfg))

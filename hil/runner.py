@@ -24,7 +24,7 @@ from pathlib import Path
 
 import can
 
-from rigloop import fwconfig
+from rigloop.firmware_tools import fwconfig
 
 from . import links as L
 from .bitrock import mse_pa

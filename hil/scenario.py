@@ -11,7 +11,7 @@ where noted; units in the key names)::
     stop_after_safe_s = 0.0          # > 0: end this long after FAULT/ESTOP/HOLD is reached
     stall_s = 0.0                    # > 0: end when drilling makes less than 0.5 mm of hole in this long
     [firmware]                       # overrides of the rig's engineering firmware config
-    "sequence.wob_ramp_n_s" = 1e4    # (rigloop.fwconfig.lab_rig() keys, dotted)
+    "sequence.wob_ramp_n_s" = 1e4    # (rigloop.firmware_tools.fwconfig.lab_rig() keys, dotted)
 
     schedule_file = "wob.json"       # a WOB gain schedule from rigloop tune (path relative to
                                      # this file) loaded by the firmware instead of the config's
@@ -171,10 +171,10 @@ def _table(where: str, d: dict, schema: dict) -> dict:
 
 
 def engineering_config(plant_set: str, firmware: dict) -> dict:
-    """The rig's engineering firmware config (``rigloop.fwconfig.RIGS``) with dotted
+    """The rig's engineering firmware config (``rigloop.firmware_tools.fwconfig.RIGS``) with dotted
     ``firmware`` overrides applied; KeyError names an unknown key."""
-    from rigloop import fwconfig
-    from rigloop.config_cmd import _merge
+    from rigloop.firmware_tools import fwconfig
+    from rigloop.firmware_tools.config import _merge
     if plant_set not in fwconfig.RIGS:
         raise KeyError(f"no firmware config for plant set {plant_set!r}")
     eng = fwconfig.RIGS[plant_set]()
@@ -198,7 +198,7 @@ def parse(doc: dict, source: str = "<string>") -> Scenario:
         if k in top:
             setattr(sc, k, top[k])
     if "firmware" in top:
-        from rigloop import fwconfig
+        from rigloop.firmware_tools import fwconfig
         try:
             fwconfig.to_firmware(engineering_config(top.get("plant_set", "lab"), top["firmware"]))
         except KeyError as e:

@@ -6,12 +6,25 @@ from __future__ import annotations
 import argparse
 import sys
 
-from . import __version__
+from rigloop import __version__
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from . import build, flash, fwcheck, gen_msgs, config_cmd, hil_cmd, sysid, vboard_cmd, tune, decode, link_cmd, orient_cmd, train
-    from . import analyze, dataset
+    from rigloop.firmware_tools import build
+    from rigloop.boards import flash
+    from rigloop.firmware_tools import fwcheck
+    from rigloop.firmware_tools import codegen as gen_msgs
+    from rigloop.firmware_tools import config as config_cmd
+    from rigloop.commands import hil as hil_cmd
+    from rigloop.control import sysid
+    from rigloop.boards import vboard as vboard_cmd
+    from rigloop.control import tune
+    from rigloop.downhole import decode
+    from rigloop.downhole import link_ber as link_cmd
+    from rigloop.downhole import orient as orient_cmd
+    from rigloop.classifier import train
+    from rigloop.downhole import analyze
+    from rigloop.classifier import dataset
     p = argparse.ArgumentParser(
         prog="rigloop",
         description="Firmware and host tools for autonomous drilling.\n\n"

@@ -109,7 +109,7 @@ def test_severe_stick_slip_is_severe_at_the_strings_frequency(stick_run, capsys)
 
 def test_firmware_ssi_is_the_front_ends_own(stick_run, capsys):
     """One firmware window per analysis window: the SSI is the firmware's F_SSI (Q8)."""
-    from rigloop.paths import firmware_module
+    from rigloop.firmware_tools.paths import firmware_module
     TP = firmware_module("tx_pipeline", "shorthop_tx")
     TF = firmware_module("tx_features", "shorthop_tx")
     a = np.load(stick_run / "downhole.npy")
@@ -292,14 +292,14 @@ def test_classifier_reasons(tmp_path, capsys):
     """--model: the schema is checked; a model whose features need channels not given
     leaves formation/dysfunction absent with the reason (no real model needed)."""
     f = _synth(tmp_path / "r.csv")
-    if importlib.util.find_spec("rigloop.model_export") is None or importlib.util.find_spec("rigloop.dataset") is None:
+    if importlib.util.find_spec("rigloop.classifier.export") is None or importlib.util.find_spec("rigloop.classifier.dataset") is None:
         m = tmp_path / "m.py"
         m.write_text("FEATURES = (9,)\n")
         rc, r, err = run([f, "--time", "t", "--channel", "bit_rpm=rpm", "--model", m, "--json"], capsys)
         assert rc == 0 and "not available in this build" in r["missing"]["classifier"]
         return
-    from rigloop.dataset import TX_CONFIG, schema_hash
-    from rigloop.paths import firmware_module
+    from rigloop.classifier.dataset import TX_CONFIG, schema_hash
+    from rigloop.firmware_tools.paths import firmware_module
     TP = firmware_module("tx_pipeline", "shorthop_tx")
     cfg = {"window_n": 512, "slots": tuple(TX_CONFIG["slots"]), "sub": "lab"}
     names = TP.TxFrontEnd(cfg).names

@@ -21,7 +21,9 @@ import pytest
 
 import rc_autodrill as A
 import rc_config
-from rigloop import fwcheck, fwconfig as F, mp
+from rigloop.firmware_tools import fwcheck
+from rigloop.firmware_tools import fwconfig as F
+from rigloop.boards import mp
 
 FW = Path(__file__).resolve().parents[1] / "firmware"
 SPS = 100                       # samples per tick (10 ms control step, 1 Hz tick)

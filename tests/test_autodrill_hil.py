@@ -155,7 +155,7 @@ def test_downhole_results_reach_the_controller_over_the_rig_bus(tmp_path):
                 got.append(db.decode_message(m.arbitration_id, m.data, decode_choices=False))
     assert len(got) >= 5
     # the classifier's soft-cement id (its class order) reached the controller
-    from rigloop.fwconfig import formation_classes
+    from rigloop.firmware_tools.fwconfig import formation_classes
     forms = {g["DhFormation"] for g in got}
     assert formation_classes().index("soft_cement") in forms
     assert s["reached_target"] and s["faults"] == []

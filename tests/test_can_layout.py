@@ -10,7 +10,8 @@ import rig_msgs as M
 import rc_autodrill as A
 import rc_codes as C
 from canpack import getsig, setsig
-from rigloop import gen_msgs, paths
+from rigloop.firmware_tools import codegen as gen_msgs
+from rigloop.firmware_tools import paths
 
 DB = cantools.database.load_file(str(paths.dbc_path()))
 GOLDEN = Path(__file__).parent / "vectors" / "can_frames.json"
@@ -85,7 +86,7 @@ def test_golden_can_frames():
 def test_auto_driller_codes_match_dbc_value_tables():
     """rc_autodrill's modes, phases, reasons and downhole states, and the host's mode
     names (fwconfig / the HIL console), are the values rig.dbc gives them."""
-    from rigloop.fwconfig import AUTODRILL_MODES
+    from rigloop.firmware_tools.fwconfig import AUTODRILL_MODES
     st = DB.get_message_by_name("AutoDrillStatus")
     for sig, prefix in (("AdMode", "MODE_"), ("AdPhase", "PH_"), ("AdReason", "R_"), ("AdDownhole", "DH_")):
         choices = {k: str(v) for k, v in st.get_signal_by_name(sig).choices.items()}

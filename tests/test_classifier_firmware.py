@@ -16,8 +16,8 @@ import types
 import numpy as np
 import pytest
 
-from rigloop import paths
-from rigloop.model_export import load_params, predict_int
+from rigloop.firmware_tools import paths
+from rigloop.classifier.export import load_params, predict_int
 from rigloop_hil.fwimport import module
 
 TX = module("tx_app", "shorthop_tx")
@@ -112,7 +112,7 @@ def test_train_export_checks_parity_on_held_out_windows_and_every_threshold(tmp_
     """`rigloop train --export` runs the exported tables through the firmware runtime on
     the held-out windows and probes both sides of every node threshold."""
     import json
-    from rigloop import dataset as D
+    from rigloop.classifier import dataset as D
     from rigloop.cli import main as cli
     D.generate(D.default_campaign(3, 1, seed=5, max_run_s=30.0), tmp_path / "ds", workers=2, progress=False)
     assert cli(["train", str(tmp_path / "ds"), "--cv", "2", "--trees", "8", "--depth", "6", "--export",

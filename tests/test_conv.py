@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rigloop import paths
+from rigloop.firmware_tools import paths
 
 conv = paths.firmware_module("conv", "shorthop_rx")
 VEC = Path(__file__).parent / "vectors" / "conv_k7.json"

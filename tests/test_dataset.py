@@ -10,7 +10,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from rigloop import dataset as D
+from rigloop.classifier import dataset as D
 from rigloop.cli import main as cli
 from rigloop_hil.fwimport import module
 from rigloop_hil.rock import TEXTURES
@@ -173,7 +173,7 @@ def test_the_firmware_layout_file_is_current():
     """tx_layout.py (what the firmware checks a model's SCHEMA_HASH against) matches the
     front end's features: `rigloop gen layout --check`."""
     assert cli(["gen", "layout", "--check"]) == 0
-    from rigloop import paths
+    from rigloop.firmware_tools import paths
     assert (paths.firmware_root() / "shorthop_tx" / "tx_layout.py").read_text() == D.render_layout()
 
 

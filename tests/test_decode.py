@@ -10,7 +10,8 @@ from pathlib import Path
 import can
 import pytest
 
-from rigloop import decode, paths
+from rigloop.downhole import decode
+from rigloop.firmware_tools import paths
 from vectors.gen_shorthop_vectors import crc6 as crc6_ref
 
 VEC = Path(__file__).parent / "vectors"

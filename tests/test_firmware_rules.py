@@ -8,7 +8,8 @@ import sysconfig
 import tempfile
 from pathlib import Path
 
-from rigloop import fwcheck, paths
+from rigloop.firmware_tools import fwcheck
+from rigloop.firmware_tools import paths
 
 FW = paths.firmware_root()
 ALL = sorted(p for p in FW.rglob("*.py"))

@@ -12,9 +12,9 @@ from pathlib import Path
 
 import pytest
 
-from rigloop import build as B
-from rigloop import flash as F
-from rigloop import vboard_cmd
+from rigloop.firmware_tools import build as B
+from rigloop.boards import flash as F
+from rigloop.boards import vboard as vboard_cmd
 from rigloop.cli import main as cli
 
 HERE = Path(__file__).parent
@@ -26,7 +26,7 @@ def changed_firmware(tmp_path, monkeypatch):
     """A copy of the firmware tree the build uses, with one module changed (a new
     firmware version), so the repository's files are never touched."""
     import shutil
-    from rigloop import paths
+    from rigloop.firmware_tools import paths
     root = tmp_path / "firmware"
     shutil.copytree(paths.firmware_root(), root)
 
@@ -146,7 +146,7 @@ def test_a_corrupted_file_on_the_device_is_found_and_replaced(vboard, capsys):
 def test_config_push_is_atomic_keeps_the_previous_and_skips_code(vboard, tmp_path, capsys):
     repl, _, _ = vboard
     cfg = tmp_path / "rig_config.json"
-    from rigloop import fwconfig
+    from rigloop.firmware_tools import fwconfig
     cfg.write_text(json.dumps(fwconfig.to_firmware(fwconfig.lab_rig())))
     assert cli(["flash", "rig_controller", "--port", repl, "--config", str(cfg), "--config-only", "--json"]) == 0
     r = json.loads(capsys.readouterr().out)

@@ -125,7 +125,7 @@ def test_oracle_schedule_holds_each_layers_gains_inside_the_layer(oracle, tmp_pa
     default column the interpolated gains are exactly that layer's, and they change
     only within STEP_GAP_M above each top."""
     from gainsched import GainSchedule
-    from rigloop import schedule
+    from rigloop.control import schedule
     from rigloop_hil import scenario
     sets = oracle.grid({"kp": 4e-4, "ki": 8e-4}, [0.5, 1.0, 1.4, 2.0, 0.7], [1.0])
     per = dict(zip(("soft_cement", "sandstone", "granular_cement", "limestone_tiles", "asphalt"), sets))

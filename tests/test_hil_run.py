@@ -308,7 +308,7 @@ def test_drill_metrics_exclude_hold(tmp_path):
 
 
 def test_safe_state_expectation_needs_a_detected_fault():
-    from rigloop.hil_cmd import expected_ok
+    from rigloop.commands.hil import expected_ok
     base = {"twist_off": False, "end_reason": "safe_state", "final_state": "IDLE", "faults": [],
             "reached_target": False}
     assert not expected_ok(base, "safe_state")

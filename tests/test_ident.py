@@ -7,7 +7,7 @@ import pytest
 
 import rc_codes as C
 import siggen
-from rigloop import mp
+from rigloop.boards import mp
 
 DT = 0.01
 

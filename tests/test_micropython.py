@@ -6,7 +6,8 @@ import sys
 
 import pytest
 
-from rigloop import fwcheck, mp
+from rigloop.firmware_tools import fwcheck
+from rigloop.boards import mp
 
 pytestmark = pytest.mark.micropython
 

@@ -18,9 +18,11 @@ from sklearn.pipeline import make_pipeline
 from sklearn.preprocessing import StandardScaler
 from sklearn.tree import DecisionTreeClassifier
 
-from rigloop import fwcheck, mp, paths
-from rigloop import model_export as ME
-from rigloop.model_export import check_schema, export, predict_int
+from rigloop.firmware_tools import fwcheck
+from rigloop.boards import mp
+from rigloop.firmware_tools import paths
+from rigloop.classifier import export as ME
+from rigloop.classifier.export import check_schema, export, predict_int
 
 LIM = (1 << 30) - 1
 HASH = "feat-v3-0123abcd"

@@ -1,4 +1,4 @@
-"""The host MARG filter (rigloop.marg, its C build rigloop.marg_c) and `rigloop orient`:
+"""The host MARG filter (rigloop.downhole.marg, its C build rigloop.downhole.marg_c) and `rigloop orient`:
 the C build equals the reference; static and rotating attitudes come back; the
 magnetometer only moves azimuth (decoupling); bad input gives status codes, never NaN;
 the CLI reads CSV/NPY/Parquet with units and refuses bad input."""
@@ -12,8 +12,8 @@ import sys
 import numpy as np
 import pytest
 
-from rigloop import marg as M
-from rigloop import marg_c as C
+from rigloop.downhole import marg as M
+from rigloop.downhole import marg_c as C
 
 F_UT, DIP, DEC = 50.0, math.radians(70), math.radians(2)
 B_NED = np.array([F_UT * math.cos(DIP) * math.cos(DEC), F_UT * math.cos(DIP) * math.sin(DEC), F_UT * math.sin(DIP)])

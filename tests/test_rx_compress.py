@@ -1,7 +1,7 @@
 """The receiver sub's severity compression and MWD uplink word scheduling."""
 import pytest
 
-from rigloop import paths
+from rigloop.firmware_tools import paths
 
 C = paths.firmware_module("rx_compress", "shorthop_rx")
 U = paths.firmware_module("uplink", "shorthop_rx")

@@ -8,7 +8,9 @@ from pathlib import Path
 
 import pytest
 
-from rigloop import fwconfig, mp, schedule
+from rigloop.firmware_tools import fwconfig
+from rigloop.boards import mp
+from rigloop.control import schedule
 from rigloop_hil import links, runner, scenario
 
 SHORT = Path(__file__).parent / "scenarios" / "short.toml"

@@ -5,7 +5,7 @@ import random
 from pathlib import Path
 
 from serial_frame import FrameCodec
-from rigloop import serial_link
+from rigloop.boards import serial_link
 
 GOLDEN = Path(__file__).parent / "vectors" / "serial_frames.json"
 

@@ -7,7 +7,9 @@ from array import array
 import numpy as np
 import pytest
 
-from rigloop import link_cmd, mp, paths
+from rigloop.downhole import link_ber as link_cmd
+from rigloop.boards import mp
+from rigloop.firmware_tools import paths
 from rigloop_hil import emchannel as em
 
 phy = paths.firmware_module("sh_phy", "shorthop_rx")

@@ -11,7 +11,8 @@ from pathlib import Path
 import cantools
 import pytest
 
-from rigloop import mp, paths
+from rigloop.boards import mp
+from rigloop.firmware_tools import paths
 
 VEC = Path(__file__).parent / "vectors"
 BLOCKS = json.loads((VEC / "shorthop_blocks.json").read_text())
@@ -45,7 +46,7 @@ def build_script():
 
 
 def snake(name):
-    from rigloop.gen_msgs import _snake
+    from rigloop.firmware_tools.codegen import _snake
     return _snake(name)
 
 

@@ -3,7 +3,7 @@ least-squares solution on the Box-Jenkins gas furnace data, the fit and residual
 definitions, the readers (CSV, Parquet, HIL log, candump via the DBC, non-uniform
 time) and every bad-input path through the CLI.
 
-Known plants are simulated here independently of ``rigloop.sysid``: scipy's
+Known plants are simulated here independently of ``rigloop.control.sysid``: scipy's
 ``cont2discrete`` on a grid 20x finer than the sampling, with the input held over each
 sampling period and the dead time an integer number of fine steps, so fractional
 sample delays are exact.  All noise is seeded.
@@ -24,7 +24,7 @@ import numpy as np
 import pytest
 import scipy.signal as sig
 
-from rigloop import sysid
+from rigloop.control import sysid
 from rigloop.cli import main as cli
 
 DATA = Path(__file__).resolve().parent / "data"
@@ -319,7 +319,7 @@ def _write_candump(path: Path, u: np.ndarray, w: np.ndarray, meas_offset: float 
     """DrawworksCmd every 10 ms, CtrlMeas 5 ms later, plus unrelated traffic, encoded from the DBC."""
     import can
     import cantools
-    from rigloop import paths
+    from rigloop.firmware_tools import paths
     db = cantools.database.load_file(str(paths.dbc_path()))
     cmd, meas, hb = (db.get_message_by_name(m) for m in ("DrawworksCmd", "CtrlMeas", "Heartbeat"))
     with can.io.CanutilsLogWriter(str(path), channel="rig") as wr:

@@ -13,9 +13,10 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from rigloop import cli, paths
-from rigloop import train as T
-from rigloop import train_metrics as TM
+from rigloop import cli
+from rigloop.firmware_tools import paths
+from rigloop.classifier import train as T
+from rigloop.classifier import metrics as TM
 
 W = 0.512
 FORMATIONS = ("soft_cement", "sandstone", "granular_cement", "limestone")
@@ -337,7 +338,7 @@ def test_missing_column_exits_2_naming_it(ds_dir, tmp_path, capsys):
 
 
 def test_no_dataset_and_no_generator_exits_2(monkeypatch, capsys):
-    monkeypatch.setitem(sys.modules, "rigloop.dataset", None)      # import fails
+    monkeypatch.setitem(sys.modules, "rigloop.classifier.dataset", None)      # import fails
     code, out = train(capsys)
     assert code == 2 and "no DATASET given and the default campaign generator is not available" in out.err
 
@@ -436,7 +437,7 @@ def test_out_writes_models_plots_report_and_export(ds_dir, tmp_path, capsys, mon
         calls.append((feature_names, feature_index, schema_hash, out, classes, kw))
         out.write_text("# exported\n")
         return {"file": str(out), "n_features": len(feature_names)}
-    monkeypatch.setitem(sys.modules, "rigloop.model_export", types.SimpleNamespace(export=export))
+    monkeypatch.setitem(sys.modules, "rigloop.classifier.export", types.SimpleNamespace(export=export))
     # the stand-in writes no tables: nothing to check parity on (test_export_with_the_real_exporter does)
     monkeypatch.setattr(T, "export_parity", lambda *a: {"test_agreement": 1.0, "ok": True})
     out = tmp_path / "model"
@@ -457,9 +458,9 @@ def test_out_writes_models_plots_report_and_export(ds_dir, tmp_path, capsys, mon
     assert [ds.feature_names[i] for i in calls[0][1]] == calls[0][0]
     assert calls[1][4] == sorted(DYS)
     assert r["export"]["formation"]["n_features"] == len(r["features"]["formation"])
-    monkeypatch.setitem(sys.modules, "rigloop.model_export", None)
+    monkeypatch.setitem(sys.modules, "rigloop.classifier.export", None)
     code, out_ = train(capsys, ds_dir, "--model", "tree", "--cv", "0", "--export", tmp_path / "fw")
-    assert code == 2 and "rigloop.model_export" in out_.err
+    assert code == 2 and "rigloop.classifier.export" in out_.err
 
 
 def test_help_has_examples():
@@ -470,7 +471,7 @@ def test_help_has_examples():
 def test_export_with_the_real_exporter(ds_dir, tmp_path, capsys):
     """The firmware runtime, fed the whole feature vector, decides like the fitted tree
     (feature_index maps the model's columns into the firmware's feat)."""
-    ME = pytest.importorskip("rigloop.model_export")
+    ME = pytest.importorskip("rigloop.classifier.export")
     import joblib
     code, r, err = train_json(capsys, ds_dir, "--model", "tree", "--task", "formation", "--cv", "0",
                               "--out", tmp_path / "m", "--export", tmp_path / "fw")

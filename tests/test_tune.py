@@ -14,8 +14,10 @@ import control
 import numpy as np
 import pytest
 
-from rigloop import cli, fwconfig, schedule
-from rigloop import tune as T
+from rigloop import cli
+from rigloop.firmware_tools import fwconfig
+from rigloop.control import schedule
+from rigloop.control import tune as T
 
 DT = 0.01
 TF = 0.05
@@ -110,7 +112,7 @@ def test_delay_below_one_sample_uses_the_zero_order_hold():
 # ---------------------------------------------------------------- margins vs python-control
 
 def _loop_by_hand(K, tau, theta, kp, ki, kd, dt=DT, tf=TF, tau2=None):
-    """The firmware loop built here from its equations, not from rigloop.tune:
+    """The firmware loop built here from its equations, not from rigloop.control.tune:
     ZOH plant K(1-a)/(z-a) (or control.c2d of the SOPDT) times z**-d, and
     C(z) = kp + ki*dt*z/(z-1) + kd/(tf+dt)*(z-1)/(z - tf/(tf+dt))."""
     z = control.tf([1, 0], [1], dt)

@@ -9,7 +9,7 @@ import cantools
 import numpy as np
 import pytest
 
-from rigloop import paths
+from rigloop.firmware_tools import paths
 from rigloop_hil import drillplan as D
 
 A = paths.firmware_module("tx_app", "shorthop_tx")

@@ -9,7 +9,9 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from rigloop import dsp_design, fwcheck, paths
+from rigloop.firmware_tools import filter_design as dsp_design
+from rigloop.firmware_tools import fwcheck
+from rigloop.firmware_tools import paths
 
 TX = paths.firmware_root() / "shorthop_tx"
 for d in (TX, paths.firmware_root() / "lib"):

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from rigloop import mp, paths
+from rigloop.boards import mp
+from rigloop.firmware_tools import paths
 
 TX = paths.firmware_root() / "shorthop_tx"
 for d in (TX, paths.firmware_root() / "lib"):

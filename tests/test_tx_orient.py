@@ -28,8 +28,10 @@ import math
 import numpy as np
 import pytest
 
-from rigloop import marg as M
-from rigloop import marg_c, mp, paths
+from rigloop.downhole import marg as M
+from rigloop.downhole import marg_c
+from rigloop.boards import mp
+from rigloop.firmware_tools import paths
 
 import sys
 

@@ -2,7 +2,7 @@
 
 This module is the single definition of the serial wire format (docs in
 firmware/README.md, golden vectors in tests/vectors/serial_frames.json, which the
-host codec in rigloop.serial_link is tested against too).
+host codec in rigloop.boards.serial_link is tested against too).
 
 Frame before stuffing (``raw``)::
 

@@ -16,7 +16,7 @@ measurement window, in kPa::
     repeated, never compared)
 
 with A the bit area (m²); ``k1``, ``k2``, ``G``, ``Tmax`` (1.5x the trip torque) and
-``P`` come from the host (``rigloop.fwconfig``), which chooses P so that Tmax << P
+``P`` come from the host (``rigloop.firmware_tools.fwconfig``), which chooses P so that Tmax << P
 <= 2**29 (full use of mulsh's 29-bit input) and G so that ``a`` stays below 2**28
 at Tmax: every intermediate is inside ±2**30.
 

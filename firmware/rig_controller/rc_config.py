@@ -1,7 +1,7 @@
 """Load and validate the rig controller configuration.
 
 The file (``/rig_config.json`` on the board) holds integers only; the host writes it
-with ``rigloop config`` (module rigloop.fwconfig, which also generates the built-in
+with ``rigloop config`` (module rigloop.firmware_tools.fwconfig, which also generates the built-in
 default ``rc_defaults.BUILTIN``).  Format version 1; units in the key suffixes:
 _dn 0.1 N, _dmm 0.1 mm, _umps µm/s, _drpm 0.1 rpm, _cnm 0.01 N·m, _q14 per-unit
 Q14, _ms milliseconds, _us microseconds; gains are [mantissa, shift] pairs.

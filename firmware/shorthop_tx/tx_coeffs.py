@@ -4,7 +4,7 @@ Source: rigloop/dsp_design.py (SciPy).  Conditioning filter of the transmitter s
 order-3 Butterworth low-pass, 300 Hz at 2000 Hz, as a first-order section then a
 biquad, direct form I, coefficients Q13, unity DC gain per section, states in
 counts, each section rounds half up once (+2**(QC-1), >> QC).  See the module
-docstring of rigloop.dsp_design for the headroom and error analysis.
+docstring of rigloop.firmware_tools.filter_design for the headroom and error analysis.
 """
 try:
     from micropython import const

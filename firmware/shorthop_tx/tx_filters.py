@@ -10,7 +10,7 @@ Integer formats
   counted as saturated (before the median, which removes isolated rail spikes).
 * median output ``u``: counts, exact (the median of the last 5 raw samples).
 * filter states: counts (Q0), ints; |v| <= 32768 and |w| <= 1.26 * 32768 by the
-  l1 norms of the sections (``rigloop.dsp_design``), so they never need saturation.
+  l1 norms of the sections (``rigloop.firmware_tools.filter_design``), so they never need saturation.
 * accumulators: coefficients Q13 times counts, worst case 5.8e8 < 2**30 (no big ints).
 * rounding: each section rounds half up once: ``(acc + 2**12) >> 13``.
 * window samples: the biquad output saturated explicitly to [-32767, 32767]

@@ -1,4 +1,4 @@
-"""In-firmware inference of the classifiers exported by ``rigloop.model_export``
+"""In-firmware inference of the classifiers exported by ``rigloop.classifier.export``
 (scikit-learn DecisionTree / RandomForest / ExtraTrees, MLP, LDA / LogisticRegression),
 integer only and allocation-free per ``predict``.
 

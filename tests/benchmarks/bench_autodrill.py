@@ -15,7 +15,10 @@ import json
 import tempfile
 from pathlib import Path
 
-from rigloop import fwcheck, fwconfig, mp, paths
+from rigloop.firmware_tools import fwcheck
+from rigloop.firmware_tools import fwconfig
+from rigloop.boards import mp
+from rigloop.firmware_tools import paths
 
 SCRIPT = r"""
 import sys

@@ -8,7 +8,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from rigloop import dataset as D
+from rigloop.classifier import dataset as D
 
 
 def main(n: int = 4) -> None:

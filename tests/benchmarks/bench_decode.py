@@ -25,7 +25,8 @@ from types import SimpleNamespace
 import numpy as np
 from scipy.io import wavfile
 
-from rigloop import decode, paths
+from rigloop.downhole import decode
+from rigloop.firmware_tools import paths
 
 ap = argparse.ArgumentParser()
 ap.add_argument("--minutes", type=float, default=60.0)

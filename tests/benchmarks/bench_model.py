@@ -34,8 +34,8 @@ from sklearn.pipeline import make_pipeline
 from sklearn.preprocessing import StandardScaler
 from sklearn.tree import DecisionTreeClassifier
 
-from rigloop import model_export as ME
-from rigloop import mp
+from rigloop.classifier import export as ME
+from rigloop.boards import mp
 
 ap = argparse.ArgumentParser()
 ap.add_argument("--rows", type=int, default=500, help="vectors timed per model (default 500)")

@@ -22,7 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
-from rigloop import marg as M, marg_c as C
+from rigloop.downhole import marg as M
+from rigloop.downhole import marg_c as C
 
 ap = argparse.ArgumentParser()
 ap.add_argument("--minutes", type=float, default=60.0)

@@ -8,7 +8,7 @@ encode the outputs) under MicroPython (WebAssembly, Node) and CPython and prints
 """
 import argparse
 
-from rigloop import fwcheck
+from rigloop.firmware_tools import fwcheck
 
 ap = argparse.ArgumentParser()
 ap.add_argument("--steps", type=int, default=3000)

@@ -12,7 +12,9 @@ import re
 import tempfile
 from pathlib import Path
 
-from rigloop import fwcheck, mp, paths
+from rigloop.firmware_tools import fwcheck
+from rigloop.boards import mp
+from rigloop.firmware_tools import paths
 
 SCRIPT = r"""
 import sys, time

@@ -39,7 +39,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from . import build as B
+from rigloop.firmware_tools import build as B
 
 # each target's board layer prints its VERSION when it boots
 BOOT_MARKS = {"rig_controller": b"rigloop-rc", "shorthop_tx": b"rigloop-shorthop-tx",
@@ -181,7 +181,8 @@ def check_configs(configs: list[Path]) -> None:
     """Validate each file the firmware reads with the firmware's own checks, before
     anything is written; refuse names the firmware would never read."""
     import json as _json
-    from . import config_cmd, schedule
+    from rigloop.firmware_tools import config as config_cmd
+    from rigloop.control import schedule
     for c in configs:
         if c.name not in KNOWN_FILES:
             raise FlashError(f"{c}: the firmware reads only {', '.join(KNOWN_FILES)}; rename the file "
@@ -268,7 +269,7 @@ def flash(target: str, port: str, configs: list[Path] | None = None, dry_run: bo
             res["verified"] = not bad
             res["mismatched"] = bad
         booted, banner = _soft_reset_and_wait(t, boot_timeout, BOOT_MARKS[target])
-        from . import __version__
+        from rigloop import __version__
         res["booted"] = booted and f"rigloop-rc {__version__}" in banner
         res["boot_banner"] = banner
         problems = []

@@ -1,6 +1,6 @@
 """``rigloop orient``: bit orientation (inclination, azimuth, toolface) from an IMU log
-with the MARG complementary filter (``rigloop.marg``, run by its C build
-``rigloop.marg_c``).
+with the MARG complementary filter (``rigloop.downhole.marg``, run by its C build
+``rigloop.downhole.marg_c``).
 
 Input: CSV (header row; columns by name), Parquet (columns by name) or NPY (a 2-D
 array; columns by index).  Units are converted on input: gyro rad/s or deg/s, acc
@@ -16,7 +16,7 @@ estimate and the speed; without ``--out`` its angle statistics are taken over ev
 10th sample (the final angles are exact).
 
 Bad input never gives NaN output: the filter reports each sample's status (see
-``rigloop.marg``: negative or repeated timestamps, gaps over ``--big-dt`` with
+``rigloop.downhole.marg``: negative or repeated timestamps, gaps over ``--big-dt`` with
 re-initialisation, missing or saturated channels, magnetometer far from the field).
 Exit codes: 0 ok; 2 bad input (missing file or column, wrong shape, bad option).
 """
@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import marg as M
+from rigloop.downhole import marg as M
 
 GYRO_UNITS = {"rad/s": 1.0, "deg/s": np.pi / 180.0}
 STRIDE = 10              # summary statistics of the angles over every 10th sample when there is no --out
@@ -133,7 +133,7 @@ def orient(args) -> dict:
     # without --out the angles are only summarised: every STRIDE-th sample (and the last)
     stride = 1 if args.out is not None else STRIDE
     try:
-        from . import marg_c
+        from rigloop.downhole import marg_c
         q, st, bias = marg_c.run(t, g, a, m, s)
         ang = marg_c.euler(q[::stride], s.frame == "ned")
         if stride > 1:

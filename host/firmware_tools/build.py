@@ -32,7 +32,9 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from . import __version__, fwcheck, paths
+from rigloop import __version__
+from rigloop.firmware_tools import fwcheck
+from rigloop.firmware_tools import paths
 
 MPY_MAJOR = 6          # mpy-cross 1.27 emits .mpy v6.3 (bytecode: major version must match)
 MPY_MINOR = 3

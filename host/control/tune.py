@@ -628,11 +628,11 @@ class Actuator:
 
 def actuator_from_rig(step_n: float, dt: float, u0: float = 0.0, rig: str = "lab",
                       accel_m_s2: float | None = None, u_max_m_s: float | None = None) -> Actuator:
-    """The firmware's own limits for ``rig`` (rigloop.fwconfig ``limits``), or the
+    """The firmware's own limits for ``rig`` (rigloop.firmware_tools.fwconfig ``limits``), or the
     ``accel_m_s2`` / ``u_max_m_s`` given instead; the slew rounded as the firmware
     config holds it (fwconfig.to_firmware: whole um/s per period, at least 1).
     Raises TuneError for an override that is not > 0."""
-    from . import fwconfig
+    from rigloop.firmware_tools import fwconfig
     for name, v in (("--slew-m-s2", accel_m_s2), ("--u-max-m-s", u_max_m_s)):
         if v is not None and not (math.isfinite(v) and v > 0):
             raise TuneError(f"{name} {v:g} must be > 0")
@@ -863,7 +863,7 @@ def _limit_error(points: list[dict], variable: str, dt: float, tf_s: float) -> s
 def quantisation(sched: dict, dt: float) -> tuple[dict, float]:
     """Firmware integers of ``sched`` and the largest relative error (%) of a gain
     rebuilt from them.  Raises TuneError when a gain does not fit the format."""
-    from . import fwconfig
+    from rigloop.firmware_tools import fwconfig
     try:
         fw = fwconfig.schedule_to_firmware(sched, dt)
     except ValueError as e:
@@ -1004,9 +1004,9 @@ def source_of(res: dict, forced: bool) -> dict:
 
 
 def write_schedule(path: Path, res: dict, forced: bool = False) -> dict:
-    """Write the schedule file through ``rigloop.schedule.write`` (the firmware's
+    """Write the schedule file through ``rigloop.control.schedule.write`` (the firmware's
     own validator checks it before it is written)."""
-    from . import schedule
+    from rigloop.control import schedule
     try:
         return schedule.write(Path(path), res["schedule"], res["dt_s"], source_of(res, forced))
     except ValueError as e:

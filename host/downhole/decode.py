@@ -35,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import paths
+from rigloop.firmware_tools import paths
 
 CAN_EXT = {".asc", ".blf", ".log", ".trc", ".mf4", ".db"}
 SAMPLE_EXT = {".wav", ".npy"}

@@ -34,7 +34,7 @@ from array import array
 
 import numpy as np
 
-from . import paths
+from rigloop.firmware_tools import paths
 
 BLOCK_BITS = 320
 GAP_SAMPLES = 32          # idle samples between bursts (plus 0..3 at random)

@@ -320,10 +320,10 @@ _FRONT_END = ("tx_pipeline.py", "tx_features.py", "tx_filters.py", "tx_coeffs.py
 def _source_digest() -> str:
     """Digest of the code a data set depends on (a cached default data set is reused
     only while it is unchanged)."""
-    from rigloop import paths
+    from rigloop.firmware_tools import paths
     h = hashlib.sha256()
     fw = paths.firmware_root()
-    files = (sorted((Path(__file__).resolve().parent.parent / "hil").glob("*.py"))
+    files = (sorted((Path(__file__).resolve().parents[2] / "hil").glob("*.py"))
              + sorted((fw / "lib").glob("*.py")) + [fw / "shorthop_tx" / n for n in _FRONT_END]
              + sorted((fw / "rig_controller").glob("*.py")))
     for f in files:

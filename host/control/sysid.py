@@ -41,7 +41,8 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__, paths
+from rigloop import __version__
+from rigloop.firmware_tools import paths
 
 Z99 = 2.5758293035489004   # two-sided 99 % normal quantile: per-lag band +-Z99/sqrt(N)
 ALPHA = 0.01               # level of the portmanteau pass/fail decisions (99 % confidence)

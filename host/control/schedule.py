@@ -10,7 +10,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from . import fwconfig, paths
+from rigloop.firmware_tools import fwconfig
+from rigloop.firmware_tools import paths
 
 
 def _fw():

@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .orient_cmd import InputError, load as _load_columns
+from rigloop.downhole.orient import InputError, load as _load_columns
 
 CHANNELS = ("bit_rpm", "torque", "wob", "acc_x", "acc_y", "acc_z")
 # unit -> factor to the engineering unit the firmware's scales use (rpm, N*m, N, m/s2);
@@ -82,7 +82,7 @@ SUBS = {  # firmware config per sub: bit / hole diameter (0.1 mm), on-bottom WOB
 
 
 def _fw():
-    from .paths import firmware_module
+    from rigloop.firmware_tools.paths import firmware_module
     return (firmware_module("tx_pipeline", "shorthop_tx"), firmware_module("tx_features", "shorthop_tx"),
             firmware_module("tx_sensors", "shorthop_tx"))
 
@@ -106,7 +106,7 @@ def _pairs(items, what: str, allowed) -> dict:
 
 def read_columns(path: Path, cols: list[str]) -> dict[str, np.ndarray]:
     """The named columns as float arrays (a structured NPY by field name, else through
-    ``rigloop.orient_cmd.load``: CSV/Parquet by name, 2-D NPY by index)."""
+    ``rigloop.downhole.orient.load``: CSV/Parquet by name, 2-D NPY by index)."""
     if path.is_file() and path.suffix.lower() == ".npy":
         try:
             a = np.load(str(path), mmap_mode="r", allow_pickle=False)
@@ -230,7 +230,7 @@ def peak_freq(p: np.ndarray, fs: float, nfft: int, fmin: float, fmax: float | No
     return float((k + max(-0.5, min(0.5, d))) * fs / nfft)
 
 
-# ------------------------------------------------------------------ classifier (rigloop.model_export)
+# ------------------------------------------------------------------ classifier (rigloop.classifier.export)
 _FEAT_SRC = (("wob", ("wob",)), ("torque", ("torque",)), ("rpm", ("bit_rpm",)), ("ssi", ("bit_rpm",)),
              ("gyro_z", ("bit_rpm",)), ("lat", ("acc_x", "acc_y")), ("whirl", ("acc_x", "acc_y", "bit_rpm")),
              ("sev_stickslip", ("bit_rpm", "wob")), ("sev_whirl", ("acc_x", "acc_y", "bit_rpm")),
@@ -241,7 +241,7 @@ _FEAT_SRC = (("wob", ("wob",)), ("torque", ("torque",)), ("rpm", ("bit_rpm",)), 
 def model_slots() -> tuple | None:
     """The front-end slots the classifier data set is built with (None: not in this build)."""
     try:
-        from .dataset import TX_CONFIG
+        from rigloop.classifier.dataset import TX_CONFIG
     except ImportError:
         return None
     return tuple(TX_CONFIG.get("slots", ())) or None
@@ -254,10 +254,10 @@ def classifier(models: list, present: set, fe, cfg: dict, k_per: int) -> tuple[l
     if not models:
         return [], "no --model given"
     try:
-        from .dataset import schema_hash
-        from .model_export import check_schema, load_params, predict_int
+        from rigloop.classifier.dataset import schema_hash
+        from rigloop.classifier.export import check_schema, load_params, predict_int
     except ImportError:
-        return [], "classifier not available in this build (rigloop.model_export / rigloop.dataset missing)"
+        return [], "classifier not available in this build (rigloop.classifier.export / rigloop.classifier.dataset missing)"
     out = []
     for path in models:
         try:
@@ -642,7 +642,7 @@ def add_subparser(sub):
                    help="lowest dominant frequency searched, Hz (default and at least 1.5 / window)")
     p.add_argument("--fmax", type=float, default=None, help="highest dominant frequency searched, Hz")
     p.add_argument("--model", type=Path, action="append", default=None,
-                   help="generated classifier module (rigloop.model_export; repeat for formation and dysfunction): "
+                   help="generated classifier module (rigloop.classifier.export; repeat for formation and dysfunction): "
                         "class per window (needs the model's --window)")
     p.add_argument("--plot", type=Path, default=None, help="write a PNG: bit rpm and SSI per window, classes shaded")
     p.add_argument("--fail-on", choices=CLASSES[1:], default=None,

@@ -1,4 +1,4 @@
-"""Metrics of ``rigloop train`` (``rigloop.train``): classification scores, accuracy
+"""Metrics of ``rigloop train`` (``rigloop.classifier.train``): classification scores, accuracy
 near formation boundaries, the causal majority-vote smoother the firmware will run, and
 the detection latency after a formation change.
 

@@ -32,8 +32,8 @@ import sys
 import tempfile
 from pathlib import Path
 
-from . import paths
-from .mp import node_exe
+from rigloop.firmware_tools import paths
+from rigloop.boards.mp import node_exe
 
 RUNNER = Path(__file__).with_name("mp") / "vboard_device.mjs"
 

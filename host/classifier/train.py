@@ -37,8 +37,8 @@ from pathlib import Path
 
 import numpy as np
 
-from . import paths
-from . import train_metrics as TM
+from rigloop.firmware_tools import paths
+from rigloop.classifier import metrics as TM
 
 WINDOW_S = 0.512
 SEED = 0
@@ -696,12 +696,12 @@ def plot_timeline(ds, tei, yt, pred, smooth, path, max_runs=4):
 
 
 def _default_dataset():
-    """The default campaign's dataset (generated or reused by ``rigloop.dataset``)."""
+    """The default campaign's dataset (generated or reused by ``rigloop.classifier.dataset``)."""
     try:
-        from .dataset import default_dataset
+        from rigloop.classifier.dataset import default_dataset
     except ImportError:
         raise InputError("no DATASET given and the default campaign generator is not available "
-                         "(rigloop.dataset); give a dataset directory, .parquet or .csv") from None
+                         "(rigloop.classifier.dataset); give a dataset directory, .parquet or .csv") from None
     return default_dataset(progress=True)
 
 
@@ -819,9 +819,9 @@ def run_train(args, log) -> tuple:
         rep["out"] = {"dir": str(out), "files": files + ["report.json"]}
     if args.export is not None:
         try:
-            from .model_export import export
+            from rigloop.classifier.export import export
         except ImportError:
-            raise InputError("--export: the exporter (rigloop.model_export) is not available") from None
+            raise InputError("--export: the exporter (rigloop.classifier.export) is not available") from None
         ed = Path(args.export)
         ed.mkdir(parents=True, exist_ok=True)
         rep["export"] = {}
@@ -866,7 +866,7 @@ def export_parity(est, feat: dict, path: Path, X_test: np.ndarray, classes) -> d
     windows (run through the firmware runtime, tx_model, under CPython) and, for trees,
     both sides of every node threshold (runtime decision at T and T + 1 against
     scikit-learn's float32(x) <= threshold)."""
-    from .model_export import load_params, predict_int, tree_tables
+    from rigloop.classifier.export import load_params, predict_int, tree_tables
     mod = load_params(path)
     Xf = np.asarray(X_test)[:, feat["index"]]
     got, _ = predict_int(mod, Xf)
@@ -967,7 +967,7 @@ def add_subparser(sub):
     p.add_argument("--plot", action="store_true", help="also a timeline of the test runs' formation "
                    "(truth, raw, smoothed) into --out")
     p.add_argument("--export", type=Path, default=None, metavar="DIR", help="export the formation and "
-                   "dysfunction models for the firmware (rigloop.model_export): DIR/tx_model_<task>.py")
+                   "dysfunction models for the firmware (rigloop.classifier.export): DIR/tx_model_<task>.py")
     p.add_argument("--require", action="append", default=[], metavar="KEY>=X",
                    help="exit 1 unless the report meets it, e.g. 'formation.accuracy>=0.97' (quote it in a shell; "
                         "repeatable)")

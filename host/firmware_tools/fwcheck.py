@@ -15,7 +15,8 @@ import sys
 import tempfile
 from pathlib import Path
 
-from . import mp, paths
+from rigloop.boards import mp
+from rigloop.firmware_tools import paths
 
 # target -> conformance module (a firmware module with main(steps))
 CONFORMANCE = {"rig_controller": "rc_conformance", "shorthop_tx": "tx_conformance",

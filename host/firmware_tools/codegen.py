@@ -16,7 +16,7 @@ import re
 import sys
 from pathlib import Path
 
-from . import paths
+from rigloop.firmware_tools import paths
 
 MAX_BITS = 29
 
@@ -99,7 +99,7 @@ def add_subparser(sub):
     p.add_argument("what", choices=["msgs", "defaults", "filters", "layout"],
                    help="msgs: rig_msgs.py, tool_msgs.py and sh_msgs.py (firmware/lib) from rig.dbc, "
                         "toolbus.dbc and shorthop.dbc; defaults: firmware/rig_controller/rc_defaults.py "
-                        "from rigloop.fwconfig.lab_rig(); filters: firmware/shorthop_tx/tx_coeffs.py "
+                        "from rigloop.firmware_tools.fwconfig.lab_rig(); filters: firmware/shorthop_tx/tx_coeffs.py "
                         "(the transmitter's conditioning filters, designed with SciPy); layout: "
                         "firmware/shorthop_tx/tx_layout.py (the classifier feature layout's schema hash)")
     p.add_argument("--check", action="store_true", help="exit 1 if the file is out of date, write nothing")
@@ -108,17 +108,17 @@ def add_subparser(sub):
 
 
 def _do_gen(args) -> int:
-    if args.what == "filters":  # tx conditioning filters and tables (rigloop.dsp_design)
-        from . import dsp_design
+    if args.what == "filters":  # tx conditioning filters and tables (rigloop.firmware_tools.filter_design)
+        from rigloop.firmware_tools import filter_design as dsp_design
         return dsp_design.do_gen(args)
     if args.what == "layout":
-        from . import dataset
-        src = "the transmitter front end's feature names (rigloop.dataset.schema_hash)"
+        from rigloop.classifier import dataset
+        src = "the transmitter front end's feature names (rigloop.classifier.dataset.schema_hash)"
         text, tgt = dataset.render_layout(), paths.firmware_root() / "shorthop_tx" / "tx_layout.py"
         return _write_or_check([(src, text, tgt)], args)
     if args.what == "defaults":
-        from . import fwconfig
-        src = "rigloop.fwconfig.lab_rig()"
+        from rigloop.firmware_tools import fwconfig
+        src = "rigloop.firmware_tools.fwconfig.lab_rig()"
         text = fwconfig.render_defaults(fwconfig.to_firmware(fwconfig.lab_rig()))
         tgt = fwconfig.defaults_file()
     else:

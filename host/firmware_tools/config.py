@@ -7,7 +7,7 @@ examples::
     rigloop config check rig_config.json
 
 ``--from`` takes an engineering description (SI units, the shape of
-``rigloop.fwconfig.lab_rig()``; keys left out keep the lab-rig value).  ``check``
+``rigloop.firmware_tools.fwconfig.lab_rig()``; keys left out keep the lab-rig value).  ``check``
 runs the firmware's own validator (rc_config.validate + GainSchedule) on the file.
 """
 from __future__ import annotations
@@ -17,7 +17,8 @@ import json
 import sys
 from pathlib import Path
 
-from . import fwconfig, paths
+from rigloop.firmware_tools import fwconfig
+from rigloop.firmware_tools import paths
 
 
 # the one section whose keys are optional by design: an override may add a formation

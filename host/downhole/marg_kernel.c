@@ -2,7 +2,7 @@
  * speed: rigloop orient runs this over whole logs.  It must stay line-for-line the
  * same algorithm as the Python reference; tests/test_orient.py compares the two.
  *
- * Built by rigloop.marg_c (cc -O2 -shared -fPIC) and called through ctypes.
+ * Built by rigloop.downhole.marg_c (cc -O2 -shared -fPIC) and called through ctypes.
  */
 #include <math.h>
 #include <stdint.h>

@@ -1,9 +1,9 @@
 """The C build of the MARG filter (``marg_kernel.c``, the same algorithm as
-``rigloop.marg.MargFilter``), compiled once with the system C compiler and called
+``rigloop.downhole.marg.MargFilter``), compiled once with the system C compiler and called
 through ctypes.  About 1000 times faster than the Python reference; ``rigloop orient``
 uses it, and falls back to the reference (with a warning) when no compiler exists.
 
-``python -m rigloop.marg_c`` builds it (``make`` does this during setup), so the first
+``python -m rigloop.downhole.marg_c`` builds it (``make`` does this during setup), so the first
 ``rigloop orient`` does not pay for the compile.  The shared object lives beside the
 source when that directory is writable (editable install), else in
 ``~/.cache/rigloop``; its name carries a hash of the source, so an edit rebuilds it.
@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .marg import MargSettings
+from rigloop.downhole.marg import MargSettings
 
 SRC = Path(__file__).with_name("marg_kernel.c")
 
@@ -132,5 +132,5 @@ if __name__ == "__main__":
     try:
         build(verbose=True)
     except RuntimeError as e:
-        print(f"rigloop.marg_c: {e} (rigloop orient will use the slow Python reference)", file=sys.stderr)
+        print(f"rigloop.downhole.marg_c: {e} (rigloop orient will use the slow Python reference)", file=sys.stderr)
         sys.exit(0)

@@ -49,7 +49,7 @@ from pathlib import Path
 import numpy as np
 from scipy import signal
 
-from . import paths
+from rigloop.firmware_tools import paths
 
 FS_HZ = 2000.0
 FC_HZ = 300.0
@@ -162,7 +162,7 @@ def render() -> str:
              % (ORDER, FC_HZ, FS_HZ))
     L.append("biquad, direct form I, coefficients Q%d, unity DC gain per section, states in" % qc)
     L.append("counts, each section rounds half up once (+2**(QC-1), >> QC).  See the module")
-    L.append("docstring of rigloop.dsp_design for the headroom and error analysis.")
+    L.append("docstring of rigloop.firmware_tools.filter_design for the headroom and error analysis.")
     L.append('"""')
     L.append("try:")
     L.append("    from micropython import const")
@@ -236,9 +236,9 @@ def do_gen(args) -> int:
     if args.check:
         cur = tgt.read_text() if tgt.exists() else ""
         if cur != text:
-            print(f"{tgt} is out of date with rigloop.dsp_design: run `rigloop gen filters`", file=sys.stderr)
+            print(f"{tgt} is out of date with rigloop.firmware_tools.filter_design: run `rigloop gen filters`", file=sys.stderr)
             return 1
-        print(f"{tgt} matches rigloop.dsp_design")
+        print(f"{tgt} matches rigloop.firmware_tools.filter_design")
         return 0
     tgt.write_text(text)
     print(f"wrote {tgt}")

@@ -12,7 +12,7 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
-from .. import paths
+from rigloop.firmware_tools import paths
 
 RUNNER = Path(__file__).with_name("mp_run.mjs")
 

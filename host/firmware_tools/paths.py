@@ -17,7 +17,7 @@ def firmware_root() -> Path:
     spec = importlib.util.find_spec("rigloop_firmware")
     if spec is not None and spec.submodule_search_locations:
         return Path(list(spec.submodule_search_locations)[0])
-    here = Path(__file__).resolve().parents[1] / "firmware"
+    here = Path(__file__).resolve().parents[2] / "firmware"
     if here.is_dir():
         return here
     raise FileNotFoundError("firmware tree not found: reinstall rigloop (pip install -e .)")
@@ -49,7 +49,7 @@ def firmware_module(name: str, target: str = "rig_controller"):
 
 def repo_root() -> Path | None:
     """The checkout this package runs from, if any (editable install)."""
-    p = Path(__file__).resolve().parents[1]
+    p = Path(__file__).resolve().parents[2]
     return p if (p / "pyproject.toml").is_file() else None
 
 
