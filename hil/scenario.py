@@ -174,7 +174,7 @@ def engineering_config(plant_set: str, firmware: dict) -> dict:
     """The rig's engineering firmware config (``rigloop.firmware_tools.fwconfig.RIGS``) with dotted
     ``firmware`` overrides applied; KeyError names an unknown key."""
     from rigloop.firmware_tools import fwconfig
-    from rigloop.firmware_tools.config import _merge
+    from rigloop.firmware_tools.config import merge
     if plant_set not in fwconfig.RIGS:
         raise KeyError(f"no firmware config for plant set {plant_set!r}")
     eng = fwconfig.RIGS[plant_set]()
@@ -185,7 +185,7 @@ def engineering_config(plant_set: str, firmware: dict) -> dict:
         for part in parts[:-1]:
             cur = cur.setdefault(part, {})
         cur[parts[-1]] = v
-        _merge(eng, over)
+        merge(eng, over)
     return eng
 
 

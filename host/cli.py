@@ -1,5 +1,5 @@
-"""The ``rigloop`` command line.  One module per subcommand (``add_subparser`` +
-``_do_x``), as in cantools.  Exit codes: 0 ok, 1 the thing checked failed, 2 usage or
+"""The ``rigloop`` command line, built from ``rigloop.commands``: one module per
+subcommand (``add_subparser`` + ``_do_x``), as in cantools.  Exit codes: 0 ok, 1 the thing checked failed, 2 usage or
 input error."""
 from __future__ import annotations
 
@@ -9,22 +9,13 @@ import sys
 from rigloop import __version__
 
 
+# the subcommands in the order of `rigloop --help`; each module has add_subparser(sub)
+COMMANDS = ("hil", "build", "flash", "vboard", "fw", "config", "gen", "tune", "sysid", "decode", "link", "orient",
+            "train", "analyze", "dataset")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    from rigloop.firmware_tools import build
-    from rigloop.boards import flash
-    from rigloop.firmware_tools import fwcheck
-    from rigloop.firmware_tools import codegen as gen_msgs
-    from rigloop.firmware_tools import config as config_cmd
-    from rigloop.commands import hil as hil_cmd
-    from rigloop.control import sysid
-    from rigloop.boards import vboard as vboard_cmd
-    from rigloop.control import tune
-    from rigloop.downhole import decode
-    from rigloop.downhole import link_ber as link_cmd
-    from rigloop.downhole import orient as orient_cmd
-    from rigloop.classifier import train
-    from rigloop.downhole import analyze
-    from rigloop.classifier import dataset
+    import importlib
     p = argparse.ArgumentParser(
         prog="rigloop",
         description="Firmware and host tools for autonomous drilling.\n\n"
@@ -39,10 +30,8 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--version", action="version", version=f"rigloop {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
-    for m in (hil_cmd, build, flash, vboard_cmd, fwcheck, config_cmd, gen_msgs, tune, sysid, decode, link_cmd, orient_cmd, train):
-        m.add_subparser(sub)
-    analyze.add_subparser(sub)
-    dataset.add_subparser(sub)
+    for name in COMMANDS:
+        importlib.import_module(f"rigloop.commands.{name}").add_subparser(sub)
     return p
 
 

@@ -5,7 +5,6 @@ from array import array
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from rigloop.firmware_tools import paths
 

@@ -22,7 +22,6 @@ DB = cantools.database.load_file(str(paths.firmware_root() / "lib" / "shorthop.d
 P = paths.firmware_module("sh_packet", "shorthop_rx")
 S = paths.firmware_module("sh_msgs", "shorthop_rx")
 U = paths.firmware_module("uplink", "shorthop_rx")
-from canpack import setsig  # noqa: E402  (firmware lib is on sys.path now)
 
 
 def raw_signals(vec):

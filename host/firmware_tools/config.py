@@ -12,10 +12,6 @@ runs the firmware's own validator (rc_config.validate + GainSchedule) on the fil
 """
 from __future__ import annotations
 
-import argparse
-import json
-import sys
-from pathlib import Path
 
 from rigloop.firmware_tools import fwconfig
 from rigloop.firmware_tools import paths
@@ -38,7 +34,7 @@ def _kind(v) -> str:
     return type(v).__name__
 
 
-def _merge(base: dict, over: dict, where: str = "") -> dict:
+def merge(base: dict, over: dict, where: str = "") -> dict:
     """Apply ``over`` to ``base`` in place.  KeyError names a key that ``base`` does
     not have (outside FORMATIONS) or a value of another kind than the default's
     (a table for a number, a string for a number, ...)."""
@@ -57,7 +53,7 @@ def _merge(base: dict, over: dict, where: str = "") -> dict:
         if base[k] is not None and _kind(base[k]) != _kind(v):
             raise KeyError(f"{where}{k} must be {_kind(base[k])}, not {_kind(v)} ({v!r})")
         if isinstance(base[k], dict):
-            _merge(base[k], v, f"{where}{k}.")
+            merge(base[k], v, f"{where}{k}.")
         else:
             base[k] = v
     return base
@@ -67,55 +63,3 @@ def firmware_validate(cfg: dict) -> None:
     """Run the firmware validator under CPython; raises ValueError with its message."""
     paths.firmware_module("rc_config").validate(cfg)
     paths.firmware_module("gainsched").GainSchedule(cfg["schedule"])
-
-
-def add_subparser(sub):
-    p = sub.add_parser("config", help="write or check the rig controller config file",
-                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("action", choices=["make", "check"])
-    p.add_argument("file", nargs="?", type=Path, help="config file to check")
-    p.add_argument("-o", "--out", type=Path, help="where to write (make); default stdout")
-    p.add_argument("--from", dest="src", type=Path, help="engineering description (JSON) to convert")
-    p.set_defaults(func=_do_config)
-
-
-def _do_config(args) -> int:
-    if args.action == "make":
-        eng = fwconfig.lab_rig()
-        if args.src:
-            try:
-                _merge(eng, json.loads(args.src.read_text()))
-            except (OSError, ValueError, KeyError) as e:
-                print(f"{args.src}: {e}", file=sys.stderr)
-                return 2
-        try:
-            cfg = fwconfig.to_firmware(eng)
-            firmware_validate(cfg)
-        except (ValueError, KeyError) as e:
-            print(f"cannot build config: {e}", file=sys.stderr)
-            return 2
-        text = json.dumps(cfg, indent=1, sort_keys=True) + "\n"
-        if args.out:
-            args.out.write_text(text)
-            print(f"wrote {args.out}", file=sys.stderr)
-        else:
-            sys.stdout.write(text)
-        return 0
-    if not args.file:
-        print("rigloop config check: give the file to check", file=sys.stderr)
-        return 2
-    try:
-        cfg = json.loads(args.file.read_text())
-    except OSError as e:
-        print(f"{args.file}: cannot read: {e}", file=sys.stderr)
-        return 2
-    except ValueError as e:
-        print(f"{args.file}: not JSON: {e}", file=sys.stderr)
-        return 1
-    try:
-        firmware_validate(cfg)
-    except (ValueError, KeyError, TypeError) as e:
-        print(f"{args.file}: invalid: {e}", file=sys.stderr)
-        return 1
-    print(f"{args.file}: valid rig controller config (version {cfg['version']})")
-    return 0

@@ -6,9 +6,7 @@ Exit 0 when everything holds, 1 when a check fails, 2 on a usage/setup error.
 """
 from __future__ import annotations
 
-import argparse
 import hashlib
-import json
 import shutil
 import subprocess
 import sys
@@ -131,53 +129,3 @@ def check(targets: list[str], steps: int) -> dict:
         report["targets"][t] = entry
     report["ok"] = bool(report["targets"]) and all(v["ok"] for v in report["targets"].values())
     return report
-
-
-def add_subparser(sub):
-    p = sub.add_parser("fw", help="firmware checks (mpy-cross, MicroPython/CPython parity, heap, speed)",
-                       description="Firmware checks.\n\nexamples:\n  rigloop fw check\n"
-                                   "  rigloop fw check --json --target rig_controller --steps 1000",
-                       formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("action", choices=["check"])
-    p.add_argument("--json", action="store_true", help="machine-readable report on stdout")
-    p.add_argument("--target", action="append", choices=list(paths.TARGETS),
-                   help="only this target (repeatable; default all)")
-    p.add_argument("--steps", type=int, default=DEFAULT_STEPS, help="control steps of the vectors (default 3000)")
-    p.set_defaults(func=_do_fw)
-
-
-def _do_fw(args) -> int:
-    if args.steps < 100:
-        print("--steps must be at least 100", file=sys.stderr)
-        return 2
-    try:
-        rep = check(args.target or list(paths.TARGETS), args.steps)
-    except FileNotFoundError as e:
-        print(f"rigloop fw check: {e}", file=sys.stderr)
-        return 2
-    if args.json:
-        print(json.dumps(rep, indent=2))
-    else:
-        for t, v in rep["targets"].items():
-            print(f"{t}:")
-            for m, n in v["modules"].items():
-                print(f"  {m:34s} {n if n is not None else 'FAILED':>7} B")
-            print(f"  {'total .mpy':34s} {v['mpy_bytes']:>7} B")
-            for m, e in v["compile_errors"].items():
-                print(f"  mpy-cross error in {m}: {e}")
-            print(f"  parity MicroPython/CPython over {v['vectors_steps']} steps: "
-                  f"{'identical' if v['parity_ok'] else 'MISMATCH'}")
-            if "first_mismatch" in v:
-                print(f"    first mismatch: {v['first_mismatch']}")
-            print(f"  heap per control step (MicroPython, heap_lock): {v['heap_bytes_per_step']} B "
-                  f"({'locked run ok' if v['heap_locked_ok'] else 'ALLOCATED under heap_lock'})")
-            print(f"  step time: {v['step_us']} us MicroPython (WebAssembly), {v['cpython_step_us']} us CPython"
-                  f" per {v['step_unit']}"
-                  + (f" ({v['us_per_sample']} us per sample)" if "us_per_sample" in v else ""))
-            for k in ("micropython_error", "cpython_error"):
-                if k in v:
-                    print(f"  {k}: {v[k]}")
-        for t, why in rep["skipped"].items():
-            print(f"{t}: skipped - {why}")
-        print("OK" if rep["ok"] else "FAILED")
-    return 0 if rep["ok"] else 1

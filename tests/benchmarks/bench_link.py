@@ -10,7 +10,6 @@ sample and Viterbi ms per block, timed with time.ticks_us inside the VM.  And th
 (8 kHz) on the board, Viterbi included (one block per 358 ms).
 """
 import argparse
-import sys
 import tempfile
 import time
 from array import array
