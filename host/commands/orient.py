@@ -12,6 +12,7 @@ from rigloop.downhole.orient import ACC_UNITS, GYRO_UNITS, InputError, MAG_UNITS
 
 
 def settings_from(args) -> M.MargSettings:
+    """The filter settings of the command line (unchecked; ``orient`` checks them)."""
     t = tuple(float(x) for x in args.thresholds.split(","))
     if len(t) != 2:
         raise InputError("--thresholds needs two numbers, e.g. 0.1,0.2")
@@ -21,11 +22,7 @@ def settings_from(args) -> M.MargSettings:
                        big_dt=args.big_dt, bias_estimation=not args.no_bias_estimation,
                        mag_ref_ut=args.mag_ref, acc_range=args.acc_range if args.acc_range else float("inf"),
                        sensor_radius_m=args.sensor_radius)
-    try:
-        s.check()
-    except ValueError as e:
-        raise InputError(str(e)) from e
-    return s
+    return s                              # checked by orient()
 
 
 def add_subparser(sub):
@@ -68,7 +65,9 @@ def add_subparser(sub):
 
 def _do_orient(args) -> int:
     try:
-        r = orient(args)
+        r = orient(args.file, args.gyro, args.acc, settings_from(args), mag=args.mag, time_col=args.time,
+                   rate=args.rate, gyro_unit=args.gyro_unit, acc_unit=args.acc_unit, mag_unit=args.mag_unit,
+                   out=args.out, declination=args.declination)
     except InputError as e:
         print(f"rigloop orient: {e}", file=sys.stderr)
         return 2

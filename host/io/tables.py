@@ -356,7 +356,8 @@ def read_npy(path: Path, columns: list | None = None, **_) -> Table:
             raise TableError(f"{path}: NPY columns are given by index, got {c!r}", path, c)
         i = int(c)
         if not -k <= i < k:
-            raise TableError(f"{path}: column index {i} out of range (the array has {k} columns)", path, c)
+            has = f"the array has {k} columns" if a.ndim == 2 else f"a 1-D array of shape {a.shape}: one column, 0"
+            raise TableError(f"{path}: column index {i} out of range ({has})", path, c)
         data[c] = np.asarray(m[:, i], dtype=np.float64)
     return Table(path, "npy", [str(i) for i in range(k)], data, None, "row")
 
