@@ -1,15 +1,17 @@
 """The WOB gain-schedule file the rig controller loads at boot (``/wob_schedule.json``).
 
 The format is defined in ``firmware/rig_controller/rc_schedule.py`` (integers, the
-scheduling variable, breakpoints, control period, CRC-16); this module writes it from
-engineering gains and reads it back through the firmware's own validator, so the
-two cannot drift.
+scheduling variable, breakpoints, control period, CRC-16).  This module writes it from
+engineering gains with the host codec (:mod:`rigloop.codecs.gain_schedule`, the
+construct declaration of the canonical bytes the CRC covers) and reads it back
+through the firmware's own validator, so the two cannot drift.
 """
 from __future__ import annotations
 
 import json
 from pathlib import Path
 
+from rigloop.codecs import gain_schedule as codec
 from rigloop.firmware_tools import fwconfig
 from rigloop.firmware_tools import paths
 
@@ -21,16 +23,18 @@ def _fw():
 def make(sched_eng: dict, dt_s: float, source: dict | None = None) -> dict:
     """Schedule file contents from engineering gains (``fwconfig.schedule_to_firmware``
     input: variable, x, kp, ki, kd, tf_s in SI).  ``source`` is kept as information
-    (e.g. the models and tuning rule it came from)."""
+    (e.g. the models and tuning rule it came from).  Raises ValueError when a gain
+    cannot be represented (``fwconfig``) or a value does not fit the file
+    (``codec.ScheduleError``)."""
     fw = fwconfig.schedule_to_firmware(sched_eng, dt_s)
-    doc = {"format": "rigloop-wob-schedule", "version": 1, "dt_us": int(round(dt_s * 1e6)), **fw}
-    doc["crc16"] = _fw().crc_of(doc)
-    if source is not None:
-        doc["source"] = source
-    return doc
+    info = {} if source is None else {"source": source}
+    return codec.seal(fw, int(round(dt_s * 1e6)), **info)
 
 
 def write(path: Path, sched_eng: dict, dt_s: float, source: dict | None = None) -> dict:
+    """Write the schedule file (JSON, ``indent=1``) of :func:`make` to ``path``, once
+    the firmware validator has accepted it; returns the document.  Raises ValueError
+    (the validator's reason) for a schedule the board would refuse."""
     doc = make(sched_eng, dt_s, source)
     _fw().validate(doc, doc["dt_us"])
     Path(path).write_text(json.dumps(doc, indent=1) + "\n")
