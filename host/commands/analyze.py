@@ -8,7 +8,7 @@ import sys
 
 from rigloop.downhole.orient import InputError
 from rigloop.downhole import analyze as analyze_lib
-from rigloop.downhole.analyze import CHANNELS, CLASSES, analyze
+from rigloop.downhole.analyze import CHANNELS, CLASSES, AnalyzeSettings, analyze, parse_pairs
 
 
 # ------------------------------------------------------------------ CLI
@@ -65,9 +65,19 @@ def add_subparser(sub):
     p.set_defaults(func=_do_analyze)
 
 
+def settings_from(args) -> AnalyzeSettings:
+    """The command line's options as ``AnalyzeSettings`` (InputError on a bad NAME=VALUE)."""
+    return AnalyzeSettings(
+        channels=parse_pairs(args.channel, "channel"), units=parse_pairs(args.unit, "unit"), time=args.time,
+        time_unit=args.time_unit, rate=args.rate, time_tol=args.time_tol, resample=args.resample,
+        window_s=args.window, sub=args.sub, stuck_rpm=args.stuck_rpm, on_bottom_wob_n=args.on_bottom_wob,
+        fmin_hz=args.fmin, fmax_hz=args.fmax, models=list(args.model or []), plot=args.plot,
+        unit_check=not args.no_unit_check, progress=not args.no_progress)
+
+
 def _do_analyze(args) -> int:
     try:
-        r = analyze(args)
+        r = analyze(args.file, settings_from(args))
     except InputError as e:
         print(f"rigloop analyze: {e}", file=sys.stderr)
         return 2

@@ -27,11 +27,13 @@ from __future__ import annotations
 import math
 import re
 import sys
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from rigloop.downhole.orient import InputError, load as _load_columns
+from rigloop.downhole.orient import InputError
+from rigloop.io import tables
 
 CHANNELS = ("bit_rpm", "torque", "wob", "acc_x", "acc_y", "acc_z")
 # unit -> factor to the engineering unit the firmware's scales use (rpm, N*m, N, m/s2);
@@ -103,20 +105,13 @@ def _pairs(items, what: str, allowed) -> dict:
 
 
 def read_columns(path: Path, cols: list[str]) -> dict[str, np.ndarray]:
-    """The named columns as float arrays (a structured NPY by field name, else through
-    ``rigloop.downhole.orient.load``: CSV/Parquet by name, 2-D NPY by index)."""
-    if path.is_file() and path.suffix.lower() == ".npy":
-        try:
-            a = np.load(str(path), mmap_mode="r", allow_pickle=False)
-        except Exception as e:  # noqa: BLE001 - any reader failure is bad input
-            raise InputError(f"{path}: cannot read ({type(e).__name__}: {e})") from e
-        if a.dtype.names:
-            miss = [c for c in cols if c not in a.dtype.names]
-            if miss:
-                raise InputError(f"{path}: no column {', '.join(map(repr, miss))}; "
-                                 f"columns are {', '.join(a.dtype.names)}")
-            return {c: np.asarray(a[c], dtype=np.float64) for c in cols}
-    return _load_columns(path, cols)
+    """The named columns as float64 arrays, through ``rigloop.io.tables`` (CSV/Parquet by
+    name, a structured NPY by field name, a 2-D NPY by index).  InputError naming the
+    file and the column (a missing one: the available ones)."""
+    try:
+        return tables.read_table(path, cols).columns
+    except tables.TableError as e:
+        raise InputError(str(e)) from e
 
 
 def _hint(channel: str, column: str) -> str | None:
@@ -302,94 +297,143 @@ def _r(x, nd=4):
     return round(x, nd) if math.isfinite(x) else None
 
 
-def analyze(args) -> dict:
-    chmap = _pairs(args.channel, "channel", CHANNELS)
-    units = _pairs(args.unit, "unit", CHANNELS)
-    if not chmap:
+@dataclass
+class AnalyzeSettings:
+    """What ``analyze`` reads and how (the command line's options, parsed).
+
+    ``channels`` maps a channel of ``CHANNELS`` to its column (NPY 2-D: index as str),
+    ``units`` a mapped channel to a unit of ``UNITS[channel]`` (default ``BASE``).  Time
+    from column ``time`` in ``time_unit`` (s, ms, us) or ``rate`` Hz; a step off the
+    median by more than the fraction ``time_tol`` is non-uniform: refused, or
+    interpolated with ``resample``.  ``window_s``: analysis window, s.  ``sub``: auto,
+    lab or field.  ``stuck_rpm``: |rpm| below is stuck.  ``on_bottom_wob_n``: N (None: the
+    sub's).  ``fmin_hz``/``fmax_hz``: dominant-frequency search band.  ``models``:
+    generated classifier modules.  ``plot``: PNG path.  ``unit_check``: the unit-mismatch
+    heuristics.  ``progress``: a tqdm bar on stderr for long records.
+    """
+    channels: dict
+    units: dict = field(default_factory=dict)
+    time: str | None = None
+    time_unit: str = "s"
+    rate: float | None = None
+    time_tol: float = 0.01
+    resample: bool = False
+    window_s: float = 8.0
+    sub: str = "auto"
+    stuck_rpm: float = 5.0
+    on_bottom_wob_n: float | None = None
+    fmin_hz: float = 0.0
+    fmax_hz: float | None = None
+    models: list = field(default_factory=list)
+    plot: Path | None = None
+    unit_check: bool = True
+    progress: bool = True
+
+
+def parse_pairs(items, what: str, allowed=CHANNELS) -> dict:
+    """``["NAME=VALUE", ...]`` (``--channel``/``--unit``) as a dict; InputError on a
+    malformed item, an unknown or repeated channel, an empty value."""
+    return _pairs(items, what, allowed)
+
+
+def _check_settings(s: AnalyzeSettings) -> None:
+    if not s.channels:
         raise InputError("map at least one channel, e.g. --channel bit_rpm=COLUMN")
-    for k, u in units.items():
-        if k not in chmap:
+    for k, u in s.units.items():
+        if k not in s.channels:
             raise InputError(f"--unit {k}={u}: channel {k} is not mapped (--channel {k}=COLUMN)")
         if u not in UNITS[k]:
             raise InputError(f"--unit {k}={u}: choose one of {', '.join(UNITS[k])}")
-    if args.time is None and not (args.rate and args.rate > 0):
+    if s.time is None and not (s.rate and s.rate > 0):
         raise InputError("give --time COLUMN or --rate HZ")
-    if args.window <= 0:
+    if s.window_s <= 0:
         raise InputError("--window must be > 0 s")
-    cols = list(dict.fromkeys(list(chmap.values()) + ([args.time] if args.time is not None else [])))
-    d = read_columns(args.file, cols)
-    n = len(d[cols[0]])
-    if n < 2:
-        raise InputError(f"{args.file}: {n} samples; need a record")
-    warnings: list[str] = []
-    # ---- time
-    tinfo: dict = {"source": f"column {args.time!r}" if args.time is not None else f"--rate {args.rate}"}
-    if args.time is not None:
-        t = d[args.time] * {"s": 1.0, "ms": 1e-3, "us": 1e-6}[args.time_unit]
-        st = check_time(t, args.time, args.time_tol)
-        fs = 1.0 / st["dt_median_s"]
-        tinfo.update(unit=args.time_unit, tolerance=args.time_tol, **{k: _r(v, 9) if isinstance(v, float) else v
-                                                                       for k, v in st.items()})
-        if st["irregular_steps"]:
-            msg = (f"time column {args.time!r}: non-uniform sampling: {st['irregular_steps']} steps differ from the "
-                   f"median {st['dt_median_s']:.6g} s by more than {args.time_tol:.0%} (first at data row "
-                   f"{st['first_irregular_row']}; steps {st['min_step_s']:.6g}..{st['max_step_s']:.6g} s)")
-            if not args.resample:
-                raise InputError(msg + "; give --resample to interpolate onto a uniform grid")
-            tu = t[0] + np.arange(int(math.floor((t[-1] - t[0]) * fs + 1e-9)) + 1) / fs
-            for c in chmap.values():
-                d[c] = _resample(t, d[c], tu)
-            t = tu
-            warnings.append(msg + f"; resampled (linear) to {fs:.6g} Hz")
-            tinfo["resampled"] = {"method": "linear", "rate_hz": _r(fs, 6)}
-    else:
-        fs = float(args.rate)
-        t = np.arange(n) / fs
-    n = len(t)
+
+
+def _time_base(d: dict, n: int, s: AnalyzeSettings, warnings: list) -> tuple:
+    """(t s, fs Hz, the result's "time" record); resamples ``d``'s channel columns in place
+    onto a uniform grid when the time is non-uniform and ``s.resample``."""
+    tinfo: dict = {"source": f"column {s.time!r}" if s.time is not None else f"--rate {s.rate}"}
+    if s.time is None:
+        fs = float(s.rate)
+        return np.arange(n) / fs, fs, tinfo
+    t = d[s.time] * {"s": 1.0, "ms": 1e-3, "us": 1e-6}[s.time_unit]
+    st = check_time(t, s.time, s.time_tol)
+    fs = 1.0 / st["dt_median_s"]
+    tinfo.update(unit=s.time_unit, tolerance=s.time_tol, **{k: _r(v, 9) if isinstance(v, float) else v
+                                                            for k, v in st.items()})
+    if st["irregular_steps"]:
+        msg = (f"time column {s.time!r}: non-uniform sampling: {st['irregular_steps']} steps differ from the "
+               f"median {st['dt_median_s']:.6g} s by more than {s.time_tol:.0%} (first at data row "
+               f"{st['first_irregular_row']}; steps {st['min_step_s']:.6g}..{st['max_step_s']:.6g} s)")
+        if not s.resample:
+            raise InputError(msg + "; give --resample to interpolate onto a uniform grid")
+        tu = t[0] + np.arange(int(math.floor((t[-1] - t[0]) * fs + 1e-9)) + 1) / fs
+        for c in s.channels.values():
+            d[c] = _resample(t, d[c], tu)
+        t = tu
+        warnings.append(msg + f"; resampled (linear) to {fs:.6g} Hz")
+        tinfo["resampled"] = {"method": "linear", "rate_hz": _r(fs, 6)}
+    return t, fs, tinfo
+
+
+def _engineering(file: Path, d: dict, s: AnalyzeSettings, S, warnings: list) -> tuple:
+    """The mapped columns in the firmware scales' engineering units (rpm, N*m, N, m/s2).
+
+    Returns (unit per channel, sub, full scale per channel, eng values per channel);
+    raises InputError on NaN values or a unit mismatch (unless ``s.unit_check`` is off)."""
+    chmap = s.channels
     for ch, c in chmap.items():
         bad = np.flatnonzero(~np.isfinite(d[c]))
         if bad.size:
-            raise InputError(f"{args.file}: column {c!r} ({ch}): not a number at data row {bad[0] + 1} "
+            raise InputError(f"{file}: column {c!r} ({ch}): not a number at data row {bad[0] + 1} "
                              f"({bad.size} rows); fill or drop them")
-    # ---- units, sub, counts
-    TP, TF, S = _fw()
-    unit_of = {ch: units.get(ch, BASE[ch]) for ch in chmap}
+    unit_of = {ch: s.units.get(ch, BASE[ch]) for ch in chmap}
     pre = {ch: d[c] * (UNITS[ch][unit_of[ch]] or 0.0) for ch, c in chmap.items()}  # for auto-range only
-    sub = args.sub
+    sub = s.sub
     if sub == "auto":
         big = any(ch in pre and unit_of[ch] != "counts" and np.percentile(np.abs(pre[ch]), 99) > 0.9 * fsc
                   for ch, fsc in (("wob", S.FULL_SCALE_LAB[S.WOB]), ("torque", S.FULL_SCALE_LAB[S.TORQUE])))
         sub = "field" if big else "lab"
     full = S.FULL_SCALE_LAB if sub == "lab" else S.FULL_SCALE_FIELD
-    idx = {"bit_rpm": S.GYRO_Z, "torque": S.TORQUE, "wob": S.WOB, "acc_x": S.ACC_X, "acc_y": S.ACC_Y,
-           "acc_z": S.ACC_Z}
-    fs_eng = {ch: full[idx[ch]] / (6.0 if ch == "bit_rpm" else 1.0) for ch in CHANNELS}   # gyro_z deg/s -> rpm
+    fs_eng = {ch: full[_slot(S)[ch]] / (6.0 if ch == "bit_rpm" else 1.0) for ch in CHANNELS}   # gyro_z deg/s -> rpm
     eng = {}
     for ch, c in chmap.items():
         eng[ch] = _convert(ch, d[c], unit_of[ch], fs_eng[ch])
-        if not args.no_unit_check:
-            _unit_checks(ch, c, unit_of[ch], eng[ch], fs_eng[ch], sub, warnings, ch in units)
-    if "bit_rpm" in eng and np.median(eng["bit_rpm"]) < -abs(args.stuck_rpm):
+        if s.unit_check:
+            _unit_checks(ch, c, unit_of[ch], eng[ch], fs_eng[ch], sub, warnings, ch in s.units)
+    if "bit_rpm" in eng and np.median(eng["bit_rpm"]) < -abs(s.stuck_rpm):
         warnings.append("bit_rpm is mostly negative: drilling rotation is positive (tx_sensors); sign flipped?")
-    present = set(chmap)
-    missing = {k: why for k, (need, why) in NEEDS.items() if not set(need) <= present}
-    # ---- firmware front end at 2 kHz
-    nw_req = args.window * 1000.0
+    return unit_of, sub, fs_eng, eng
+
+
+def _slot(S) -> dict:
+    """Channel -> the firmware's sensor slot (``tx_sensors``)."""
+    return {"bit_rpm": S.GYRO_Z, "torque": S.TORQUE, "wob": S.WOB, "acc_x": S.ACC_X, "acc_y": S.ACC_Y,
+            "acc_z": S.ACC_Z}
+
+
+def _window_config(s: AnalyzeSettings, sub: str) -> tuple:
+    """(firmware window_n, firmware windows per analysis window, front-end config)."""
+    nw_req = s.window_s * 1000.0
     if nw_req <= FW_WINDOWS[-1]:
         wn = min(FW_WINDOWS, key=lambda w: (abs(math.log(w / nw_req)), w))
         k_per = 1
     else:
         wn = FW_WINDOWS[-1]
         k_per = max(1, int(round(nw_req / wn)))
-    fw_win_s = wn / 1000.0
-    win_s = k_per * fw_win_s
-    cfg = {"window_n": wn, "sub": sub, "rpm_stop_drpm": int(round(args.stuck_rpm * 10))}
+    cfg = {"window_n": wn, "sub": sub, "rpm_stop_drpm": int(round(s.stuck_rpm * 10))}
     cfg.update(SUBS[sub])
-    if args.on_bottom_wob is not None:
-        cfg["wob_on_bottom_dn"] = int(round(args.on_bottom_wob * 10))
-    clipped = {}
-    x2k = {}
-    for ch in chmap:
+    if s.on_bottom_wob_n is not None:
+        cfg["wob_on_bottom_dn"] = int(round(s.on_bottom_wob_n * 10))
+    return wn, k_per, cfg
+
+
+def _counts(eng: dict, fs: float, fs_eng: dict, sub: str, S, warnings: list) -> tuple:
+    """Each channel at 2 kHz in int16 counts, clipped at the rails: ({ch: int64 array},
+    {ch: clipped samples})."""
+    clipped, x2k = {}, {}
+    for ch in eng:
         y = _to_fw_rate(eng[ch], fs)
         c = np.round(y / fs_eng[ch] * 32768.0)
         clip = int(np.sum((c > 32767) | (c < -32768)))
@@ -399,22 +443,16 @@ def analyze(args) -> dict:
                             f"{BASE[ch]}: clipped at the rails (the firmware counts them as saturated)"
                             + ("; try --sub field" if sub == "lab" and ch in ("wob", "torque") else ""))
         x2k[ch] = np.clip(c, -32768, 32767).astype(np.int64)
-    n2k = len(next(iter(x2k.values())))
-    n_fw = n2k // (2 * wn)
-    n_win = n_fw // k_per
-    if n_win < 1:
-        raise InputError(f"{args.file}: record of {n / fs:.3f} s is shorter than one analysis window "
-                         f"({win_s:.3f} s); give a shorter --window")
-    counts = np.zeros((n_win * k_per * 2 * wn, S.N_CH), dtype=np.int64)
-    for ch, c in x2k.items():
-        counts[:, idx[ch]] = c[:counts.shape[0]]
-    # channels not given stay at 0 counts; the outputs that depend on them are reported absent
-    if args.model and model_slots():
-        cfg["slots"] = model_slots()     # the classifier's data set layout (more per-slot statistics)
+    return x2k, clipped
+
+
+def _front_end(TP, cfg: dict, counts: np.ndarray, wn: int, progress: bool) -> tuple:
+    """Run the firmware front end over the (samples, N_CH) counts; returns (F, the
+    front end): F (firmware windows, features) int64, one row per finished window."""
     fe = TP.TxFrontEnd(cfg)
     rows = []
     bar = None
-    if not args.no_progress and counts.shape[0] > 400_000:
+    if progress and counts.shape[0] > 400_000:
         from tqdm import tqdm
         bar = tqdm(total=counts.shape[0] // 2000, unit="rec s", desc="analyze", file=sys.stderr)
     step = fe.step
@@ -428,101 +466,87 @@ def analyze(args) -> dict:
             bar.update(block // 2000)
     if bar is not None:
         bar.close()
-    F = np.array(rows, dtype=np.int64)
-    gz = fe.features.index("gyro_z", TF.ST_MEAN) - TF.ST_MEAN
-    # ---- per analysis window
-    stop = args.stuck_rpm
-    wobgate = cfg["wob_on_bottom_dn"] / 10.0
-    t0 = float(t[0])
-    nwin_in = int(round(win_s * fs))
-    nfft = 1 << int(math.ceil(math.log2(max(8 * nwin_in, 4096))))
-    fmin = max(args.fmin, 1.5 / win_s)
-    windows = []
-    spectra = []
-    for i in range(n_win):
-        W = F[i * k_per:(i + 1) * k_per]
-        a0 = t0 + i * win_s
-        w: dict = {"i": i, "t0_s": _r(a0, 4), "t1_s": _r(a0 + win_s, 4)}
-        sat = int(np.bitwise_or.reduce(W[:, TF.F_SAT_MASK]))
+    return np.array(rows, dtype=np.int64), fe
+
+
+def _window(i: int, W: np.ndarray, a0: float, win_s: float, present: set, eng: dict, fs_eng: dict, TF, S,
+            gz: int, spec: dict) -> tuple:
+    """One analysis window's record from its firmware windows ``W`` (rows of F) starting
+    at ``a0`` s; returns (record, (power spectrum or None, class))."""
+    stop, t0, fs, nwin_in, nfft = spec["stop"], spec["t0"], spec["fs"], spec["nwin_in"], spec["nfft"]
+    w: dict = {"i": i, "t0_s": _r(a0, 4), "t1_s": _r(a0 + win_s, 4)}
+    sat = int(np.bitwise_or.reduce(W[:, TF.F_SAT_MASK]))
+    if "bit_rpm" in present:
+        mx = int(W[:, gz + TF.ST_MAX].max())
+        mn = int(W[:, gz + TF.ST_MIN].min())
+        mean_c = float(W[:, gz + TF.ST_MEAN].mean()) / 16.0
+        cr = fs_eng["bit_rpm"] / 32768.0
+        rmean, rmin, rmax = mean_c * cr, mn * cr, mx * cr
+        ssi = (mx - mn) / (2.0 * mean_c) if rmean > stop else None
+        cls, turning = _classify_ssi(ssi, rmin, rmax, rmean, stop)
+        # host: stuck fraction and dominant frequency on the record's own samples
+        j0 = int(round((a0 - t0) * fs))
+        seg = eng["bit_rpm"][j0:j0 + nwin_in]
+        w.update(rpm_mean=_r(rmean, 2), rpm_min=_r(rmin, 2), rpm_max=_r(rmax, 2), ssi=_r(ssi),
+                 bit_turning=turning,
+                 stuck_fraction=_r(float(np.mean(np.abs(seg) < stop)) if seg.size else None),
+                 fw_domf_hz=_r(float(np.median(W[:, gz + TF.ST_DOMF])) / 16.0, 3))
+        if seg.size == nwin_in and np.ptp(seg) > 0:
+            p = _spectrum(seg, nfft)
+            w["dominant_freq_hz"] = _r(peak_freq(p, fs, nfft, spec["fmin"], spec["fmax"]), 5)
+        else:
+            p = None
+            w["dominant_freq_hz"] = None
+    else:
+        cls, p = None, None
+        w.update(ssi=None, stuck_fraction=None, dominant_freq_hz=None)
+    if "wob" in present:
+        wmean = float(W[:, TF.F_WOB_MEAN].mean()) / 10.0
+        w.update(wob_mean_n=_r(wmean, 2), wob_min_n=_r(float(W[:, TF.F_WOB_MIN].min()) / 10.0, 2))
+        off = wmean < spec["wobgate"]
+        w["on_bottom"] = not off
+        if off and cls is not None:
+            cls = None              # not graded: an rpm ramp off bottom is not stick-slip (as the firmware)
+        w["bounce"] = {"severity": SEV3[int(W[:, TF.F_SEV_BOUNCE].max())],
+                       "wob_min_ratio": _r(float(W[:, TF.F_WOB_MIN_RATIO].min()) / 256.0, 3),
+                       "wob_low_fraction": _r(float(W[:, TF.F_WOB_LOW_FRAC].max()) / 256.0, 3)}
+    else:
+        w["bounce"] = None
+    w["class"] = cls
+    if "bit_rpm" in present and "wob" in present:
+        w["fw_stickslip"] = SEV3[int(W[:, TF.F_SEV_STICKSLIP].max())]
+    else:
+        w["fw_stickslip"] = None
+    w["torque_mean_nm"] = _r(float(W[:, TF.F_TORQUE_MEAN].mean()) / 100.0, 3) if "torque" in present else None
+    w["ax_rms_m_s2"] = _r(float(W[:, TF.F_AX_RMS].mean()) / 100.0, 3) if "acc_z" in present else None
+    if {"acc_x", "acc_y"} <= present:
+        w["shock"] = {"severity": SEV3[int(W[:, TF.F_SEV_SHOCK].max())],
+                      "lat_peak_m_s2": _r(float(W[:, TF.F_LAT_PEAK].max()) / 100.0, 2)}
         if "bit_rpm" in present:
-            mx = int(W[:, gz + TF.ST_MAX].max())
-            mn = int(W[:, gz + TF.ST_MIN].min())
-            mean_c = float(W[:, gz + TF.ST_MEAN].mean()) / 16.0
-            cr = fs_eng["bit_rpm"] / 32768.0
-            rmean, rmin, rmax = mean_c * cr, mn * cr, mx * cr
-            ssi = (mx - mn) / (2.0 * mean_c) if rmean > stop else None
-            cls, turning = _classify_ssi(ssi, rmin, rmax, rmean, stop)
-            # host: stuck fraction and dominant frequency on the record's own samples
-            j0 = int(round((a0 - t0) * fs))
-            seg = eng["bit_rpm"][j0:j0 + nwin_in]
-            w.update(rpm_mean=_r(rmean, 2), rpm_min=_r(rmin, 2), rpm_max=_r(rmax, 2), ssi=_r(ssi),
-                     bit_turning=turning,
-                     stuck_fraction=_r(float(np.mean(np.abs(seg) < stop)) if seg.size else None),
-                     fw_domf_hz=_r(float(np.median(W[:, gz + TF.ST_DOMF])) / 16.0, 3))
-            if seg.size == nwin_in and np.ptp(seg) > 0:
-                p = _spectrum(seg, nfft)
-                w["dominant_freq_hz"] = _r(peak_freq(p, fs, nfft, fmin, args.fmax), 5)
-            else:
-                p = None
-                w["dominant_freq_hz"] = None
+            unobs = bool(np.any(W[:, TF.F_STATUS] & TF.ST_WHIRL_UNOBS))
+            w["whirl"] = {"severity": SEV3[int(W[:, TF.F_SEV_WHIRL].max())],
+                          "fraction": _r(float(W[:, TF.F_WHIRL_FRAC].mean()) / 256.0, 3),
+                          "lat_rms_m_s2": _r(float(W[:, TF.F_LAT_RMS].mean()) / 100.0, 3),
+                          "observable": not unobs}
         else:
-            cls, p = None, None
-            w.update(ssi=None, stuck_fraction=None, dominant_freq_hz=None)
-        if "wob" in present:
-            wmean = float(W[:, TF.F_WOB_MEAN].mean()) / 10.0
-            w.update(wob_mean_n=_r(wmean, 2), wob_min_n=_r(float(W[:, TF.F_WOB_MIN].min()) / 10.0, 2))
-            off = wmean < wobgate
-            w["on_bottom"] = not off
-            if off and cls is not None:
-                cls = None              # not graded: an rpm ramp off bottom is not stick-slip (as the firmware)
-            w["bounce"] = {"severity": SEV3[int(W[:, TF.F_SEV_BOUNCE].max())],
-                           "wob_min_ratio": _r(float(W[:, TF.F_WOB_MIN_RATIO].min()) / 256.0, 3),
-                           "wob_low_fraction": _r(float(W[:, TF.F_WOB_LOW_FRAC].max()) / 256.0, 3)}
-        else:
-            w["bounce"] = None
-        w["class"] = cls
-        if cls is not None and p is not None:
-            spectra.append((p, cls))
-        if "bit_rpm" in present and "wob" in present:
-            w["fw_stickslip"] = SEV3[int(W[:, TF.F_SEV_STICKSLIP].max())]
-        else:
-            w["fw_stickslip"] = None
-        w["torque_mean_nm"] = _r(float(W[:, TF.F_TORQUE_MEAN].mean()) / 100.0, 3) if "torque" in present else None
-        w["ax_rms_m_s2"] = _r(float(W[:, TF.F_AX_RMS].mean()) / 100.0, 3) if "acc_z" in present else None
-        if {"acc_x", "acc_y"} <= present:
-            w["shock"] = {"severity": SEV3[int(W[:, TF.F_SEV_SHOCK].max())],
-                          "lat_peak_m_s2": _r(float(W[:, TF.F_LAT_PEAK].max()) / 100.0, 2)}
-            if "bit_rpm" in present:
-                unobs = bool(np.any(W[:, TF.F_STATUS] & TF.ST_WHIRL_UNOBS))
-                w["whirl"] = {"severity": SEV3[int(W[:, TF.F_SEV_WHIRL].max())],
-                              "fraction": _r(float(W[:, TF.F_WHIRL_FRAC].mean()) / 256.0, 3),
-                              "lat_rms_m_s2": _r(float(W[:, TF.F_LAT_RMS].mean()) / 100.0, 3),
-                              "observable": not unobs}
-            else:
-                w["whirl"] = None
-        else:
-            w["shock"] = w["whirl"] = None
-        w["saturated"] = [S.CHANNELS[c][0] for c in range(S.N_CH) if sat & (1 << c)]
-        windows.append(w)
-    # ---- classifier
-    preds, why = classifier(args.model or [], present, fe, cfg, k_per)
-    if why is not None:
-        missing["classifier"] = why
-    for w in windows:
-        w["formation"] = w["dysfunction"] = None
-    for task, predict in preds:
-        names, conf = predict(F)
-        for w, c, q in zip(windows, names, conf):
-            w[task], w[task + "_confidence"] = c, _r(q, 3)
-    # ---- summary
+            w["whirl"] = None
+    else:
+        w["shock"] = w["whirl"] = None
+    w["saturated"] = [S.CHANNELS[c][0] for c in range(S.N_CH) if sat & (1 << c)]
+    return w, (p, cls)
+
+
+def _summary(windows: list, spectra: list, present: set, spec: dict) -> dict:
+    """The record's summary over the graded windows (see docs/analyze.md)."""
     graded = [w for w in windows if w["class"] is not None]
     frac = {c: _r(sum(w["class"] == c for w in graded) / len(graded)) if graded else None for c in CLASSES}
     ssis = [w["ssi"] for w in graded if w["ssi"] is not None]
     osc = [w["dominant_freq_hz"] for w in graded if w["class"] != "none" and w["dominant_freq_hz"] is not None]
     osc_spec = [p for p, c in spectra if c != "none"]
-    rec_f = peak_freq(np.mean(osc_spec, axis=0), fs, nfft, fmin, args.fmax) if osc_spec else None
+    rec_f = (peak_freq(np.mean(osc_spec, axis=0), spec["fs"], spec["nfft"], spec["fmin"], spec["fmax"])
+             if osc_spec else None)
     summary = {
-        "windows": n_win, "graded_windows": len(graded),
+        "windows": len(windows), "graded_windows": len(graded),
         "off_bottom_windows": sum(1 for w in windows if w.get("on_bottom") is False),
         "bit_stopped_windows": sum(1 for w in windows if w.get("bit_turning") is False),
         "ssi_mean": _r(float(np.mean(ssis))) if ssis else None,
@@ -542,9 +566,78 @@ def analyze(args) -> dict:
         summary["dominant_freq_reason"] = "no graded window with an oscillation (all SSI < %.1f)" % SSI_BANDS[0]
     if not graded:
         summary["severity_reason"] = ("needs bit_rpm" if "bit_rpm" not in present
-                                      else "no window on bottom (WOB mean below %g N)" % wobgate)
+                                      else "no window on bottom (WOB mean below %g N)" % spec["wobgate"])
+    return summary
+
+
+def analyze(file: Path, settings: AnalyzeSettings) -> dict:
+    """The firmware's window indicators and the stick-slip classes over one record.
+
+    ``file``: any ``rigloop.io.tables`` format (NPY: structured by field name, 2-D by
+    index).  Returns the ``rigloop analyze --json`` document (schema: docs/analyze.md);
+    writes ``settings.plot`` when set.  Raises InputError on bad settings or input
+    (missing file or column, bad unit, unit mismatch, non-uniform time without
+    ``resample``, a record shorter than one window).
+    """
+    s = settings
+    _check_settings(s)
+    chmap = s.channels
+    cols = list(dict.fromkeys(list(chmap.values()) + ([s.time] if s.time is not None else [])))
+    d = read_columns(file, cols)
+    n = len(d[cols[0]])
+    if n < 2:
+        raise InputError(f"{file}: {n} samples; need a record")
+    warnings: list[str] = []
+    t, fs, tinfo = _time_base(d, n, s, warnings)
+    n = len(t)
+    TP, TF, S = _fw()
+    unit_of, sub, fs_eng, eng = _engineering(file, d, s, S, warnings)
+    present = set(chmap)
+    missing = {k: why for k, (need, why) in NEEDS.items() if not set(need) <= present}
+    # ---- firmware front end at 2 kHz
+    wn, k_per, cfg = _window_config(s, sub)
+    fw_win_s = wn / 1000.0
+    win_s = k_per * fw_win_s
+    x2k, clipped = _counts(eng, fs, fs_eng, sub, S, warnings)
+    n2k = len(next(iter(x2k.values())))
+    n_win = n2k // (2 * wn) // k_per
+    if n_win < 1:
+        raise InputError(f"{file}: record of {n / fs:.3f} s is shorter than one analysis window "
+                         f"({win_s:.3f} s); give a shorter --window")
+    counts = np.zeros((n_win * k_per * 2 * wn, S.N_CH), dtype=np.int64)
+    slot = _slot(S)
+    for ch, c in x2k.items():
+        counts[:, slot[ch]] = c[:counts.shape[0]]
+    # channels not given stay at 0 counts; the outputs that depend on them are reported absent
+    if s.models and model_slots():
+        cfg["slots"] = model_slots()     # the classifier's data set layout (more per-slot statistics)
+    F, fe = _front_end(TP, cfg, counts, wn, s.progress)
+    # ---- per analysis window
+    nwin_in = int(round(win_s * fs))
+    spec = {"stop": s.stuck_rpm, "wobgate": cfg["wob_on_bottom_dn"] / 10.0, "t0": float(t[0]), "fs": fs,
+            "nwin_in": nwin_in, "nfft": 1 << int(math.ceil(math.log2(max(8 * nwin_in, 4096)))),
+            "fmin": max(s.fmin_hz, 1.5 / win_s), "fmax": s.fmax_hz}
+    gz = fe.features.index("gyro_z", TF.ST_MEAN) - TF.ST_MEAN
+    windows, spectra = [], []
+    for i in range(n_win):
+        w, (p, cls) = _window(i, F[i * k_per:(i + 1) * k_per], spec["t0"] + i * win_s, win_s, present, eng,
+                              fs_eng, TF, S, gz, spec)
+        if cls is not None and p is not None:
+            spectra.append((p, cls))
+        windows.append(w)
+    # ---- classifier
+    preds, why = classifier(list(s.models), present, fe, cfg, k_per)
+    if why is not None:
+        missing["classifier"] = why
+    for w in windows:
+        w["formation"] = w["dysfunction"] = None
+    for task, predict in preds:
+        names, conf = predict(F)
+        for w, c, q in zip(windows, names, conf):
+            w[task], w[task + "_confidence"] = c, _r(q, 3)
+    nfft = spec["nfft"]
     res = {
-        "file": str(args.file), "samples": n, "rate_hz": _r(fs, 6), "duration_s": _r(n / fs, 4),
+        "file": str(file), "samples": n, "rate_hz": _r(fs, 6), "duration_s": _r(n / fs, 4),
         "time": tinfo,
         "channels": {ch: {"column": chmap[ch], "unit": unit_of[ch], "clipped_samples": clipped.get(ch, 0)}
                      for ch in chmap},
@@ -556,19 +649,20 @@ def analyze(args) -> dict:
                          "linear interpolation" if fs < FW_FS else "polyphase (scipy.signal.resample_poly)"),
                      "window_n": wn, "window_s": fw_win_s, "windows": int(F.shape[0]),
                      "config": cfg},
-        "window": {"requested_s": args.window, "used_s": _r(win_s, 4), "firmware_windows_per_window": k_per,
+        "window": {"requested_s": s.window_s, "used_s": _r(win_s, 4), "firmware_windows_per_window": k_per,
                    "count": n_win, "unanalysed_tail_s": _r(max(0.0, n / fs - n_win * win_s), 4)},
         "thresholds": {"ssi_mild": SSI_BANDS[0], "ssi_moderate": SSI_BANDS[1], "ssi_severe": SSI_BANDS[2],
-                       "ssi_convention": "(max - min) / (2 mean)", "stuck_rpm": stop, "on_bottom_wob_n": wobgate},
+                       "ssi_convention": "(max - min) / (2 mean)", "stuck_rpm": s.stuck_rpm,
+                       "on_bottom_wob_n": spec["wobgate"]},
         "frequency": {"method": "Hann window, zero-padded FFT, parabolic interpolation of the log power peak",
                       "native_resolution_hz": _r(1.0 / win_s, 5), "fft_bin_hz": _r(fs / nfft, 6),
-                      "fmin_hz": _r(fmin, 5), "fmax_hz": args.fmax,
+                      "fmin_hz": _r(spec["fmin"], 5), "fmax_hz": s.fmax_hz,
                       "firmware_domf_resolution_hz": _r(1000.0 / fe.features.m, 4)},
-        "windows": windows, "summary": summary,
+        "windows": windows, "summary": _summary(windows, spectra, present, spec),
     }
-    if args.plot is not None:
-        _plot(args.plot, t, eng.get("bit_rpm"), windows, win_s)
-        res["plot"] = str(args.plot)
+    if s.plot is not None:
+        _plot(s.plot, t, eng.get("bit_rpm"), windows, win_s)
+        res["plot"] = str(s.plot)
     return res
 
 
