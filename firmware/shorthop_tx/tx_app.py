@@ -15,14 +15,16 @@ dysfunction news waits for it.
 - **Status bits.** ``InfoStatus`` = the front end's status bits (0 saturated, 3 bit
   stopped) | 4 no classifier | 5 no orientation | 6 dropped before | 7 first after
   boot | 2 built-in config used.
-- **Classifier.** When the exported models ``tx_model_formation`` and
-  ``tx_model_dysfunction`` (``rigloop train --export firmware/shorthop_tx``) are on
-  the board and were trained on this feature layout (``tx_layout.SCHEMA_HASH``), each
+- **Classifier.** When the exported model tables ``tx_model_formation.bin`` and
+  ``tx_model_dysfunction.bin`` (``rigloop train --export firmware/shorthop_tx``) are on
+  the board (``MODEL_FILES``, loaded by ``tx_model.load_model`` when the sub starts),
+  intact, and were trained on this feature layout (``tx_layout.SCHEMA_HASH``), each
   window's features go through them (``tx_model``); the decisions are smoothed by a
   majority over the last ``smooth_n`` windows (formation; ``dys_smooth_n`` for the
   dysfunction class) and ``Formation`` / ``FormationConf`` / ``DysClass`` /
   ``DysConf`` carry them.  Otherwise (no model, another layout, front-end config
-  changed) they hold 255 / 0 and status bit 4 is set; ``classifier_error`` says why.
+  changed, a missing, corrupt or truncated file) they hold 255 / 0 and status bit 4
+  is set; ``classifier_error`` says why.
 - **Orientation** (``tx_orient``, config ``orient_nsum``, default 8: one filter update
   per 8 samples = 250 Hz on the block sums).  ``Inclination`` / ``Toolface`` (0.01 deg)
   are the filter's angles at the window end; 65535 and status bit 5 while the filter
@@ -41,16 +43,10 @@ from tx_modem import Modulator
 from tx_orient import Orient
 from tx_pipeline import TxFrontEnd
 import tx_layout
-from tx_model import Model, Smoother
+from tx_model import Model, Smoother, load_model
 
-try:
-    import tx_model_formation as _PF  # type: ignore[import-not-found,unused-ignore]  # generated, optional
-except ImportError:
-    _PF = None  # type: ignore[assignment,unused-ignore]
-try:
-    import tx_model_dysfunction as _PD  # type: ignore[import-not-found,unused-ignore]
-except ImportError:
-    _PD = None  # type: ignore[assignment,unused-ignore]
+# the exported model tables (formation, dysfunction): beside tx_model or on sys.path
+MODEL_FILES = ("tx_model_formation.bin", "tx_model_dysfunction.bin")
 
 try:
     from micropython import const
@@ -127,12 +123,10 @@ class TxSub:
             self.classifier_error = "classifier off in the config"
         elif fe_cfg:
             self.classifier_error = "front-end config changed: the models' feature layout does not apply"
-        elif _PF is None or _PD is None:
-            self.classifier_error = "no exported model on the board (tx_model_formation / tx_model_dysfunction)"
         else:
-            try:
-                mf = Model(_PF, tx_layout.SCHEMA_HASH)
-                md = Model(_PD, tx_layout.SCHEMA_HASH)
+            try:   # every unusable file (missing, corrupt, other layout) is a ValueError
+                mf = load_model(MODEL_FILES[0], tx_layout.SCHEMA_HASH, tx_layout.N_FEATURES)
+                md = load_model(MODEL_FILES[1], tx_layout.SCHEMA_HASH, tx_layout.N_FEATURES)
             except ValueError as e:
                 mf = md = None
                 self.classifier_error = str(e)

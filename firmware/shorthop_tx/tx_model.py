@@ -1,22 +1,77 @@
 """In-firmware inference of the classifiers exported by ``rigloop.classifier.export``
 (scikit-learn DecisionTree / RandomForest / ExtraTrees, MLP, LDA / LogisticRegression),
-integer only and allocation-free per ``predict``.
+integer only and allocation-free per ``predict``, and the loader of their table files.
 
-Use (the tx application, once per feature window)::
+Use (the tx application, once at start, then once per feature window)::
 
-    import tx_model, tx_model_params as P     # the generated module
-    m = tx_model.Model(P, SCHEMA_HASH)        # refuses a model of another feature layout
+    import tx_model
+    m = tx_model.load_model("tx_model_formation.bin", SCHEMA_HASH)  # ValueError: see below
     sm = tx_model.Smoother(5, m.n_classes)
-    c = m.predict(fe.feat)                    # index into P.CLASSES; m.conf: Q8 0..255
+    c = m.predict(fe.feat)                    # index into m.classes; m.conf: Q8 0..255
     c = sm.push(c, m.conf)                    # majority of the last 5; sm.conf: mean Q8
 
+``load_model(name, schema_hash, n_features)`` finds ``name`` beside this module or on
+``sys.path`` (a board: ``/lib``), reads it with ``readinto`` into ``array``/``bytearray``
+buffers allocated once at their final size (no per-element allocation, no
+intermediate copy of a table), checks it and returns a ``Model``.  A missing,
+truncated, corrupt (either CRC), malformed (a table of the wrong type or size, a child
+or leaf index out of range, a feature index >= ``n_features``), too large (MemoryError)
+or schema-mismatched file raises ValueError naming the file and what to do, and
+nothing else: the caller abstains (tx_app sets status bit 4 and ``classifier_error``).
+
 ``predict(feat)`` reads the full feature vector (``array('i')``, |v| < 2**30) at the
-indices of ``P.FEATURES``; it returns the class index (ties go to the lowest index,
+indices of ``FEATURES``; it returns the class index (ties go to the lowest index,
 as numpy's argmax does) and leaves the confidence in ``conf`` (it returns no tuple,
 so it can run under ``micropython.heap_lock()``).
 
-Tables (``P.FORMAT == 1``; docs/classifier.md, "Classifier export and firmware inference")
--------------------------------------------------------------------------------------------
+Model table file (``FORMAT`` 1; docs/classifier.md "Model table file"; the host's
+``rigloop.codecs.model_table`` declares the same header with construct)
+------------------------------------------------------------------------------------
+All integers little-endian (the loader refuses a big-endian machine).  Header, 160 B:
+
+====  ====  =====  ============================================================
+off   size  type   field
+====  ====  =====  ============================================================
+0     4     4s     magic ``b"RLTM"``
+4     2     u16    format version, 1 (``FORMAT``)
+6     2     u16    header bytes, 160
+8     4     u32    file bytes (the whole file; anything else is truncated/over-long)
+12    4     u32    body CRC-32 (``binascii.crc32``) of bytes 160 .. file bytes
+16    1     u8     kind: 1 tree, 2 forest, 3 mlp, 4 linear
+17    1     u8     N_CLASSES (2..255)
+18    2     u16    n_inputs: entries of FEATURES
+20    2     u16    feat width: max(FEATURES) + 1 (``feat`` holds at least this many)
+22    2     u16    n_tables: descriptors that follow the header
+24    2     u16    N_TREES (tree kinds, 1..32767; 0 dense)
+26    2     u16    N_LAYERS (dense; 0 trees)
+28    4     u32    n_nodes: internal nodes of all trees
+32    4     u32    n_rows: distinct leaf rows
+36    1     u8     VAL_Q, leaf probabilities' Q (15: 1.0 = 32768)
+37    1     u8     Q_IN, standardised inputs' Q (10), dense
+38    1     i8     Q_OUT, the logits' Q, dense
+39    1     -      0
+40    4     i32    H_MAX, hidden activations' saturation (32767), dense
+44    32    ascii  SCHEMA_HASH, the feature layout's hash, NUL-padded
+76    32    ascii  dataset hash (the training data set; empty: unknown), NUL-padded
+108   48    ascii  git commit of the export (40 hex, "-dirty" if changed; empty: unknown)
+156   4     u32    header CRC-32 of bytes 0..155
+====  ====  =====  ============================================================
+
+Then n_tables descriptors of 8 bytes (u8 typecode as ASCII ``b B h H i``, 3 zero
+bytes, u32 element count), then the tables' elements in descriptor order, packed
+(no padding), each ``count * itemsize`` bytes (b/B 1, h/H 2, i 4; signed types
+two's complement).  The table order is fixed by the kind:
+
+- every kind: ``NAMES`` B (UTF-8 of NAME then each class name, each ended by NUL:
+  N_CLASSES + 1 strings), ``FEATURES`` H (n_inputs);
+- tree, forest: ``ROOTS`` h|i (N_TREES), ``NF`` B|H, ``THR`` i, ``LEFT``, ``RIGHT``
+  (the ROOTS type) (n_nodes each), ``VAL`` H (n_rows * N_CLASSES, every value <= 32768);
+- mlp, linear: ``IN_A`` B, ``IN_LO``, ``IN_HI``, ``IN_C``, ``IN_M``, ``IN_K`` i,
+  ``IN_R`` B (n_inputs each), ``LAYERS`` h (4 * N_LAYERS), then per layer k ``Wk``
+  b|h (n_in * n_out) and ``Bk`` i (n_out).
+
+Tables (docs/classifier.md, "Classifier export and firmware inference")
+-----------------------------------------------------------------------
 Tree ensembles (``KIND`` "tree" or "forest"), internal nodes only, all trees in one
 table: ``NF[n]`` index into ``feat``, ``THR[n]`` integer threshold (go left iff
 ``feat[NF[n]] <= THR[n]``, exactly scikit-learn's float32 rule for integer inputs),
@@ -43,10 +98,25 @@ softmax probability of the winner in Q8, from a base-2 exponential: exp(-t) =
 (error < 3e-4 absolute per term), terms beyond exp(-16) dropped; conf =
 round(2**23 / sum), clamped to 255.
 """
+import binascii
+import struct
+import sys
 from array import array
 
-FORMAT = 1
+FORMAT = 1                  # model table file format version (header bytes 4..5)
 LIM = 1073741823  # 2**30 - 1: largest MicroPython small int on 32-bit ports
+MAGIC = b"RLTM"
+HEADER_BYTES = 160          # header, its CRC-32 included
+DESC_BYTES = 8              # one table descriptor
+_HEAD = "<4sHHIIBBHHHHHIIBBbBi"   # header bytes 0..43 (the table above)
+_KINDS = ("", "tree", "forest", "mlp", "linear")
+_ITEM = {"b": 1, "B": 1, "h": 2, "H": 2, "i": 4}
+_COMMON = (("NAMES", "B"), ("FEATURES", "H"))
+_TREE_TABLES = (("ROOTS", "hi"), ("NF", "BH"), ("THR", "i"), ("LEFT", "hi"), ("RIGHT", "hi"), ("VAL", "H"))
+_DENSE_TABLES = (("IN_A", "B"), ("IN_LO", "i"), ("IN_HI", "i"), ("IN_C", "i"), ("IN_M", "i"), ("IN_K", "i"),
+                 ("IN_R", "B"), ("LAYERS", "h"))
+_EXPORT_HINT = "export it again (rigloop train --export) and copy it to the board"
+_MISSING_HINT = "export it (rigloop train --export) and copy it to the board (/lib)"
 
 # 2**(-k/16) in Q15, k = 0..16 (round to nearest)
 _EXP2 = (32768, 31379, 30048, 28774, 27554, 26386, 25268, 24196, 23170, 22188, 21247,
@@ -57,6 +127,232 @@ _LOG2E_Q14 = 23637  # log2(e) in Q14 (1.442688)
 def _schema_error(got, expected):
     return ValueError("model SCHEMA_HASH %r does not match the firmware's feature layout %r: "
                       "retrain or export for this feature layout" % (got, expected))
+
+
+class Tables:
+    """The contents of one model table file, as the attributes ``Model`` reads:
+    FORMAT, KIND, NAME, SCHEMA_HASH, DATASET_HASH, GIT_COMMIT, CLASSES (tuple of str),
+    N_CLASSES, FEATURES (``array('H')``), N_TREES and VAL_Q (trees) or Q_IN, Q_OUT,
+    H_MAX, N_LAYERS (dense), and each table of the file under its name."""
+
+
+def _alloc(tc, n):
+    """``array(tc)`` of n elements in one allocation (readinto overwrites them)."""
+    try:
+        return array(tc, range(n))      # MicroPython: sized once from len(range), truncating values
+    except OverflowError:               # CPython range-checks b/B/h/H
+        return array(tc, bytes(n * _ITEM[tc]))
+
+
+def _ascii(buf, off, n):
+    b = bytes(buf[off:off + n])
+    i = b.find(b"\0")
+    return (b[:i] if i >= 0 else b).decode()
+
+
+def _bad(where, what):
+    return ValueError("%s: %s; %s" % (where, what, _EXPORT_HINT))
+
+
+def find(name):
+    """Path of the model table file ``name``: beside this module, then on ``sys.path``
+    (a board: ``/lib``); None when it is nowhere.  A name with a ``/`` is returned as is."""
+    if "/" in name or "\\" in name:
+        return name
+    import os
+    dirs = []
+    here = globals().get("__file__")
+    if here:
+        i = max(here.rfind("/"), here.rfind("\\"))
+        dirs.append(here[:i] if i >= 0 else "")
+    dirs.extend(sys.path)
+    for d in dirs:
+        p = (d + "/" + name) if d else name
+        try:
+            os.stat(p)
+            return p
+        except OSError:
+            pass
+    return None
+
+
+def load(path, schema_hash=None, n_features=None):
+    """Read and check the model table file ``path`` (format in the module docstring).
+
+    ``schema_hash``: the firmware's feature-layout hash (None: not checked);
+    ``n_features``: length of the feature vector the model will be given (None: not
+    checked).  Returns a :class:`Tables`.  Raises ValueError, naming the file, for a
+    missing, truncated, over-long or corrupt file, a format it does not read, tables of
+    the wrong type or size, indices out of range, a schema mismatch, or tables that
+    do not fit in RAM."""
+    if sys.byteorder != "little":
+        raise ValueError("%s: model tables are little-endian, this machine is not" % path)
+    try:
+        f = open(path, "rb")
+    except OSError:
+        raise ValueError("%s: no such model table file: %s" % (path, _MISSING_HINT))
+    try:
+        return _read(f, path, schema_hash, n_features)
+    except MemoryError:
+        raise ValueError("%s: the tables do not fit in RAM: export a smaller model (--trees, --depth, "
+                         "--min-leaf)" % path)
+    except OSError as e:
+        raise ValueError("%s: read error (%s)" % (path, e))
+    finally:
+        f.close()
+
+
+def load_model(name, schema_hash=None, n_features=None):
+    """``Model`` of the model table file ``name`` (see :func:`find`, :func:`load`);
+    ValueError naming the file when it is missing or unusable."""
+    p = find(name)
+    if p is None:
+        raise ValueError("%s: no such model table file beside tx_model or on sys.path: %s" % (name, _MISSING_HINT))
+    return Model(load(p, schema_hash, n_features), schema_hash)
+
+
+def _read(f, where, schema_hash, n_features):
+    hdr = bytearray(HEADER_BYTES)
+    if f.readinto(hdr) != HEADER_BYTES:
+        raise _bad(where, "shorter than the %d-byte header (truncated)" % HEADER_BYTES)
+    if hdr[0:4] != MAGIC:
+        raise _bad(where, "not a model table file (magic %r)" % bytes(hdr[0:4]))
+    if binascii.crc32(memoryview(hdr)[0:HEADER_BYTES - 4]) != struct.unpack_from("<I", hdr, HEADER_BYTES - 4)[0]:
+        raise _bad(where, "header CRC mismatch (corrupt file)")
+    (_, ver, hb, file_bytes, body_crc, kind, nc, n_in, width, n_tab, n_trees, n_layers, n_nodes, n_rows,
+     val_q, q_in, q_out, _, h_max) = struct.unpack_from(_HEAD, hdr, 0)
+    if ver != FORMAT or hb != HEADER_BYTES:
+        raise _bad(where, "table format version %d (header %d B), this runtime reads version %d" % (ver, hb, FORMAT))
+    if kind < 1 or kind >= len(_KINDS) or nc < 2:
+        raise _bad(where, "model kind %d with %d classes is not one this runtime runs" % (kind, nc))
+    schema = _ascii(hdr, 44, 32)
+    if schema_hash is not None and schema != schema_hash:
+        e = _schema_error(schema, schema_hash)
+        raise ValueError("%s: %s" % (where, e.args[0]))
+    if n_features is not None and width > n_features:
+        raise _bad(where, "the model reads feature %d, the feature vector has %d" % (width - 1, n_features))
+    trees = kind <= 2
+    if trees and (n_trees < 1 or n_trees >= 32768 or val_q != 15):
+        raise _bad(where, "%d trees with Q%d leaves: 1..32767 trees, Q15 leaves" % (n_trees, val_q))
+    layout = list(_COMMON) + list(_TREE_TABLES if trees else _DENSE_TABLES)
+    if not trees:
+        for k in range(n_layers):
+            layout.append(("W%d" % k, "bh"))
+            layout.append(("B%d" % k, "i"))
+    if n_tab != len(layout):
+        raise _bad(where, "%d tables, a %s model has %d" % (n_tab, _KINDS[kind], len(layout)))
+    desc = bytearray(DESC_BYTES * n_tab)
+    if f.readinto(desc) != len(desc):
+        raise _bad(where, "truncated in the table descriptors")
+    crc = binascii.crc32(desc)
+    total = HEADER_BYTES + len(desc)
+    for i in range(n_tab):
+        tc = chr(desc[DESC_BYTES * i])
+        if tc not in layout[i][1]:
+            raise _bad(where, "table %s has type %r, expected %s" % (layout[i][0], tc, " or ".join(layout[i][1])))
+        total += struct.unpack_from("<I", desc, DESC_BYTES * i + 4)[0] * _ITEM[tc]
+    if total != file_bytes:   # bounds every allocation below by the (header-CRC'd) file size
+        raise _bad(where, "its tables add up to %d bytes, the header says %d" % (total, file_bytes))
+    t = Tables()
+    lay = None
+    for i in range(n_tab):
+        name = layout[i][0]
+        tc = chr(desc[DESC_BYTES * i])
+        n = struct.unpack_from("<I", desc, DESC_BYTES * i + 4)[0]
+        want = -1                            # expected element count (-1: any)
+        if name == "FEATURES" or name.startswith("IN_"):
+            want = n_in
+        elif name == "ROOTS":
+            want = n_trees
+        elif name in ("NF", "THR", "LEFT", "RIGHT"):
+            want = n_nodes
+        elif name == "VAL":
+            want = n_rows * nc
+        elif name == "LAYERS":
+            want = 4 * n_layers
+        elif lay is not None:                # Wk, Bk: sizes from LAYERS (read before them)
+            k = int(name[1:])
+            want = lay[4 * k] * lay[4 * k + 1] if name[0] == "W" else lay[4 * k + 1]
+        if want >= 0 and n != want:
+            raise _bad(where, "table %s has %d entries, expected %d" % (name, n, want))
+        buf = _alloc(tc, n)
+        if n and f.readinto(buf) != n * _ITEM[tc]:
+            raise _bad(where, "truncated in table %s" % name)
+        crc = binascii.crc32(buf, crc)
+        setattr(t, name, buf)
+        if name == "LAYERS":
+            lay = buf
+    if f.readinto(bytearray(1)):
+        raise _bad(where, "bytes after the last table")
+    if crc != body_crc:
+        raise _bad(where, "table CRC mismatch (corrupt file)")
+    names = bytes(getattr(t, "NAMES")).split(b"\0")
+    if len(names) != nc + 2 or names[-1] != b"":
+        raise _bad(where, "NAMES holds %d names, expected 1 + %d classes" % (len(names) - 1, nc))
+    feats = getattr(t, "FEATURES")
+    fmax = 0
+    for j in range(n_in):
+        if feats[j] > fmax:
+            fmax = feats[j]
+    if n_in and fmax + 1 != width:
+        raise _bad(where, "FEATURES reach index %d, the header says width %d" % (fmax, width))
+    scal = {"FORMAT": ver, "KIND": _KINDS[kind], "NAME": names[0].decode(), "SCHEMA_HASH": schema,
+            "DATASET_HASH": _ascii(hdr, 76, 32), "GIT_COMMIT": _ascii(hdr, 108, 48),
+            "CLASSES": tuple(s.decode() for s in names[1:-1]), "N_CLASSES": nc}
+    if trees:
+        scal["N_TREES"] = n_trees
+        scal["VAL_Q"] = val_q
+        _check_trees(t, width, n_rows, where)
+    else:
+        scal["Q_IN"] = q_in
+        scal["Q_OUT"] = q_out
+        scal["H_MAX"] = h_max
+        scal["N_LAYERS"] = n_layers
+        _check_dense(t, n_in, nc, n_layers, where)
+    for k in scal:
+        setattr(t, k, scal[k])
+    return t
+
+
+def _check_trees(t, width, n_rows, where):
+    """Every path ends at a leaf row in range (a child's index is above its parent's),
+    every feature index is below ``width`` and every leaf value at most 1.0 (Q15)."""
+    nf = getattr(t, "NF")
+    left = getattr(t, "LEFT")
+    right = getattr(t, "RIGHT")
+    nn = len(nf)
+    for n in range(nn):
+        if nf[n] >= width:
+            raise _bad(where, "node %d reads feature %d, beyond the width %d" % (n, nf[n], width))
+        c = left[n]             # (no tuple here: the loop runs once per node and must not allocate)
+        if (c >= 0 and (c <= n or c >= nn)) or (c < 0 and ~c >= n_rows):
+            raise _bad(where, "node %d has child code %d out of range" % (n, c))
+        c = right[n]
+        if (c >= 0 and (c <= n or c >= nn)) or (c < 0 and ~c >= n_rows):
+            raise _bad(where, "node %d has child code %d out of range" % (n, c))
+    for c in getattr(t, "ROOTS"):
+        if (c >= 0 and c >= nn) or (c < 0 and ~c >= n_rows):
+            raise _bad(where, "root code %d out of range" % c)
+    for v in getattr(t, "VAL"):
+        if v > 32768:
+            raise _bad(where, "leaf value %d above 1.0 (Q15)" % v)
+
+
+def _check_dense(t, n_in, nc, n_layers, where):
+    """Layer shapes chain from the inputs to the classes; shifts within 0..30."""
+    lay = getattr(t, "LAYERS")
+    prev = n_in
+    for k in range(n_layers):
+        if lay[4 * k] != prev or lay[4 * k + 1] < 1 or not 0 <= lay[4 * k + 2] <= 30 or lay[4 * k + 3] not in (0, 1):
+            raise _bad(where, "layer %d shape (%d, %d, %d, %d) does not chain" % (
+                k, lay[4 * k], lay[4 * k + 1], lay[4 * k + 2], lay[4 * k + 3]))
+        prev = lay[4 * k + 1]
+    if n_layers < 1 or prev != nc:
+        raise _bad(where, "the last layer gives %d outputs for %d classes" % (prev, nc))
+    for a in (getattr(t, "IN_A"), getattr(t, "IN_R")):
+        for v in a:
+            if v > 30:
+                raise _bad(where, "input shift %d above 30" % v)
 
 
 class Model:

@@ -1,9 +1,10 @@
-"""Export scikit-learn classifiers as integer tables for the transmitter firmware
-(``firmware/shorthop_tx/tx_model.py`` runs them), and the host-side reference that
-runs the exported tables through the firmware runtime under CPython.
+"""Export scikit-learn classifiers as integer tables for the transmitter firmware, in
+a model table file (``tx_model_<task>.bin``; format: ``rigloop.codecs.model_table``,
+``firmware/shorthop_tx/tx_model.py`` loads and runs it), and the host-side reference
+that runs the exported tables through the firmware runtime under CPython.
 
     from rigloop.classifier.export import export, check_schema, predict_int
-    info = export(est, names, feature_index, schema_hash, Path("tx_model_params.py"), classes)
+    info = export(est, names, feature_index, schema_hash, Path("tx_model_formation.bin"), classes)
     cls_idx, conf_q8 = predict_int(info["path"], X_int)          # X_int: est's columns
 
 Supported estimators: ``DecisionTreeClassifier``, ``RandomForestClassifier`` /
@@ -20,7 +21,6 @@ from __future__ import annotations
 import importlib.util
 import math
 import subprocess
-import sys
 import tempfile
 import textwrap
 from pathlib import Path
@@ -28,9 +28,10 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from rigloop.codecs import model_table as MT
 from rigloop.firmware_tools import paths
 
-FORMAT = 1
+FORMAT = MT.VERSION          # model table file format (tx_model.FORMAT)
 LIM = (1 << 30) - 1          # |feature| <= LIM; MicroPython small-int limit
 ACC_LIM = 1 << 29            # every dense accumulator (and partial sum) stays below this
 VAL_Q = 15                   # tree leaf probabilities: Q15, 1.0 = 32768 (array 'H')
@@ -359,10 +360,9 @@ def dense_tables(est, feature_index: Sequence[int], calib: np.ndarray | None = N
             "n_weights": int(sum(w.size + b.size for w, b in zip(wq_all, bq_all)))}
 
 
-# --------------------------------------------------------------------------- module writer
+# --------------------------------------------------------------------------- table file writer
 
-_RANGES = {"b": (-128, 127), "B": (0, 255), "h": (-32768, 32767), "H": (0, 65535),
-           "i": (-(1 << 31), (1 << 31) - 1)}
+_RANGES = MT.RANGES
 
 
 def _smallest(values, signed_order=("b", "h", "i"), unsigned_order=("B", "H", "i")) -> str:
@@ -377,10 +377,7 @@ def _smallest(values, signed_order=("b", "h", "i"), unsigned_order=("B", "H", "i
     raise ValueError("value out of 32-bit range")
 
 
-def _array_src(name: str, tc: str, values) -> tuple[str, int]:
-    """Source of ``NAME = array(tc, b'...')`` (raw little-endian bytes: the same on
-    CPython and MicroPython, compact in .mpy) and the payload bytes."""
-    import array as _array
+def _checked(name: str, tc: str, values) -> list[int]:
     vals = [int(v) for v in values]
     a, b = _RANGES[tc]
     for v in vals:
@@ -388,31 +385,64 @@ def _array_src(name: str, tc: str, values) -> tuple[str, int]:
             raise ValueError(f"{name}: {v} does not fit array typecode {tc!r}")
         if abs(v) > LIM + 1:
             raise ValueError(f"{name}: {v} is not a MicroPython small int")
-    arr = _array.array(tc, vals)
-    if sys.byteorder != "little":
-        arr.byteswap()
-    raw = arr.tobytes()
-    if not raw:
-        return f"{name} = array({tc!r})\n", 0
-    chunks = [repr(raw[i:i + 32]) for i in range(0, len(raw), 32)]
-    body = "\n    ".join(chunks)
-    return f"{name} = array({tc!r}, (\n    {body}))\n", len(raw)
+    return vals
 
 
-def _write_module(out: Path, header: str, scalars: list[tuple[str, Any]],
-                  arrays: list[tuple[str, str, Any]]) -> int:
-    src = ['"""' + header.replace('"""', "'''") + '"""\n', "from array import array\n\n"]
-    for k, v in scalars:
-        src.append(f"{k} = {v!r}\n")
-    src.append("\n")
+def source_commit() -> str:
+    """The git commit of this checkout (40 hex digits, ``-dirty`` when host/, hil/ or
+    firmware/ have uncommitted changes); "" outside a git checkout."""
+    root = paths.repo_root()
+    if root is None:
+        return ""
+    try:
+        p = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True,
+                           timeout=10)
+        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--", "host", "hil", "firmware"],
+                               capture_output=True, text=True, timeout=10).stdout.strip()
+    except (OSError, subprocess.TimeoutExpired):
+        return ""
+    return (p.stdout.strip() + ("-dirty" if dirty else "")) if p.returncode == 0 else ""
+
+
+def table_file_bytes(params, dataset_hash: str = "", git_commit: str = "") -> tuple[bytes, int]:
+    """The model table file (bytes) of ``params`` (an object with the attributes of
+    :meth:`rigloop.codecs.model_table.ModelTables.params`: the tables as
+    ``array.array`` or (typecode, values) pairs) and the tables' payload bytes (RAM on
+    the board, NAMES and FEATURES excluded).  ValueError on a value that does not fit
+    its type or is not a MicroPython small int."""
+    p = params
+    kind = str(p.KIND)
+    trees = kind in ("tree", "forest")
+    fi = [int(i) for i in p.FEATURES]
+    fields: dict[str, Any] = {"kind": kind, "n_classes": int(p.N_CLASSES), "n_inputs": len(fi),
+                              "feat_width": (max(fi) + 1) if fi else 0, "schema_hash": p.SCHEMA_HASH,
+                              "dataset_hash": dataset_hash or "", "git_commit": git_commit or ""}
+    if trees:
+        fields.update(n_trees=int(p.N_TREES), n_nodes=len(p.NF), n_rows=len(p.VAL) // int(p.N_CLASSES),
+                      val_q=int(p.VAL_Q))
+    else:
+        if not -128 <= int(p.Q_OUT) <= 127:
+            raise ValueError(f"Q_OUT {p.Q_OUT} does not fit the header's int8")
+        fields.update(n_layers=int(p.N_LAYERS), q_in=int(p.Q_IN), q_out=int(p.Q_OUT), h_max=int(p.H_MAX))
+    tables: list[tuple[str, str, Any]] = [("NAMES", "B", MT.names_table(p.NAME, list(p.CLASSES))),
+                                          ("FEATURES", "H", _checked("FEATURES", "H", fi))]
     ram = 0
-    for name, tc, vals in arrays:
-        s, n = _array_src(name, tc, vals)
-        src.append(s)
-        ram += n
+    for name, _ in MT.table_layout(kind, fields.get("n_layers", 0))[2:]:
+        v = getattr(p, name)
+        tc, vals = (v.typecode, v) if hasattr(v, "typecode") else v
+        tables.append((name, tc, _checked(name, tc, vals)))
+        ram += len(tables[-1][2]) * MT.ITEM_BYTES[tc]
+    try:
+        return MT.build(fields, tables), ram
+    except MT.ModelTableError as e:
+        raise ValueError(str(e)) from None
+
+
+def _write_tables(out: Path, params, dataset_hash: str, git_commit: str) -> tuple[int, int]:
+    raw, ram = table_file_bytes(params, dataset_hash, git_commit)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text("".join(src))
-    return ram
+    out.write_bytes(raw)
+    return len(raw), ram
 
 
 def mpy_bytes(path: Path) -> int:
@@ -427,30 +457,40 @@ def mpy_bytes(path: Path) -> int:
 
 def export(est, feature_names: list[str], feature_index: list[int], schema_hash: str, out: Path,
            classes: list[str] | None = None, name: str | None = None, calib: np.ndarray | None = None,
-           weight_bits: int = 16) -> dict:
-    """Write the generated MicroPython module ``out`` holding ``est`` as integer tables.
+           weight_bits: int = 16, dataset_hash: str = "", git_commit: str | None = None) -> dict:
+    """Write the model table file ``out`` holding ``est`` as integer tables.
 
     Parameters
     ----------
     est : fitted classifier (see the module docstring); its columns are the features
         ``feature_names`` (len n_features_in_), found in the firmware's ``feat`` at
         ``feature_index``.
-    schema_hash : the feature layout's hash; the firmware refuses a model whose
-        ``SCHEMA_HASH`` differs.
-    out : path of the generated module (the caller chooses it).
+    schema_hash : the feature layout's hash (at most 32 ASCII characters); the firmware
+        refuses a model whose ``SCHEMA_HASH`` differs.
+    out : path of the table file (the caller chooses it; ``.bin``, the firmware's names
+        are ``tx_model_formation.bin`` and ``tx_model_dysfunction.bin``).
     classes : class names in the order of ``est.classes_`` (default: str of them).
-    name : a label written into the module (``NAME``).
+    name : a label written into the file (``NAME``).
     calib : dense models only: integer rows of the model's input sizing the hidden
         layers' scales (default: standard-normal rows in the standardised space).
     weight_bits : dense models only: 16 (int16 storage, default) or 8 (int8).
+    dataset_hash : the training data set's hash, recorded in the header ("" unknown;
+        at most 32 ASCII characters).
+    git_commit : the commit recorded in the header (None: this checkout's,
+        :func:`source_commit`; "" none).  The same model, hashes and commit give the
+        same bytes.
 
     Returns
     -------
-    dict: path, mpy_bytes (mpy-cross output), ram_bytes (payload bytes of the
-    arrays, computed; object headers extra, see :func:`measure_ram_micropython`),
-    kind, n_nodes (trees) or n_weights (dense), and details.
+    dict: path, file_bytes (the file: flash on the board), ram_bytes (payload bytes of
+    the tables, computed; what the board's heap holds after loading, plus array
+    headers, see :func:`measure_ram_micropython`), kind, n_nodes (trees) or n_weights
+    (dense), and details.  Raises ValueError for an unsupported estimator, mismatched
+    arguments, ``out`` named ``.py`` or a value that does not fit its table.
     """
     out = Path(out)
+    if out.suffix == ".py":
+        raise ValueError(f"{out}: the exporter writes binary model tables; name the file .bin")
     est_classes = list(getattr(est, "classes_", []))
     if classes is None:
         classes = [str(c) for c in est_classes]
@@ -468,15 +508,9 @@ def export(est, feature_names: list[str], feature_index: list[int], schema_hash:
     if not isinstance(schema_hash, str):
         raise ValueError("schema_hash must be a string")
     fi = [int(i) for i in feature_index]
-    head = [f"Generated by rigloop.classifier.export from {type(est).__name__}"
-            + (f" ({name})" if name else "") + "; do not edit.",
-            "", f"Runtime: tx_model.Model (table FORMAT {FORMAT}); formats in docs/classifier.md.",
-            "Inputs (column: feat index, name):"]
-    head += [f"  {j}: {i} {n}" for j, (i, n) in enumerate(zip(fi, feature_names))]
-    head += ["Classes: " + ", ".join(f"{k}={c}" for k, c in enumerate(classes))]
-    scalars: list[tuple[str, Any]] = [
-        ("FORMAT", FORMAT), ("NAME", name or type(est).__name__), ("SCHEMA_HASH", schema_hash),
-        ("CLASSES", tuple(classes)), ("N_CLASSES", len(classes)), ("FEATURES", tuple(fi))]
+    p = MT._Params()
+    p.NAME, p.SCHEMA_HASH, p.CLASSES, p.N_CLASSES, p.FEATURES = (name or type(est).__name__, schema_hash,
+                                                                  tuple(classes), len(classes), tuple(fi))
     info: dict[str, Any] = {"path": str(out)}
     is_tree = hasattr(est, "tree_") or (hasattr(est, "estimators_") and hasattr(est, "n_estimators")
                                         and all(hasattr(t, "tree_") for t in est.estimators_))
@@ -485,68 +519,81 @@ def export(est, feature_names: list[str], feature_index: list[int], schema_hash:
         kind = "tree" if not hasattr(est, "estimators_") else "forest"
         codes = tt["roots"] + tt["left"] + tt["right"]
         ctc = _smallest(codes, ("h", "i"), ("h", "i"))
-        scalars += [("KIND", kind), ("N_TREES", tt["n_trees"]), ("VAL_Q", VAL_Q)]
         if tt["n_trees"] >= 32768:
             raise ValueError("at most 32767 trees (class sums < 2**30)")
-        arrays = [("ROOTS", ctc, tt["roots"]), ("NF", _smallest(tt["nf"], ("h",), ("B", "H")), tt["nf"]),
-                  ("THR", "i", tt["thr"]), ("LEFT", ctc, tt["left"]), ("RIGHT", ctc, tt["right"]),
-                  ("VAL", "H", tt["val"])]
-        head += ["", f"{tt['n_trees']} tree(s), {len(tt['nf'])} internal nodes, {tt['n_rows']} distinct "
-                 f"leaf rows (Q{VAL_Q}, 1.0 = {1 << VAL_Q})."]
+        p.KIND, p.N_TREES, p.VAL_Q = kind, tt["n_trees"], VAL_Q
+        p.ROOTS, p.NF, p.THR = (ctc, tt["roots"]), (_smallest(tt["nf"], ("h",), ("B", "H")), tt["nf"]), ("i", tt["thr"])
+        p.LEFT, p.RIGHT, p.VAL = (ctc, tt["left"]), (ctc, tt["right"]), ("H", tt["val"])
         info.update(kind=kind, n_nodes=len(tt["nf"]), n_trees=tt["n_trees"], n_leaf_rows=tt["n_rows"])
     else:
         dt = dense_tables(est, fi, calib=calib, weight_bits=weight_bits)
         kind = dt["kind"]
         st = dt["stage"]
         nl = len(dt["W"])
-        scalars += [("KIND", kind), ("Q_IN", Q_IN), ("Q_OUT", dt["q_out"]), ("H_MAX", H_MAX),
-                    ("N_LAYERS", nl)]
-        arrays = [("IN_A", "B", st["IN_A"]), ("IN_LO", "i", st["IN_LO"]), ("IN_HI", "i", st["IN_HI"]),
-                  ("IN_C", "i", st["IN_C"]), ("IN_M", "i", st["IN_M"]), ("IN_K", "i", st["IN_K"]),
-                  ("IN_R", "B", st["IN_R"]),
-                  ("LAYERS", "h", dt["layers"])]
+        p.KIND, p.Q_IN, p.Q_OUT, p.H_MAX, p.N_LAYERS = kind, Q_IN, dt["q_out"], H_MAX, nl
+        for k, tc in (("IN_A", "B"), ("IN_LO", "i"), ("IN_HI", "i"), ("IN_C", "i"), ("IN_M", "i"), ("IN_K", "i"),
+                      ("IN_R", "B")):
+            setattr(p, k, (tc, st[k]))
+        p.LAYERS = ("h", dt["layers"])
         for k in range(nl):
-            arrays += [(f"W{k}", dt["wtype"], dt["W"][k]), (f"B{k}", "i", dt["B"][k])]
-        head += ["", "Layers (n_in, n_out, shift, relu): "
-                 + ", ".join(str(tuple(dt["layers"][4 * k:4 * k + 4])) for k in range(nl)),
-                 "Accumulator bounds (< 2**29): " + ", ".join(str(b) for b in dt["acc_bounds"])]
+            setattr(p, f"W{k}", (dt["wtype"], dt["W"][k]))
+            setattr(p, f"B{k}", ("i", dt["B"][k]))
         info.update(kind=kind, n_weights=dt["n_weights"], layers=dt["layers"], acc_bounds=dt["acc_bounds"],
                     q_out=dt["q_out"])
-    ram = _write_module(out, "\n".join(head) + "\n", scalars, arrays)
+    commit = source_commit() if git_commit is None else git_commit
+    n, ram = _write_tables(out, p, dataset_hash, commit)
+    info["file_bytes"] = n
     info["ram_bytes"] = ram
-    info["ram_basis"] = "array payload bytes, computed (MicroPython object headers extra)"
-    info["mpy_bytes"] = mpy_bytes(out)
+    info["ram_basis"] = "table payload bytes, computed (MicroPython array headers extra)"
     return info
+
+
+def convert_module(module_path: Path | str, out: Path | str, dataset_hash: str = "",
+                   git_commit: str | None = None) -> dict:
+    """Write the tables of a generated model module (``.py``, as exports before the
+    table files wrote them) into the model table file ``out``, the same numbers and
+    typecodes.  Returns path, file_bytes, ram_bytes."""
+    mod = load_params(module_path)
+    commit = source_commit() if git_commit is None else git_commit
+    n, ram = _write_tables(Path(out), mod, dataset_hash, commit)
+    return {"path": str(out), "file_bytes": n, "ram_bytes": ram}
 
 
 # --------------------------------------------------------------------------- loading, checks
 
 def load_params(path: Path | str, expected_hash: str | None = None):
-    """Import a generated module from ``path`` (a fresh module object each call);
-    with ``expected_hash``, refuse it (ValueError) when its SCHEMA_HASH differs."""
+    """The model at ``path`` as an object with the attributes ``tx_model.Model`` reads:
+    a model table file (``.bin``, parsed by ``rigloop.codecs.model_table``) or a
+    generated module (``.py``, older exports; imported, a fresh module object each
+    call).  With ``expected_hash``, refuse it (ValueError) when its SCHEMA_HASH
+    differs.  FileNotFoundError when there is no file; ValueError when it is no model."""
     path = Path(path)
     if not path.is_file():
-        raise FileNotFoundError(f"{path}: no such model module")
-    spec = importlib.util.spec_from_file_location(f"_rigloop_model_{abs(hash(str(path.resolve())))}", path)
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    for k in ("FORMAT", "KIND", "SCHEMA_HASH", "CLASSES", "FEATURES"):
-        if not hasattr(mod, k):
-            raise ValueError(f"{path}: not a generated model module ({k} missing): export it with "
-                             "rigloop.classifier.export.export")
+        raise FileNotFoundError(f"{path}: no such model file")
+    if path.suffix != ".py":
+        mod = MT.read(path).params()
+        mod.PATH = str(path)
+    else:
+        spec = importlib.util.spec_from_file_location(f"_rigloop_model_{abs(hash(str(path.resolve())))}", path)
+        assert spec is not None and spec.loader is not None
+        mod = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(mod)
+        for k in ("FORMAT", "KIND", "SCHEMA_HASH", "CLASSES", "FEATURES"):
+            if not hasattr(mod, k):
+                raise ValueError(f"{path}: not a generated model module ({k} missing): export it with "
+                                 "rigloop.classifier.export.export")
     if expected_hash is not None:
         check_schema(mod, expected_hash)
     return mod
 
 
 def check_schema(params, expected_hash: str) -> None:
-    """Raise ValueError naming both hashes when ``params`` (module or path) was exported
-    for another feature layout."""
+    """Raise ValueError naming both hashes when ``params`` (loaded model or path) was
+    exported for another feature layout."""
     mod = load_params(params) if isinstance(params, (str, Path)) else params
     got = getattr(mod, "SCHEMA_HASH", None)
     if got != expected_hash:
-        where = getattr(mod, "__file__", None) or "model module"
+        where = getattr(mod, "PATH", None) or getattr(mod, "__file__", None) or "model"
         raise ValueError(f"{where}: model SCHEMA_HASH {got!r} does not match the expected "
                          f"{expected_hash!r}: {SCHEMA_HINT}")
 
@@ -602,10 +649,11 @@ def predict_int(params, X_int: np.ndarray, full: bool = False) -> tuple[np.ndarr
 
 # --------------------------------------------------------------------------- MicroPython
 
-def micropython_script_with(modules: dict[str, Path], body: str) -> str:
+def micropython_script_with(modules: dict[str, Path], body: str, data: dict[str, Path] | None = None) -> str:
     """A MicroPython script that writes each generated module ``modules[name]``, compiled
-    by mpy-cross, into the VM as ``/lib/<name>.mpy`` (as a board imports it), then runs
-    ``body`` (which may import them)."""
+    by mpy-cross, into the VM as ``/lib/<name>.mpy`` (as a board imports it), and each
+    file ``data[name]`` as is into ``/lib/<name>`` (model table files), then runs
+    ``body`` (which may import or load them)."""
     from rigloop.firmware_tools import fwcheck
     head = []
     with tempfile.TemporaryDirectory() as td:
@@ -616,25 +664,29 @@ def micropython_script_with(modules: dict[str, Path], body: str) -> str:
             if p.returncode != 0:
                 raise ValueError(f"{src}: mpy-cross failed: {p.stderr or p.stdout}")
             head.append(f"_f = open('/lib/{mod}.mpy', 'wb')\n_f.write({out.read_bytes()!r})\n_f.close()\n")
+    for name, src in (data or {}).items():
+        head.append(f"_f = open('/lib/{name}', 'wb')\n_f.write({Path(src).read_bytes()!r})\n_f.close()\n")
     return "".join(head) + ("del _f\n" if head else "") + textwrap.dedent(body)
 
 
-def measure_ram_micropython(params_path: Path) -> dict:
-    """Import the generated module (.mpy) under the MicroPython WebAssembly port and
-    measure the heap it keeps (``gc.mem_alloc()`` after ``gc.collect()``, before and
-    after the import), and the heap ``tx_model.Model`` adds."""
+def measure_ram_micropython(table_path: Path) -> dict:
+    """Load the model table file under the MicroPython WebAssembly port and measure the
+    heap it keeps (``gc.mem_alloc()`` after ``gc.collect()``, before and after
+    ``tx_model.load``: the tables), and the heap ``tx_model.Model`` adds (its buffers).
+    Returns module_heap_bytes (the tables, as the generated module's import was
+    measured) and model_heap_bytes."""
     from rigloop.boards import mp
     body = """
     import gc
     import tx_model
     gc.collect(); a0 = gc.mem_alloc()
-    import _rl_params
+    t = tx_model.load('/lib/_rl_params.bin')
     gc.collect(); a1 = gc.mem_alloc()
-    m = tx_model.Model(_rl_params)
+    m = tx_model.Model(t)
     gc.collect(); a2 = gc.mem_alloc()
     print("RAM", a1 - a0, a2 - a1)
     """
-    r = mp.run_micropython("shorthop_tx", micropython_script_with({"_rl_params": Path(params_path)}, body))
+    r = mp.run_micropython("shorthop_tx", micropython_script_with({}, body, {"_rl_params.bin": Path(table_path)}))
     if r.returncode != 0:
         raise RuntimeError(f"MicroPython run failed: {r.stderr[-2000:]}")
     for ln in r.stdout.splitlines():

@@ -836,11 +836,11 @@ def run_train(args, log) -> tuple:
                 kw["calib"] = ds.X[tri][:, feat["index"]]
             try:
                 rep["export"][task] = export(est, feat["names"], feat["index"], ds.schema_hash,
-                                             ed / f"tx_model_{task}.py", rep[task]["classes"], **kw)
+                                             ed / f"tx_model_{task}.bin", rep[task]["classes"], **kw)
             except (ValueError, TypeError, NotImplementedError) as e:
                 raise InputError(f"--export: {task} model {rep[task]['model']!r}: {e}") from e
             tei = np.flatnonzero(task_rows(ds, task) & (ds.split == "test"))
-            rep["export"][task]["parity"] = export_parity(est, feat, ed / f"tx_model_{task}.py", ds.X[tei],
+            rep["export"][task]["parity"] = export_parity(est, feat, ed / f"tx_model_{task}.bin", ds.X[tei],
                                                           rep[task]["classes"])
     rep["wall_s"] = round(time.perf_counter() - t_start, 2)
     rep["require"] = check_requirements(rep, reqs)

@@ -11,6 +11,7 @@ Layout on the board::
 
     /main.py            thin entry point (source: MicroPython runs main.py, never main.mpy)
     /lib/<module>.mpy   the target's modules and the firmware/lib modules it imports
+    /lib/<name>.bin     the target's data files as they are (model tables)
     /rig_config.json    configuration files given with --config
     /manifest.json      what was built: per file SHA-256 and size, .mpy version,
                         firmware version and git commit
@@ -106,6 +107,12 @@ def dependencies(target: str, main_src: str) -> list[Path]:
     return sorted((avail[n] for n in seen), key=lambda p: (p.parent.name != target, p.name))
 
 
+def data_files(target: str) -> list[Path]:
+    """The target's data files shipped as they are (``*.bin``: model tables that
+    ``tx_model`` loads from /lib)."""
+    return sorted(f for d in paths.target_dirs(target) if d.name == target for f in d.glob("*.bin"))
+
+
 def git_commit() -> str | None:
     root = paths.repo_root()
     if root is None:
@@ -157,6 +164,8 @@ def build(target: str, board: str = "stm32", out: Path | None = None, configs: l
         n, err = fwcheck.compile_module(src, out / "lib")
         if err:
             raise BuildError(f"{src}: mpy-cross failed: {err}")
+    for src in data_files(target):
+        shutil.copyfile(src, out / "lib" / src.name)
     for c in configs or []:
         if not c.is_file():
             raise BuildError(f"config file {c} not found")

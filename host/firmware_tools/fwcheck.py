@@ -45,16 +45,23 @@ def compile_module(src: Path, out_dir: Path) -> tuple[int | None, str]:
 
 
 def compile_target(target: str) -> dict:
+    """.mpy bytes per module (``modules``, ``mpy_bytes``) and the data files shipped
+    as they are (``data_files``, ``data_bytes``: model table .bin files)."""
     mods: dict[str, int | None] = {}
+    data: dict[str, int] = {}
     errors: dict[str, str] = {}
     with tempfile.TemporaryDirectory() as td:
         for vm_path, src in firmware_sources(target).items():
+            if src.suffix != ".py":
+                data[vm_path] = src.stat().st_size
+                continue
             n, err = compile_module(src, Path(td))
             mods[vm_path] = n
             if err:
                 errors[vm_path] = err
     total = sum(v for v in mods.values() if v)
-    return {"modules": mods, "mpy_bytes": total, "compile_errors": errors}
+    return {"modules": mods, "mpy_bytes": total, "data_files": data, "data_bytes": sum(data.values()),
+            "compile_errors": errors}
 
 
 def firmware_sources(target: str) -> dict[str, Path]:

@@ -115,24 +115,21 @@ MITIGATION_ROWS = ("stick_slip", "whirl", "bounce", "torque")
 
 def formation_classes() -> tuple:
     """The near-bit formation classifier's class names, in the order of its ids
-    (``CLASSES`` of firmware/shorthop_tx/tx_model_formation.py): the ids that
-    DownholeResult carries and the formation table is indexed by.  Read from the
-    file's ``CLASSES = (...)`` line, once per version of the file (every HIL run
-    converts a config, and the model file is half a megabyte)."""
+    (the class names of firmware/shorthop_tx/tx_model_formation.bin): the ids that
+    DownholeResult carries and the formation table is indexed by.  Read once per
+    version of the file (every HIL run converts a config).  ValueError when the file
+    is missing or unreadable."""
     from rigloop.firmware_tools import paths
-    f = paths.firmware_root() / "shorthop_tx" / "tx_model_formation.py"
+    f = paths.firmware_root() / "shorthop_tx" / "tx_model_formation.bin"
+    if not f.is_file():
+        raise ValueError(f"{f}: no formation model: export the classifier first (rigloop train --export)")
     return _classes_of(str(f), f.stat().st_mtime_ns)
 
 
 @functools.lru_cache(maxsize=4)
 def _classes_of(path: str, mtime_ns: int) -> tuple:
-    import ast
-    import re
-    with open(path, encoding="utf-8") as fh:
-        m = re.search(r"^CLASSES = (.+)$", fh.read(), re.M)
-    if m is None:
-        raise ValueError(f"{path} has no CLASSES: export the classifier first (rigloop train --export)")
-    return tuple(ast.literal_eval(m.group(1)))
+    from rigloop.codecs import model_table
+    return model_table.read_classes(path)
 
 
 def autodrill_to_firmware(a: dict, limits: dict, dt: float) -> dict:

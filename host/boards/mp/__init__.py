@@ -33,11 +33,12 @@ def node_exe() -> str:
 
 
 def firmware_files(target: str) -> dict[str, Path]:
-    """VM path -> host path of every module of ``target`` and firmware/lib, laid out as
-    on a board: /lib/<module>.py (flat, module names are unique across firmware)."""
+    """VM path -> host path of every module of ``target`` and firmware/lib, and of the
+    target's data files (``*.bin``: model tables), laid out as on a board:
+    /lib/<module>.py, /lib/<name>.bin (flat, names are unique across firmware)."""
     files: dict[str, Path] = {}
     for d in paths.target_dirs(target):
-        for f in sorted(d.glob("*.py")):
+        for f in sorted(d.glob("*.py")) + sorted(d.glob("*.bin")):
             if f.name == "main.py":
                 continue
             files[f"/lib/{f.name}"] = f
