@@ -78,24 +78,30 @@ def _clean(d: dict) -> dict:
 # ---------------------------------------------------------------- short-hop blocks
 class BlockLayer:
     """Checks 40-byte short-hop blocks and tracks their sequence numbers; shared by the
-    bytes and samples layers.  Emits records only for blocks that pass ``sh_packet.check``."""
+    bytes and samples layers.  Blocks are parsed by the host codec
+    (``rigloop.codecs.sh_packet``, the construct declaration held to the firmware's
+    ``sh_packet.check``: same checks, same order, same reason names); records are
+    emitted only for blocks that pass."""
 
     def __init__(self):
+        from rigloop.codecs import sh_packet as codec   # here: it loads the DBC (cantools)
         self.P = _fw("sh_packet")
+        self.codec = codec
         self.db = _sh_db()
         self.seq = self.P.SeqTracker()
         self.counts = {r: 0 for r in self.P.REASONS}
 
     def block(self, blk: bytes | bytearray, t: float | None, where: dict) -> dict | None:
-        P = self.P
-        r = P.check(blk)
-        self.counts[P.REASONS[r]] += 1
-        if r != P.OK:
+        try:
+            b = self.codec.parse(blk)
+        except self.codec.BlockError as e:
+            self.counts[e.reason] += 1
             return None
-        seq = P.seq_of(blk)
+        self.counts["ok"] += 1
+        seq = b.seq
         kind = self.seq.update(seq)
-        msg = self.db.get_message_by_frame_id(blk[0])
-        sig = msg.decode(bytes(blk[P.HEADER_BYTES:P.HEADER_BYTES + msg.length]))
+        msg = self.db.get_message_by_frame_id(b.type_id)
+        sig = msg.decode(b.payload)
         # duplicates and older blocks are valid frames too: emitted, marked, counted
         rec = {"layer": "shorthop", "t": t, "type": msg.name, "seq": seq, "seq_status": SEQ_NAMES[kind]}
         rec.update(where)
@@ -166,22 +172,26 @@ class BytesDecoder:
 # ---------------------------------------------------------------- uplink bits
 class UplinkDecoder:
     def __init__(self, bit_rate: float = 10.0, field: bool = False):
+        from rigloop.codecs import uplink as codec
         self.U = _fw("uplink")
+        self.codec = codec
         self.d = self.U.Decoder()
         self.bit_rate = bit_rate
         self.field = field
 
     def value(self, wt: int, payload: int):
+        """The word's value: a dict for the structured payloads (fields from
+        ``rigloop.codecs.uplink.payload_fields``), else payload * scale (lab/field)."""
         U = self.U
+        f = self.codec.payload_fields(wt, payload)
         if wt == U.WORD_SEV:
-            names = ("none", "mild", "severe", "unknown")
-            return {k: names[(payload >> (2 * i)) & 3]
-                    for i, k in enumerate(("stick_slip", "whirl", "bounce", "shock"))}
+            return f
         if wt == U.WORD_FORMATION:
-            fid = payload & 15
-            return {"formation": None if fid == 15 else fid, "confidence": round((payload >> 4) / 15, 3)}
+            fid = f["formation"]
+            return {"formation": None if fid == self.codec.NO_FORMATION else fid,
+                    "confidence": round(f["confidence"] / 15, 3)}
         if wt == U.WORD_LINK:
-            return {"frames_ok_of_16": payload & 15, "snr_db": 3 * (payload >> 4)}
+            return {"frames_ok_of_16": f["frames_ok_of_16"], "snr_db": 3 * f["snr_3db"]}
         scale = U.SCALES[wt][1 if self.field else 0]
         return round(payload * scale, 6)
 
