@@ -1633,7 +1633,7 @@ def test_rop_limit_binding_steps_rpm_down_until_wob_recovers_or_the_floor():
     ad.begin(2600, 12000)
     depth = 0
     rpms = []
-    for t in range(80):
+    for _ in range(80):
         depth += 50                                   # 5 mm/s: the ROP limit
         _second(ad, 1200, 100, ad.rec_rpm, depth, True)
         rpms.append(ad.rec_rpm)
@@ -1647,7 +1647,7 @@ def test_rop_limit_binding_steps_rpm_down_until_wob_recovers_or_the_floor():
     for near, frac in ((True, 1.0), (False, 0.8)):
         ad, _ = make(rop_limit_rpm=1)
         ad.begin(2600, 12000)
-        for t in range(20):
+        for _ in range(20):
             depth += 50
             W = ad.rec_wob * 85 // 100 if near else 1200      # 85 % of the set point in force
             for k in range(SPS):
@@ -1673,7 +1673,7 @@ def _past_guard_at_rop_limit(ad, W, limited=True):
     the depth (0.01 µm)."""
     ad.begin(2000, 12000)
     depth = 0
-    for t in range(ad.settle + ad.mit_wait + 1):
+    for _ in range(ad.settle + ad.mit_wait + 1):
         depth += 50
         ad.on_downhole(*NO_DH)
         _second(ad, W, 100, ad.rec_rpm, depth, limited)

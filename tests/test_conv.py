@@ -87,7 +87,7 @@ def test_corrects_every_single_and_spaced_double_error():
         out, n, _ = decode(s)
         assert out == d and n == 1, i
     # pairs: any spacing (free distance 10 corrects up to 4 errors), incl. adjacent
-    for k in range(150):
+    for _ in range(150):
         i = int(rng.integers(0, 651))
         j = min(651, i + 1 + int(rng.integers(0, 40)))
         s = array("b", base)

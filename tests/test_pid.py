@@ -70,7 +70,7 @@ def _tag_run(cfg, wind):
     sched.apply(0, pid)
     plant = WobPlant()
     z, y, u_prev, ys, sat_seen = 0.0, 0, 0, [], False
-    for k in range(2000):
+    for _ in range(2000):
         if wind:   # defeat the anti-windup: the integrator never hears of saturation
             pid.sat_hi = pid.sat_lo = False
             pid.out_max = 1 << 20

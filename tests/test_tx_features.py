@@ -76,7 +76,7 @@ def test_window_statistics_against_numpy_and_scipy(n):
         assert f[o + TF.ST_IQR] == round((np.percentile(wf, 75) - np.percentile(wf, 25)) * 16)
 
         def close(k, ref, lsb, rel):
-            assert abs(f[o + k] - ref) <= lsb + rel * abs(ref), (TF.STAT_NAMES[k], f[o + k], ref)
+            assert abs(f[o + k] - ref) <= lsb + rel * abs(ref), (TF.STAT_NAMES[k], f[o + k], ref)  # noqa: B023 - called within this iteration
         close(TF.ST_STD, wf.std() * 16, 1, 2e-4)
         close(TF.ST_RMS, np.sqrt(np.mean(wf ** 2)) * 16, 1, 2e-4)
         close(TF.ST_VAR, wf.var(), 1, 3e-4)

@@ -219,7 +219,7 @@ def test_time_step_codes():
 
 def test_reset_starts_over():
     o = O.Orient()
-    for k in range(300):
+    for _ in range(300):
         o.update(_block(ax=100, gx=3, gz=2000), 4000)
     assert o.init
     o.reset()
