@@ -159,3 +159,228 @@ def test_frame_decoder_counts_like_the_firmware_on_a_noisy_stream():
     assert (dec.frames_ok, dec.bad_crc, dec.bad_len, dec.bad_cobs, dec.overrun) == \
            (c.frames_ok, c.bad_crc, c.bad_len, c.bad_cobs, c.overrun)
     assert dec.errors > 50
+
+
+# ------------------------------------------------------------------ short-hop block
+import binascii  # noqa: E402
+import struct  # noqa: E402
+
+from rigloop.codecs import gain_schedule as gs  # noqa: E402
+from rigloop.codecs import sh_packet as shp  # noqa: E402
+from rigloop.codecs import uplink as up  # noqa: E402
+from rigloop.firmware_tools import paths  # noqa: E402
+
+P = paths.firmware_module("sh_packet", "shorthop_rx")
+S = paths.firmware_module("sh_msgs", "shorthop_rx")
+U = paths.firmware_module("uplink", "shorthop_rx")
+BLOCKS = json.loads((VEC / "shorthop_blocks.json").read_text())
+WORDS = json.loads((VEC / "uplink_frames.json").read_text())
+
+
+def recrc(b):
+    b = bytearray(b)
+    b[38:40] = struct.pack(">H", binascii.crc_hqx(bytes(b[:38]), 0xFFFF))
+    return bytes(b)
+
+
+def test_block_types_and_lengths_come_from_the_dbc_and_match_the_firmware():
+    assert shp.TYPES == {"ShInfo": S.ID_SH_INFO, "ShTxStatus": S.ID_SH_TX_STATUS}
+    assert {shp.TYPES[n]: d for n, d in shp.DLC.items()} == S.DLC
+    assert shp.SYNC_BYTES == P.SYNC_BYTES == bytes.fromhex(BLOCKS["sync"])
+    assert (shp.BLOCK_BYTES, shp.PAYLOAD_BYTES) == (P.BLOCK_BYTES, P.PAYLOAD_BYTES)
+    assert {c.reason for c in (shp.BlockCrcError, shp.BlockTypeError, shp.BlockLengthError,
+                               shp.BlockReservedError)} == set(P.REASONS[1:])
+
+
+def test_every_shorthop_golden_block_parses_and_rebuilds():
+    assert len(BLOCKS["blocks"]) >= 3
+    for v in BLOCKS["blocks"]:
+        raw = bytes.fromhex(v["block"])
+        b = shp.parse(raw)
+        assert (b.type, b.seq, b.type_id) == (v["type"], v["seq"], raw[0])
+        assert b.payload == raw[4:4 + shp.DLC[v["type"]]]
+        assert shp.build(b.type, b.seq, b.payload) == raw
+        assert shp.build(b.type_id, b.seq + 0x10000, b.payload + b"\xff") == raw   # seq wraps, extra ignored
+        assert shp.BLOCK.build(shp.BLOCK.parse(raw)) == raw
+        assert shp.parse_synced(shp.build_synced(b.type, b.seq, b.payload)) == b
+        assert shp.check(raw) == "ok"
+    # the golden stream: every sync-framed unit in it parses
+    stream = bytes.fromhex(BLOCKS["stream"])
+    units = stream.split(shp.SYNC_BYTES)[1:]
+    got = [shp.parse(u[:40]).seq for u in units if len(u) >= 40]
+    assert got == [v["seq"] for v in BLOCKS["blocks"]]
+
+
+@pytest.mark.parametrize("mutate, error", [
+    (lambda b: b[:10] + bytes([b[10] ^ 4]) + b[11:], shp.BlockCrcError),
+    (lambda b: b[:39] + bytes([b[39] ^ 1]), shp.BlockCrcError),
+    (lambda b: b[:1] + bytes([9]) + b[2:], shp.BlockCrcError),        # CRC first, like the firmware
+    (lambda b: recrc(bytes([9]) + b[1:]), shp.BlockTypeError),
+    (lambda b: recrc(b[:1] + bytes([31]) + b[2:]), shp.BlockLengthError),
+    (lambda b: recrc(b[:36] + b"\x01\x00" + b[38:]), shp.BlockReservedError),
+    (lambda b: recrc(bytes([9, 31]) + b[2:36] + b"\x00\x01" + b[38:]), shp.BlockTypeError),   # type before len
+    (lambda b: b[:39], shp.BlockSizeError),
+    (lambda b: b + b"\x00", shp.BlockSizeError),
+])
+def test_mutated_blocks_are_refused_with_the_named_error(mutate, error):
+    bad = mutate(bytes.fromhex(BLOCKS["blocks"][0]["block"]))
+    with pytest.raises(error):
+        shp.parse(bad)
+    assert shp.check(bad) == error.reason
+    if len(bad) == 40:
+        assert P.REASONS[P.check(bytearray(bad))] == error.reason
+
+
+def test_bad_builds_and_syncs_are_refused():
+    with pytest.raises(shp.BlockTypeError):
+        shp.build(9, 0, bytes(32))
+    with pytest.raises(shp.BlockTypeError):
+        shp.build("ShNothing", 0, bytes(32))
+    with pytest.raises(shp.BlockLengthError):
+        shp.build("ShInfo", 0, bytes(31))
+    good = shp.build_synced("ShInfo", 1, bytes(32))
+    with pytest.raises(shp.SyncError):
+        shp.parse_synced(b"\x1a\xcf\xfc\x1e" + good[4:])
+    with pytest.raises(shp.BlockSizeError):
+        shp.parse_synced(good[:-1])
+
+
+def test_block_codec_agrees_with_the_firmware_on_random_blocks():
+    rnd = random.Random(21)
+    blk, pl = bytearray(40), bytearray(32)
+    reasons = set()
+    for i in range(600):
+        t = rnd.choice(sorted(shp.TYPES.values()))
+        seq = rnd.randrange(0x10000)
+        pl[:] = bytes(rnd.randrange(256) for _ in range(32))
+        P.build(blk, t, seq, pl)
+        assert shp.build(t, seq, bytes(pl)) == bytes(blk)
+        b = shp.parse(blk)
+        assert (b.type_id, b.seq, b.payload) == (t, P.seq_of(blk), bytes(pl[:S.DLC[t]]))
+        bad = bytearray(blk)          # and a mutated copy: same verdict
+        for _ in range(rnd.randrange(1, 3)):
+            bad[rnd.choice([0, 1, 36, 37, rnd.randrange(40)])] ^= 1 << rnd.randrange(8)
+        if i % 2:
+            bad = bytearray(recrc(bad))
+        reasons.add(shp.check(bad))
+        assert shp.check(bad) == P.REASONS[P.check(bad)]
+    assert reasons == set(P.REASONS)
+
+
+# ------------------------------------------------------------------ uplink
+def test_every_uplink_golden_word_parses_and_rebuilds():
+    assert WORDS["frame_bits"] == up.FRAME_BITS == U.FRAME_BITS
+    assert up.WORD_NAMES == U.WORD_NAMES and (up.SYNC, up.SYNC_BITS) == (U.SYNC, U.SYNC_BITS)
+    assert len(WORDS["words"]) >= 6
+    for w in WORDS["words"]:
+        assert up.build_frame(w["type"], w["payload"]) == w["frame"]
+        assert up.build_frame(U.WORD_NAMES[w["type"]], w["payload"]) == w["frame"]
+        assert up.parse_frame(w["frame"]) == (U.WORD_NAMES[w["type"]], w["type"], w["payload"])
+        raw = w["frame"].to_bytes(4, "big")
+        assert up.FRAME.build(up.FRAME.parse(raw)) == raw
+
+
+def test_uplink_codec_agrees_with_the_firmware_on_every_word():
+    for v in range(1 << 11):
+        assert up.crc6(v) == U.crc6(v)
+        f = up.build_frame(v >> 8, v & 0xFF)
+        assert f == U.frame(v >> 8, v & 0xFF)
+        d = U.Decoder()
+        assert [d.push(b) for b in up.frame_bits(f)][-1] and (d.word_type, d.payload) == (v >> 8, v & 0xFF)
+
+
+def test_mutated_uplink_frames_are_refused_with_the_named_error():
+    f = WORDS["words"][1]["frame"]
+    for bit in range(28):
+        bad = f ^ (1 << bit)
+        want = up.UplinkSyncError if bit >= 17 else up.UplinkCrcError
+        with pytest.raises(want):
+            up.parse_frame(bad)
+        d = U.Decoder()                # the firmware rejects it too, counting a CRC failure past the sync
+        assert not [d.push(b) for b in up.frame_bits(bad)][-1]
+        assert d.crc_failures == (1 if want is up.UplinkCrcError else 0)
+    for bad in (-1, 1 << 28):
+        with pytest.raises(up.UplinkRangeError):
+            up.parse_frame(bad)
+    for args in ((8, 0), (0, 256), ("nope", 1)):
+        with pytest.raises(up.UplinkRangeError):
+            up.build_frame(*args)
+
+
+def test_uplink_payload_fields_match_the_firmware_layout():
+    assert up.payload_fields("wob", 45) is None
+    sev = up.payload_fields(U.WORD_SEV, 0b10_01_11_00)   # shock severe, bounce mild, whirl unknown, ss none
+    assert list(sev.items()) == [("stick_slip", "none"), ("whirl", "unknown"), ("bounce", "mild"),
+                                 ("shock", "severe")]
+    assert up.payload_fields("formation", 0x5F) == {"confidence": 5, "formation": 15}
+    assert up.payload_fields(U.WORD_LINK, 0xA3) == {"snr_3db": 10, "frames_ok_of_16": 3}
+    assert up.PAYLOADS["sev"].build(up.PAYLOADS["sev"].parse(b"\x99")) == b"\x99"
+
+
+# ------------------------------------------------------------------ gain schedule
+RS = paths.firmware_module("rc_schedule", "rig_controller")
+
+
+def _random_schedule(rnd, n=None):
+    n = n or rnd.randrange(2, 9)
+    x = sorted(rnd.sample(range(-10_000, 2_000_000), n))
+    col = lambda: [rnd.randrange(-16383, 16384) for _ in range(n)]   # noqa: E731
+    sec = {"variable": rnd.choice(gs.VARIABLES), "x": x, "kp": col(), "kp_shift": rnd.randrange(45),
+           "ki": col(), "ki_shift": rnd.randrange(8, 45), "kd": col(), "kd_shift": rnd.randrange(45),
+           "d_alpha_q14": [rnd.randrange(16385) for _ in range(n)]}
+    return gs.seal(sec, rnd.choice([5000, 10000, 20000]))
+
+
+def test_schedule_canonical_bytes_and_crc_agree_with_the_firmware():
+    rnd = random.Random(31)
+    for _ in range(200):
+        doc = _random_schedule(rnd)
+        assert doc["crc16"] == RS.crc_of(doc) == gs.crc_of(doc)
+        data = gs.canonical_bytes(doc)
+        assert len(data) == 4 * (7 + 5 * len(doc["x"]))
+        assert list(struct.unpack(f"<{len(data) // 4}i", data)) == RS._ints(doc)
+        assert gs.check(doc) == {k: doc[k] for k in gs.KEYS[1:-1]}
+        sealed = gs.SEALED.build({"canonical": {"value": doc}})
+        assert sealed == data + doc["crc16"].to_bytes(2, "big")
+        assert gs.SEALED.parse(sealed).canonical.value.x == doc["x"]
+
+
+def test_schedule_files_of_the_host_are_the_documents_the_firmware_accepts(tmp_path):
+    from rigloop.control import schedule
+    from rigloop.firmware_tools import fwconfig
+    e = dict(fwconfig.lab_rig()["wob_pid"])
+    doc = schedule.make(e, 0.01, {"rule": "test"})
+    fw = fwconfig.schedule_to_firmware(e, 0.01)
+    assert list(doc) == list(gs.KEYS) + ["source"]
+    # the document as it was built before the codec: firmware CRC, same key order
+    old = {"format": "rigloop-wob-schedule", "version": 1, "dt_us": 10000, **fw}
+    old["crc16"] = RS.crc_of(old)
+    old["source"] = {"rule": "test"}
+    assert json.dumps(doc, indent=1) == json.dumps(old, indent=1)
+    assert RS.validate(doc, 10000) == fw
+
+
+@pytest.mark.parametrize("edit, error, firmware_says", [
+    (lambda d: d["kp"].__setitem__(0, d["kp"][0] + 1), gs.ScheduleCrcError, "checksum mismatch"),
+    (lambda d: d.__setitem__("crc16", d["crc16"] ^ 0x8000), gs.ScheduleCrcError, "checksum mismatch"),
+    (lambda d: d.__setitem__("format", "other"), gs.ScheduleFormatError, "not a rigloop WOB schedule"),
+    (lambda d: d.__setitem__("version", 2), gs.ScheduleFormatError, "version must be 1"),
+    (lambda d: d.__setitem__("kp", d["kp"][:-1]), gs.ScheduleFieldError, "kp must be a list"),
+    (lambda d: d.__setitem__("variable", "rpm"), gs.ScheduleFieldError, "variable must be"),
+    (lambda d: d["ki"].__setitem__(0, 1.5), gs.ScheduleFieldError, "ki must hold integers"),
+    (lambda d: d.pop("kd_shift"), gs.ScheduleFieldError, "kd_shift must be an integer"),
+])
+def test_edited_schedules_are_refused_with_the_named_error(edit, error, firmware_says):
+    doc = _random_schedule(random.Random(32), n=4)
+    edit(doc)
+    with pytest.raises(error):
+        gs.check(doc)
+    with pytest.raises(ValueError, match=firmware_says):      # the board refuses it as well
+        RS.validate(doc, doc["dt_us"])
+
+
+def test_schedule_values_outside_32_bits_are_refused():
+    doc = _random_schedule(random.Random(33), n=3)
+    doc["x"][-1] = 1 << 31
+    with pytest.raises(gs.ScheduleFieldError, match="32 bits"):
+        gs.crc_of(doc)
