@@ -47,14 +47,16 @@ def _do_decode(args) -> int:
         if args.follow:
             if args.file is not None or not (args.port or (args.interface and args.channel)):
                 raise InputError("--follow needs --port URL or --interface I --channel C, and no file")
-            st = follow(args, out.write)
+            st = follow(out.write, port=args.port, baud=args.baud, interface=args.interface,
+                        channel=args.channel, duration=args.duration)
         else:
             if args.file is None:
                 raise InputError("give a capture file, or --follow")
             if not args.file.is_file():
                 raise InputError(f"{args.file}: no such file")
             layer = detect_layer(args.file) if args.layer == "auto" else args.layer
-            st = decode_file(args.file, layer, args, out.write)
+            st = decode_file(args.file, layer, out.write, rate=args.rate, column=args.column,
+                             bit_rate=args.bit_rate, packed=args.packed, rig=args.rig)
     except InputError as e:
         print(f"rigloop decode: {e}", file=sys.stderr)
         return 2

@@ -35,6 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from rigloop.firmware_tools import paths
+from rigloop.io import tables
 
 CAN_EXT = {".asc", ".blf", ".log", ".trc", ".mf4", ".db"}
 SAMPLE_EXT = {".wav", ".npy"}
@@ -267,66 +268,42 @@ class CanDecoder:
 
 # ---------------------------------------------------------------- samples
 def read_samples(path: Path, rate: float | None, column: str | None) -> tuple[np.ndarray, float, str]:
-    """Samples as float (ADC counts) and their rate; ``how`` says where the rate came from."""
-    ext = path.suffix.lower()
+    """A sample capture as float ADC counts (int16 scale), its rate (Hz) and where the rate
+    came from (``how``), read through ``rigloop.io.tables``.
+
+    WAV: the first channel, the header's rate unless ``rate`` is given.  NPY: the whole
+    array, row-major.  Any other file is CSV with a header row: ``column``, or its only
+    numeric column.  The rate defaults to ``FS_MODEM``.
+
+    Raises InputError: unreadable file, a CSV with no or several numeric columns and no
+    ``column`` (names them), a missing or non-numeric column, NaN or infinite samples.
+    """
+    fmt = {".wav": "wav", ".npy": "npy"}.get(path.suffix.lower(), "csv")
     try:
-        if ext == ".wav":
-            from scipy.io import wavfile
-            fs, x = wavfile.read(str(path))
-            if x.ndim > 1:
-                x = x[:, 0]
-            if x.dtype.kind == "f":
-                x = x * 32767.0
-            elif x.dtype == np.int32:
-                x = x / 65536.0
-            elif x.dtype == np.uint8:
-                x = (x.astype(float) - 128.0) * 256.0
-            how = "WAV header"
-            if rate and rate != fs:
-                how = f"--rate (the WAV header says {fs} Hz)"
-                fs = rate
-            return np.asarray(x, dtype=float), float(fs), how
-        if ext == ".npy":
-            x = np.load(str(path), allow_pickle=False)
-        else:
-            x = _csv_column(path, column)
-    except InputError:
-        raise
-    except Exception as e:  # noqa: BLE001 - report any reader failure as bad input
-        raise InputError(f"{path}: cannot read as a sample capture ({type(e).__name__}: {e})") from e
+        tab = tables.read_table(path, [column] if (column and fmt == "csv") else None, format=fmt)
+    except tables.TableError as e:
+        raise InputError(str(e)) from e
+    if fmt == "wav":
+        x = tab.columns["0"]
+        fs = tab.sample_rate_hz
+        fs_txt = int(fs) if float(fs).is_integer() else fs
+        how = "WAV header"
+        if rate and rate != fs:
+            how = f"--rate (the WAV header says {fs_txt} Hz)"
+            fs = rate
+        return np.asarray(x, dtype=float), float(fs), how
+    if fmt == "npy":
+        x = np.column_stack(list(tab.columns.values())).ravel() if tab.columns else np.zeros(0)
+    elif column is None and len(tab.columns) != 1:
+        num = list(tab.columns)
+        raise InputError(f"{path}: {len(num)} numeric columns ({', '.join(num[:6])}); choose one with --column")
+    else:
+        x = next(iter(tab.columns.values()))
     x = np.asarray(x, dtype=float).ravel()
     if not np.all(np.isfinite(x)):
         n = int(np.sum(~np.isfinite(x)))
-        raise InputError(f"{path}: {n} samples are NaN or infinite; clean the capture first")
+        raise InputError(f"{path}: {n} samples are NaN or infinite (or empty cells); clean the capture first")
     return x, float(rate or FS_MODEM), ("--rate" if rate else f"assumed {FS_MODEM} Hz (give --rate)")
-
-
-def _csv_column(path: Path, column: str | None) -> np.ndarray:
-    """One numeric column of a CSV with a header row (``column``, or the only numeric
-    one).  Raises InputError naming the columns when it is ambiguous or missing."""
-    with path.open(newline="", errors="replace") as fh:
-        rows = list(csv.reader(fh))
-    if not rows:
-        raise InputError(f"{path}: empty CSV")
-    head, body = [h.strip() for h in rows[0]], rows[1:]
-
-    def numeric(i):
-        try:
-            return np.array([float(r[i]) for r in body if len(r) > i and r[i].strip() != ""])
-        except ValueError:
-            return None
-    if column is None:
-        num = [(h, v) for h, v in ((h, numeric(i)) for i, h in enumerate(head)) if v is not None]
-        if len(num) != 1:
-            raise InputError(f"{path}: {len(num)} numeric columns ({', '.join(h for h, _ in num[:6])}); "
-                             "choose one with --column")
-        return num[0][1]
-    if column not in head:
-        raise InputError(f"{path}: no column {column!r}; columns are {', '.join(head)}")
-    v = numeric(head.index(column))
-    if v is None:
-        raise InputError(f"{path}: column {column!r} holds non-numbers")
-    return v
 
 
 def carrier_rate_check(x: np.ndarray, fs: float) -> float | None:
@@ -450,7 +427,16 @@ class Output:
             self.fh.close()
 
 
-def decode_file(path: Path, layer: str, args, emit) -> dict:
+def decode_file(path: Path, layer: str, emit, *, rate: float | None = None, column: str | None = None,
+                bit_rate: float = 10.0, packed: bool = False, rig: str = "lab") -> dict:
+    """Decode one capture file and return its statistics.
+
+    ``layer``: samples, bytes, can or uplink (``detect_layer``).  ``emit(records)`` is
+    called with each batch of decoded records (dicts).  samples: ``rate`` Hz (None: the
+    WAV header, else ``FS_MODEM`` with a carrier check) and the CSV ``column``.  uplink:
+    ``bit_rate`` bit/s for timestamps, ``packed`` bits (also for any suffix but .bits/.txt),
+    ``rig`` lab|field value scales.  Raises InputError (unreadable input, unknown layer).
+    """
     if layer == "bytes":
         dec = BytesDecoder()
         with path.open("rb") as fh:
@@ -462,8 +448,8 @@ def decode_file(path: Path, layer: str, args, emit) -> dict:
         emit(dec.feed(b"", final=True))
         return dec.stats()
     if layer == "uplink":
-        dec = UplinkDecoder(args.bit_rate, args.rig == "field")
-        emit(dec.feed_bits(read_bits(path, args.packed or path.suffix.lower() not in (".bits", ".txt"))))
+        dec = UplinkDecoder(bit_rate, rig == "field")
+        emit(dec.feed_bits(read_bits(path, packed or path.suffix.lower() not in (".bits", ".txt"))))
         return dec.stats()
     if layer == "can":
         import can
@@ -480,10 +466,10 @@ def decode_file(path: Path, layer: str, args, emit) -> dict:
             return st
         return dec.stats()
     if layer == "samples":
-        x, fs, how = read_samples(path, args.rate, args.column)
+        x, fs, how = read_samples(path, rate, column)
         dec = SamplesDecoder()
         implied = carrier_rate_check(x, fs)
-        if implied is not None and abs(implied - FS_MODEM * 1.0) / FS_MODEM > 0.03 and not args.rate:
+        if implied is not None and abs(implied - FS_MODEM * 1.0) / FS_MODEM > 0.03 and not rate:
             # the carrier is not where it should be at this rate: the capture is at another rate
             dec.rate_note = (f"carrier implies a sample rate of {implied:.0f} Hz, not {fs:.0f} Hz ({how}); "
                              f"decoded as {implied:.0f} Hz - give --rate to override")
@@ -496,29 +482,34 @@ def decode_file(path: Path, layer: str, args, emit) -> dict:
     raise InputError(f"unknown layer {layer!r}")
 
 
-def follow(args, emit) -> dict:
-    t_end = time.monotonic() + args.duration if args.duration else math.inf
-    if args.port:
+def follow(emit, *, port: str | None = None, baud: int = 115200, interface: str | None = None,
+           channel: str | None = None, duration: float | None = None) -> dict:
+    """Decode live until Ctrl-C or ``duration`` s: bytes from the pyserial URL ``port`` at
+    ``baud``, else CAN frames from python-can ``interface``/``channel``.  ``emit`` as in
+    ``decode_file``; returns the statistics (``read_error`` when the source went away).
+    Raises InputError when the port or bus cannot be opened."""
+    t_end = time.monotonic() + duration if duration else math.inf
+    if port:
         import serial
         dec = BytesDecoder()
         try:
-            port = serial.serial_for_url(args.port, baudrate=args.baud, timeout=0.2)
+            ser = serial.serial_for_url(port, baudrate=baud, timeout=0.2)
         except (serial.SerialException, ValueError) as e:
-            raise InputError(f"cannot open {args.port}: {e}") from e
+            raise InputError(f"cannot open {port}: {e}") from e
         err = None
         try:
             while time.monotonic() < t_end:
                 # what is waiting, or wait for one byte: a read that spans a disconnect
                 # would lose what it had already got (pyserial raises, dropping it)
-                n = port.in_waiting
-                emit(dec.feed(port.read(min(n, 4096) if n else 1)))
+                n = ser.in_waiting
+                emit(dec.feed(ser.read(min(n, 4096) if n else 1)))
         except KeyboardInterrupt:
             pass
         except (serial.SerialException, OSError) as e:
             err = f"{type(e).__name__}: {e}"      # the port went away: keep what was decoded
-            print(f"rigloop decode: {args.port}: {e}; stopped (frames so far were kept)", file=sys.stderr)
+            print(f"rigloop decode: {port}: {e}; stopped (frames so far were kept)", file=sys.stderr)
         finally:
-            port.close()
+            ser.close()
         emit(dec.feed(b"", final=True))
         st = dec.stats()
         if err:
@@ -527,9 +518,9 @@ def follow(args, emit) -> dict:
     import can
     dec = CanDecoder()
     try:
-        bus = can.Bus(interface=args.interface, channel=args.channel)
+        bus = can.Bus(interface=interface, channel=channel)
     except (can.CanError, ValueError, OSError, ImportError) as e:
-        raise InputError(f"cannot open CAN {args.interface}:{args.channel}: {e}") from e
+        raise InputError(f"cannot open CAN {interface}:{channel}: {e}") from e
     err = None
     try:
         while time.monotonic() < t_end:
@@ -540,7 +531,7 @@ def follow(args, emit) -> dict:
         pass
     except (can.CanError, OSError) as e:
         err = f"{type(e).__name__}: {e}"
-        print(f"rigloop decode: CAN {args.interface}:{args.channel}: {e}; stopped (frames so far were kept)",
+        print(f"rigloop decode: CAN {interface}:{channel}: {e}; stopped (frames so far were kept)",
               file=sys.stderr)
     finally:
         bus.shutdown()

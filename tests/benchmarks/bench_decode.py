@@ -20,7 +20,6 @@ import sys
 import tempfile
 import time
 from pathlib import Path
-from types import SimpleNamespace
 
 import numpy as np
 from scipy.io import wavfile
@@ -67,7 +66,7 @@ for i in range(words):
     f = U.frame(i % 8, i & 0xFF)
     bits[i * 28:(i + 1) * 28] = [(f >> (27 - k)) & 1 for k in range(28)]
 
-args = SimpleNamespace(rate=None, column=None, bit_rate=10.0, packed=False, rig="lab")
+args = dict(rate=None, column=None, bit_rate=10.0, packed=False, rig="lab")
 with tempfile.TemporaryDirectory() as td:
     td = Path(td)
     wavfile.write(str(td / "c.wav"), 8000, x)
@@ -78,7 +77,7 @@ with tempfile.TemporaryDirectory() as td:
                                        ("uplink", td / "u.bits", words * 2.8, words)):
         n = [0]
         t0 = time.perf_counter()
-        st = decode.decode_file(f, layer, args, lambda recs: n.__setitem__(0, n[0] + len(recs)))
+        st = decode.decode_file(f, layer, lambda recs: n.__setitem__(0, n[0] + len(recs)), **args)  # noqa: B023 - called within this iteration
         wall = time.perf_counter() - t0
         print(f"{layer:8s} {captured / 60:5.0f} min captured in {wall:6.1f} s wall: "
               f"{captured / wall:8.0f} captured s per wall s; frames {st['frames_valid']} of {expect}"
