@@ -1,23 +1,23 @@
-"""The exported classifiers in the transmitter firmware (committed tables
-firmware/shorthop_tx/tx_model_formation.py and tx_model_dysfunction.py, written by
+"""The exported classifiers in the transmitter firmware (committed model table files
+firmware/shorthop_tx/tx_model_formation.bin and tx_model_dysfunction.bin, written by
 `rigloop train --export firmware/shorthop_tx` from the default campaign):
 
 - they were exported for the firmware's current feature layout (tx_layout);
 - tx_app runs them on every window and puts the smoothed decisions into ShInfo;
 - the integer tables decide exactly as the float forest on the held-out windows
   (when the training joblib is at hand) and on every threshold probe;
-- a model for another layout is refused, and the sub says why.
+- a model for another layout, or a missing, truncated or corrupt file, is refused,
+  and the sub says why (and keeps transmitting, status bit 4 set).
 """
 from __future__ import annotations
 
 import array
-import types
 
 import numpy as np
 import pytest
 
 from rigloop.firmware_tools import paths
-from rigloop.classifier.export import load_params, predict_int
+from rigloop.classifier.export import load_params, predict_int, table_file_bytes
 from rigloop_hil.fwimport import module
 
 TX = module("tx_app", "shorthop_tx")
@@ -30,7 +30,7 @@ DIR = paths.firmware_root() / "shorthop_tx"
 
 @pytest.fixture(scope="module")
 def models():
-    f, d = DIR / "tx_model_formation.py", DIR / "tx_model_dysfunction.py"
+    f, d = DIR / "tx_model_formation.bin", DIR / "tx_model_dysfunction.bin"
     if not (f.exists() and d.exists()):
         pytest.fail("no exported models in firmware/shorthop_tx: run "
                     "`rigloop train --export firmware/shorthop_tx` (docs/classifier.md)")
@@ -79,17 +79,44 @@ def test_tx_runs_the_models_into_the_information_package(models):
     assert form == tx.s_form.cls and dys == tx.s_dys.cls
 
 
-def test_a_model_for_another_layout_is_refused(models, monkeypatch):
-    mf, _ = models
-    other = types.SimpleNamespace(**{k: getattr(mf, k) for k in dir(mf) if not k.startswith("__")})
-    other.SCHEMA_HASH = "0000000000000000"
-    monkeypatch.setattr(TX, "_PF", other)
+def test_the_committed_files_record_where_they_came_from(models):
+    for m in models:
+        assert m.FORMAT == 1 and len(m.GIT_COMMIT) == 40     # the commit that brought the export
+        assert m.DATASET_HASH == ""                         # not recorded by the .py tables they came from
+
+
+def test_a_model_for_another_layout_is_refused(monkeypatch, tmp_path):
+    mf = load_params(DIR / "tx_model_formation.bin")     # a fresh copy: the fixture's stays as it is
+    mf.SCHEMA_HASH = "0000000000000000"
+    raw, _ = table_file_bytes(mf, mf.DATASET_HASH, mf.GIT_COMMIT)
+    (tmp_path / "other.bin").write_bytes(raw)
+    monkeypatch.setattr(TX, "MODEL_FILES", (str(tmp_path / "other.bin"), TX.MODEL_FILES[1]))
     tx = TX.TxSub()
     assert tx.m_form is None and "0000000000000000" in tx.classifier_error
     assert "retrain or export" in tx.classifier_error
     infos = _drive(tx, 0.6, np.random.default_rng(2))
     assert CP.getsig(infos[-1], SH.INFO_STATUS) & TX.ST_NO_CLASSIFIER
     assert CP.getsig(infos[-1], SH.FORMATION) == 255
+
+
+@pytest.mark.parametrize("damage", ["missing", "truncated", "corrupt"])
+def test_a_missing_or_damaged_file_disables_the_classifier_not_the_sub(damage, monkeypatch, tmp_path):
+    raw = (DIR / "tx_model_dysfunction.bin").read_bytes()
+    f = tmp_path / "tx_model_dysfunction.bin"
+    if damage == "truncated":
+        f.write_bytes(raw[:len(raw) // 2])
+    elif damage == "corrupt":
+        b = bytearray(raw)
+        b[len(b) // 2] ^= 0x40
+        f.write_bytes(bytes(b))
+    monkeypatch.setattr(TX, "MODEL_FILES", (TX.MODEL_FILES[0], str(f)))
+    tx = TX.TxSub()
+    want = {"missing": "no such model table file", "truncated": "truncated", "corrupt": "CRC mismatch"}[damage]
+    assert tx.m_form is None and tx.m_dys is None and want in tx.classifier_error, tx.classifier_error
+    assert str(f) in tx.classifier_error
+    infos = _drive(tx, 0.6, np.random.default_rng(4))
+    assert infos and CP.getsig(infos[-1], SH.INFO_STATUS) & TX.ST_NO_CLASSIFIER
+    assert CP.getsig(infos[-1], SH.DYS_CLASS) == 255
 
 
 def test_no_classifier_when_the_front_end_layout_changes():
@@ -124,7 +151,7 @@ def test_train_export_checks_parity_on_held_out_windows_and_every_threshold(tmp_
         # windows where the float forest's classes tie are counted apart; a few at most
         assert par["test_ties"] <= 0.1 * par["test_windows"]
         assert par["threshold_probes"] == 2 * rep["export"][task]["n_nodes"] and par["probe_failures"] == 0
-        assert (tmp_path / "fw" / f"tx_model_{task}.py").exists()
+        assert load_params(tmp_path / "fw" / f"tx_model_{task}.bin").N_TREES == 8
     # this small forest on little data has a 1/3-1/3-1/3 window, where scikit-learn takes
     # the first class and the Q15 sums another: the tie path is exercised
     assert rep["export"]["formation"]["parity"]["test_ties"] >= 1

@@ -1,8 +1,10 @@
-"""Fixed-point export of scikit-learn classifiers (host/model_export.py) and their
-in-firmware inference (firmware/shorthop_tx/tx_model.py): parity with scikit-learn,
-scikit-learn's float32 threshold rule at every node on both sides, CPython vs
-MicroPython bit-identity, allocation-free predict under ``micropython.heap_lock()``,
-the schema-hash refusal, mpy-cross."""
+"""Fixed-point export of scikit-learn classifiers (rigloop.classifier.export) into model
+table files (rigloop.codecs.model_table) and their in-firmware loading and inference
+(firmware/shorthop_tx/tx_model.py): parity with scikit-learn, scikit-learn's float32
+threshold rule at every node on both sides, CPython vs MicroPython bit-identity,
+allocation-free predict under ``micropython.heap_lock()``, the schema-hash refusal,
+golden file bytes on both sides, deterministic files, and the loader's refusal of
+missing, truncated and corrupt files."""
 from __future__ import annotations
 
 import array
@@ -19,7 +21,7 @@ from sklearn.preprocessing import StandardScaler
 from sklearn.tree import DecisionTreeClassifier
 
 from rigloop.firmware_tools import fwcheck
-from rigloop.boards import mp
+from rigloop.firmware_tools import mp
 from rigloop.firmware_tools import paths
 from rigloop.classifier import export as ME
 from rigloop.classifier.export import check_schema, export, predict_int
@@ -71,7 +73,7 @@ def models(data, tmp_path_factory):
     for k, est in ests.items():
         est.fit(X, y)
         kw = {"calib": X} if k == "lda" else {}
-        info = export(est, NAMES, FIDX, HASH, out / f"m_{k}.py", CLASSES, name=k, **kw)
+        info = export(est, NAMES, FIDX, HASH, out / f"m_{k}.bin", CLASSES, name=k, git_commit="", **kw)
         res[k] = (est, info)
     return res
 
@@ -111,7 +113,7 @@ def test_binary_models_decide_by_sign(tmp_path):
     for est in (make_pipeline(StandardScaler(), LogisticRegression()),
                 make_pipeline(StandardScaler(), MLPClassifier((16,), max_iter=500, random_state=1))):
         est.fit(X, y)
-        info = export(est, NAMES, FIDX, HASH, tmp_path / "b.py", ["a", "b"])
+        info = export(est, NAMES, FIDX, HASH, tmp_path / "b.bin", ["a", "b"])
         c, _ = predict_int(info["path"], Xt)
         assert np.mean(c == est.predict(Xt)) >= 0.995
 
@@ -119,8 +121,10 @@ def test_binary_models_decide_by_sign(tmp_path):
 def test_int8_weights_also_export(models, data, tmp_path):
     est, _ = models["mlp1"]
     _, _, Xt, _ = data
-    info = export(est, NAMES, FIDX, HASH, tmp_path / "m8.py", CLASSES, weight_bits=8)
-    assert "W0 = array('b'" in Path(info["path"]).read_text()
+    info = export(est, NAMES, FIDX, HASH, tmp_path / "m8.bin", CLASSES, weight_bits=8)
+    P = ME.load_params(info["path"])
+    assert P.W0.typecode == "b" and P.W1.typecode == "b" and P.B0.typecode == "i"
+    assert info["file_bytes"] < models["mlp1"][1]["file_bytes"]     # int8 weights: a smaller file
     c, _ = predict_int(info["path"], Xt)
     assert np.mean(c == est.predict(Xt)) >= 0.95       # coarser: int8 is the small option
 
@@ -284,21 +288,22 @@ def test_generated_module_contents(models):
 def test_export_input_errors(models, tmp_path):
     est, _ = models["dt"]
     with pytest.raises(ValueError, match="feature_index"):
-        export(est, NAMES, FIDX[:-1], HASH, tmp_path / "x.py", CLASSES)
+        export(est, NAMES, FIDX[:-1], HASH, tmp_path / "x.bin", CLASSES)
     with pytest.raises(ValueError, match="classes"):
-        export(est, NAMES, FIDX, HASH, tmp_path / "x.py", CLASSES[:3])
+        export(est, NAMES, FIDX, HASH, tmp_path / "x.bin", CLASSES[:3])
     with pytest.raises(ValueError, match="StandardScaler"):
-        export(LinearDiscriminantAnalysis().fit(*synth(300, 1)), NAMES, FIDX, HASH, tmp_path / "x.py", CLASSES)
+        export(LinearDiscriminantAnalysis().fit(*synth(300, 1)), NAMES, FIDX, HASH, tmp_path / "x.bin", CLASSES)
 
 
 # ---------------------------------------------------------------- mpy-cross
 
-def test_mpy_cross_compiles_runtime_and_generated_modules(models, tmp_path):
+def test_mpy_cross_compiles_the_runtime(models, tmp_path):
     n, err = fwcheck.compile_module(TX / "tx_model.py", tmp_path)
     assert n and not err, err
     for k, (_, info) in models.items():
-        assert info["mpy_bytes"] > 0, k
-        assert ME.mpy_bytes(Path(info["path"])) == info["mpy_bytes"]
+        assert info["file_bytes"] == Path(info["path"]).stat().st_size, k
+        # the file is the tables' payload plus the 160-byte header, descriptors and NAMES
+        assert 0 < info["file_bytes"] - info["ram_bytes"] < 160 + 8 * 20 + 64, k
 
 
 # ---------------------------------------------------------------- MicroPython
@@ -327,7 +332,7 @@ def run(n, nf, X, feat, fi, res, m, sm, pred, push):
         res[4 * r + 3] = sm.conf
 
 def vectors(mod, xbytes):
-    P = __import__(mod)
+    P = tx_model.load("/lib/" + mod + ".bin", %(hash)r)
     m = tx_model.Model(P, %(hash)r)
     fi = array.array("H", P.FEATURES)
     nf = len(fi)
@@ -399,13 +404,13 @@ def _vectors(models, data, k):
 @pytest.mark.micropython
 def test_micropython_bit_identical_and_allocation_free(models, data):
     ks = ["dt", "rf", "mlp", "lda"]
-    mods = {f"_m_{k}": Path(models[k][1]["path"]) for k in ks}
+    files = {f"_m_{k}.bin": Path(models[k][1]["path"]) for k in ks}
     body = MP_BODY % {"hash": HASH}
     vecs = {k: _vectors(models, data, k) for k in ks}
     for k in ks:
         raw = array.array("i", vecs[k].reshape(-1).tolist()).tobytes()
         body += f"vectors('_m_{k}', {raw!r})\n"
-    script = ME.micropython_script_with(mods, body)
+    script = ME.micropython_script_with({}, body, files)
     r = mp.run_micropython("shorthop_tx", script, heapsize=16 * 1024 * 1024)
     assert r.returncode == 0, r.stderr[-3000:]
     lines = r.stdout.splitlines()
@@ -421,3 +426,225 @@ def test_micropython_bit_identical_and_allocation_free(models, data):
         assert ctl[0] == "CONTROL" and (ctl[1] != "0" or ctl[2] == "False"), ctl   # creating a list allocates
         pos += n + 2
     assert pos == len(lines)
+
+
+# ---------------------------------------------------------------- the model table file
+
+from rigloop.codecs import model_table as MT  # noqa: E402
+
+# A two-tree forest over feat[2] and feat[5], three classes, by hand:
+#   tree 0: node 0 feat[2] <= 10 ? row 0 : node 1;  node 1 feat[5] <= -3 ? row 1 : row 2
+#   tree 1: node 2 feat[5] <= 100 ? row 2 : row 0
+# rows (Q15): 0 = (1, 0, 0), 1 = (0, 1, 0), 2 = (0.25, 0.25, 0.5)
+GOLDEN_FIELDS = {"kind": "forest", "n_classes": 3, "n_inputs": 2, "feat_width": 6, "n_trees": 2,
+                 "n_nodes": 3, "n_rows": 3, "val_q": 15, "schema_hash": "golden-0001",
+                 "dataset_hash": "ds-0123", "git_commit": "0123456789abcdef0123456789abcdef01234567"}
+GOLDEN_TABLES = [("NAMES", "B", MT.names_table("golden", ["a", "b", "c"])), ("FEATURES", "H", [2, 5]),
+                 ("ROOTS", "h", [0, 2]), ("NF", "B", [2, 5, 5]), ("THR", "i", [10, -3, 100]),
+                 ("LEFT", "h", [~0, ~1, ~2]), ("RIGHT", "h", [1, ~2, ~0]),
+                 ("VAL", "H", [32768, 0, 0, 0, 32768, 0, 8192, 8192, 16384])]
+# the file, byte for byte (offsets: tx_model's docstring, docs/classifier.md)
+GOLDEN_HEX = (
+    "524c544d0100a000"  # 0 magic RLTM, version 1, header 160 B
+    "22010000"          # 8 file bytes 290
+    "6994a76f"          # 12 body CRC-32 of bytes 160..289
+    "0203020006000800"  # 16 kind 2 forest, 3 classes, 2 inputs, width 6, 8 tables
+    "02000000"          # 24 2 trees, 0 layers
+    "0300000003000000"  # 28 3 nodes, 3 rows
+    "0f00000000000000"  # 36 Q15, q_in 0, q_out 0, pad, h_max 0
+    + "676f6c64656e2d30303031".ljust(64, "0")      # 44 schema hash
+    + "64732d30313233".ljust(64, "0")              # 76 dataset hash
+    + "30313233343536373839616263646566303132333435363738396162636465663031323334353637".ljust(96, "0")
+    + "77e53013"        # 156 header CRC-32 of bytes 0..155
+    # descriptors: typecode, 3 zero bytes, u32 count
+    "420000000d000000" "4800000002000000" "6800000002000000" "4200000003000000"
+    "6900000003000000" "6800000003000000" "6800000003000000" "4800000009000000"
+    "676f6c64656e00610062006300"                   # NAMES "golden\0a\0b\0c\0"
+    "02000500"                                     # FEATURES
+    "00000200"                                     # ROOTS
+    "020505"                                       # NF
+    "0a000000fdffffff64000000"                     # THR
+    "fffffefffdff" "0100fdffffff"                  # LEFT, RIGHT
+    "008000000000" "000000800000" "002000200040"   # VAL
+)
+# (feat[2], feat[5]) -> (class, conf Q8)
+GOLDEN_DECISIONS = {(0, 0): (0, 160), (11, -3): (1, 160), (11, 50): (2, 128), (11, 101): (0, 160)}
+
+
+def _golden() -> bytes:
+    return bytes.fromhex(GOLDEN_HEX)
+
+
+def test_the_writer_gives_the_golden_bytes():
+    raw = MT.build(GOLDEN_FIELDS, GOLDEN_TABLES)
+    assert raw == _golden() and len(raw) == 290
+    # the CRCs are the standard CRC-32 (check value of "123456789": 0xCBF43926)
+    import binascii
+    assert binascii.crc32(b"123456789") == 0xCBF43926
+    assert raw[12:16] == binascii.crc32(raw[160:]).to_bytes(4, "little")
+    assert raw[156:160] == binascii.crc32(raw[:156]).to_bytes(4, "little")
+
+
+def test_the_host_reader_parses_the_golden_bytes():
+    t = MT.parse(_golden())
+    h = t.header
+    assert (h["kind"], h["n_classes"], h["n_inputs"], h["feat_width"], h["n_trees"], h["n_nodes"],
+            h["n_rows"]) == ("forest", 3, 2, 6, 2, 3, 3)
+    assert (h["schema_hash"], h["dataset_hash"], h["git_commit"]) == (
+        "golden-0001", "ds-0123", GOLDEN_FIELDS["git_commit"])
+    assert t.name == "golden" and t.classes == ("a", "b", "c")
+    for name, tc, vals in GOLDEN_TABLES[1:]:
+        assert t.tables[name].typecode == tc and list(t.tables[name]) == vals, name
+
+
+def _fw_load_golden(rt, path, feat_rows):
+    """What the firmware makes of the file: fields and decisions (one line each)."""
+    t = rt.load(str(path), "golden-0001", 6)
+    m = rt.Model(t, "golden-0001")
+    out = [f"{t.KIND} {t.N_CLASSES} {t.N_TREES} {t.NAME} {','.join(t.CLASSES)} {t.DATASET_HASH} {t.GIT_COMMIT}"]
+    feat = array.array("i", [0] * 6)
+    for a, b in feat_rows:
+        feat[2], feat[5] = a, b
+        out.append(f"{m.predict(feat)} {m.conf}")
+    return out
+
+
+def test_the_firmware_loader_reads_the_golden_bytes(tmp_path):
+    f = tmp_path / "g.bin"
+    f.write_bytes(_golden())
+    got = _fw_load_golden(ME.runtime(), f, list(GOLDEN_DECISIONS))
+    assert got[0] == f"forest 3 2 golden a,b,c ds-0123 {GOLDEN_FIELDS['git_commit']}"
+    assert got[1:] == [f"{c} {q}" for c, q in GOLDEN_DECISIONS.values()]
+
+
+def test_export_is_deterministic_and_records_hashes_and_commit(models, data, tmp_path):
+    est, info = models["rf"]
+    a = export(est, NAMES, FIDX, HASH, tmp_path / "a.bin", CLASSES, name="rf", git_commit="")
+    b = export(est, NAMES, FIDX, HASH, tmp_path / "b.bin", CLASSES, name="rf", git_commit="")
+    assert (tmp_path / "a.bin").read_bytes() == (tmp_path / "b.bin").read_bytes() == Path(info["path"]).read_bytes()
+    assert a["file_bytes"] == b["file_bytes"]
+    export(est, NAMES, FIDX, HASH, tmp_path / "c.bin", CLASSES, name="rf", dataset_hash="d" * 32,
+           git_commit="f" * 40 + "-dirty")
+    h = MT.read(tmp_path / "c.bin").header
+    assert h["dataset_hash"] == "d" * 32 and h["git_commit"] == "f" * 40 + "-dirty"
+    assert (tmp_path / "c.bin").read_bytes()[160:] == (tmp_path / "a.bin").read_bytes()[160:]   # same tables
+    with pytest.raises(ValueError, match="32"):
+        export(est, NAMES, FIDX, HASH, tmp_path / "d.bin", CLASSES, dataset_hash="x" * 33)
+    with pytest.raises(ValueError, match=r"\.bin"):
+        export(est, NAMES, FIDX, HASH, tmp_path / "m.py", CLASSES)
+
+
+def _damaged(raw: bytes) -> dict[str, bytes]:
+    """Ways a file on a board goes wrong, and a phrase the loader's message holds."""
+    flip = bytearray(raw)
+    flip[len(raw) - 3] ^= 0x10                # a leaf value
+    head = bytearray(raw)
+    head[17] ^= 1                             # n_classes
+    magic = b"XLTM" + raw[4:]
+    return {"truncated": raw[:-1], "trailing bytes": raw + b"\0", "table CRC": bytes(flip),
+            "header CRC": bytes(head), "not a model table": magic, "header (truncated)": raw[:100],
+            "does not match": MT.build(dict(GOLDEN_FIELDS, schema_hash="other"), GOLDEN_TABLES)}
+
+
+def test_the_firmware_loader_refuses_damaged_files(tmp_path):
+    rt = ME.runtime()
+    for why, raw in _damaged(_golden()).items():
+        f = tmp_path / "d.bin"
+        f.write_bytes(raw)
+        with pytest.raises(ValueError) as e:
+            rt.load(str(f), "golden-0001", 6)
+        assert why.split(" (")[0] in str(e.value) and str(f) in str(e.value), (why, str(e.value))
+    with pytest.raises(ValueError, match="no such model table file"):
+        rt.load_model(str(tmp_path / "missing.bin"), "golden-0001")
+    with pytest.raises(ValueError, match="no such model table file"):
+        rt.load_model("tx_model_nonexistent.bin", "golden-0001")
+    f.write_bytes(_golden())
+    with pytest.raises(ValueError, match="feature 5, the feature vector has 4"):
+        rt.load(str(f), "golden-0001", 4)
+
+
+def test_the_firmware_loader_refuses_tables_out_of_range(tmp_path):
+    """Tables that pass the CRCs but would index out of range or loop are refused."""
+    rt = ME.runtime()
+    bad = {"child code": ("LEFT", "h", [~0, 0, ~2]),           # node 1 -> node 0: a loop
+           "beyond the width": ("NF", "B", [2, 9, 5]),
+           "above 1.0": ("VAL", "H", [32769, 0, 0, 0, 32768, 0, 8192, 8192, 16384])}
+    for why, table in bad.items():
+        tables = [table if t[0] == table[0] else t for t in GOLDEN_TABLES]
+        f = tmp_path / "b.bin"
+        f.write_bytes(MT.build(GOLDEN_FIELDS, tables))
+        with pytest.raises(ValueError, match=why):
+            rt.load(str(f))
+
+
+def test_the_host_reader_refuses_damaged_files(tmp_path):
+    for why, raw in _damaged(_golden()).items():
+        if why == "does not match":
+            continue
+        with pytest.raises(MT.ModelTableError) as e:
+            MT.parse(raw, "x.bin")
+        assert why.split(" (")[0].split()[-1] in str(e.value) and "x.bin" in str(e.value), (why, str(e.value))
+
+
+def test_legacy_module_tables_convert_to_the_same_numbers(tmp_path):
+    """convert_module writes the tables of a generated .py module (older exports) as they are."""
+    src = tmp_path / "old.py"
+    src.write_text("from array import array\nFORMAT = 1\nNAME = 'golden'\nSCHEMA_HASH = 'golden-0001'\n"
+                   "CLASSES = ('a', 'b', 'c')\nN_CLASSES = 3\nFEATURES = (2, 5)\nKIND = 'forest'\n"
+                   "N_TREES = 2\nVAL_Q = 15\n"
+                   + "".join(f"{n} = array({tc!r}, {v!r})\n" for n, tc, v in GOLDEN_TABLES[2:]))
+    ME.convert_module(src, tmp_path / "new.bin", "ds-0123", GOLDEN_FIELDS["git_commit"])
+    assert (tmp_path / "new.bin").read_bytes() == _golden()
+
+
+MP_TABLE_BODY = """
+import gc, array, tx_model
+def golden(path, rows):
+    t = tx_model.load(path, "golden-0001", 6)
+    m = tx_model.Model(t, "golden-0001")
+    print("%s %d %d %s %s %s %s" % (t.KIND, t.N_CLASSES, t.N_TREES, t.NAME, ",".join(t.CLASSES),
+                                    t.DATASET_HASH, t.GIT_COMMIT))
+    feat = array.array("i", [0] * 6)
+    for a, b in rows:
+        feat[2] = a; feat[5] = b
+        print("%d %d" % (m.predict(feat), m.conf))
+def damaged(path):
+    try:
+        tx_model.load(path, "golden-0001", 6)
+        print("LOADED")
+    except ValueError as e:
+        print("REFUSED", e)
+def held(path):
+    gc.collect(); a0 = gc.mem_alloc()
+    t = tx_model.load(path)
+    gc.collect(); a1 = gc.mem_alloc()
+    print("HELD", a1 - a0)
+"""
+
+
+@pytest.mark.micropython
+def test_micropython_loads_the_golden_bytes_and_refuses_damaged_files(models, tmp_path):
+    files = {"g.bin": tmp_path / "g.bin", "rf.bin": Path(models["rf"][1]["path"])}
+    files["g.bin"].write_bytes(_golden())
+    body = MP_TABLE_BODY + f"golden('/lib/g.bin', {list(GOLDEN_DECISIONS)!r})\n"
+    damaged = _damaged(_golden())
+    for i, (why, raw) in enumerate(damaged.items()):
+        files[f"d{i}.bin"] = tmp_path / f"d{i}.bin"
+        files[f"d{i}.bin"].write_bytes(raw)
+        body += f"damaged('/lib/d{i}.bin')\n"
+    body += "damaged('/lib/missing.bin')\nheld('/lib/rf.bin')\n"
+    r = mp.run_micropython("shorthop_tx", ME.micropython_script_with({}, body, files), heapsize=8 << 20)
+    assert r.returncode == 0, r.stderr[-3000:]
+    lines = r.stdout.splitlines()
+    n = len(GOLDEN_DECISIONS)
+    assert lines[:1 + n] == _fw_load_golden(ME.runtime(), files["g.bin"], list(GOLDEN_DECISIONS))
+    for i, why in enumerate(damaged):
+        assert lines[1 + n + i].startswith("REFUSED /lib/d%d.bin" % i) and why.split(" (")[0] in lines[1 + n + i], \
+            (why, lines[1 + n + i])
+    assert lines[1 + n + len(damaged)].startswith("REFUSED /lib/missing.bin: no such model table file")
+    # loading holds the tables and little else: array headers, the Tables object, the
+    # names, the loader's small garbage (the port's gc.collect frees little); importing the
+    # generated module of the same forest held about twice the payload
+    held = int(lines[-1].split()[1])
+    payload = models["rf"][1]["ram_bytes"]
+    assert payload <= held < 1.05 * payload + 4096, (held, payload)

@@ -453,7 +453,7 @@ def test_out_writes_models_plots_report_and_export(ds_dir, tmp_path, capsys, mon
     te = (ds.split == "test") & T.task_rows(ds, "formation")
     acc = np.mean(m["estimator"].predict(ds.X[te][:, m["feature_index"]].astype(float)) == ds.formation[te])
     assert acc == pytest.approx(r["formation"]["raw"]["accuracy"], abs=1e-6)
-    assert [c[3].name for c in calls] == ["tx_model_formation.py", "tx_model_dysfunction.py"]
+    assert [c[3].name for c in calls] == ["tx_model_formation.bin", "tx_model_dysfunction.bin"]
     assert calls[0][2] == "deadbeef" and calls[0][0] == r["features"]["formation"]
     assert [ds.feature_names[i] for i in calls[0][1]] == calls[0][0]
     assert calls[1][4] == sorted(DYS)

@@ -283,7 +283,7 @@ def _read(f, where, schema_hash, n_features):
         if name == "LAYERS":
             lay = buf
     if f.readinto(bytearray(1)):
-        raise _bad(where, "bytes after the last table")
+        raise _bad(where, "trailing bytes after the last table")
     if crc != body_crc:
         raise _bad(where, "table CRC mismatch (corrupt file)")
     names = bytes(getattr(t, "NAMES")).split(b"\0")

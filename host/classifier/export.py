@@ -417,9 +417,13 @@ def table_file_bytes(params, dataset_hash: str = "", git_commit: str = "") -> tu
     fields: dict[str, Any] = {"kind": kind, "n_classes": int(p.N_CLASSES), "n_inputs": len(fi),
                               "feat_width": (max(fi) + 1) if fi else 0, "schema_hash": p.SCHEMA_HASH,
                               "dataset_hash": dataset_hash or "", "git_commit": git_commit or ""}
+    def values(name):
+        v = getattr(p, name)
+        return (v.typecode, v) if hasattr(v, "typecode") else v
+
     if trees:
-        fields.update(n_trees=int(p.N_TREES), n_nodes=len(p.NF), n_rows=len(p.VAL) // int(p.N_CLASSES),
-                      val_q=int(p.VAL_Q))
+        fields.update(n_trees=int(p.N_TREES), n_nodes=len(values("NF")[1]),
+                      n_rows=len(values("VAL")[1]) // int(p.N_CLASSES), val_q=int(p.VAL_Q))
     else:
         if not -128 <= int(p.Q_OUT) <= 127:
             raise ValueError(f"Q_OUT {p.Q_OUT} does not fit the header's int8")
@@ -428,8 +432,7 @@ def table_file_bytes(params, dataset_hash: str = "", git_commit: str = "") -> tu
                                           ("FEATURES", "H", _checked("FEATURES", "H", fi))]
     ram = 0
     for name, _ in MT.table_layout(kind, fields.get("n_layers", 0))[2:]:
-        v = getattr(p, name)
-        tc, vals = (v.typecode, v) if hasattr(v, "typecode") else v
+        tc, vals = values(name)
         tables.append((name, tc, _checked(name, tc, vals)))
         ram += len(tables[-1][2]) * MT.ITEM_BYTES[tc]
     try:
@@ -675,7 +678,7 @@ def measure_ram_micropython(table_path: Path) -> dict:
     ``tx_model.load``: the tables), and the heap ``tx_model.Model`` adds (its buffers).
     Returns module_heap_bytes (the tables, as the generated module's import was
     measured) and model_heap_bytes."""
-    from rigloop.boards import mp
+    from rigloop.firmware_tools import mp
     body = """
     import gc
     import tx_model
