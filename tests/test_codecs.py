@@ -184,6 +184,7 @@ def recrc(b):
 
 
 def test_block_types_and_lengths_come_from_the_dbc_and_match_the_firmware():
+    assert shp.dbc_path() == paths.firmware_root() / "lib" / "shorthop.dbc"
     assert shp.TYPES == {"ShInfo": S.ID_SH_INFO, "ShTxStatus": S.ID_SH_TX_STATUS}
     assert {shp.TYPES[n]: d for n, d in shp.DLC.items()} == S.DLC
     assert shp.SYNC_BYTES == P.SYNC_BYTES == bytes.fromhex(BLOCKS["sync"])

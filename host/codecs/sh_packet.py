@@ -32,6 +32,8 @@ the firmware's ``sh_packet.REASONS`` name: :class:`BlockCrcError` (``bad_crc``),
 from __future__ import annotations
 
 import functools
+import importlib.util
+from pathlib import Path
 from typing import NamedTuple
 
 from construct import (Bytes, Checksum, ChecksumError, Const, ConstError, ConstructError, Enum, Int8ul,
@@ -44,11 +46,20 @@ PAYLOAD_BYTES = 32
 SYNC_BYTES = b"\x1a\xcf\xfc\x1d"
 
 
+def dbc_path() -> Path:
+    """``shorthop.dbc`` in the installed firmware tree (the package ``rigloop_firmware``,
+    as ``rigloop.firmware_tools.paths.firmware_root`` finds it; codecs sit below
+    firmware_tools).  Raises FileNotFoundError when rigloop is not installed."""
+    spec = importlib.util.find_spec("rigloop_firmware")
+    if spec is None or not spec.submodule_search_locations:
+        raise FileNotFoundError("firmware tree not found: reinstall rigloop (pip install -e .)")
+    return Path(list(spec.submodule_search_locations)[0]) / "lib" / "shorthop.dbc"
+
+
 @functools.lru_cache(maxsize=None)
 def _dbc():
     import cantools
-    from rigloop.firmware_tools import paths
-    return cantools.database.load_file(str(paths.firmware_root() / "lib" / "shorthop.dbc"))
+    return cantools.database.load_file(str(dbc_path()))
 
 
 #: DBC message name -> id (the block's type byte), and name -> DLC (its len byte)
