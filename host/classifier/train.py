@@ -37,6 +37,7 @@ import numpy as np
 
 from rigloop.firmware_tools import paths
 from rigloop.classifier import metrics as TM
+from rigloop.io import tables
 
 WINDOW_S = 0.512
 SEED = 0
@@ -119,17 +120,6 @@ class Dataset:
         return len(self.run)
 
 
-def _read_table(path: Path):
-    try:
-        if path.suffix.lower() == ".parquet":
-            import pyarrow.parquet as pq
-            return pq.read_table(str(path))
-        import pyarrow.csv as pcsv
-        return pcsv.read_csv(str(path))
-    except Exception as e:  # noqa: BLE001 - any reader failure is bad input
-        raise InputError(f"{path}: cannot read ({type(e).__name__}: {e})") from e
-
-
 def _strings(tab, name, path) -> np.ndarray:
     c = tab.column(name)
     if c.null_count:
@@ -153,41 +143,45 @@ def _boundary_from_labels(run, t_s, formation, window_s):
     return out
 
 
-def load_dataset(path) -> Dataset:
-    """Read and check a dataset (directory, ``.parquet`` or ``.csv``).
+def _read_table(path: Path):
+    """The whole table (pyarrow), through ``rigloop.io.tables.read_arrow``."""
+    try:
+        return tables.read_arrow(path)
+    except tables.TableError as e:
+        raise InputError(str(e)) from e
 
-    Raises ``InputError`` naming the file and the column at fault (missing columns are
-    listed with the available ones; empty labels, non-numeric features, a run in both
-    splits, no training or no test runs, meta.json feature names that differ from the
-    ``f_`` columns)."""
-    path = Path(path)
-    meta_path = None
+
+def _dataset_files(path: Path) -> tuple:
+    """(windows table file, meta.json path or None) of a dataset directory or file."""
     if path.is_dir():
         for name in ("windows.parquet", "windows.csv"):
             if (path / name).is_file():
-                file = path / name
-                break
-        else:
-            raise InputError(f"{path}: no windows.parquet or windows.csv in this directory "
-                             "(make one with `rigloop dataset`)")
-        meta_path = path / "meta.json"
-    elif path.is_file():
+                return path / name, path / "meta.json"
+        raise InputError(f"{path}: no windows.parquet or windows.csv in this directory "
+                         "(make one with `rigloop dataset`)")
+    if path.is_file():
         if path.suffix.lower() not in (".parquet", ".csv"):
             raise InputError(f"{path}: give a dataset directory, a .parquet or a .csv file")
-        file = path
-        meta_path = path.with_name("meta.json")
-    else:
-        raise InputError(f"{path}: no such file or directory")
-    meta = {}
-    if meta_path is not None and meta_path.is_file():
-        try:
-            meta = json.loads(meta_path.read_text())
-        except (OSError, ValueError) as e:
-            raise InputError(f"{meta_path}: not JSON ({e})") from e
-        if not isinstance(meta, dict):
-            raise InputError(f"{meta_path}: expected a JSON object")
-    tab = _read_table(file)
-    names = list(tab.column_names)
+        return path, path.with_name("meta.json")
+    raise InputError(f"{path}: no such file or directory")
+
+
+def _read_meta(meta_path: Path | None) -> dict:
+    """meta.json as a dict ({} when absent)."""
+    if meta_path is None or not meta_path.is_file():
+        return {}
+    try:
+        meta = json.loads(meta_path.read_text())
+    except (OSError, ValueError) as e:
+        raise InputError(f"{meta_path}: not JSON ({e})") from e
+    if not isinstance(meta, dict):
+        raise InputError(f"{meta_path}: expected a JSON object")
+    return meta
+
+
+def _feature_columns(names: list, file: Path, meta: dict, meta_path: Path | None) -> list:
+    """The ``f_`` columns in firmware order (meta.json's feature_names when given); checks
+    the required columns and duplicate names."""
     dup = sorted({n for n in names if names.count(n) > 1})
     if dup:
         raise InputError(f"{file}: duplicate column names {', '.join(dup)}; every column needs its own name")
@@ -196,25 +190,27 @@ def load_dataset(path) -> Dataset:
     if missing or not fcols:
         what = ", ".join(missing + ([] if fcols else ["f_<feature> (none found)"]))
         raise InputError(f"{file}: missing column(s) {what}; available columns: {', '.join(names)}")
-    if "feature_names" in meta:
-        want = ["f_" + str(n) for n in meta["feature_names"]]
-        dup = sorted({n for n in want if want.count(n) > 1})
-        if dup:
-            raise InputError(f"{meta_path}: feature_names repeats {', '.join(d[2:] for d in dup)} (a "
-                             "per-channel statistic named like a drilling-block feature?); a column cannot be "
-                             "matched to its firmware index: regenerate the dataset with unique feature names")
-        miss = [c for c in want if c not in names]
-        extra = [c for c in fcols if c not in want]
-        if miss or extra:
-            raise InputError(f"{file}: the f_ columns differ from {meta_path.name}'s feature_names: "
-                             f"missing {', '.join(miss) or 'none'}; not listed {', '.join(extra) or 'none'}")
-        fcols = want
-    n = tab.num_rows
-    if n == 0:
-        raise InputError(f"{file}: no rows")
+    if "feature_names" not in meta:
+        return fcols
+    want = ["f_" + str(n) for n in meta["feature_names"]]
+    dup = sorted({n for n in want if want.count(n) > 1})
+    if dup:
+        raise InputError(f"{meta_path}: feature_names repeats {', '.join(d[2:] for d in dup)} (a "
+                         "per-channel statistic named like a drilling-block feature?); a column cannot be "
+                         "matched to its firmware index: regenerate the dataset with unique feature names")
+    miss = [c for c in want if c not in names]
+    extra = [c for c in fcols if c not in want]
+    if miss or extra:
+        raise InputError(f"{file}: the f_ columns differ from {meta_path.name}'s feature_names: "
+                         f"missing {', '.join(miss) or 'none'}; not listed {', '.join(extra) or 'none'}")
+    return want
+
+
+def _feature_matrix(tab, fcols: list, file: Path) -> np.ndarray:
+    """X (rows, features): int64, or float64 when a column has non-integer values."""
+    import pyarrow as pa
     cols = []
     is_int = True
-    import pyarrow as pa
     for c in fcols:
         a = tab.column(c)
         if a.null_count:
@@ -235,20 +231,21 @@ def load_dataset(path) -> Dataset:
         else:
             raise InputError(f"{file}: feature column {c!r} is {a.type}, not a number")
     X = np.column_stack(cols)
-    X = X.astype(np.int64) if is_int else X.astype(np.float64)
+    return X.astype(np.int64) if is_int else X.astype(np.float64)
 
-    def num(name, dtype):
-        a = tab.column(name)
-        if a.null_count and name != "boundary_dt_s":
-            raise InputError(f"{file}: column {name!r} has {a.null_count} empty values")
-        try:
-            return a.to_numpy(zero_copy_only=False).astype(dtype)
-        except (TypeError, ValueError) as e:
-            raise InputError(f"{file}: column {name!r} is not numeric ({e})") from e
 
-    run = num("run", np.int64)
-    t_s = num("t_s", np.float64)
-    split = _strings(tab, "split", file)
+def _numeric(tab, name: str, dtype, file: Path) -> np.ndarray:
+    a = tab.column(name)
+    if a.null_count and name != "boundary_dt_s":
+        raise InputError(f"{file}: column {name!r} has {a.null_count} empty values")
+    try:
+        return a.to_numpy(zero_copy_only=False).astype(dtype)
+    except (TypeError, ValueError) as e:
+        raise InputError(f"{file}: column {name!r} is not numeric ({e})") from e
+
+
+def _check_splits(run: np.ndarray, split: np.ndarray, file: Path) -> None:
+    """train/test values only, every run in one split, both splits present."""
     bad = sorted(set(split.tolist()) - {"train", "test"})
     if bad:
         raise InputError(f"{file}: column 'split' has values {', '.join(map(repr, bad))}; use 'train' or 'test'")
@@ -260,33 +257,60 @@ def load_dataset(path) -> Dataset:
         raise InputError(f"{file}: no training runs (split == 'train')")
     if not (split == "test").any():
         raise InputError(f"{file}: no held-out runs (split == 'test'); the campaign must hold out runs")
+
+
+def _drilling(tab, file: Path) -> np.ndarray:
+    """The ``drilling`` column as bool (bool, numbers != 0, or true/false/1/0/yes/no)."""
+    import pyarrow as pa
     d = tab.column("drilling")
     if d.null_count:
         raise InputError(f"{file}: column 'drilling' has {d.null_count} empty values")
     if pa.types.is_boolean(d.type):
-        drilling = d.to_numpy(zero_copy_only=False).astype(bool)
-    elif pa.types.is_integer(d.type) or pa.types.is_floating(d.type):
-        drilling = d.to_numpy(zero_copy_only=False) != 0
-    else:
-        s = np.char.lower(_strings(tab, "drilling", file))
-        ok = np.isin(s, ["true", "false", "1", "0", "yes", "no"])
-        if not ok.all():
-            raise InputError(f"{file}: column 'drilling' has {s[~ok][0]!r}; use true/false or 1/0")
-        drilling = np.isin(s, ["true", "1", "yes"])
+        return d.to_numpy(zero_copy_only=False).astype(bool)
+    if pa.types.is_integer(d.type) or pa.types.is_floating(d.type):
+        return d.to_numpy(zero_copy_only=False) != 0
+    s = np.char.lower(_strings(tab, "drilling", file))
+    ok = np.isin(s, ["true", "false", "1", "0", "yes", "no"])
+    if not ok.all():
+        raise InputError(f"{file}: column 'drilling' has {s[~ok][0]!r}; use true/false or 1/0")
+    return np.isin(s, ["true", "1", "yes"])
+
+
+def load_dataset(path) -> Dataset:
+    """Read and check a dataset (directory, ``.parquet`` or ``.csv``).
+
+    Raises ``InputError`` naming the file and the column at fault (missing columns are
+    listed with the available ones; empty labels, non-numeric features, a run in both
+    splits, no training or no test runs, meta.json feature names that differ from the
+    ``f_`` columns)."""
+    path = Path(path)
+    file, meta_path = _dataset_files(path)
+    meta = _read_meta(meta_path)
+    tab = _read_table(file)
+    names = list(tab.column_names)
+    fcols = _feature_columns(names, file, meta, meta_path)
+    if tab.num_rows == 0:
+        raise InputError(f"{file}: no rows")
+    X = _feature_matrix(tab, fcols, file)
+    run = _numeric(tab, "run", np.int64, file)
+    t_s = _numeric(tab, "t_s", np.float64, file)
+    split = _strings(tab, "split", file)
+    _check_splits(run, split, file)
+    drilling = _drilling(tab, file)
     formation = _strings(tab, "formation", file)
     window_s = float(meta.get("window_s", WINDOW_S))
     from_labels = "boundary_dt_s" not in names
     if from_labels:
         bdt = _boundary_from_labels(run, t_s, formation, window_s)
     else:
-        bdt = num("boundary_dt_s", np.float64)
+        bdt = _numeric(tab, "boundary_dt_s", np.float64, file)
     return Dataset(
         path=path, X=X, feature_names=[c[2:] for c in fcols], run=run, split=split, t_s=t_s,
         boundary_dt_s=bdt, formation=formation, dysfunction=_strings(tab, "dysfunction", file),
         drilling=drilling, severity=_strings(tab, "severity", file) if "severity" in names else None,
-        seed=num("seed", np.int64) if "seed" in names else None,
+        seed=_numeric(tab, "seed", np.int64, file) if "seed" in names else None,
         column=_strings(tab, "column", file) if "column" in names else None,
-        window=num("window", np.int64) if "window" in names else None,
+        window=_numeric(tab, "window", np.int64, file) if "window" in names else None,
         meta=meta, window_s=window_s, boundary_from_labels=from_labels)
 
 
@@ -727,29 +751,67 @@ def _max_features(v: str):
     return f
 
 
-def run_train(args, log) -> tuple:
-    """The whole command; returns (report, exit code)."""
+@dataclass
+class TrainSettings:
+    """What ``run_train`` does (the command line's options).
+
+    ``dataset``: directory, .parquet or .csv (None: the default campaign).  ``model`` and
+    ``features``: comma lists (MODELS or 'all'; all|dynamic|topk:K[:perm]).  ``task``:
+    formation|dysfunction|both|severity|all.  ``cv``: grouped folds (< 2: none).
+    ``boundary_s`` (s), ``smooth``, ``stable``: formation scoring.  ``trees``, ``depth``,
+    ``max_features`` ('sqrt' or a fraction as text), ``min_leaf``: the forest.  ``seed``:
+    random_state.  ``sev_features``: use the firmware severities for dysfunction/severity.
+    ``out``: report/model directory; ``plot`` a timeline there; ``export``: firmware model
+    directory; ``require``: 'KEY>=X' expressions.
+    """
+    dataset: Path | None = None
+    model: str = "forest"
+    features: str = "all"
+    task: str = "both"
+    cv: int = 5
+    boundary_s: float = 1.0
+    smooth: int = 1
+    stable: int = 1
+    trees: int = FOREST_DEFAULT["n_estimators"]
+    depth: int = FOREST_DEFAULT["max_depth"]
+    max_features: str = str(FOREST_DEFAULT["max_features"])
+    min_leaf: int = FOREST_DEFAULT["min_samples_leaf"]
+    seed: int = SEED
+    sev_features: bool = True
+    out: Path | None = None
+    plot: bool = False
+    export: Path | None = None
+    require: list = field(default_factory=list)
+
+
+def run_train(settings: "TrainSettings", log) -> tuple:
+    """The whole command: load, select by grouped CV, evaluate on the held-out runs,
+    write ``settings.out``/``settings.export``; ``log(str)`` gets the progress lines.
+
+    Returns (report dict, exit code: 0 every requirement met, 1 not).  Raises InputError
+    on bad settings or a bad dataset."""
+    s = settings
     t_start = time.perf_counter()
-    reqs = [parse_require(r) for r in (args.require or [])]
-    if not 1 <= args.trees <= 500 or not 1 <= args.depth <= 30 or not 1 <= args.min_leaf <= 1000:
+    reqs = [parse_require(r) for r in (s.require or [])]
+    if not 1 <= s.trees <= 500 or not 1 <= s.depth <= 30 or not 1 <= s.min_leaf <= 1000:
         raise InputError("--trees must be 1..500, --depth 1..30 and --min-leaf 1..1000")
-    FOREST.update(n_estimators=args.trees, max_depth=args.depth, max_features=_max_features(args.max_features),
-                  min_samples_leaf=args.min_leaf)
-    models = list(MODELS) if args.model == "all" else _split_list(args.model, MODELS + ("all",), "model")
+    FOREST.update(n_estimators=s.trees, max_depth=s.depth, max_features=_max_features(s.max_features),
+                  min_samples_leaf=s.min_leaf)
+    models = list(MODELS) if s.model == "all" else _split_list(s.model, MODELS + ("all",), "model")
     if "all" in models:
         models = list(MODELS)
-    specs = _split_list(args.features, None, "features")
-    for s in specs:
-        parse_feature_spec(s)
+    specs = _split_list(s.features, None, "features")
+    for spec in specs:
+        parse_feature_spec(spec)
     tasks = {"formation": ["formation"], "dysfunction": ["dysfunction"], "both": ["formation", "dysfunction"],
-             "severity": ["severity"], "all": ["formation", "dysfunction", "severity"]}[args.task]
-    if args.boundary_s <= 0:
+             "severity": ["severity"], "all": ["formation", "dysfunction", "severity"]}[s.task]
+    if s.boundary_s <= 0:
         raise InputError("--boundary-s must be > 0")
-    if args.smooth < 1 or args.stable < 1:
+    if s.smooth < 1 or s.stable < 1:
         raise InputError("--smooth and --stable must be >= 1")
-    if args.plot and args.out is None:
+    if s.plot and s.out is None:
         raise InputError("--plot writes into --out DIR; give --out")
-    path = Path(args.dataset) if args.dataset is not None else Path(_default_dataset())
+    path = Path(s.dataset) if s.dataset is not None else Path(_default_dataset())
     log(f"loading {path}")
     ds = load_dataset(path)
     tr_runs = np.unique(ds.run[ds.split == "train"])
@@ -769,15 +831,15 @@ def run_train(args, log) -> tuple:
             if a & b:
                 log(f"warning: test runs share {name} with training runs: {sorted(a & b)}")
     info["held_out_disjoint"] = disjoint
-    rep = {"dataset": info, "model": {}, "features": {}, "imbalance": {}, "cv": {}, "seed": args.seed,
+    rep = {"dataset": info, "model": {}, "features": {}, "imbalance": {}, "cv": {}, "seed": s.seed,
            "forest": dict(FOREST)}
     fitted = {}
     for task in tasks:
         r, est, feat, imb, cv, ev = train_task(
-            ds, task, models, specs, args.cv, args.boundary_s, args.smooth, args.stable, args.seed,
-            sev_features=not args.no_sev_features, log=log)
+            ds, task, models, specs, s.cv, s.boundary_s, s.smooth, s.stable, s.seed,
+            sev_features=s.sev_features, log=log)
         if task != "formation":
-            imb["sev_features"] = ("firmware severities sev_* used as features" if not args.no_sev_features
+            imb["sev_features"] = ("firmware severities sev_* used as features" if s.sev_features
                                    else "firmware severities sev_* not used (--no-sev-features)")
         else:
             imb["sev_features"] = "firmware severities sev_* never used for formation"
@@ -796,9 +858,9 @@ def run_train(args, log) -> tuple:
                     f"p95 {r['latency_s_p95']} s, missed {r['n_missed']}/{r['n_changes']}")
         log(msg)
     rep["excluded_features"] = {"every set": list(BOOKKEEPING), "formation": list(SEV_FEATURES)}
-    if args.out is not None:
+    if s.out is not None:
         import joblib
-        out = Path(args.out)
+        out = Path(s.out)
         out.mkdir(parents=True, exist_ok=True)
         files = []
         for task, (est, feat, ev) in fitted.items():
@@ -806,21 +868,21 @@ def run_train(args, log) -> tuple:
             joblib.dump({"estimator": est, "task": task, "model": rep[task]["model"], "classes":
                          rep[task]["classes"], "feature_names": feat["names"], "feature_index": feat["index"],
                          "schema_hash": ds.schema_hash, "window_s": ds.window_s,
-                         "smooth": args.smooth if task == "formation" else 1}, f)
+                         "smooth": s.smooth if task == "formation" else 1}, f)
             files.append(f.name)
             plot_confusion(rep[task], task, out / f"confusion_{task}.png")
             files.append(f"confusion_{task}.png")
-            if args.plot and task == "formation":
+            if s.plot and task == "formation":
                 tei, yt, pred = ev
-                plot_timeline(ds, tei, yt, pred, args.smooth, out / "timeline_formation.png")
+                plot_timeline(ds, tei, yt, pred, s.smooth, out / "timeline_formation.png")
                 files.append("timeline_formation.png")
         rep["out"] = {"dir": str(out), "files": files + ["report.json"]}
-    if args.export is not None:
+    if s.export is not None:
         try:
             from rigloop.classifier.export import export
         except ImportError:
             raise InputError("--export: the exporter (rigloop.classifier.export) is not available") from None
-        ed = Path(args.export)
+        ed = Path(s.export)
         ed.mkdir(parents=True, exist_ok=True)
         rep["export"] = {}
         for task in ("formation", "dysfunction"):
@@ -832,7 +894,7 @@ def run_train(args, log) -> tuple:
                 # dense models: training rows size the integer scales (and standardise LDA)
                 tri = np.flatnonzero(task_rows(ds, task) & (ds.split == "train"))
                 if len(tri) > 4096:
-                    tri = np.sort(np.random.default_rng(args.seed).choice(tri, 4096, replace=False))
+                    tri = np.sort(np.random.default_rng(s.seed).choice(tri, 4096, replace=False))
                 kw["calib"] = ds.X[tri][:, feat["index"]]
             try:
                 rep["export"][task] = export(est, feat["names"], feat["index"], ds.schema_hash,
@@ -850,8 +912,8 @@ def run_train(args, log) -> tuple:
                                           + (" and no threshold probe failure" if "probe_failures" in par else ""),
                                "value": par["test_agreement"], "ok": par["ok"]})
     rep["ok"] = all(r["ok"] for r in rep["require"])
-    if args.out is not None:
-        (Path(args.out) / "report.json").write_text(json.dumps(rep, indent=1))
+    if s.out is not None:
+        (Path(s.out) / "report.json").write_text(json.dumps(rep, indent=1))
     return rep, (0 if rep["ok"] else 1)
 
 

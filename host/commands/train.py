@@ -7,7 +7,7 @@ import json
 import sys
 
 from rigloop.classifier import train
-from rigloop.classifier.train import FOREST_DEFAULT, InputError, SEED, TASKS, run_train
+from rigloop.classifier.train import FOREST_DEFAULT, InputError, SEED, TASKS, TrainSettings, run_train
 
 
 def _human(rep):
@@ -87,12 +87,22 @@ def add_subparser(sub):
     p.set_defaults(func=_do_train)
 
 
+def settings_from(args) -> TrainSettings:
+    """The command line's options as ``TrainSettings``."""
+    return TrainSettings(
+        dataset=args.dataset, model=args.model, features=args.features, task=args.task, cv=args.cv,
+        boundary_s=args.boundary_s, smooth=args.smooth, stable=args.stable, trees=args.trees, depth=args.depth,
+        max_features=args.max_features, min_leaf=args.min_leaf, seed=args.seed,
+        sev_features=not args.no_sev_features, out=args.out, plot=args.plot, export=args.export,
+        require=list(args.require or []))
+
+
 def _do_train(args) -> int:
     def log(msg):
         if not args.quiet:
             print(f"rigloop train: {msg}", file=sys.stderr, flush=True)
     try:
-        rep, code = run_train(args, log)
+        rep, code = run_train(settings_from(args), log)
     except InputError as e:
         print(f"rigloop train: {e}", file=sys.stderr)
         return 2
