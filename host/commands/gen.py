@@ -29,7 +29,7 @@ def add_subparser(sub):
 def _do_gen(args) -> int:
     if args.what == "filters":  # tx conditioning filters and tables (rigloop.firmware_tools.filter_design)
         from rigloop.firmware_tools import filter_design as dsp_design
-        return dsp_design.do_gen(args)
+        return dsp_design.do_gen(check=args.check)
     if args.what == "layout":
         from rigloop.classifier import dataset
         src = "the transmitter front end's feature names (rigloop.classifier.dataset.schema_hash)"

@@ -229,11 +229,15 @@ def target_file() -> Path:
     return paths.firmware_root() / "shorthop_tx" / "tx_coeffs.py"
 
 
-def do_gen(args) -> int:
-    """`rigloop gen filters [--check]` (called from gen_msgs._do_gen)."""
+def do_gen(check: bool = False) -> int:
+    """Write ``target_file()`` (firmware/shorthop_tx/tx_coeffs.py) from ``render()``, or with
+    ``check`` only compare it.  Prints what it did (stdout; a stale file on stderr).
+
+    Returns 0 written or up to date, 1 out of date (``check``).  Called by ``rigloop gen
+    filters [--check]`` (rigloop.commands.gen)."""
     text = render()
     tgt = target_file()
-    if args.check:
+    if check:
         cur = tgt.read_text() if tgt.exists() else ""
         if cur != text:
             print(f"{tgt} is out of date with rigloop.firmware_tools.filter_design: run `rigloop gen filters`", file=sys.stderr)
