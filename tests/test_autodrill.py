@@ -23,7 +23,7 @@ import rc_autodrill as A
 import rc_config
 from rigloop.firmware_tools import fwcheck
 from rigloop.firmware_tools import fwconfig as F
-from rigloop.boards import mp
+from rigloop.firmware_tools import mp
 
 FW = Path(__file__).resolve().parents[1] / "firmware"
 SPS = 100                       # samples per tick (10 ms control step, 1 Hz tick)

@@ -7,7 +7,7 @@ import pytest
 
 import rc_codes as C
 import siggen
-from rigloop.boards import mp
+from rigloop.firmware_tools import mp
 
 DT = 0.01
 

@@ -7,7 +7,7 @@ import sys
 import pytest
 
 from rigloop.firmware_tools import fwcheck
-from rigloop.boards import mp
+from rigloop.firmware_tools import mp
 
 pytestmark = pytest.mark.micropython
 

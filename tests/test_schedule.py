@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from rigloop.firmware_tools import fwconfig
-from rigloop.boards import mp
+from rigloop.firmware_tools import mp
 from rigloop.control import schedule
 from rigloop_hil import links, runner, scenario
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from rigloop.downhole import link_ber as link_cmd
-from rigloop.boards import mp
+from rigloop.firmware_tools import mp
 from rigloop.firmware_tools import paths
 from rigloop_hil import emchannel as em
 

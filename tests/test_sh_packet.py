@@ -11,7 +11,7 @@ from pathlib import Path
 import cantools
 import pytest
 
-from rigloop.boards import mp
+from rigloop.firmware_tools import mp
 from rigloop.firmware_tools import paths
 
 VEC = Path(__file__).parent / "vectors"

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from rigloop.boards import mp
+from rigloop.firmware_tools import mp
 from rigloop.firmware_tools import paths
 
 TX = paths.firmware_root() / "shorthop_tx"

@@ -30,7 +30,7 @@ import pytest
 
 from rigloop.downhole import marg as M
 from rigloop.downhole import marg_c
-from rigloop.boards import mp
+from rigloop.firmware_tools import mp
 from rigloop.firmware_tools import paths
 
 import sys

@@ -3,7 +3,7 @@ interpreter (npm WebAssembly port) inside a Node process (``rigloop vboard``), i
 UART a loopback socket.
 
 ``main.py`` calls :func:`start`, which hands the board to the Node host
-(``host/mp/vboard_device.mjs``) with ``hostio.attach`` and returns - the host plays
+(``host/boards/vboard_device.mjs``) with ``hostio.attach`` and returns - the host plays
 the board's interrupt side: it calls :meth:`VirtualBoard.feed` with every chunk of
 received UART bytes, and on a free-running clock :meth:`VirtualBoard.tick` from its
 own timer every control period.  Both return the bytes to transmit as a hex string
@@ -63,7 +63,7 @@ def make(config_path=CONFIG_PATH):
 def start(config_path=CONFIG_PATH):
     """Boot entry of a flashed virtual board (``main.py``): attach the controller to
     the host's UART and announce the firmware version on the console."""
-    import hostio  # provided by the Node host (host/mp/vboard_device.mjs)
+    import hostio  # provided by the Node host (host/boards/vboard_device.mjs)
     b = make(config_path)
     hostio.attach(b)
     print("%s ready, config %s, schedule %s" % (VERSION, ("builtin", "file", "invalid file, builtin used")[b.config_source],

@@ -9,7 +9,7 @@ examples::
     rigloop hil run --firmware micropython --port socket://127.0.0.1:UARTPORT
 
 The real MicroPython 1.27 interpreter (npm WebAssembly port) runs under Node
-(``host/mp/vboard_device.mjs``) with a filesystem kept in ``--flash-dir`` (default: a
+(``host/boards/vboard_device.mjs``) with a filesystem kept in ``--flash-dir`` (default: a
 fresh temporary directory).  Its REPL - friendly and raw, as mpremote speaks it -
 is on a loopback socket; the first stdout line is that port
 (``socket://127.0.0.1:PORT``).  The second line, ``uart socket://127.0.0.1:PORT``, is
@@ -30,9 +30,9 @@ import tempfile
 from pathlib import Path
 
 from rigloop.firmware_tools import paths
-from rigloop.boards.mp import node_exe
+from rigloop.firmware_tools.mp import node_exe
 
-RUNNER = Path(__file__).with_name("mp") / "vboard_device.mjs"
+RUNNER = Path(__file__).with_name("vboard_device.mjs")
 
 
 def runner_path() -> Path:

@@ -13,7 +13,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from rigloop.boards import mp
+from rigloop.firmware_tools import mp
 from rigloop.firmware_tools import paths
 
 # target -> conformance module (a firmware module with main(steps))

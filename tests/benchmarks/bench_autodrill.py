@@ -17,7 +17,7 @@ from pathlib import Path
 
 from rigloop.firmware_tools import fwcheck
 from rigloop.firmware_tools import fwconfig
-from rigloop.boards import mp
+from rigloop.firmware_tools import mp
 from rigloop.firmware_tools import paths
 
 SCRIPT = r"""

@@ -4,7 +4,7 @@
 
 CPython: demodulator us per ADC sample (searching in noise, and receiving a coded
 frame), Viterbi ms per 40-byte block, modulator us per DAC sample.  MicroPython
-(WebAssembly port under Node, via rigloop.boards.mp.run_micropython): demodulator us per
+(WebAssembly port under Node, via rigloop.firmware_tools.mp.run_micropython): demodulator us per
 sample and Viterbi ms per block, timed with time.ticks_us inside the VM.  And the
 .mpy size of each module (mpy-cross bytecode).  Real time needs < 125 us per sample
 (8 kHz) on the board, Viterbi included (one block per 358 ms).
@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from rigloop.firmware_tools import fwcheck
-from rigloop.boards import mp
+from rigloop.firmware_tools import mp
 from rigloop.firmware_tools import paths
 
 ap = argparse.ArgumentParser()

@@ -35,7 +35,7 @@ from sklearn.preprocessing import StandardScaler
 from sklearn.tree import DecisionTreeClassifier
 
 from rigloop.classifier import export as ME
-from rigloop.boards import mp
+from rigloop.firmware_tools import mp
 
 ap = argparse.ArgumentParser()
 ap.add_argument("--rows", type=int, default=500, help="vectors timed per model (default 500)")

@@ -13,7 +13,7 @@ import tempfile
 from pathlib import Path
 
 from rigloop.firmware_tools import fwcheck
-from rigloop.boards import mp
+from rigloop.firmware_tools import mp
 from rigloop.firmware_tools import paths
 
 SCRIPT = r"""
