@@ -9,16 +9,17 @@ from dataclasses import dataclass, field
 
 from rigloop.firmware_tools.fwconfig import AUTODRILL_MODES   # AdModeCmd's values (one table, tested against rig.dbc)
 
-from .rigio import M, getsig, setsig
+from .rigio import C, M, getsig, setsig
 
-COMMANDS = {"NONE": 0, "ARM": 1, "DISARM": 2, "START_AUTO": 3, "HOLD": 4, "RESUME": 5, "ABORT": 6,
-            "RESET": 7, "TARE": 8, "MANUAL": 9, "IDENT": 10, "IDENT_STOP": 11}
+# Command.Cmd by name (NONE, ARM, ... IDENT_STOP), in rc_codes' order
+COMMANDS = {k[len("CMD_"):]: v for k, v in vars(C).items() if k.startswith("CMD_")}
 # an identification run: IdentConfig at t - 0.1 s, then Command IDENT at t
 IDENT_KEYS = {"t": float, "signal": str, "loop": str, "amp_m_s": float, "duration_s": float, "param": int,
               "kp": float}
-IDENT_SIGNALS = {"step": 0, "prbs": 1, "chirp": 2}
-IDENT_LOOPS = {"open": 0, "p": 1}
-ACK_NAMES = {0: "ACCEPTED", 1: "OUT_OF_RANGE", 2: "BAD_STATE", 3: "UNKNOWN_COMMAND", 4: "BAD_LENGTH"}
+IDENT_SIGNALS = {"step": M.IDENT_SIGNAL_STEP, "prbs": M.IDENT_SIGNAL_PRBS, "chirp": M.IDENT_SIGNAL_CHIRP}
+IDENT_LOOPS = {"open": M.IDENT_LOOP_OPEN, "p": M.IDENT_LOOP_P_WOB}
+ACK_NAMES = {C.ACK_OK: "ACCEPTED", C.ACK_OUT_OF_RANGE: "OUT_OF_RANGE", C.ACK_BAD_STATE: "BAD_STATE",
+             C.ACK_UNKNOWN_COMMAND: "UNKNOWN_COMMAND", C.ACK_BAD_LENGTH: "BAD_LENGTH"}   # CtrlAck.AckResult
 
 
 @dataclass

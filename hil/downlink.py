@@ -47,16 +47,17 @@ from .downhole import DownholeConfig, DownholeLog, DownholeSensors
 from .emchannel import EmChannel, EmChannelParams
 from .fwimport import module
 from .mwd import Mwd, MwdParams, Surface
-from .rigio import M as RM, setsig
+from .rigio import FORM_UNKNOWN, M as RM, setsig
 
 TX = module("tx_app", "shorthop_tx")
 RX = module("rx_app", "shorthop_rx")
 T = module("tool_msgs", "shorthop_rx")
 U = module("uplink", "shorthop_rx")
 P = module("sh_packet", "shorthop_rx")
+SEV = module("rx_compress", "shorthop_rx")           # severity slots (SS, WHIRL, BOUNCE, SHOCK) and UNKNOWN
 
 KINDS = ("stick_slip", "whirl", "bounce")          # truth label keys, SEV word slots 0, 1, 2
-SEV_SLOT = {"stick_slip": 0, "whirl": 1, "bounce": 2}
+SEV_SLOT = {"stick_slip": SEV.SS, "whirl": SEV.WHIRL, "bounce": SEV.BOUNCE}
 DAC_PER_SAMPLE = 4                                 # 8 kHz modem / 2 kHz sensors
 MIN_STATE_S = 1.0        # truth states shorter than this (two feature windows) are not expected at surface
 
@@ -179,7 +180,7 @@ class DownLink:
         self.dh_orient = None           # (t, inclination, toolface) of the last DhClass with angles
         self.cls_stats = {"windows": 0, "formation_windows": 0, "formation_agree": 0, "dysfunction_agree": 0}
         # the surface end on the rig bus: DownholeResult frames for the rig controller
-        self.rig_form = 15              # formation index (15 unknown) and confidence 0..15
+        self.rig_form = FORM_UNKNOWN    # formation index (15 unknown) and confidence 0..15
         self.rig_conf = 0
         self.rig_sev = [3, 3, 3, 3]     # stick-slip, whirl, bounce, shock (3 unknown)
         self.rig_seq = 0
@@ -347,7 +348,7 @@ class DownLink:
             if p is None:
                 continue
             s = sev[SEV_SLOT[k]]
-            if s == 3:
+            if s == SEV.UNKNOWN:
                 continue                       # unknown says nothing about presence
             if (s > 0) == p[1]:
                 self.latencies.append({"kind": k, "t_s": round(p[0], 3), "present": p[1],

@@ -37,15 +37,15 @@ from pathlib import Path
 
 import numpy as np
 
-from .rigio import M
+from .rigio import C, M
 
 COLUMNS = ("t_s", "hole_depth_m", "bit_depth_m", "travel_m", "layer", "wob_n", "wob_meas_n", "wob_sp_n",
            "hook_n", "rpm_td", "rpm_bit", "rpm_sp", "torque_nm", "tob_nm", "rop_m_s", "doc_m", "mse_pa",
            "whirl", "vel_cmd_m_s", "duty", "state", "seq", "selected", "fault_mask",
            "dysfunction", "ad_mode", "ad_phase", "ad_reason")
-SEQ_DRILL = 5
-STATE_DRILLING = 2
-SEL_WOB = 1
+SEQ_DRILL = C.SEQ_DRILL
+STATE_DRILLING = C.DRILLING
+SEL_WOB = C.SEL_WOB
 
 
 def _names(prefix: str) -> dict[int, str]:
@@ -54,6 +54,7 @@ def _names(prefix: str) -> dict[int, str]:
 
 
 AD_HOLD = M.AD_PHASE_HOLD
+AD_IDLE = M.AD_PHASE_IDLE
 AD_REASONS = _names("AD_REASON_")          # AutoDrillStatus.AdReason
 AD_DOWNHOLE = _names("AD_DOWNHOLE_")       # AutoDrillStatus.AdDownhole
 
@@ -169,7 +170,7 @@ def drilling_metrics(log: Log, target_m: float, boundaries_m: list[float], dt: f
     if np.any(dys >= 0):
         out["dysfunction_s"] = _f(float(np.sum(drill & (dys > 0))) * dt, 2)
     ph = a["ad_phase"]
-    if np.any(ph > 0):
+    if np.any(ph != AD_IDLE):          # the auto-driller ran
         re = []
         for b in boundaries_m:
             cross = np.flatnonzero(h >= b)

@@ -11,6 +11,8 @@ from .fwimport import module
 from .sensors import Reading
 
 M = module("rig_msgs")
+C = module("rc_codes")     # the controller's states, sequencer steps, fault codes, commands (rig.dbc's tables)
+FORM_UNKNOWN = module("rc_autodrill").FORM_UNKNOWN    # formation index "not known" (4-bit fields)
 _cp = module("canpack")
 setsig, getsig = _cp.setsig, _cp.getsig
 
@@ -105,7 +107,7 @@ class CtrlView:
     ad_rpm: float = 0.0
     ad_mse_pa: float = 0.0
     ad_founder_n: float = 0.0
-    ad_formation: int = 15
+    ad_formation: int = FORM_UNKNOWN
     ad_mitigating: int = 0
     ad_searches: int = 0
     ad_restarts: int = 0
