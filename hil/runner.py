@@ -19,6 +19,7 @@ import hashlib
 import json
 import shutil
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -34,16 +35,15 @@ from .downlink import DownLink
 from .params import by_name
 from .plant import Plant
 from .report import AD_DOWNHOLE, AD_REASONS, Log, drilling_metrics, metrics, plot
-from .rigio import Actuators, CtrlView, M, RigIO, getsig
+from .rigio import Actuators, C, CtrlView, M, RigIO, getsig
 from .scenario import Scenario
 from .sensors import Sensors
 
 DRIVE_WATCHDOG_S = 0.2
-FAULT_NAMES = {1: "ESTOP", 2: "WATCHDOG", 3: "SENSOR_TIMEOUT", 4: "HOOK_RANGE", 5: "HOOK_STUCK",
-               6: "HOOK_SPIKE", 7: "BLOCK_POS", 8: "TACH_MISSING", 9: "TORQUE_LIMIT", 10: "WOB_LIMIT",
-               11: "DRIVE", 12: "LIMIT_SWITCH", 13: "LOOP_EXCEPTION", 14: "CONFIG", 15: "TORQUE_RANGE",
-               16: "BAD_DT"}
-STATE_NAMES = {0: "IDLE", 1: "ARMED", 2: "DRILLING", 3: "HOLD", 4: "FAULT", 5: "ESTOP"}
+# the controller's fault codes (FaultMask bit n = code n + 1) and states by name, from rc_codes
+FAULT_NAMES = {v: k[len("F_"):] for k, v in vars(C).items() if k.startswith("F_") and v != C.F_NONE}
+STATE_NAMES = {getattr(C, n): n for n in ("IDLE", "ARMED", "DRILLING", "HOLD", "FAULT", "ESTOP")}
+SAFE_STATES = (C.HOLD, C.FAULT, C.ESTOP)     # where stop_after_safe_s counts from
 CMD_IDS = (M.ID_DRAWWORKS_CMD, M.ID_TOP_DRIVE_CMD)
 
 
@@ -89,31 +89,90 @@ def board_files(sc: Scenario) -> dict:
 
 
 def transport_of(opt: Options) -> str:
+    """The transport of ``opt``: ``opt.transport``, else can for cpython and serial otherwise."""
     return opt.transport or ("can" if opt.firmware == "cpython" else "serial")
 
 
+# ------------------------------------------------------------------ link kinds
+# A factory opens one kind of link: (scenario, options, firmware config, link faults) -> link.
+# LinkError: the bus, port or board failed; ValueError: an option the kind needs is missing.
+LinkFactory = Callable[[Scenario, Options, dict, L.LinkFaults], L.FirmwareLink]
+
+
+@dataclass(frozen=True)
+class LinkKind:
+    """One way of attaching the firmware (a row of :data:`LINKS`).
+
+    ``make`` opens the link; ``what`` says what runs where (for errors and docs);
+    ``board_config``: the firmware loads the scenario's schedule file itself, from
+    :func:`board_files`, so it is given the config without it (``Run.board_cfg``)."""
+    make: LinkFactory
+    what: str
+    board_config: bool = False
+
+
+def _cpython_can(sc: Scenario, opt: Options, cfg: dict, lf: L.LinkFaults) -> L.FirmwareLink:
+    return L.CanInProcess(cfg, opt.interface, opt.channel, opt.bitrate, lf)
+
+
+def _cpython_serial(sc: Scenario, opt: Options, cfg: dict, lf: L.LinkFaults) -> L.FirmwareLink:
+    return L.SerialInProcess(cfg, lf)
+
+
+def _micropython_serial(sc: Scenario, opt: Options, cfg: dict, lf: L.LinkFaults) -> L.FirmwareLink:
+    if opt.serial_url:       # a running, flashed virtual board (rigloop vboard + rigloop flash)
+        return L.SerialLockstep(opt.serial_url, lf)
+    return L.VirtualBoard(cfg, lf, mode=opt.vboard_mode, files=board_files(sc))
+
+
+def _board_serial(sc: Scenario, opt: Options, cfg: dict, lf: L.LinkFaults) -> L.FirmwareLink:
+    if not opt.serial_url:
+        raise ValueError("a board on serial needs --port (e.g. /dev/ttyACM0 or socket://HOST:PORT)")
+    return L.BoardSerial(opt.serial_url, faults=lf)
+
+
+def _board_can(sc: Scenario, opt: Options, cfg: dict, lf: L.LinkFaults) -> L.FirmwareLink:
+    if opt.interface == "virtual" and not opt.channel:
+        raise ValueError("a board on CAN needs --interface and --channel (e.g. socketcan can0)")
+    return L.BoardCan(opt.interface, opt.channel, opt.bitrate, lf)
+
+
+# (Options.firmware, transport) -> how to attach it; the python-can BACKENDS model
+LINKS: dict[tuple[str, str], LinkKind] = {
+    ("cpython", "can"): LinkKind(_cpython_can, "in process, over a python-can bus (lockstep)"),
+    ("cpython", "serial"): LinkKind(_cpython_serial, "in process, behind the serial framing (lockstep)"),
+    ("micropython", "serial"): LinkKind(_micropython_serial, "the virtual board, or a running one with "
+                                        "serial_url (lockstep; vboard_mode free: on its own clock)",
+                                        board_config=True),
+    ("board", "serial"): LinkKind(_board_serial, "a board on a serial port (serial_url), on its own clock"),
+    ("board", "can"): LinkKind(_board_can, "a board on a CAN interface and channel, on its own clock"),
+}
+# combinations refused with a hint rather than the list of kinds
+REFUSED = {("micropython", "can"): "the MicroPython virtual board talks over serial: use --transport serial"}
+
+
+def link_kind(opt: Options) -> LinkKind:
+    """The :data:`LINKS` row for ``opt.firmware`` and :func:`transport_of` ``opt``;
+    ValueError names an unknown firmware or lists the kinds for an unknown pair."""
+    key = (opt.firmware, transport_of(opt))
+    kind = LINKS.get(key)
+    if kind is not None:
+        return kind
+    if key in REFUSED:
+        raise ValueError(REFUSED[key])
+    firmwares = list(dict.fromkeys(fw for fw, _ in LINKS))
+    if opt.firmware not in firmwares:
+        raise ValueError(f"unknown firmware {opt.firmware!r}; choose {', '.join(firmwares[:-1])} or {firmwares[-1]}")
+    raise ValueError(f"no link for firmware {opt.firmware!r} over transport {key[1]!r}; the kinds are: "
+                     + "; ".join(f"{fw}/{tr}: {k.what}" for (fw, tr), k in LINKS.items()))
+
+
 def make_link(sc: Scenario, opt: Options, cfg: dict, lf: L.LinkFaults | None = None) -> L.FirmwareLink:
+    """Open the link :func:`link_kind` picks for ``opt``, the firmware configured by
+    ``cfg``, with the scenario's link faults unless ``lf`` is given.  ValueError: no
+    such kind, or an option it needs is missing; LinkError: the link failed to open."""
     lf = lf if lf is not None else L.LinkFaults(sc.link_faults, sc.seed)
-    tr = transport_of(opt)
-    if opt.firmware == "cpython":
-        if tr == "can":
-            return L.CanInProcess(cfg, opt.interface, opt.channel, opt.bitrate, lf)
-        return L.SerialInProcess(cfg, lf)
-    if opt.firmware == "micropython":
-        if tr != "serial":
-            raise ValueError("the MicroPython virtual board talks over serial: use --transport serial")
-        if opt.serial_url:       # a running, flashed virtual board (rigloop vboard + rigloop flash)
-            return L.SerialLockstep(opt.serial_url, lf)
-        return L.VirtualBoard(cfg, lf, mode=opt.vboard_mode, files=board_files(sc))
-    if opt.firmware == "board":
-        if tr == "serial":
-            if not opt.serial_url:
-                raise ValueError("a board on serial needs --port (e.g. /dev/ttyACM0 or socket://HOST:PORT)")
-            return L.BoardSerial(opt.serial_url, faults=lf)
-        if opt.interface == "virtual" and not opt.channel:
-            raise ValueError("a board on CAN needs --interface and --channel (e.g. socketcan can0)")
-        return L.BoardCan(opt.interface, opt.channel, opt.bitrate, lf)
-    raise ValueError(f"unknown firmware {opt.firmware!r}; choose cpython, micropython or board")
+    return link_kind(opt).make(sc, opt, cfg, lf)
 
 
 class Run:
@@ -207,7 +266,7 @@ class Run:
         p, v, c = self.plant, self.view, self.console
         rop = p.rop
         # the set points in force: the auto-driller's when it drives them (autonomous)
-        auto = v.ad_mode == 2 and v.ad_phase != 0
+        auto = v.ad_mode == M.AD_MODE_AUTONOMOUS and v.ad_phase != M.AD_PHASE_IDLE
         wsp = v.ad_wob_n if auto else c.sp.wob_n
         rsp = v.ad_rpm if auto else c.sp.rpm
         dys = -1
@@ -239,8 +298,9 @@ class Run:
     def run(self) -> dict:
         opt = self.opt
         if self.link is None:
-            cfg = self.board_cfg if opt.firmware == "micropython" else self.cfg
-            self.link = make_link(self.sc, opt, cfg, self.lf)   # LinkError/ValueError: nothing started yet
+            kind = link_kind(opt)                                # ValueError: nothing started yet
+            cfg = self.board_cfg if kind.board_config else self.cfg
+            self.link = kind.make(self.sc, opt, cfg, self.lf)    # LinkError/ValueError: nothing started yet
         if not self.link.lockstep:
             try:
                 self._wait_for_board()
@@ -319,19 +379,19 @@ class Run:
                     self.end_reason = "through_sample"
                     break
                 st = self.view.state
-                if self.view.seq == 6:
+                if self.view.seq == C.SEQ_PULL_OFF:
                     was_pulling = True
-                if self.sc.stop_on_done and was_pulling and st == 1 and self.view.seq == 0:
+                if self.sc.stop_on_done and was_pulling and st == C.ARMED and self.view.seq == C.SEQ_NONE:
                     self.end_reason = "done"
                     break
-                if self.sc.stall_s > 0 and self.view.seq == 5:
+                if self.sc.stall_s > 0 and self.view.seq == C.SEQ_DRILL:
                     if stall_ref is None or self.plant.depth_in_rock > stall_ref[1] + 0.0005:
                         stall_ref = (t, self.plant.depth_in_rock)
                     elif t - stall_ref[0] >= self.sc.stall_s:
                         self.end_reason = "stalled"
                         break
                 if self.sc.stop_after_safe_s > 0:
-                    if st in (3, 4, 5):
+                    if st in SAFE_STATES:
                         safe_since = t if safe_since is None else safe_since
                         if t - safe_since >= self.sc.stop_after_safe_s:
                             self.end_reason = "safe_state"

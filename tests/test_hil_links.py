@@ -76,3 +76,48 @@ def test_rig_frames_decode_with_cantools_at_field_scale():
     assert got["Tacho"]["PulsePeriod"] == pytest.approx(0.5, abs=1e-6)
     assert got["TopDriveFb"]["SurfaceTorque"] == pytest.approx(20_000.0, abs=0.01)
     assert got["TopDriveFb"]["MotorCurrent"] == pytest.approx(1234.5, abs=0.05)
+
+
+# ---- the table of link kinds (runner.LINKS) ----
+
+def _link(**kw):
+    from rigloop_hil import runner, scenario
+    sc = scenario.load("default")
+    opt = runner.Options(**kw)
+    return runner.make_link(sc, opt, runner.firmware_config(sc))
+
+
+@pytest.mark.parametrize("kw, cls", [
+    ({}, "CanInProcess"),
+    ({"transport": "serial"}, "SerialInProcess"),
+    ({"firmware": "micropython", "serial_url": "loop://"}, "SerialLockstep"),
+    ({"firmware": "board", "transport": "serial", "serial_url": "loop://"}, "BoardSerial"),
+    ({"firmware": "board", "transport": "can", "channel": "rigloop-test-board"}, "BoardCan"),
+])
+def test_each_firmware_and_transport_opens_its_link(kw, cls):
+    link = _link(**kw)
+    try:
+        assert type(link).__name__ == cls
+        assert link.lockstep == (kw.get("firmware", "cpython") != "board")
+    finally:
+        link.close()
+
+
+@pytest.mark.parametrize("kw, msg", [
+    ({"firmware": "micropython", "transport": "can"}, "talks over serial: use --transport serial"),
+    ({"firmware": "board", "transport": "serial"}, "a board on serial needs --port"),
+    ({"firmware": "board", "transport": "can"}, "a board on CAN needs --interface and --channel"),
+    ({"firmware": "stm32"}, "unknown firmware 'stm32'; choose cpython, micropython or board"),
+])
+def test_bad_combinations_keep_their_messages(kw, msg):
+    with pytest.raises(ValueError, match=msg):
+        _link(**kw)
+
+
+def test_an_unknown_transport_lists_the_link_kinds():
+    with pytest.raises(ValueError) as e:
+        _link(transport="usb")
+    text = str(e.value)
+    assert "no link for firmware 'cpython' over transport 'usb'" in text
+    for kind in ("cpython/can", "cpython/serial", "micropython/serial", "board/serial", "board/can"):
+        assert kind in text
