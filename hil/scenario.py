@@ -137,9 +137,23 @@ class Scenario:
 
 
 _TOP = {"name": str, "description": str, "seed": int, "plant_set": str, "duration_s": float,
-        "stop_on_done": bool, "stop_after_safe_s": float, "stall_s": float, "expect": str, "schedule_file": str, "firmware": dict, "plant": dict, "rock": list, "sensors": dict,
-        "program": dict, "faults": list, "downhole": dict, "shorthop": dict, "mwd": dict, "autodrill": dict}
-_PROGRAM = {f.name: f.type for f in fields(Program)}
+        "stop_on_done": bool, "stop_after_safe_s": float, "stall_s": float, "expect": str, "schedule_file": str,
+        "firmware": dict, "plant": dict, "rock": list, "sensors": dict, "program": dict, "faults": list,
+        "downhole": dict, "shorthop": dict, "mwd": dict, "autodrill": dict}
+# top-level keys copied as they are into the Scenario
+_SCALARS = ("name", "description", "seed", "plant_set", "duration_s", "stop_on_done", "stop_after_safe_s",
+            "stall_s", "expect")
+EXPECTS = ("target", "safe_state", "done", "downhole")
+_PLANT_KEYS = {f.name: (float if f.type in ("float", float) else int if f.type in ("int", int) else str)
+               for f in fields(PlantParams) if f.name != "name"}
+_PLANT_MIN = {"plant_hz": 100.0, "vw_ratio": 1.0, "blades": 1}       # lower bounds other than 0 (may be equal)
+_PLANT_MAY_BE_ZERO = {"founder_slope", "standoff_m", "start_travel_m", "td_damping", "bit_damping", "line_ea_n",
+                      "line_c_n_s_m", "string_c_n_s_m", "contact_c_n_s_m", "string_ct", "wear_flat_m"}
+_SENSOR_KEYS = {f.name: float for f in fields(SensorParams)}
+_PROGRAM_KEYS = {f.name: (float if f.type in ("float", float) else bool if f.type in ("bool", bool) else list)
+                 for f in fields(Program)}
+_CHANGE_KEYS = {"t": float, "wob_n": float, "rpm": float, "rop_limit_m_s": float}
+_DEPTH_CHANGE_KEYS = {"depth_m": float, "wob_n": float, "rpm": float, "rop_limit_m_s": float}
 _FAULT_KEYS = {"kind": str, "t": float, "duration": float, "sensor": str, "magnitude": float, "p": float,
                "delay_s": float, "ramp_s": float, "what": str}
 _LAYER_KEYS = {"name": str, "thickness_m": float, "ccs_pa": float, "mu": float, "founder_doc_m": float,
@@ -190,30 +204,67 @@ def engineering_config(plant_set: str, firmware: dict) -> dict:
 
 
 def parse(doc: dict, source: str = "<string>") -> Scenario:
-    """Build a Scenario from a parsed TOML document; raises ScenarioError."""
+    """Build a Scenario from a parsed TOML document; raises ScenarioError naming
+    ``source`` and the key.  Each table has its own parser (``parse_firmware``,
+    ``parse_plant``, ``parse_rock``, ``parse_sensors``, ``parse_program``,
+    ``parse_autodrill``, ``parse_faults``; ``[downhole]``, ``[shorthop]`` and
+    ``[mwd]`` are downhole.py's and downlink.py's); this checks the top level and
+    what spans tables, in a fixed order (the first error found is the one reported)."""
     top = _table(source, doc, _TOP)
     sc = Scenario(source=source)
-    for k in ("name", "description", "seed", "plant_set", "duration_s", "stop_on_done", "stop_after_safe_s",
-              "stall_s", "expect"):
+    for k in _SCALARS:
         if k in top:
             setattr(sc, k, top[k])
     if "firmware" in top:
-        from rigloop.firmware_tools import fwconfig
-        try:
-            fwconfig.to_firmware(engineering_config(top.get("plant_set", "lab"), top["firmware"]))
-        except KeyError as e:
-            raise ScenarioError(f"{source} [firmware]: {e.args[0]}") from e
-        except (ValueError, TypeError) as e:
-            raise ScenarioError(f"{source} [firmware]: {e}") from e
-        sc.firmware = dict(top["firmware"])
+        sc.firmware = parse_firmware(top["firmware"], top.get("plant_set", "lab"), f"{source} [firmware]")
     if "schedule_file" in top:
-        base = Path(source).parent if source not in ("<string>", "<built-in>") else Path.cwd()
-        f = (base / top["schedule_file"]).resolve()
-        if not f.is_file():
-            raise ScenarioError(f"{source}: key 'schedule_file': {f} not found")
-        sc.schedule_file = str(f)
+        sc.schedule_file = _schedule_file(top["schedule_file"], source)
     if sc.plant_set not in SETS:
         raise ScenarioError(f"{source}: key 'plant_set' = {sc.plant_set!r}; choose one of {', '.join(SETS)}")
+    _downhole_path(top, sc, source)
+    if not sc.duration_s > 0:
+        raise ScenarioError(f"{source}: key 'duration_s' must be > 0")
+    sc.plant = parse_plant(top.get("plant", {}), f"{source} [plant]")
+    if "rock" in top:
+        sc.rock = parse_rock(top["rock"], source)
+    sc.sensors = parse_sensors(top.get("sensors", {}), f"{source} [sensors]")
+    sc.program = parse_program(top.get("program", {}), f"{source} [program]")
+    if "autodrill" in top:
+        sc.autodrill = parse_autodrill(top["autodrill"], f"{source} [autodrill]")
+    if not 0 < sc.program.target_depth_m:      # after [autodrill]: its errors come first
+        raise ScenarioError(f"{source} [program]: key 'target_depth_m' must be > 0")
+    sc.sensor_faults, sc.link_faults, sc.events = parse_faults(top.get("faults", []), source)
+    sc.expect = _expect(sc, source)
+    return sc
+
+
+def parse_firmware(table: dict, plant_set: str, where: str) -> dict:
+    """``[firmware]``: dotted overrides of the rig's engineering config (see
+    :func:`engineering_config`), checked by building the firmware config from them;
+    returns a copy of the table."""
+    from rigloop.firmware_tools import fwconfig
+    try:
+        fwconfig.to_firmware(engineering_config(plant_set, table))
+    except KeyError as e:
+        raise ScenarioError(f"{where}: {e.args[0]}") from e
+    except (ValueError, TypeError) as e:
+        raise ScenarioError(f"{where}: {e}") from e
+    return dict(table)
+
+
+def _schedule_file(name: str, source: str) -> str:
+    """The absolute path of ``schedule_file``, relative to the scenario file (to the
+    working directory for a scenario that is not a file); it must exist."""
+    base = Path(source).parent if source not in ("<string>", "<built-in>") else Path.cwd()
+    f = (base / name).resolve()
+    if not f.is_file():
+        raise ScenarioError(f"{source}: key 'schedule_file': {f} not found")
+    return str(f)
+
+
+def _downhole_path(top: dict, sc: Scenario, source: str) -> None:
+    """``[downhole]``, ``[shorthop]`` and ``[mwd]`` into ``sc``; the last two need an
+    enabled ``[downhole]``."""
     try:
         if "downhole" in top:
             sc.downhole = parse_downhole(top["downhole"], f"{source} [downhole]")
@@ -225,87 +276,138 @@ def parse(doc: dict, source: str = "<string>") -> Scenario:
         raise ScenarioError(str(e)) from e
     if ("shorthop" in top or "mwd" in top) and (sc.downhole is None or not sc.downhole.enabled):
         raise ScenarioError(f"{source}: [shorthop] and [mwd] need an enabled [downhole] table")
-    if not sc.duration_s > 0:
-        raise ScenarioError(f"{source}: key 'duration_s' must be > 0")
-    pkeys = {f.name: (float if f.type in ("float", float) else int if f.type in ("int", int) else str)
-             for f in fields(PlantParams)}
-    pkeys.pop("name")
-    sc.plant = _table(f"{source} [plant]", top.get("plant", {}), pkeys)
-    may_be_zero = {"founder_slope", "standoff_m", "start_travel_m", "td_damping", "bit_damping", "line_ea_n",
-                   "line_c_n_s_m", "string_c_n_s_m", "contact_c_n_s_m", "string_ct", "wear_flat_m"}
-    for k, v in sc.plant.items():
-        lo = {"plant_hz": 100.0, "vw_ratio": 1.0, "blades": 1}.get(k, 0.0)
-        if v < lo or (v == lo and k not in may_be_zero and k not in ("vw_ratio", "plant_hz", "blades")):
-            raise ScenarioError(f"{source} [plant]: key '{k}' = {v} must be "
-                                f"{'>=' if k in may_be_zero or lo else '>'} {lo}")
-    if "rock" in top:
-        layers = []
-        for i, lay in enumerate(top["rock"]):
-            where = f"{source} [[rock]] #{i + 1}"
-            if not isinstance(lay, dict):
-                raise ScenarioError(f"{where}: must be a table")
-            d = _table(where, lay, _LAYER_KEYS)
-            if "name" not in d or "thickness_m" not in d:
-                raise ScenarioError(f"{where}: keys 'name' and 'thickness_m' are required")
-            if "founder_doc_m" in d and not d["founder_doc_m"] > 0:
-                raise ScenarioError(f"{where}: key 'founder_doc_m' must be > 0 m")
-            lib = LIBRARY.get(d["name"])
-            if lib is None and ("ccs_pa" not in d or "mu" not in d):
-                raise ScenarioError(f"{where}: {d['name']!r} is not in the rock library "
-                                    f"({', '.join(sorted(LIBRARY))}); give ccs_pa and mu")
-            try:
-                tex = None
-                if any(k in d for k in _TEXTURE_KEYS):     # the material's texture, with these keys changed
-                    base = TEXTURES.get(d["name"], DEFAULT_TEXTURE)
-                    tex = Texture(*(d.get(k, getattr(base, k)) for k in _TEXTURE_KEYS))
-                layers.append(Layer(d["name"], d["thickness_m"], d.get("ccs_pa", lib[0] if lib else 0.0),
-                                    d.get("mu", lib[1] if lib else 0.0), d.get("founder_doc_m"), tex))
-            except ValueError as e:
-                raise ScenarioError(f"{where}: {e}") from e
-        if not layers:
-            raise ScenarioError(f"{source}: key 'rock' has no layers")
-        sc.rock = RockColumn(layers)
-    skeys = {f.name: float for f in fields(SensorParams)}
-    sc.sensors = SensorParams(**_table(f"{source} [sensors]", top.get("sensors", {}), skeys))
-    prog = dict(top.get("program", {}))
-    pschema = {k: (float if t in ("float", float) else bool if t in ("bool", bool) else list)
-               for k, t in _PROGRAM.items()}
-    prog = _table(f"{source} [program]", prog, pschema)
+
+
+def parse_plant(table: dict, where: str) -> dict:
+    """``[plant]``: PlantParams fields by name (units in the names), each >= its lower
+    bound (0, or plant_hz >= 100, vw_ratio >= 1, blades >= 1), and > 0 for those
+    where 0 makes no plant; returns the overrides."""
+    plant = _table(where, table, _PLANT_KEYS)
+    for k, v in plant.items():
+        lo = _PLANT_MIN.get(k, 0.0)
+        if v < lo or (v == lo and k not in _PLANT_MAY_BE_ZERO and k not in _PLANT_MIN):
+            raise ScenarioError(f"{where}: key '{k}' = {v} must be "
+                                f"{'>=' if k in _PLANT_MAY_BE_ZERO or lo else '>'} {lo}")
+    return plant
+
+
+def parse_rock(items: list, source: str) -> RockColumn:
+    """``[[rock]]``: the column, top first.  Each layer needs ``name`` and
+    ``thickness_m`` (m); ``ccs_pa`` (Pa) and ``mu`` default to the rock library's
+    for a library name and are required otherwise; ``founder_doc_m`` (m, > 0) and
+    the texture keys (force_cv, chip_mm, brittleness, torque_ratio) change the
+    material's defaults.  Errors name ``[[rock]] #n``."""
+    layers = []
+    for i, lay in enumerate(items):
+        where = f"{source} [[rock]] #{i + 1}"
+        if not isinstance(lay, dict):
+            raise ScenarioError(f"{where}: must be a table")
+        layers.append(_layer(lay, where))
+    if not layers:
+        raise ScenarioError(f"{source}: key 'rock' has no layers")
+    return RockColumn(layers)
+
+
+def _layer(table: dict, where: str) -> Layer:
+    d = _table(where, table, _LAYER_KEYS)
+    if "name" not in d or "thickness_m" not in d:
+        raise ScenarioError(f"{where}: keys 'name' and 'thickness_m' are required")
+    if "founder_doc_m" in d and not d["founder_doc_m"] > 0:
+        raise ScenarioError(f"{where}: key 'founder_doc_m' must be > 0 m")
+    lib = LIBRARY.get(d["name"])
+    if lib is None and ("ccs_pa" not in d or "mu" not in d):
+        raise ScenarioError(f"{where}: {d['name']!r} is not in the rock library "
+                            f"({', '.join(sorted(LIBRARY))}); give ccs_pa and mu")
+    try:
+        tex = None
+        if any(k in d for k in _TEXTURE_KEYS):     # the material's texture, with these keys changed
+            base = TEXTURES.get(d["name"], DEFAULT_TEXTURE)
+            tex = Texture(*(d.get(k, getattr(base, k)) for k in _TEXTURE_KEYS))
+        return Layer(d["name"], d["thickness_m"], d.get("ccs_pa", lib[0] if lib else 0.0),
+                     d.get("mu", lib[1] if lib else 0.0), d.get("founder_doc_m"), tex)
+    except ValueError as e:
+        raise ScenarioError(f"{where}: {e}") from e
+
+
+def parse_sensors(table: dict, where: str) -> SensorParams:
+    """``[sensors]``: SensorParams fields by name (offset, noise, drift ...)."""
+    return SensorParams(**_table(where, table, _SENSOR_KEYS))
+
+
+def parse_program(table: dict, where: str) -> Program:
+    """``[program]``: the console's program (Program fields), with its lists of
+    tables ``changes`` ({t, wob_n, rpm, rop_limit_m_s}), ``commands`` ({t, cmd}: a
+    console command by name), ``ident`` (identification runs, IDENT_KEYS) and
+    ``depth_changes`` ({depth_m, wob_n, rpm, rop_limit_m_s}); errors name the list
+    and the entry (``changes #n``).  ``target_depth_m`` is checked by :func:`parse`."""
+    prog = _table(where, dict(table), _PROGRAM_KEYS)
     for i, c in enumerate(prog.get("changes", [])):
-        where = f"{source} [program] changes #{i + 1}"
+        at = f"{where} changes #{i + 1}"
         if not isinstance(c, dict) or "t" not in c:
-            raise ScenarioError(f"{where}: must be a table with 't'")
-        _table(where, c, {"t": float, "wob_n": float, "rpm": float, "rop_limit_m_s": float})
+            raise ScenarioError(f"{at}: must be a table with 't'")
+        _table(at, c, _CHANGE_KEYS)
     for i, c in enumerate(prog.get("commands", [])):
-        where = f"{source} [program] commands #{i + 1}"
+        at = f"{where} commands #{i + 1}"
         if not isinstance(c, dict) or "t" not in c or "cmd" not in c:
-            raise ScenarioError(f"{where}: must be a table with 't' and 'cmd'")
-        _table(where, c, {"t": float, "cmd": str})
+            raise ScenarioError(f"{at}: must be a table with 't' and 'cmd'")
+        _table(at, c, {"t": float, "cmd": str})
         if c["cmd"] not in COMMANDS:
-            raise ScenarioError(f"{where}: cmd {c['cmd']!r} unknown; choose one of {', '.join(COMMANDS)}")
+            raise ScenarioError(f"{at}: cmd {c['cmd']!r} unknown; choose one of {', '.join(COMMANDS)}")
     for i, c in enumerate(prog.get("ident", [])):
-        where = f"{source} [program] ident #{i + 1}"
-        if not isinstance(c, dict) or "t" not in c:
-            raise ScenarioError(f"{where}: must be a table with 't'")
-        _table(where, c, IDENT_KEYS)
-        if c.get("signal", "prbs") not in IDENT_SIGNALS:
-            raise ScenarioError(f"{where}: signal {c['signal']!r}; choose one of {', '.join(IDENT_SIGNALS)}")
-        if c.get("loop", "p") not in IDENT_LOOPS:
-            raise ScenarioError(f"{where}: loop {c['loop']!r}; choose one of {', '.join(IDENT_LOOPS)}")
-        for k in ("amp_m_s", "duration_s", "kp"):
-            if k in c and not c[k] > 0:
-                raise ScenarioError(f"{where}: key '{k}' must be > 0")
+        _ident(c, f"{where} ident #{i + 1}")
     for i, c in enumerate(prog.get("depth_changes", [])):
-        where = f"{source} [program] depth_changes #{i + 1}"
+        at = f"{where} depth_changes #{i + 1}"
         if not isinstance(c, dict) or "depth_m" not in c:
-            raise ScenarioError(f"{where}: must be a table with 'depth_m'")
-        _table(where, c, {"depth_m": float, "wob_n": float, "rpm": float, "rop_limit_m_s": float})
-    sc.program = Program(**prog)
-    if "autodrill" in top:
-        sc.autodrill = _autodrill(top["autodrill"], f"{source} [autodrill]")
-    if not 0 < sc.program.target_depth_m:
-        raise ScenarioError(f"{source} [program]: key 'target_depth_m' must be > 0")
-    for i, f in enumerate(top.get("faults", [])):
+            raise ScenarioError(f"{at}: must be a table with 'depth_m'")
+        _table(at, c, _DEPTH_CHANGE_KEYS)
+    return Program(**prog)
+
+
+def _ident(c, where: str) -> None:
+    """One ``[program] ident`` entry: signal, loop, and positive amp_m_s, duration_s, kp."""
+    if not isinstance(c, dict) or "t" not in c:
+        raise ScenarioError(f"{where}: must be a table with 't'")
+    _table(where, c, IDENT_KEYS)
+    if c.get("signal", "prbs") not in IDENT_SIGNALS:
+        raise ScenarioError(f"{where}: signal {c['signal']!r}; choose one of {', '.join(IDENT_SIGNALS)}")
+    if c.get("loop", "p") not in IDENT_LOOPS:
+        raise ScenarioError(f"{where}: loop {c['loop']!r}; choose one of {', '.join(IDENT_LOOPS)}")
+    for k in ("amp_m_s", "duration_s", "kp"):
+        if k in c and not c[k] > 0:
+            raise ScenarioError(f"{where}: key '{k}' must be > 0")
+
+
+def parse_autodrill(table: dict, where: str) -> AutoDrill:
+    """``[autodrill]``: mode = "off" | "advisory" | "autonomous"; downhole = true
+    (use the downhole results; needs a [downhole] table with chain = true to have
+    any); an operator envelope sent before the mode: wob_min_n, wob_max_n,
+    wob_step_n (all three) and/or rpm_min, rpm_max, rpm_step, dwell_s, max_steps
+    (all five).  The controller refuses a bad envelope (acknowledged OUT_OF_RANGE)."""
+    schema = {"mode": str, "downhole": bool, **{k: float for k in AUTODRILL_ENV_KEYS}}
+    d = _table(where, table, schema)
+    mode = d.get("mode", "off")
+    if mode not in AUTODRILL_MODES:
+        raise ScenarioError(f"{where}: key 'mode' = {mode!r}; choose one of {', '.join(AUTODRILL_MODES)}")
+    env = {k: d[k] for k in AUTODRILL_ENV_KEYS if k in d}
+    for group in (AUTODRILL_ENV_KEYS[:3], AUTODRILL_ENV_KEYS[3:]):
+        have = [k for k in group if k in env]
+        if have and len(have) != len(group):
+            raise ScenarioError(f"{where}: give all of {', '.join(group)} or none (missing "
+                                f"{', '.join(k for k in group if k not in env)})")
+    return AutoDrill(mode, d.get("downhole", True), env)
+
+
+def parse_faults(items: list, source: str) -> tuple[list[SensorFault], list[LinkFault], list[Event]]:
+    """``[[faults]]``: each has a ``kind`` (FAULT_KINDS) and a start ``t`` (s); a
+    ``duration`` (s, > 0, default inf) and ``p`` (0..1, per frame or byte); sensor
+    faults a ``sensor`` that supports the kind (SENSOR_FAULT_SUPPORT), ``magnitude``;
+    link faults ``delay_s``; events ``magnitude``, ``ramp_s`` and ``what`` (silence:
+    console | all).  Returns (sensor faults, link faults, events) in file order.
+    Errors name ``[[faults]] #n``."""
+    sensor_faults: list[SensorFault] = []
+    link_faults: list[LinkFault] = []
+    events: list[Event] = []
+    for i, f in enumerate(items):
         where = f"{source} [[faults]] #{i + 1}"
         if not isinstance(f, dict):
             raise ScenarioError(f"{where}: must be a table")
@@ -327,42 +429,26 @@ def parse(doc: dict, source: str = "<string>") -> Scenario:
             if kind not in SENSOR_FAULT_SUPPORT[d["sensor"]]:
                 raise ScenarioError(f"{where}: the {d['sensor']} sensor has no '{kind}' fault; it has "
                                     f"{', '.join(SENSOR_FAULT_SUPPORT[d['sensor']])}")
-            sc.sensor_faults.append(SensorFault(kind, d["sensor"], d["t"], dur, d.get("magnitude", 0.0),
-                                                d.get("p", 1.0)))
+            sensor_faults.append(SensorFault(kind, d["sensor"], d["t"], dur, d.get("magnitude", 0.0),
+                                             d.get("p", 1.0)))
         elif kind in LINK_FAULTS:
-            sc.link_faults.append(LinkFault(kind, d["t"], dur, d.get("p", 1.0), d.get("delay_s", 0.0)))
+            link_faults.append(LinkFault(kind, d["t"], dur, d.get("p", 1.0), d.get("delay_s", 0.0)))
         else:
             what = d.get("what", "console")
             if what not in ("console", "all"):
                 raise ScenarioError(f"{where}: key 'what' must be 'console' or 'all'")
-            sc.events.append(Event(kind, d["t"], dur, d.get("magnitude", 0.0), d.get("ramp_s", 0.0), what))
-    if not sc.expect:
-        sc.expect = "safe_state" if (sc.sensor_faults or sc.link_faults or sc.events) else "target"
-    if sc.expect not in ("target", "safe_state", "done", "downhole"):
-        raise ScenarioError(f"{source}: key 'expect' = {sc.expect!r}; choose target, safe_state, done or downhole")
-    if sc.expect == "downhole" and sc.downhole is None:
+            events.append(Event(kind, d["t"], dur, d.get("magnitude", 0.0), d.get("ramp_s", 0.0), what))
+    return sensor_faults, link_faults, events
+
+
+def _expect(sc: Scenario, source: str) -> str:
+    """``expect``, defaulting to safe_state when the scenario has faults, else target."""
+    expect = sc.expect or ("safe_state" if (sc.sensor_faults or sc.link_faults or sc.events) else "target")
+    if expect not in EXPECTS:
+        raise ScenarioError(f"{source}: key 'expect' = {expect!r}; choose target, safe_state, done or downhole")
+    if expect == "downhole" and sc.downhole is None:
         raise ScenarioError(f"{source}: expect = 'downhole' needs a [downhole] table")
-    return sc
-
-
-def _autodrill(t: dict, where: str) -> AutoDrill:
-    """``[autodrill]``: mode = "off" | "advisory" | "autonomous"; downhole = true
-    (use the downhole results; needs a [downhole] table with chain = true to have
-    any); an operator envelope sent before the mode: wob_min_n, wob_max_n,
-    wob_step_n (all three) and/or rpm_min, rpm_max, rpm_step, dwell_s, max_steps
-    (all five).  The controller refuses a bad envelope (acknowledged OUT_OF_RANGE)."""
-    schema = {"mode": str, "downhole": bool, **{k: float for k in AUTODRILL_ENV_KEYS}}
-    d = _table(where, t, schema)
-    mode = d.get("mode", "off")
-    if mode not in AUTODRILL_MODES:
-        raise ScenarioError(f"{where}: key 'mode' = {mode!r}; choose one of {', '.join(AUTODRILL_MODES)}")
-    env = {k: d[k] for k in AUTODRILL_ENV_KEYS if k in d}
-    for group in (AUTODRILL_ENV_KEYS[:3], AUTODRILL_ENV_KEYS[3:]):
-        have = [k for k in group if k in env]
-        if have and len(have) != len(group):
-            raise ScenarioError(f"{where}: give all of {', '.join(group)} or none (missing "
-                                f"{', '.join(k for k in group if k not in env)})")
-    return AutoDrill(mode, d.get("downhole", True), env)
+    return expect
 
 
 def load(name_or_path: str | None) -> Scenario:
