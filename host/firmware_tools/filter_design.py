@@ -41,7 +41,6 @@ l1(h_quantised - h_float) * Xmax against SciPy's float design.
 """
 from __future__ import annotations
 
-import argparse
 import math
 import sys
 from pathlib import Path
@@ -250,6 +249,8 @@ def do_gen(check: bool = False) -> int:
 
 
 def main(argv=None) -> int:
+    """``python -m rigloop.firmware_tools.filter_design``: print the design report."""
+    import argparse
     ap = argparse.ArgumentParser(description="design report of the tx conditioning filter")
     ap.parse_args(argv)
     d = design()
