@@ -309,8 +309,8 @@ def _read(f, where, schema_hash, n_features):
         scal["H_MAX"] = h_max
         scal["N_LAYERS"] = n_layers
         _check_dense(t, n_in, nc, n_layers, where)
-    for k in scal:
-        setattr(t, k, scal[k])
+    for key in scal:
+        setattr(t, key, scal[key])
     return t
 
 
