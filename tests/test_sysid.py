@@ -502,7 +502,7 @@ def test_missing_columns_list_the_available_ones(capsys, good):
     tmp, u, y = good
     p = write_csv(tmp / "x.csv", {"time": np.arange(len(u)) * 0.01, "u": u, "y": y})
     expect_error(capsys, p, "--time", "time", "--input", "vel", "--output", "y", "--model", "fopdt",
-                 words=("no column 'vel'", "available: time, u, y"))
+                 words=("no column 'vel'", "line 1", "columns are time, u, y"))
     expect_error(capsys, p, "--input", "u", "--output", "y", "--model", "fopdt", words=("--time", "--ts"))
 
 

@@ -30,7 +30,6 @@ cannot be trusted (the message names the file/column and says what to do).
 """
 from __future__ import annotations
 
-import csv
 import math
 import re
 import sys
@@ -40,7 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from rigloop import __version__
-from rigloop.firmware_tools import paths
+from rigloop.io import tables
 
 Z99 = 2.5758293035489004   # two-sided 99 % normal quantile: per-lag band +-Z99/sqrt(N)
 ALPHA = 0.01               # level of the portmanteau pass/fail decisions (99 % confidence)
@@ -53,8 +52,6 @@ MAX_DELAY_FRAC = 0.25      # default delay search bound: a quarter of the estima
 MIN_SAMPLES = 20           # the least samples in any range, and >= 10 per parameter
 MAX_TF_POLES = 6
 MAX_ORDER_CANDIDATES = 2000
-CAN_SUFFIXES = (".log", ".asc", ".blf")
-PARQUET_SUFFIXES = (".parquet", ".pq")
 MODEL_STRUCTURE = {
     "fopdt": "K*exp(-theta*s)/(tau*s + 1)",
     "sopdt": "K*exp(-theta*s)/((tau1*s + 1)*(tau2*s + 1))",
@@ -71,254 +68,9 @@ class SysidError(ValueError):
 
 
 # --------------------------------------------------------------------------- data
-
-@dataclass
-class Table:
-    """Columns read from a file.
-
-    ``data`` maps each requested column to a float array (NaN where a cell is empty
-    or null); ``rows`` gives, per sample, the file line (CSV), row (Parquet) or grid
-    sample (CAN) used in messages.  A CAN log arrives already on a uniform grid
-    (``ts``, ``resampling`` set).
-    """
-    path: Path
-    kind: str
-    available: list
-    data: dict
-    rows: np.ndarray
-    row_word: str
-    units: dict = field(default_factory=dict)
-    ts: float | None = None
-    resampling: dict | None = None
-    warnings: list = field(default_factory=list)
-
-
-def detect_format(path: Path, fmt: str | None = None) -> str:
-    """``csv``, ``parquet`` or ``can`` from ``fmt`` or the file name (Parquet magic as fallback)."""
-    if fmt:
-        return fmt
-    suf = path.suffix.lower()
-    if suf in PARQUET_SUFFIXES:
-        return "parquet"
-    if suf in CAN_SUFFIXES:
-        return "can"
-    if suf not in (".csv", ".tsv", ".txt", ""):
-        try:
-            with open(path, "rb") as fh:
-                if fh.read(4) == b"PAR1":
-                    return "parquet"
-        except OSError:
-            pass
-    return "csv"
-
-
-def _list_names(names: list, limit: int = 80) -> str:
-    shown = ", ".join(names[:limit])
-    return shown + (f", ... ({len(names)} in all)" if len(names) > limit else "")
-
-
-def _missing(path: Path, name: str, available: list, what: str = "column") -> SysidError:
-    return SysidError(f"{path}: no {what} {name!r}; available: {_list_names(list(available)) or '(none)'}")
-
-
-def read_csv(path: Path, names: list) -> Table:
-    """Read ``names`` from a CSV file with a header row.
-
-    The delimiter is the most frequent of ``,``, tab and ``;`` in the header.  Empty
-    cells and ``nan``/``na``/``null``/``none`` become NaN; any other non-number is an
-    error naming its line and column.
-
-    Raises
-    ------
-    SysidError
-        File unreadable or not text, no header, a column missing (lists the available
-        ones), a ragged line, a non-numeric cell, no data rows.
-    """
-    try:
-        text = path.read_text(encoding="utf-8-sig")
-    except UnicodeDecodeError:
-        raise SysidError(f"{path}: not a text CSV file (binary content); give a CSV with a header row, "
-                         "a Parquet file or a CAN log (.log/.asc/.blf)") from None
-    except OSError as e:
-        raise SysidError(f"{path}: cannot read: {e.strerror}") from None
-    lines = text.splitlines()
-    start = next((i for i, ln in enumerate(lines) if ln.strip()), None)
-    if start is None:
-        raise SysidError(f"{path}: empty file; a CSV needs a header row and data rows")
-    head = lines[start]
-    delim = max((",", "\t", ";"), key=head.count) if any(c in head for c in ",\t;") else ","
-    reader = csv.reader(lines[start:], delimiter=delim)
-    header = [h.strip() for h in next(reader)]
-    for n in names:
-        if n not in header:
-            raise SysidError(f"{path}: no column {n!r} in the header row (line {start + 1}); available: "
-                             f"{_list_names(header)}")
-    idx = [header.index(n) for n in names]
-    cols: list = [[] for _ in names]
-    rows = []
-    for k, row in enumerate(reader):
-        lineno = start + 2 + k
-        if not row or all(not c.strip() for c in row):
-            continue
-        if len(row) != len(header):
-            raise SysidError(f"{path}: line {lineno} has {len(row)} fields, the header has {len(header)}: "
-                             "fix or delete that line (a truncated last line?)")
-        for j, i in enumerate(idx):
-            c = row[i].strip()
-            if c == "" or c.lower() in ("nan", "na", "null", "none"):
-                cols[j].append(math.nan)
-                continue
-            try:
-                cols[j].append(float(c))
-            except ValueError:
-                raise SysidError(f"{path}: line {lineno}, column {names[j]!r}: {c!r} is not a number") from None
-        rows.append(lineno)
-    if not rows:
-        raise SysidError(f"{path}: header row but no data rows")
-    return Table(path, "csv", header, {n: np.asarray(c, float) for n, c in zip(names, cols)},
-                 np.asarray(rows), "line")
-
-
-def read_parquet(path: Path, names: list) -> Table:
-    """Read ``names`` from a Parquet file (pyarrow); nulls become NaN, timestamps seconds.
-
-    Raises
-    ------
-    SysidError
-        Not a Parquet file, a column missing (lists the available ones), a non-numeric column.
-    """
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-    try:
-        schema = pq.read_schema(path)
-        table = pq.read_table(path, columns=list(dict.fromkeys(n for n in names if n in schema.names)))
-    except (pa.ArrowException, OSError) as e:
-        raise SysidError(f"{path}: not a readable Parquet file ({e}); give a Parquet file, a CSV with a "
-                         "header row or a CAN log") from None
-    for n in names:
-        if n not in schema.names:
-            raise _missing(path, n, schema.names)
-    data = {}
-    for n in names:
-        col = table.column(n)
-        typ = col.type
-        if pa.types.is_timestamp(typ) or pa.types.is_duration(typ):
-            scale = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}[typ.unit]
-            data[n] = col.cast(pa.int64()).cast(pa.float64()).to_numpy(zero_copy_only=False) * scale
-        elif pa.types.is_integer(typ) or pa.types.is_floating(typ) or pa.types.is_boolean(typ) \
-                or pa.types.is_decimal(typ):
-            data[n] = np.asarray(col.cast(pa.float64()).to_numpy(zero_copy_only=False), float)
-        else:
-            raise SysidError(f"{path}: column {n!r} has type {typ}, not numbers; choose a numeric column")
-    return Table(path, "parquet", list(schema.names), data, np.arange(table.num_rows), "row")
-
-
-def read_can(path: Path, names: list, dbc: Path | None = None, ts: float | None = None) -> Table:
-    """Decode ``Message.Signal`` columns from a python-can log and hold them onto a grid.
-
-    Every frame of a wanted message is decoded with cantools through the DBC; each
-    signal is then sampled onto the uniform grid ``t0 + k*ts`` by zero-order hold
-    (the latest frame at or before each instant; a frame within 0.1 % of a period
-    before an instant counts as at it).  ``t0`` is the latest first frame of the
-    signals, the grid ends at the earliest last frame; ``ts`` defaults to the slowest
-    median frame period of the signals.
-
-    Raises
-    ------
-    SysidError
-        Unreadable log, unknown DBC signal (lists the log's signals), a message absent
-        from the log, timestamps going backwards or not advancing.
-    """
-    import can
-    import cantools
-    dbc = Path(dbc) if dbc else paths.dbc_path()
-    try:
-        db = cantools.database.load_file(str(dbc))
-    except Exception as e:   # cantools raises several parser-specific types
-        raise SysidError(f"{dbc}: cannot load the DBC ({e}); pass a valid one with --dbc") from None
-    wanted, unknown = {}, []
-    for n in names:
-        mname, _, sname = n.partition(".")
-        try:
-            msg = db.get_message_by_name(mname)
-            wanted[n] = (msg, msg.get_signal_by_name(sname))
-        except KeyError:
-            unknown.append(n)
-    frames: dict = {m.frame_id: ([], []) for m, _ in wanted.values()}
-    seen, n_frames = set(), 0
-    try:
-        with can.LogReader(str(path)) as reader:
-            for m in reader:
-                if m.is_error_frame or m.is_remote_frame:
-                    continue
-                n_frames += 1
-                seen.add(m.arbitration_id)
-                if m.arbitration_id in frames:
-                    frames[m.arbitration_id][0].append(float(m.timestamp))
-                    frames[m.arbitration_id][1].append(bytes(m.data))
-    except Exception as e:   # python-can's readers raise ValueError, UnicodeDecodeError, BLFParseError...
-        raise SysidError(f"{path}: not a readable CAN log ({type(e).__name__}: {e}); python-can reads candump "
-                         ".log, Vector .asc and .blf files (for a CSV with this name pass --format csv)") from None
-    if n_frames == 0:
-        raise SysidError(f"{path}: no CAN frames read: is it a candump (.log), Vector ASCII (.asc) or BLF (.blf) "
-                         "log with data frames?")
-    available = [f"{m.name}.{s.name}" for m in db.messages if m.frame_id in seen for s in m.signals]
-    if unknown:
-        raise SysidError(f"{path}: no signal {unknown[0]!r} (columns of a CAN log are Message.Signal from "
-                         f"{dbc.name}); available in this log: {_list_names(available) or '(none)'}")
-    series, units, periods, warnings = {}, {}, {}, []
-    decoded: dict = {}
-    for n, (msg, sig) in wanted.items():
-        t_list, d_list = frames[msg.frame_id]
-        if not t_list:
-            raise SysidError(f"{path}: the log has no {msg.name} frames (id 0x{msg.frame_id:X}) for {n!r}; "
-                             f"available in this log: {_list_names(available)}")
-        if msg.frame_id not in decoded:
-            vals = []
-            for d in d_list:
-                try:
-                    vals.append(msg.decode(d, decode_choices=False))
-                except Exception:   # a short or garbled frame is not a sample
-                    vals.append(None)
-            decoded[msg.frame_id] = vals
-        vals = decoded[msg.frame_id]
-        ok = np.array([v is not None for v in vals])
-        if not ok.any():
-            raise SysidError(f"{path}: no {msg.name} frame decodes with {dbc.name} (wrong DBC or DLC?)")
-        if not ok.all():
-            warnings.append(f"{(~ok).sum()} {msg.name} frames did not decode and were skipped")
-        t = np.asarray(t_list)[ok]
-        v = np.array([vals[i][sig.name] for i in np.flatnonzero(ok)], float)
-        d = np.diff(t)
-        if (d < 0).any():
-            i = int(np.flatnonzero(d < 0)[0])
-            raise SysidError(f"{path}: timestamps of {msg.name} frames go backwards at frame {i + 1} "
-                             f"(t = {t[i]:.6f} then {t[i + 1]:.6f} s): sort the log by time")
-        # candump stores microseconds, BLF nanoseconds: 9 significant digits drop the float noise
-        per = float(f"{np.median(d):.9g}") if len(d) else 0.0
-        if not per > 0:
-            raise SysidError(f"{path}: {msg.name} frames do not advance in time (median period {per} s): the log "
-                             "carries no usable timestamps")
-        if d.max() > GAP_FACTOR * per:
-            i = int(np.argmax(d))
-            warnings.append(f"{n}: no frames for {d[i]:.3g} s after t = {t[i]:.6f} s (median period {per:.3g} s); "
-                            "the gap is held by zero-order hold")
-        series[n], units[n], periods[n] = (t, v), sig.unit or None, per
-    grid_ts = float(ts) if ts else max(periods.values())
-    t0 = max(s[0][0] for s in series.values())
-    t1 = min(s[0][-1] for s in series.values())
-    if t1 - t0 < grid_ts:
-        raise SysidError(f"{path}: the signals overlap for {max(t1 - t0, 0.0):.3g} s only: nothing to sample")
-    n_grid = int(math.floor((t1 - t0) / grid_ts + 1e-9)) + 1
-    grid = t0 + grid_ts * np.arange(n_grid)
-    data = {}
-    for n, (t, v) in series.items():
-        i = np.searchsorted(t, grid + 1e-3 * grid_ts, side="right") - 1
-        data[n] = v[np.clip(i, 0, None)]
-    resampling = {"method": "zero-order hold of each CAN signal onto a uniform grid", "source": "CAN frame timestamps",
-                  "ts": grid_ts, "ts_from": "--ts" if ts else "slowest median frame period",
-                  "frame_period_s": periods, "t0_s": t0, "n_frames": n_frames, "n": n_grid}
-    return Table(path, "can", available, data, np.arange(n_grid), "sample", units, grid_ts, resampling, warnings)
+# Files are read by the reader registry (rigloop.io.tables: CSV, Parquet, python-can logs
+# through the DBC with their zero-order-hold grid, NPY, WAV); ``Table`` is its record.
+Table = tables.Table
 
 
 @dataclass
@@ -358,7 +110,7 @@ def prepare(table: Table, input: str, output: str, time: str | None, ts: float |
     path = table.path
     warnings = list(table.warnings)
     units = {"input": table.units.get(input), "output": table.units.get(output)}
-    u, y = table.data[input], table.data[output]
+    u, y = table.columns[input], table.columns[output]
     if table.resampling is not None:            # CAN: already on its grid
         return Record(u, y, float(table.ts), 0.0, dict(table.resampling), warnings, units)
     if time is None:
@@ -368,10 +120,10 @@ def prepare(table: Table, input: str, output: str, time: str | None, ts: float |
                              f"uniformly sampled rows){hint}")
         t = np.arange(len(u)) * float(ts)
     else:
-        t = table.data[time]
+        t = table.columns[time]
     bad = ~(np.isfinite(u) & np.isfinite(y) & np.isfinite(t))
     if bad.any():
-        where = ", ".join(str(r) for r in table.rows[bad][:10]) + (", ..." if bad.sum() > 10 else "")
+        where = ", ".join(str(r) for r in table.row_labels()[bad][:10]) + (", ..." if bad.sum() > 10 else "")
         cols = ", ".join(repr(c) for c in ([input, output] + ([time] if time else [])))
         if not dropna:
             raise SysidError(f"{path}: {int(bad.sum())} samples with NaN/empty values in {cols} at "
@@ -379,9 +131,9 @@ def prepare(table: Table, input: str, output: str, time: str | None, ts: float |
                              "(the gaps are then resampled)")
         warnings.append(f"--dropna: dropped {int(bad.sum())} samples with NaN/empty values ({table.row_word}s {where})")
         keep = ~bad
-        u, y, t, rows = u[keep], y[keep], t[keep], table.rows[keep]
+        u, y, t, rows = u[keep], y[keep], t[keep], table.row_labels()[keep]
     else:
-        rows = table.rows
+        rows = table.row_labels()
     if len(t) < 2:
         raise SysidError(f"{path}: fewer than 2 usable samples")
     d = np.diff(t)
@@ -422,17 +174,15 @@ def load(path, input: str, output: str, time: str | None = None, ts: float | Non
     path = Path(path)
     if not path.is_file():
         raise SysidError(f"{path}: no such file")
-    kind = detect_format(path, fmt)
     names = list(dict.fromkeys([input, output] + ([time] if time else [])))
-    if kind == "can":
-        if time is not None:
+    try:
+        kind = tables.detect_format(path, fmt)
+        if kind == "can" and time is not None:
             raise SysidError(f"{path}: a CAN log's time comes from its frame timestamps; drop --time "
                              "(--ts sets the grid period)")
-        table = read_can(path, names, dbc, ts)
-    elif kind == "parquet":
-        table = read_parquet(path, names)
-    else:
-        table = read_csv(path, names)
+        table = tables.read_table(path, names, format=kind, dbc=dbc, ts=ts if kind == "can" else None)
+    except tables.TableError as e:
+        raise SysidError(str(e)) from None
     return prepare(table, input, output, time, ts, dropna)
 
 
@@ -1462,7 +1212,7 @@ def identify(path, input: str, output: str, model: str | None = None, *, time: s
         "n_samples": n, "estimate_range": list(est), "validate_range": list(val),
         "n_estimate": est[1] - est[0], "n_validate": val[1] - val[0], "residual_tests": tests,
         "operating_point": op, "input": input, "output": output, "units": rec.units,
-        "file": str(path), "format": detect_format(Path(path), fmt),
+        "file": str(path), "format": tables.detect_format(Path(path), fmt),
         "loss": {"mse_estimate": v_e, "aic": n_e * math.log(v_e) + 2 * n_par if v_e > 0 else None,
                  "n": n_e, "n_params": n_par, "residual": tests["residual"],
                  "definition": "AIC = N ln(V) + 2p, V = mean squared residual on the estimation range"},
