@@ -211,7 +211,20 @@ def evaluate(sc: Scenario, workers: int | None = None, strategies=STRATEGIES) ->
 
 
 def checks(f: dict, o: dict, od: dict, b: dict) -> dict:
-    """The issue's criteria for one column."""
+    """The pass/fail criteria for one column, on ``time_to_target_s`` (a run that
+    never reaches the target counts as infinitely slow), ``twist_offs`` and
+    ``dysfunction_s`` of the strategies' metrics (``f`` fixed, ``o`` optimiser,
+    ``od`` optimiser_downhole, ``b`` brute_force):
+
+    - ``at_least_20pct_faster_than_fixed``: optimiser_downhole takes <= 0.8 x the
+      fixed set points' time;
+    - ``within_10pct_of_brute_force``: it takes <= 1.1 x the brute-force optimum's;
+    - ``no_twist_off``: it did not twist the pipe off;
+    - ``less_dysfunction_than_optimiser``: it spent less time in dysfunction than
+      the optimiser on surface data alone (None counts as 0 s).
+
+    Also the figures ``faster_than_fixed_pct`` and ``vs_brute_force_pct`` (%,
+    rounded to 0.1; None when the reference never reached the target)."""
     def t(x):
         v = x["time_to_target_s"]
         return math.inf if v is None else v

@@ -1,8 +1,10 @@
 """Plant parameter sets: the thesis lab rig and a field-scale rig.  SI units.
 
-``lab()`` follows ../shared/reference/domain-notes.md: 1.125 in PDC bit, 0.375 in x
-0.035 in aluminium pipe about 36 in long (torsional stiffness G*J/L, twist-off near
-3.6 N*m), 2.5 hp top drive, WOB up to about 35 kg.  ``field()`` is a 2000 m string
+``lab()`` follows the thesis's lab rig (thesis chapter 4.1; the project's domain
+notes, "The lab rig"): 1.125 in PDC bit, 0.375 in x 0.035 in aluminium pipe about
+36 in long (torsional stiffness G*J/L, twist-off near 3.6 N*m), 2.5 hp top drive,
+WOB up to about 35 kg (the limit of a peer lab rig of the same competition, per the
+domain notes).  ``field()`` is a 2000 m string
 of 5 in steel drill pipe with an 8.5 in bit, so the same firmware and tools run at
 full scale (torsional period of seconds, so stick-slip can develop).
 

@@ -1,9 +1,11 @@
 """States, sequencer steps, fault codes and command results of the rig controller.
 
 The numeric values are the DBC's value tables (CtrlStatus.State, .SeqStep,
-.SelectedLoop, CtrlAck.AckResult, Command.Cmd); ``tests/test_rc_codes.py`` checks
-that they agree with ``rig_msgs``.  Fault codes are reported in CtrlStatus.FaultCode
-(most recent) and CtrlStatus.FaultMask (bit n = code n+1 active).
+.SelectedLoop, CtrlAck.AckResult, Command.Cmd);
+``tests/test_can_layout.py::test_firmware_codes_match_dbc_value_tables`` checks the
+states, steps, commands and results against rig.dbc (the loop selection is not
+checked there).  Fault codes are reported in CtrlStatus.FaultCode (most recent) and
+CtrlStatus.FaultMask (bit n = code n+1 active).
 """
 try:
     from micropython import const
