@@ -155,3 +155,24 @@ def test_train_export_checks_parity_on_held_out_windows_and_every_threshold(tmp_
     # this small forest on little data has a 1/3-1/3-1/3 window, where scikit-learn takes
     # the first class and the Q15 sums another: the tie path is exercised
     assert rep["export"]["formation"]["parity"]["test_ties"] >= 1
+
+
+def test_the_table_files_ship_with_the_firmware(tmp_path):
+    """build bundles them into /lib as they are (flash copies the manifest's files), the
+    MicroPython runners and fw check carry them, the HIL config reads the classes from them."""
+    from rigloop.firmware_tools import mp
+    from rigloop.firmware_tools import build, fwcheck, fwconfig
+    man = build.build("shorthop_tx", out=tmp_path / "b")
+    files = {e["path"]: e for e in man["files"]}
+    for task in ("formation", "dysfunction"):
+        src = DIR / f"tx_model_{task}.bin"
+        e = files[f"/lib/tx_model_{task}.bin"]
+        assert e["bytes"] == src.stat().st_size and e["sha256"] == build.sha256(src)
+        assert (tmp_path / "b" / "lib" / src.name).read_bytes() == src.read_bytes()
+        assert f"/lib/tx_model_{task}.py" not in files and f"/lib/tx_model_{task}.mpy" not in files
+        assert mp.firmware_files("shorthop_tx")[f"/lib/{src.name}"] == src
+    c = fwcheck.compile_target("shorthop_tx")
+    assert c["data_bytes"] == sum(c["data_files"].values()) == sum(
+        (DIR / f"tx_model_{t}.bin").stat().st_size for t in ("formation", "dysfunction"))
+    assert not c["compile_errors"] and all(p.endswith(".py") for p in c["modules"])
+    assert fwconfig.formation_classes() == load_params(DIR / "tx_model_formation.bin").CLASSES
