@@ -375,8 +375,11 @@ def read_wav(path: Path, columns: list | None = None, **_) -> Table:
     """
     names = _want(columns)
     try:
+        import warnings
         from scipy.io import wavfile
-        fs, x = wavfile.read(str(path))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")     # unknown chunks are skipped; a bad file still raises
+            fs, x = wavfile.read(str(path))
     except Exception as e:  # noqa: BLE001 - scipy raises ValueError, EOFError... on a bad file
         raise TableError(f"{path}: not a readable WAV file ({type(e).__name__}: {e})", path) from e
     x = x.reshape(-1, 1) if x.ndim == 1 else x
