@@ -1,6 +1,7 @@
 """Benchmark: the exported classifiers in the firmware runtime (``tx_model``): µs per
-``predict`` on CPython and on the MicroPython WebAssembly port, .mpy bytes of the
-generated module and its RAM (prints figures, asserts nothing).
+``predict`` on CPython and on the MicroPython WebAssembly port, bytes of the model
+table file and the RAM its tables take (prints figures, asserts nothing); then the
+heap the shipped models (firmware/shorthop_tx/tx_model_*.bin) hold on MicroPython.
 
     python tests/benchmarks/bench_model.py [--rows 500] [--features 16]
 
@@ -9,13 +10,14 @@ Pipeline with StandardScaler, plus a DecisionTree (depth 10) and LDA for scale, 
 on seeded synthetic integer features (magnitudes up to 2**29, Q8 ratios,
 severities), 4 overlapping classes.
 
-RAM: "payload" is the arrays' bytes computed from their lengths; "heap" is measured
+RAM: "payload" is the tables' bytes computed from their lengths; "heap" is measured
 under MicroPython (``gc.mem_alloc()`` after ``gc.collect()`` before and after
-importing the .mpy; then what ``tx_model.Model`` adds: its buffers, cached
-references).  The measured heap is about twice the payload.  Read it as an upper
+``tx_model.load`` of the .bin file; then what ``tx_model.Model`` adds: its buffers,
+cached references).  The loader reads each table with ``readinto`` into an array
+allocated once, so the heap is the payload plus array headers.  Read it as an upper
 bound: the WebAssembly port's collector is conservative (it does not even free a
-deleted 40 KB bytes object, printed as the control).  A module frozen into the
-firmware image keeps its bytes constants in flash.  The WebAssembly port's µs are not a board's: compare models with
+deleted 40 KB bytes object, printed as the control).  "Shipped models": the heap
+after importing ``tx_model`` (as .mpy) and after loading each shipped table file.  The WebAssembly port's µs are not a board's: compare models with
 each other, not with the 0.512 s window directly (an STM32F4 at 168 MHz runs
 bytecode roughly 2-5x slower than this host's WebAssembly).
 """
@@ -73,7 +75,7 @@ BODY = """
 import gc, array, time, tx_model
 def bench(mod, xbytes, nf):
     gc.collect(); a0 = gc.mem_alloc()
-    P = __import__(mod)
+    P = tx_model.load("/lib/" + mod + ".bin")
     gc.collect(); a1 = gc.mem_alloc()
     m = tx_model.Model(P)
     gc.collect(); a2 = gc.mem_alloc()
@@ -107,9 +109,9 @@ with tempfile.TemporaryDirectory() as td:
         t0 = time.perf_counter()
         est.fit(X, y)
         fit_s = time.perf_counter() - t0
-        info = ME.export(est, names, fidx, "bench", Path(td) / f"_b{i}.py", ["a", "b", "c", "d"])
+        info = ME.export(est, names, fidx, "bench", Path(td) / f"_b{i}.bin", ["a", "b", "c", "d"], git_commit="")
         infos[label] = info
-        mods[f"_b{i}"] = Path(info["path"])
+        mods[f"_b{i}.bin"] = Path(info["path"])
         # CPython: the runtime in this process
         rt = ME.runtime()
         m = rt.Model(ME.load_params(info["path"]))
@@ -127,7 +129,7 @@ with tempfile.TemporaryDirectory() as td:
         info.update(cp_us=cp_us, agree=agree, fit_s=fit_s)
         raw = array.array("i", Xt.reshape(-1).tolist()).tobytes()
         body += f"bench('_b{i}', {raw!r}, {nf})\n"
-    r = mp.run_micropython("shorthop_tx", ME.micropython_script_with(mods, body), heapsize=16 << 20)
+    r = mp.run_micropython("shorthop_tx", ME.micropython_script_with({}, body, mods), heapsize=16 << 20)
     if r.returncode != 0:
         print("MicroPython run failed:", r.stderr[-2000:], file=sys.stderr)
     mpres = {}
@@ -145,5 +147,32 @@ with tempfile.TemporaryDirectory() as td:
         print(f"{label:22s} {size}")
         print(f"{'':22s} predict: CPython {info['cp_us']:.1f} us, MicroPython (wasm) {us:.1f} us; "
               f"agreement with sklearn {info['agree'] * 100:.2f} %")
-        print(f"{'':22s} .mpy {info['mpy_bytes']} B; RAM: payload {info['ram_bytes']} B (computed), "
-              f"heap after import {heap_mod} B + Model {heap_model} B (measured, MicroPython)")
+        print(f"{'':22s} file {info['file_bytes']} B; RAM: payload {info['ram_bytes']} B (computed), "
+              f"heap after load {heap_mod} B + Model {heap_model} B (measured, MicroPython)")
+
+# the shipped models, as a board holds them: tx_model as .mpy (its .py removed from the VM's
+# /lib so the import takes the .mpy), the table files in /lib
+SHIPPED = """
+import gc, os
+os.remove('/lib/tx_model.py')
+gc.collect(); a0 = gc.mem_alloc()
+import tx_model
+gc.collect(); a1 = gc.mem_alloc()
+mf = tx_model.load_model('tx_model_formation.bin', tx_layout.SCHEMA_HASH, tx_layout.N_FEATURES)
+gc.collect(); a2 = gc.mem_alloc()
+md = tx_model.load_model('tx_model_dysfunction.bin', tx_layout.SCHEMA_HASH, tx_layout.N_FEATURES)
+gc.collect(); a3 = gc.mem_alloc()
+print("SHIPPED", a1 - a0, a2 - a1, a3 - a2, a3 - a0)
+"""
+fw = ME.paths.firmware_root() / "shorthop_tx"
+r = mp.run_micropython("shorthop_tx", "import tx_layout\n" + ME.micropython_script_with(
+    {"tx_model": fw / "tx_model.py"}, SHIPPED), heapsize=16 << 20)
+if r.returncode != 0:
+    print("MicroPython run failed:", r.stderr[-2000:], file=sys.stderr)
+for ln in r.stdout.splitlines():
+    p = ln.split()
+    if p and p[0] == "SHIPPED":
+        sizes = {t: (fw / f"tx_model_{t}.bin").stat().st_size for t in ("formation", "dysfunction")}
+        print(f"shipped models (MicroPython heap held, gc.mem_alloc after gc.collect): import tx_model (.mpy) "
+              f"{p[1]} B; load formation ({sizes['formation']} B file) {p[2]} B; load dysfunction "
+              f"({sizes['dysfunction']} B file) {p[3]} B; total {p[4]} B")
