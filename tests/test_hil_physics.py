@@ -530,6 +530,24 @@ def test_schema_errors_name_the_key(doc, match):
     assert str(ei.value).startswith("my.toml")
 
 
+def test_each_table_has_its_own_parser_that_names_where():
+    assert scenario.parse_plant({"blades": 3, "standoff_m": 0}, "x [plant]") == {"blades": 3, "standoff_m": 0.0}
+    with pytest.raises(ScenarioError, match=r"^x \[plant\]: key 'blades' = 0 must be >= 1$"):
+        scenario.parse_plant({"blades": 0}, "x [plant]")
+    col = scenario.parse_rock([{"name": "granite", "thickness_m": 0.2}], "x.toml")
+    assert [lay.name for lay in col.layers] == ["granite"]
+    with pytest.raises(ScenarioError, match=r"^x.toml: key 'rock' has no layers$"):
+        scenario.parse_rock([], "x.toml")
+    assert scenario.parse_program({"wob_n": 90}, "x [program]").wob_n == 90.0
+    with pytest.raises(ScenarioError, match=r"^x \[program\] commands #1: cmd 'FLY' unknown"):
+        scenario.parse_program({"commands": [{"t": 1.0, "cmd": "FLY"}]}, "x [program]")
+    sensor, link, events = scenario.parse_faults([{"kind": "estop", "t": 2}, {"kind": "can_loss", "t": 1, "p": 0.5},
+                                                  {"kind": "offset", "sensor": "torque", "t": 3}], "x.toml")
+    assert ([f.kind for f in sensor], [f.kind for f in link], [e.kind for e in events]) == \
+        (["offset"], ["can_loss"], ["estop"])
+    assert scenario.parse_autodrill({"mode": "advisory"}, "x [autodrill]").mode == "advisory"
+
+
 def test_unknown_rock_with_properties_is_accepted():
     sc = scenario.parse({"rock": [{"name": "unobtainium", "thickness_m": 0.1, "ccs_pa": 5e6, "mu": 0.4},
                                   {"name": "granite", "thickness_m": 0.2}]})
