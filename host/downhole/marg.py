@@ -244,23 +244,21 @@ class MargFilter:
 
     def step(self, t: float, w, a, m) -> int:
         """One sample: time (s), gyro (rad/s), acc (m/s2), mag (any unit).  Returns the
-        status code; the attitude is in ``q``."""
+        status code; the attitude is in ``q``.
+
+        Order (the C kernel, marg_kernel.c, follows it): centripetal compensation, the
+        time step (``_time_step``), (re-)initialisation from gravity and the field, the
+        gyro prediction (``_predict``), the accelerometer tilt correction with the
+        still-time bias estimate (``_correct_tilt``), the magnetometer heading correction
+        (``_correct_heading``)."""
         s = self.s
         if s.sensor_radius_m and all(math.isfinite(x) for x in w):
             a = (a[0] + w[2] * w[2] * s.sensor_radius_m, a[1], a[2])
         na = self._acc_ok(a)
         nm = self._mag_ok(m) if s.use_mag else 0.0
-        code = OK
-        if self.t_last is not None:
-            dt = t - self.t_last
-            if not math.isfinite(dt) or dt < 0:
-                return NEG_DT
-            if dt == 0:
-                return REPEATED_T
-            if dt > s.big_dt:
-                self.init = False
-                code = BIG_DT
-        self.t_last = t
+        code, dt = self._time_step(t)
+        if code in (NEG_DT, REPEATED_T):
+            return code
         if nm > 0 and self.mag_ref <= 0:
             self.mag_ref = nm
         if not self.init:
@@ -268,35 +266,11 @@ class MargFilter:
                 return ACC_BAD if code == OK else code
             self._initialise(a, na, m, nm if (nm > 0 and abs(nm - self.mag_ref) <= s.mag_tol * self.mag_ref) else 0.0)
             return code
-        q = self.q
-        gyro_ok = all(math.isfinite(x) for x in w)
-        if gyro_ok:
-            wx, wy, wz = w[0] - self.bias[0], w[1] - self.bias[1], w[2] - self.bias[2]
-            dq = qmul(q, (0.0, wx, wy, wz))
-            q = qnorm((q[0] + 0.5 * dt * dq[0], q[1] + 0.5 * dt * dq[1], q[2] + 0.5 * dt * dq[2],
-                       q[3] + 0.5 * dt * dq[3]))
-        else:
+        q, wb = self._predict(self.q, w, dt)
+        if wb is None:
             code = GYRO_BAD
         if na > 0:
-            e = abs(na - G) / G
-            if s.adaptive:
-                t1, t2 = s.adaptive_thresholds
-                f = 1.0 if e <= t1 else (0.0 if e >= t2 else (t2 - e) / (t2 - t1))
-                alpha = s.acc_gain * f
-            else:
-                alpha = s.acc_gain_fixed
-            if alpha > 0:
-                v = rotate(q, (a[0] / na, a[1] / na, a[2] / na))
-                q = qnorm(qmul(scale(tilt_delta(v, self.ned), alpha, s.lerp_threshold), q))
-            if s.bias_estimation and gyro_ok:
-                rate = math.sqrt(wx * wx + wy * wy + wz * wz)
-                if rate < s.still_rate and e < s.still_acc:
-                    self.still += dt
-                    if self.still >= s.still_s:
-                        for i in range(3):
-                            self.bias[i] += s.bias_gain * (w[i] - self.bias[i])
-                else:
-                    self.still = 0.0
+            q = self._correct_tilt(q, a, na, w, wb, dt)
         elif code == OK:
             code = ACC_BAD
         if s.use_mag:
@@ -305,10 +279,68 @@ class MargFilter:
             elif abs(nm - self.mag_ref) > s.mag_tol * self.mag_ref:
                 code = MAG_FAR if code == OK else code
             else:
-                l = rotate(q, (m[0] / nm, m[1] / nm, m[2] / nm))
-                q = qnorm(qmul(scale(heading_delta(l, self.ned), s.mag_gain, s.lerp_threshold), q))
+                q = self._correct_heading(q, m, nm)
         self.q = q
         return code
+
+    def _time_step(self, t: float) -> tuple:
+        """(code, dt s): NEG_DT / REPEATED_T (the sample is skipped, time not taken),
+        BIG_DT (re-initialise), else OK; dt is None for the first sample."""
+        dt = None
+        code = OK
+        if self.t_last is not None:
+            dt = t - self.t_last
+            if not math.isfinite(dt) or dt < 0:
+                return NEG_DT, dt
+            if dt == 0:
+                return REPEATED_T, dt
+            if dt > self.s.big_dt:
+                self.init = False
+                code = BIG_DT
+        self.t_last = t
+        return code, dt
+
+    def _predict(self, q, w, dt: float) -> tuple:
+        """Integrate the bias-corrected gyro over dt: (q, (wx, wy, wz) rad/s); q unchanged
+        and None when a gyro channel is not finite."""
+        if not all(math.isfinite(x) for x in w):
+            return q, None
+        wx, wy, wz = w[0] - self.bias[0], w[1] - self.bias[1], w[2] - self.bias[2]
+        dq = qmul(q, (0.0, wx, wy, wz))
+        q = qnorm((q[0] + 0.5 * dt * dq[0], q[1] + 0.5 * dt * dq[1], q[2] + 0.5 * dt * dq[2],
+                   q[3] + 0.5 * dt * dq[3]))
+        return q, (wx, wy, wz)
+
+    def _correct_tilt(self, q, a, na: float, w, wb, dt: float):
+        """Pull q's up towards the measured gravity (adaptive gain from |a| vs G) and, with
+        a valid gyro ``wb``, estimate the gyro bias while the tool is still."""
+        s = self.s
+        e = abs(na - G) / G
+        if s.adaptive:
+            t1, t2 = s.adaptive_thresholds
+            f = 1.0 if e <= t1 else (0.0 if e >= t2 else (t2 - e) / (t2 - t1))
+            alpha = s.acc_gain * f
+        else:
+            alpha = s.acc_gain_fixed
+        if alpha > 0:
+            v = rotate(q, (a[0] / na, a[1] / na, a[2] / na))
+            q = qnorm(qmul(scale(tilt_delta(v, self.ned), alpha, s.lerp_threshold), q))
+        if s.bias_estimation and wb is not None:
+            wx, wy, wz = wb
+            rate = math.sqrt(wx * wx + wy * wy + wz * wz)
+            if rate < s.still_rate and e < s.still_acc:
+                self.still += dt
+                if self.still >= s.still_s:
+                    for i in range(3):
+                        self.bias[i] += s.bias_gain * (w[i] - self.bias[i])
+            else:
+                self.still = 0.0
+        return q
+
+    def _correct_heading(self, q, m, nm: float):
+        """Turn q about the vertical towards the measured field's heading (gain mag_gain)."""
+        field = rotate(q, (m[0] / nm, m[1] / nm, m[2] / nm))
+        return qnorm(qmul(scale(heading_delta(field, self.ned), self.s.mag_gain, self.s.lerp_threshold), q))
 
 
 def run_reference(t, gyro, acc, mag, s: MargSettings | None = None):
