@@ -939,15 +939,37 @@ class Features:
         return self._std_q4()
 
     def _drilling(self):
+        """The drilling features and the four dysfunction severities of the window.
+        Each part writes its features into ``feat`` (and its severity into ``sev``) and
+        returns its status bits; later parts read what earlier ones wrote (the bit rpm
+        from ``F_RPM_MEAN``, the loads from ``F_WOB_MEAN``/``F_TORQUE_MEAN``)."""
+        status = self._rpm_and_ssi()
+        self._loads_and_texture()
+        self._accelerations()
+        status |= self._whirl()
+        status |= self._bounce()
+        status |= self._shock()
+        feat = self.feat
+        sev = self.sev
+        if status & ST_OFF_BOTTOM:
+            sev[SEV_STICKSLIP] = NONE   # off bottom an rpm ramp (spin-up, pull-off) is not stick-slip
+        feat[F_SEV_STICKSLIP] = sev[SEV_STICKSLIP]
+        feat[F_SEV_WHIRL] = sev[SEV_WHIRL]
+        feat[F_SEV_BOUNCE] = sev[SEV_BOUNCE]
+        feat[F_SEV_SHOCK] = sev[SEV_SHOCK]
+        feat[F_STATUS] = status
+        feat[F_SAT_MASK] = self.cond.win_satmask
+        feat[F_SAT_COUNT] = self.cond.win_satcount
+        feat[F_WINDOW] = self.windows
+
+    def _rpm_and_ssi(self):
+        """Bit rpm (mean, min, max in 0.1 rpm) and the stick-slip index; the stick-slip
+        severity into ``sev``.  Returns ST_BIT_STOPPED or 0."""
         cfg = self.cfg
         feat = self.feat
-        cond = self.cond
-        win = cond.win
-        n = self.n
         L = self.L
         status = 0
-        # ---- bit rpm, SSI
-        self._pass1(win, cond.woff[S.GYRO_Z])
+        self._pass1(self.cond.win, self.cond.woff[S.GYRO_Z])
         mq4 = (self._s + (1 << (L - 5))) >> (L - 4)
         num = self.rpm_num
         sh = self.rpm_sh
@@ -973,6 +995,18 @@ class Features:
             else:
                 sev_ss = NONE
         feat[F_SSI] = ssi
+        self.sev[SEV_STICKSLIP] = sev_ss
+        return status
+
+    def _loads_and_texture(self):
+        """WOB and torque (mean, minimum, low-load fraction), their coefficients of
+        variation, the bit friction coefficient and the axial centroid per revolution."""
+        cfg = self.cfg
+        feat = self.feat
+        cond = self.cond
+        win = cond.win
+        n = self.n
+        L = self.L
         # ---- WOB
         off = cond.woff[S.WOB]
         self._pass1(win, off)
@@ -1003,8 +1037,14 @@ class Features:
         feat[F_BIT_MU] = _clamp(r * 3000 // cfg["bit_d_dmm"], 0, 65535)
         # centroid per revolution: f_rot = rpm / 60, rpm in 0.1 rpm, both Q4 (spectra ran first)
         fm = feat[F_AX_FMEAN]
-        feat[F_AX_FPERREV] = _clamp((fm * 600) // rpm, 0, 65535) if rpm > stop else 0
-        # ---- accelerations
+        rpm = feat[F_RPM_MEAN]
+        feat[F_AX_FPERREV] = _clamp((fm * 600) // rpm, 0, 65535) if rpm > cfg["rpm_stop_drpm"] else 0
+
+    def _accelerations(self):
+        """Lateral RMS and peak, axial RMS, and the texture ratios (balling, chip impact
+        per unit load)."""
+        feat = self.feat
+        n = self.n
         sx = self._ch_std_q4(S.ACC_X)
         sy = self._ch_std_q4(S.ACC_Y)
         t = 0
@@ -1024,9 +1064,17 @@ class Features:
         # ---- texture ratios (see the table): balling, and chip impact per unit load
         feat[F_CV_RATIO] = _ratio_q12(feat[F_TORQUE_CV], feat[F_WOB_CV])
         feat[F_AX_PER_WOB] = _ratio_q12(feat[F_AX_RMS], feat[F_WOB_MEAN])
-        # ---- backward whirl share of the lateral spectrum
+
+    def _whirl(self):
+        """Backward-whirl frequency and its share of the lateral spectrum; the whirl
+        severity into ``sev``.  Returns ST_WHIRL_UNOBS or 0."""
+        cfg = self.cfg
+        feat = self.feat
+        status = 0
         m = self.m
         pz = self.pz
+        rpm = feat[F_RPM_MEAN]
+        stop = cfg["rpm_stop_drpm"]
         fb_q4 = (rpm * self.wr_q4) // 600 if rpm > stop else 0
         frac = 0
         if rpm <= stop or fb_q4 > cfg["whirl_fmax_hz"] * 16 or fb_q4 <= 0:
@@ -1062,7 +1110,14 @@ class Features:
             sev_w = MILD
         else:
             sev_w = NONE
-        # ---- bit bounce
+        self.sev[SEV_WHIRL] = sev_w
+        return status
+
+    def _bounce(self):
+        """Bit-bounce severity into ``sev``.  Returns ST_OFF_BOTTOM or 0."""
+        cfg = self.cfg
+        feat = self.feat
+        status = 0
         if feat[F_WOB_MEAN] < cfg["wob_on_bottom_dn"]:
             status |= ST_OFF_BOTTOM
             sev_b = NONE
@@ -1074,32 +1129,22 @@ class Features:
                 sev_b = MILD
             else:
                 sev_b = NONE
-        # ---- lateral shock
-        sat = cond.win_satmask
-        lp = feat[F_LAT_PEAK]
+        self.sev[SEV_BOUNCE] = sev_b
+        return status
+
+    def _shock(self):
+        """Lateral-shock severity into ``sev``.  Returns ST_SATURATED or 0."""
+        cfg = self.cfg
+        sat = self.cond.win_satmask
+        lp = self.feat[F_LAT_PEAK]
         if lp >= cfg["shock_severe_cms2"] or sat & ((1 << S.ACC_X) | (1 << S.ACC_Y)):
             sev_s = SEVERE
         elif lp >= cfg["shock_mild_cms2"]:
             sev_s = MILD
         else:
             sev_s = NONE
-        if sat:
-            status |= ST_SATURATED
-        sev = self.sev
-        if status & ST_OFF_BOTTOM:
-            sev_ss = NONE           # off bottom an rpm ramp (spin-up, pull-off) is not stick-slip
-        sev[SEV_STICKSLIP] = sev_ss
-        sev[SEV_WHIRL] = sev_w
-        sev[SEV_BOUNCE] = sev_b
-        sev[SEV_SHOCK] = sev_s
-        feat[F_SEV_STICKSLIP] = sev_ss
-        feat[F_SEV_WHIRL] = sev_w
-        feat[F_SEV_BOUNCE] = sev_b
-        feat[F_SEV_SHOCK] = sev_s
-        feat[F_STATUS] = status
-        feat[F_SAT_MASK] = sat
-        feat[F_SAT_COUNT] = cond.win_satcount
-        feat[F_WINDOW] = self.windows
+        self.sev[SEV_SHOCK] = sev_s
+        return ST_SATURATED if sat else 0
 
     def compute(self):
         """All features of the window that just completed (allocation-free)."""
