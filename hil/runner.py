@@ -296,6 +296,63 @@ class Run:
 
     # -------------------------------------------------------------------- run
     def run(self) -> dict:
+        """Run the scenario for its duration (or ``max_steps``) or until it ends
+        (twist-off, through the sample, sequence done, stalled, safe state held, board
+        silent); returns the summary.  Raises ValueError or LinkError (no such link,
+        port unreachable, board never answers) or OSError (``out`` unwritable) only
+        before the first step; anything that goes wrong later ends the run
+        (``end_reason``, ``error``) and keeps the outputs written so far."""
+        opt = self.opt
+        self._open()
+        steps = int(round(self.sc.duration_s / self.dt))
+        if opt.max_steps is not None:
+            steps = min(steps, opt.max_steps)
+        bar = self._progress_bar(steps)
+        if self.down is not None:
+            self.down.attach(self.plant)
+        # a DownLink puts its surface results on the rig bus; a FeatureTap (rigloop dataset) has none
+        rig_frames = getattr(self.down, "rig_frames", None)
+        wall0 = time.perf_counter()
+        done = 0                      # control steps completed
+        self._was_pulling = False     # the sequence reached PULL_OFF (so ARMED + NONE after it is DONE)
+        self._safe_since = None       # t when the controller entered a safe state
+        self._stall_ref = None        # (t, hole depth) of the last 0.5 mm of progress
+        try:
+            for k in range(steps):
+                t = k * self.dt
+                if opt.realtime:
+                    due = wall0 + t
+                    now = time.perf_counter()
+                    if due > now:
+                        time.sleep(due - now)
+                    self.jitter.append(time.perf_counter() - due)
+                self._step(k, t, rig_frames)
+                done += 1
+                if bar is not None and k % 100 == 0:
+                    bar.n = int(t)
+                    bar.refresh()
+                end = self._end_of_run(t)
+                if end is not None:
+                    self.end_reason = end
+                    break
+        except L.LinkError as e:
+            self.error = str(e)
+            self.end_reason = "link_error"
+            self.acts.safe()
+        except KeyboardInterrupt:
+            self.end_reason = "interrupted"
+        except Exception as e:  # noqa: BLE001 - keep the outputs of any failed run, then report it
+            self.error = f"{type(e).__name__}: {e}"
+            self.end_reason = "error"
+            self.acts.safe()
+        finally:
+            wall = time.perf_counter() - wall0
+            self._close(bar)
+        return self._summary(done, wall)
+
+    def _open(self) -> None:
+        """Open the link (unless one was given) and the bus log; wait for a board on
+        its own clock to answer.  Closes the link again if that fails."""
         opt = self.opt
         if self.link is None:
             kind = link_kind(opt)                                # ValueError: nothing started yet
@@ -314,119 +371,96 @@ class Run:
         except OSError:
             self.link.close()
             raise
-        steps = int(round(self.sc.duration_s / self.dt))
-        if opt.max_steps is not None:
-            steps = min(steps, opt.max_steps)
-        bar = None
-        if opt.progress and steps * self.dt > 5:
-            from tqdm import tqdm
-            bar = tqdm(total=int(self.sc.duration_s), unit="sim s", desc=f"hil {self.sc.name}",
-                       leave=False, disable=None)
+
+    def _progress_bar(self, steps: int):
+        """A tqdm bar in simulated seconds for runs over 5 s with ``progress``, else None."""
+        if not (self.opt.progress and steps * self.dt > 5):
+            return None
+        from tqdm import tqdm
+        return tqdm(total=int(self.sc.duration_s), unit="sim s", desc=f"hil {self.sc.name}", leave=False,
+                    disable=None)
+
+    def _step(self, k: int, t: float, rig_frames) -> None:
+        """Control period ``k`` (from ``t`` s): the rig's and console's frames through
+        the link faults to the firmware, its frames back to the drives, the plant
+        integrated over the period, one log row.  LinkError: the link failed."""
+        self._events(t)
+        r = self.sensors.read(self.plant, t, self.dt)
+        frames = self.rigio.frames(r) + self.console.frames(k, t)
+        if rig_frames is not None:
+            frames += rig_frames()               # the surface decoder's results on the rig bus
+        silent = any(a <= t < b for a, b in self.all_silent)
+        if silent:
+            frames = []
+        frames = self.lf.frames(t, frames)      # loss/corruption/delay, any transport
+        self._log_frames(t, frames, False)      # what reaches the controller
+        prev = self.view.fault_mask
+        link = self.link
+        if link.lockstep:
+            out = link.exchange(k, t, self.dt_us, frames)
+        else:
+            out = link.poll(t, frames)
+        if silent:
+            out = []                            # the whole bus is dead: nothing reaches the drives
+        self._log_frames(t + self.dt / 2, out, True)
+        self._receive(t, out)
+        self._faults(t, prev)
+        acts = self.acts
         if self.down is not None:
-            self.down.attach(self.plant)
-        # a DownLink puts its surface results on the rig bus; a FeatureTap (rigloop dataset) has none
-        rig_frames = getattr(self.down, "rig_frames", None)
-        wall0 = time.perf_counter()
-        done = 0                      # control steps completed
-        safe_since = None
-        stall_ref = None              # (t, hole depth) of the last 0.5 mm of progress
-        was_pulling = False
-        try:
-            link = self.link
-            for k in range(steps):
-                t = k * self.dt
-                if opt.realtime:
-                    due = wall0 + t
-                    now = time.perf_counter()
-                    if due > now:
-                        time.sleep(due - now)
-                    self.jitter.append(time.perf_counter() - due)
-                self._events(t)
-                r = self.sensors.read(self.plant, t, self.dt)
-                frames = self.rigio.frames(r) + self.console.frames(k, t)
-                if rig_frames is not None:
-                    frames += rig_frames()               # the surface decoder's results on the rig bus
-                silent = any(a <= t < b for a, b in self.all_silent)
-                if silent:
-                    frames = []
-                frames = self.lf.frames(t, frames)      # loss/corruption/delay, any transport
-                self._log_frames(t, frames, False)      # what reaches the controller
-                prev = self.view.fault_mask
-                if link.lockstep:
-                    out = link.exchange(k, t, self.dt_us, frames)
-                else:
-                    out = link.poll(t, frames)
-                if silent:
-                    out = []                            # the whole bus is dead: nothing reaches the drives
-                self._log_frames(t + self.dt / 2, out, True)
-                self._receive(t, out)
-                self._faults(t, prev)
-                if self.down is not None:
-                    self.down.before(self.plant, t)
-                self.plant.step(self.dt, self.acts.vel_cmd, self.acts.dw_enable, self.acts.brake,
-                                self.acts.duty, self.acts.td_enable)
-                if self.down is not None:
-                    self.down.after(self.plant, t + self.dt)
-                self._record(t + self.dt)
-                done += 1
-                if bar is not None and k % 100 == 0:
-                    bar.n = int(t)
-                    bar.refresh()
-                if self.plant.twisted_off:
-                    self.end_reason = "twist_off"
-                    break
-                if self.plant.through:
-                    self.end_reason = "through_sample"
-                    break
-                st = self.view.state
-                if self.view.seq == C.SEQ_PULL_OFF:
-                    was_pulling = True
-                if self.sc.stop_on_done and was_pulling and st == C.ARMED and self.view.seq == C.SEQ_NONE:
-                    self.end_reason = "done"
-                    break
-                if self.sc.stall_s > 0 and self.view.seq == C.SEQ_DRILL:
-                    if stall_ref is None or self.plant.depth_in_rock > stall_ref[1] + 0.0005:
-                        stall_ref = (t, self.plant.depth_in_rock)
-                    elif t - stall_ref[0] >= self.sc.stall_s:
-                        self.end_reason = "stalled"
-                        break
-                if self.sc.stop_after_safe_s > 0:
-                    if st in SAFE_STATES:
-                        safe_since = t if safe_since is None else safe_since
-                        if t - safe_since >= self.sc.stop_after_safe_s:
-                            self.end_reason = "safe_state"
-                            break
-                    else:
-                        safe_since = None
-                if not link.lockstep and self.acts.age_s > DRIVE_WATCHDOG_S + 1.0:
-                    self.end_reason = "board_silent"     # silent for a second past the drives' watchdog
-                    break
-        except L.LinkError as e:
-            self.error = str(e)
-            self.end_reason = "link_error"
-            self.acts.safe()
-        except KeyboardInterrupt:
-            self.end_reason = "interrupted"
-        except Exception as e:  # noqa: BLE001 - keep the outputs of any failed run, then report it
-            self.error = f"{type(e).__name__}: {e}"
-            self.end_reason = "error"
-            self.acts.safe()
-        finally:
-            wall = time.perf_counter() - wall0
-            if bar is not None:
-                bar.close()
-            if self.link is not None:
-                self.link.close()
-                board = getattr(self.link, "board", None)
-                if opt.out is not None and board is not None and board.log_path.exists():
-                    shutil.copyfile(board.log_path, opt.out / "vboard.log")   # the board's own diagnostics
-                if board is not None:
-                    board.cleanup()
-            if self.writer is not None:
-                self.writer.stop()
-            if self.down is not None:
-                self.down.close()
-        return self._summary(done, wall)
+            self.down.before(self.plant, t)
+        self.plant.step(self.dt, acts.vel_cmd, acts.dw_enable, acts.brake, acts.duty, acts.td_enable)
+        if self.down is not None:
+            self.down.after(self.plant, t + self.dt)
+        self._record(t + self.dt)
+
+    def _end_of_run(self, t: float) -> str | None:
+        """Why the run ends after the step at ``t``, or None to go on: ``twist_off``,
+        ``through_sample``, ``done`` (ARMED with no step after PULL_OFF, with
+        stop_on_done), ``stalled`` (< 0.5 mm of hole in stall_s of DRILL),
+        ``safe_state`` (HOLD/FAULT/ESTOP for stop_after_safe_s), ``board_silent`` (a
+        board on its own clock silent a second past the drives' watchdog)."""
+        p, v, sc = self.plant, self.view, self.sc
+        if p.twisted_off:
+            return "twist_off"
+        if p.through:
+            return "through_sample"
+        st = v.state
+        if v.seq == C.SEQ_PULL_OFF:
+            self._was_pulling = True
+        if sc.stop_on_done and self._was_pulling and st == C.ARMED and v.seq == C.SEQ_NONE:
+            return "done"
+        if sc.stall_s > 0 and v.seq == C.SEQ_DRILL:
+            if self._stall_ref is None or p.depth_in_rock > self._stall_ref[1] + 0.0005:
+                self._stall_ref = (t, p.depth_in_rock)
+            elif t - self._stall_ref[0] >= sc.stall_s:
+                return "stalled"
+        if sc.stop_after_safe_s > 0:
+            if st in SAFE_STATES:
+                self._safe_since = t if self._safe_since is None else self._safe_since
+                if t - self._safe_since >= sc.stop_after_safe_s:
+                    return "safe_state"
+            else:
+                self._safe_since = None
+        if not self.link.lockstep and self.acts.age_s > DRIVE_WATCHDOG_S + 1.0:
+            return "board_silent"
+        return None
+
+    def _close(self, bar) -> None:
+        """Close the bar, the link (copying a virtual board's log to ``out``), the bus
+        log and the downhole path; never raises for a link that fails to close."""
+        if bar is not None:
+            bar.close()
+        if self.link is not None:
+            self.link.close()
+            board = getattr(self.link, "board", None)
+            if self.opt.out is not None and board is not None and board.log_path.exists():
+                shutil.copyfile(board.log_path, self.opt.out / "vboard.log")   # the board's own diagnostics
+            if board is not None:
+                board.cleanup()
+        if self.writer is not None:
+            self.writer.stop()
+        if self.down is not None:
+            self.down.close()
 
     def _summary(self, steps: int, wall: float) -> dict:
         sc, p = self.sc, self.plant
