@@ -273,8 +273,8 @@ def flash(target: str, port: str, configs: list[Path] | None = None, dry_run: bo
         problems = []
         if booted and not res["booted"]:
             problems.append(f"the board runs another firmware version ({banner!r}, expected {__version__})")
-        for bad in ("invalid file", "REFUSED"):
-            if bad in banner:
+        for refusal in ("invalid file", "REFUSED"):
+            if refusal in banner:
                 problems.append(f"the firmware refused a pushed file at boot: {banner!r}")
         res["boot_problems"] = problems
         if problems:

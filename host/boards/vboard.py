@@ -56,6 +56,7 @@ def start(flash_dir: Path, repl_port: int = 0, uart_port: int = 0, log=None, clo
                                 "clock": clock, "dt_ms": dt_ms}))
     p = subprocess.Popen([node_exe(), str(runner_path()), str(spec)], stdout=subprocess.PIPE,
                          stderr=log if log is not None else subprocess.DEVNULL, text=True)
+    assert p.stdout is not None                      # stdout=PIPE
     repl = p.stdout.readline().strip()
     uart = p.stdout.readline().strip().replace("uart ", "")
     shutil.rmtree(spec_dir, ignore_errors=True)

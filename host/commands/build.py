@@ -31,9 +31,9 @@ def _do_build(args) -> int:
     if args.json:
         print(json.dumps(man, indent=1))
     else:
-        for e in man["files"]:
-            print(f"  {e['path']:32s} {e['bytes']:7d} B  {e['sha256'][:12]}" + (f"  mpy v{e['mpy_major']}"
-                                                                                if "mpy_major" in e else ""))
+        for f in man["files"]:
+            print(f"  {f['path']:32s} {f['bytes']:7d} B  {f['sha256'][:12]}" + (f"  mpy v{f['mpy_major']}"
+                                                                                if "mpy_major" in f else ""))
         print(f"{man['target']} for {man['board']}: {man['total_bytes']} B of {man['budget_bytes']} B "
               f"({man['budget_used_pct']} %) in {man['out']}, firmware {man['firmware_version']} "
               f"commit {man['commit']}")

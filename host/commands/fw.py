@@ -39,8 +39,8 @@ def _do_fw(args) -> int:
             for m, n in v["modules"].items():
                 print(f"  {m:34s} {n if n is not None else 'FAILED':>7} B")
             print(f"  {'total .mpy':34s} {v['mpy_bytes']:>7} B")
-            for m, e in v["compile_errors"].items():
-                print(f"  mpy-cross error in {m}: {e}")
+            for m, err in v["compile_errors"].items():
+                print(f"  mpy-cross error in {m}: {err}")
             print(f"  parity MicroPython/CPython over {v['vectors_steps']} steps: "
                   f"{'identical' if v['parity_ok'] else 'MISMATCH'}")
             if "first_mismatch" in v:

@@ -175,18 +175,18 @@ def build(target: str, board: str = "stm32", out: Path | None = None, configs: l
             except (ValueError, UnicodeDecodeError) as e:
                 raise BuildError(f"config file {c} is not valid JSON: {e}") from e
         shutil.copyfile(c, out / c.name)
-    files = []
+    files: list[dict] = []
     for f in sorted(p for p in out.rglob("*") if p.is_file() and p.name != "manifest.json"):
         rel = "/" + f.relative_to(out).as_posix()
-        e = {"path": rel, "sha256": sha256(f), "bytes": f.stat().st_size}
+        entry: dict = {"path": rel, "sha256": sha256(f), "bytes": f.stat().st_size}
         if f.suffix == ".mpy":
             major, arch, bits = mpy_header(f)
             if major != MPY_MAJOR:
                 raise BuildError(f"{f}: .mpy version {major}, expected {MPY_MAJOR}: install mpy-cross 1.27 "
                                  "(pip install -e .)")
-            e.update({"mpy_major": major, "mpy_arch": arch >> 2, "small_int_bits": bits})
-        files.append(e)
-    total = sum(e["bytes"] for e in files)
+            entry.update({"mpy_major": major, "mpy_arch": arch >> 2, "small_int_bits": bits})
+        files.append(entry)
+    total = sum(entry["bytes"] for entry in files)
     man = {"target": target, "board": board, "firmware_version": __version__, "commit": git_commit(),
            "mpy_version": f"{MPY_MAJOR}.{MPY_MINOR}", "mpy_cross": fwcheck.mpy_cross_version(),
            "files": files, "total_bytes": total, "budget_bytes": prof.flash_budget,

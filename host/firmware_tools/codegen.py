@@ -34,6 +34,8 @@ def render(dbc: Path, wide: bool | None = None) -> str:
         wide = GENERATED.get(dbc.name, ("", False))[1]
     import cantools          # imported here: the CLI starts without it
     db = cantools.database.load_file(str(dbc))
+    if not isinstance(db, cantools.database.can.Database):
+        raise ValueError(f"{dbc}: not a CAN database")
     layout = ("0x8000 | start | length << 9 | signed << 14" if wide
               else "start | length << 6 | signed << 11")
     out = [

@@ -167,7 +167,7 @@ def autodrill_to_firmware(a: dict, limits: dict, dt: float) -> dict:
         g += 1
     k2 = gain_from_float(c2 * 2 ** g / 2 ** p)
     classes = formation_classes()
-    rows = [[] for _ in classes]
+    rows: list[list] = [[] for _ in classes]
     for name, r in a["formations"].items():
         if name not in classes:
             raise ValueError(f"autodrill.formations: {name!r} is not a class of the formation classifier "
