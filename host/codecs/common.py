@@ -24,7 +24,7 @@ class CodecError(ValueError):
     reason = "invalid"
 
 
-def crc16(data: bytes) -> int:
+def crc16(data: bytes | bytearray) -> int:
     """CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, not reflected, xorout 0) of
     ``data``; ``crc16(b"123456789") == 0x29B1``.  (``binascii.crc_hqx``: the stdlib's
     C implementation, the same CRC as ``firmware/lib/crc16.py``.)"""

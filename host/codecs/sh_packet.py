@@ -170,7 +170,7 @@ def build_synced(msg_type: str | int, seq: int, payload: bytes) -> bytes:
     return SYNC_BYTES + build(msg_type, seq, payload)
 
 
-def parse(block: bytes) -> Block:
+def parse(block: bytes | bytearray) -> Block:
     """The fields of a 40-byte block; raises the :class:`BlockError` subclass of the
     first failed check (size, CRC, type, len, reserved)."""
     block = bytes(block)

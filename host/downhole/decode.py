@@ -184,7 +184,7 @@ class UplinkDecoder:
         """The word's value: a dict for the structured payloads (fields from
         ``rigloop.codecs.uplink.payload_fields``), else payload * scale (lab/field)."""
         U = self.U
-        f = self.codec.payload_fields(wt, payload)
+        f = self.codec.payload_fields(wt, payload) or {}   # None: a linear word type
         if wt == U.WORD_SEV:
             return f
         if wt == U.WORD_FORMATION:
