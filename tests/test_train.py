@@ -377,7 +377,9 @@ def test_json_report_keys_and_quality(ds_dir, capsys):
     assert sum(b["n"] for b in cal) == f["n_test"]
     hi = [b for b in cal if b["lo"] >= 0.7 and b["n"]]
     lo = [b for b in cal if b["hi"] <= 0.5 and b["n"]]
-    acc = lambda bins: sum(b["n"] * b["accuracy"] for b in bins) / sum(b["n"] for b in bins)
+
+    def acc(bins):
+        return sum(b["n"] * b["accuracy"] for b in bins) / sum(b["n"] for b in bins)
     assert hi and lo and acc(hi) > acc(lo)
     assert set(f["per_class_recall"]) == set(FORMATIONS) and "above_rock" not in f["confusion"]["labels"]
     assert f["confusion"]["labels"] == sorted(FORMATIONS)

@@ -13,7 +13,10 @@ from rigloop.downhole.orient import ACC_UNITS, GYRO_UNITS, InputError, MAG_UNITS
 
 def settings_from(args) -> M.MargSettings:
     """The filter settings of the command line (unchecked; ``orient`` checks them)."""
-    t = tuple(float(x) for x in args.thresholds.split(","))
+    try:
+        t = tuple(float(x) for x in args.thresholds.split(","))
+    except ValueError:
+        t = ()
     if len(t) != 2:
         raise InputError("--thresholds needs two numbers, e.g. 0.1,0.2")
     s = M.MargSettings(frame=args.frame, acc_gain=args.acc_gain, acc_gain_fixed=args.acc_gain_fixed,

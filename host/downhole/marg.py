@@ -163,13 +163,14 @@ def tilt_delta(v, ned):
     return (0.5 * s, gy / s, -gx / s, 0.0)
 
 
-def heading_delta(l, ned):
-    """Rotation about the vertical turning the horizontal part of l to magnetic north
-    (NED: +x; ENU: +y).  Identity when l is vertical."""
+def heading_delta(mag_earth, ned):
+    """Rotation about the vertical turning the horizontal part of mag_earth (the
+    magnetometer vector rotated into the earth frame) to magnetic north
+    (NED: +x; ENU: +y).  Identity when it is vertical."""
     if ned:
-        hx, hy = l[0], l[1]                 # north, east
+        hx, hy = mag_earth[0], mag_earth[1]                 # north, east
     else:
-        hx, hy = l[1], l[0]                 # north, east from ENU (x east, y north)
+        hx, hy = mag_earth[1], mag_earth[0]                 # north, east from ENU (x east, y north)
     g = hx * hx + hy * hy
     if g < 1e-18:
         return (1.0, 0.0, 0.0, 0.0)
