@@ -50,7 +50,7 @@ def _drive(tx, seconds, rng, wob=6000, rpm_counts=9800):
     infos = []
     S = module("tx_sensors", "shorthop_tx")
     dac = array.array("h", [0] * 4)
-    for n in range(int(seconds * 2000)):
+    for _ in range(int(seconds * 2000)):
         row = [int(x) for x in rng.normal(0, 200, 13)]
         row[S.ACC_Z] -= 512          # gravity (1 g = 512 counts at +-64 g)
         row[S.WOB] = int(wob + rng.normal(0, 300))

@@ -628,7 +628,7 @@ def test_micropython_loads_the_golden_bytes_and_refuses_damaged_files(models, tm
     files["g.bin"].write_bytes(_golden())
     body = MP_TABLE_BODY + f"golden('/lib/g.bin', {list(GOLDEN_DECISIONS)!r})\n"
     damaged = _damaged(_golden())
-    for i, (why, raw) in enumerate(damaged.items()):
+    for i, raw in enumerate(damaged.values()):
         files[f"d{i}.bin"] = tmp_path / f"d{i}.bin"
         files[f"d{i}.bin"].write_bytes(raw)
         body += f"damaged('/lib/d{i}.bin')\n"

@@ -43,7 +43,7 @@ from tx_modem import Modulator
 from tx_orient import Orient
 from tx_pipeline import TxFrontEnd
 import tx_layout
-from tx_model import Model, Smoother, load_model
+from tx_model import Model, Smoother, load_model  # noqa: F401 - Model: the type comments below
 
 # the exported model tables (formation, dysfunction): beside tx_model or on sys.path
 MODEL_FILES = ("tx_model_formation.bin", "tx_model_dysfunction.bin")

@@ -511,7 +511,7 @@ def export(est, feature_names: list[str], feature_index: list[int], schema_hash:
     if not isinstance(schema_hash, str):
         raise ValueError("schema_hash must be a string")
     fi = [int(i) for i in feature_index]
-    p = MT._Params()
+    p = MT.ModelParams()
     p.NAME, p.SCHEMA_HASH, p.CLASSES, p.N_CLASSES, p.FEATURES = (name or type(est).__name__, schema_hash,
                                                                   tuple(classes), len(classes), tuple(fi))
     info: dict[str, Any] = {"path": str(out)}

@@ -183,7 +183,7 @@ class ModelTables:
         SCHEMA_HASH, CLASSES, N_CLASSES, FEATURES, the tables and the scalars of its
         kind), as the generated module had them."""
         h = self.header
-        p = _Params()
+        p = ModelParams()
         p.FORMAT = h["version"]
         p.KIND = str(h["kind"])
         p.NAME = self.name
@@ -203,7 +203,7 @@ class ModelTables:
         return p
 
 
-class _Params:
+class ModelParams:
     """Attribute holder standing in for the generated module."""
 
     def __repr__(self):

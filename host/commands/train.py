@@ -78,7 +78,7 @@ def add_subparser(sub):
     p.add_argument("--plot", action="store_true", help="also a timeline of the test runs' formation "
                    "(truth, raw, smoothed) into --out")
     p.add_argument("--export", type=Path, default=None, metavar="DIR", help="export the formation and "
-                   "dysfunction models for the firmware (rigloop.classifier.export): DIR/tx_model_<task>.py")
+                   "dysfunction models for the firmware (rigloop.classifier.export): DIR/tx_model_<task>.bin")
     p.add_argument("--require", action="append", default=[], metavar="KEY>=X",
                    help="exit 1 unless the report meets it, e.g. 'formation.accuracy>=0.97' (quote it in a shell; "
                         "repeatable)")
