@@ -1,6 +1,5 @@
 """Transmitter conditioning: median-5, the Q13 Butterworth cascade against SciPy within
 the derived rounding bound, decimation, rails, and `rigloop gen filters --check`."""
-import argparse
 import itertools
 import subprocess
 import sys
@@ -165,9 +164,9 @@ def test_gen_filters_check_fails_on_a_tampered_copy(tmp_path, monkeypatch):
     bad = tmp_path / "tx_coeffs.py"
     bad.write_text((TX / "tx_coeffs.py").read_text().replace("B2 = const(1202)", "B2 = const(1203)"))
     monkeypatch.setattr(dsp_design, "target_file", lambda: bad)
-    assert dsp_design.do_gen(argparse.Namespace(check=True)) == 1
+    assert dsp_design.do_gen(check=True) == 1
     monkeypatch.setattr(dsp_design, "target_file", lambda: TX / "tx_coeffs.py")
-    assert dsp_design.do_gen(argparse.Namespace(check=True)) == 0
+    assert dsp_design.do_gen(check=True) == 0
 
 
 def test_tx_modules_compile_with_mpy_cross(tmp_path):

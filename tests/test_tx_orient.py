@@ -1,5 +1,5 @@
 """The transmitter's fixed-point orientation filter (firmware/shorthop_tx/tx_orient.py)
-against its specification, the float MARG filter of host/marg.py, on the same
+against its specification, the float MARG filter of rigloop.downhole.marg, on the same
 quantised inputs; time-step codes, reset, bias estimation, garbage input, the
 information package, and CPython/MicroPython parity with a heap check.
 

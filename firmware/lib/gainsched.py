@@ -2,7 +2,7 @@
 variable (bit depth or WOB set point; the table names which).
 
 Table (config ``schedule`` object, all integers, written by the host - see
-``rigloop.config``)::
+``rigloop.firmware_tools.fwconfig``)::
 
     variable      "depth" (bit depth below tag, 0.1 mm) or "wob_sp" (0.1 N)
     x             breakpoints, strictly increasing, 1..16 of them

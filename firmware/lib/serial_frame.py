@@ -2,7 +2,8 @@
 
 This module is the single definition of the serial wire format (docs in
 firmware/README.md, golden vectors in tests/vectors/serial_frames.json, which the
-host codec in rigloop.boards.serial_link is tested against too).
+host codecs are tested against too: the construct declaration rigloop.codecs.serial_frame
+and the HIL's streaming decoder in rigloop.boards.serial_link).
 
 Frame before stuffing (``raw``)::
 

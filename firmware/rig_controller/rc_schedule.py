@@ -1,8 +1,8 @@
 """WOB gain-schedule file (``/wob_schedule.json``): the output of ``rigloop tune``,
 loaded at boot in place of the config's ``schedule`` section.
 
-Format (JSON object, integers only; the one definition - host/schedule.py writes it
-and tests it against this module)::
+Format (JSON object, integers only; the one definition - rigloop.control.schedule writes it
+through the host codec rigloop.codecs.gain_schedule and tests it against this module)::
 
     {"format": "rigloop-wob-schedule", "version": 1,
      "dt_us": 10000,                  # control period the gains were computed for

@@ -1,4 +1,4 @@
-"""Near-bit orientation: the MARG complementary filter of ``host/marg.py`` (the
+"""Near-bit orientation: the MARG complementary filter of ``rigloop.downhole.marg`` (the
 specification) in integer fixed point for the transmitter sub.
 
 Same algorithm, same signs and frames (NED only): sensor->earth quaternion q,
