@@ -28,6 +28,12 @@ the firmware's ``sh_packet.REASONS`` name: :class:`BlockCrcError` (``bad_crc``),
 :class:`BlockReservedError` (``bad_reserved``); and :class:`BlockSizeError`
 (``bad_len`` too, as ``rigloop decode`` counts a cut block) for bytes that are not
 40 long.  :class:`SyncError` for a synced block without its sync bytes.
+
+``rigloop.downhole.decode`` parses blocks through the fast path :func:`parse_fast`
+(plain byte indexing and the C CRC), which ``tests/test_codecs.py`` holds to this
+declaration result for result and reason for reason, and to the firmware's
+``sh_packet.check``: construct parses a block in ~40-70 us, the fast path in ~1 us,
+and a capture carries thousands of blocks.
 """
 from __future__ import annotations
 
@@ -66,6 +72,7 @@ def _dbc():
 TYPES = {m.name: m.frame_id for m in _dbc().messages}
 DLC = {m.name: m.length for m in _dbc().messages}
 _NAME = {i: n for n, i in TYPES.items()}
+_DLC_OF_ID = {i: DLC[n] for n, i in TYPES.items()}     # type byte -> its len byte
 
 
 class BlockError(CodecError):
@@ -191,6 +198,29 @@ def parse_synced(data: bytes) -> Block:
     if data[:len(SYNC_BYTES)] != SYNC_BYTES:
         raise SyncError(f"expected the sync {SYNC_BYTES.hex()}, got {data[:len(SYNC_BYTES)].hex()}")
     return parse(data[len(SYNC_BYTES):])
+
+
+def parse_fast(block: bytes | bytearray | memoryview) -> Block | str:
+    """The fast path of :func:`parse` for streaming decoders: the same :class:`Block`,
+    or the failed check's ``reason`` as a string instead of an exception, from the
+    same checks in the same order: ``"bad_len"`` (not 40 bytes), ``"bad_crc"``,
+    ``"bad_type"``, ``"bad_len"`` (len byte not the type's DLC), ``"bad_reserved"``.
+    Same result as the declaration on every input (tested, and against the
+    firmware's ``sh_packet.check``); the payload is copied, so ``block`` may be a
+    buffer that is reused."""
+    if len(block) != BLOCK_BYTES:
+        return "bad_len"
+    if crc16(block[:BLOCK_BYTES - 2]) != (block[BLOCK_BYTES - 2] << 8 | block[BLOCK_BYTES - 1]):
+        return "bad_crc"
+    t = block[0]
+    n = _DLC_OF_ID.get(t)
+    if n is None:
+        return "bad_type"
+    if block[1] != n:
+        return "bad_len"
+    if block[36] or block[37]:
+        return "bad_reserved"
+    return Block(_NAME[t], t, block[2] | block[3] << 8, bytes(block[4:4 + n]))
 
 
 def check(block: bytes) -> str:

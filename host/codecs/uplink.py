@@ -26,6 +26,11 @@ Errors (:class:`UplinkError`, a ``ValueError``): :class:`UplinkSyncError`
 skips such a bit position), :class:`UplinkCrcError` (``bad_crc``: the firmware
 counts ``crc_failures``), :class:`UplinkRangeError` (``out_of_range``: a frame
 outside 28 bits, a type outside 0..7 or a payload outside 0..255).
+
+``rigloop.downhole.decode`` takes the payload fields from the fast path
+:func:`payload_fields_fast` (shifts and masks), which ``tests/test_codecs.py`` holds
+to :func:`payload_fields` (the BitStructs) on every word type and payload: construct
+parses a payload in ~15-30 us, the fast path in ~0.5 us.
 """
 from __future__ import annotations
 
@@ -154,3 +159,22 @@ def payload_fields(word_type: str | int, payload: int) -> dict | None:
     if name == "sev":
         return {k: str(c[k]) for k in ("stick_slip", "whirl", "bounce", "shock")}
     return {k: v for k, v in c.items() if not k.startswith("_")}
+
+
+def payload_fields_fast(word_type: str | int, payload: int) -> dict | None:
+    """The fast path of :func:`payload_fields` for streaming decoders: the same dict
+    (same keys in the same order) or None, and the same :class:`UplinkRangeError`
+    for a structured payload outside 0..255, by shifts and masks instead of the
+    BitStructs (tested equal on every word type and payload)."""
+    name = WORD_NAMES[word_type] if isinstance(word_type, int) else word_type
+    if name not in PAYLOADS:
+        return None
+    if not 0 <= payload <= 255:
+        raise UplinkRangeError(f"payload {payload} outside 0..255")
+    if name == "sev":
+        n = SEVERITY_NAMES
+        return {"stick_slip": n[payload & 3], "whirl": n[payload >> 2 & 3], "bounce": n[payload >> 4 & 3],
+                "shock": n[payload >> 6]}
+    if name == "formation":
+        return {"confidence": payload >> 4, "formation": payload & 15}
+    return {"snr_3db": payload >> 4, "frames_ok_of_16": payload & 15}

@@ -79,24 +79,24 @@ def _clean(d: dict) -> dict:
 # ---------------------------------------------------------------- short-hop blocks
 class BlockLayer:
     """Checks 40-byte short-hop blocks and tracks their sequence numbers; shared by the
-    bytes and samples layers.  Blocks are parsed by the host codec
-    (``rigloop.codecs.sh_packet``, the construct declaration held to the firmware's
-    ``sh_packet.check``: same checks, same order, same reason names); records are
-    emitted only for blocks that pass."""
+    bytes and samples layers.  Blocks are parsed by the host codec's fast path
+    (``rigloop.codecs.sh_packet.parse_fast``, held by the tests to the construct
+    declaration and to the firmware's ``sh_packet.check``: same checks, same order,
+    same reason names); records are emitted only for blocks that pass."""
 
     def __init__(self):
         from rigloop.codecs import sh_packet as codec   # here: it loads the DBC (cantools)
         self.P = _fw("sh_packet")
         self.codec = codec
+        self._parse = codec.parse_fast
         self.db = _sh_db()
         self.seq = self.P.SeqTracker()
         self.counts = {r: 0 for r in self.P.REASONS}
 
     def block(self, blk: bytes | bytearray, t: float | None, where: dict) -> dict | None:
-        try:
-            b = self.codec.parse(blk)
-        except self.codec.BlockError as e:
-            self.counts[e.reason] += 1
+        b = self._parse(blk)
+        if isinstance(b, str):              # the failed check's reason
+            self.counts[b] += 1
             return None
         self.counts["ok"] += 1
         seq = b.seq
@@ -182,9 +182,10 @@ class UplinkDecoder:
 
     def value(self, wt: int, payload: int):
         """The word's value: a dict for the structured payloads (fields from
-        ``rigloop.codecs.uplink.payload_fields``), else payload * scale (lab/field)."""
+        ``rigloop.codecs.uplink.payload_fields_fast``, the tested fast path of
+        ``payload_fields``), else payload * scale (lab/field)."""
         U = self.U
-        f = self.codec.payload_fields(wt, payload) or {}   # None: a linear word type
+        f = self.codec.payload_fields_fast(wt, payload) or {}   # None: a linear word type
         if wt == U.WORD_SEV:
             return f
         if wt == U.WORD_FORMATION:
