@@ -88,6 +88,12 @@ def test_fw_check_cli_reports_parity_zero_heap_and_sizes():
         assert v["step_us"] > 0 and "sample" in v["step_unit"], t
     # the vectors exercise the whole data path: packages sent, frames received
     assert "tx_app.py" in " ".join(rep["targets"]["shorthop_tx"]["modules"])
+    # the heap each built application holds: the transmitter's includes its model tables
+    # (read into arrays of their own size), the others hold only their buffers
+    tx = rep["targets"]["shorthop_tx"]
+    assert tx["data_bytes"] > 100_000 and tx["app_heap_bytes"] >= 0.9 * tx["data_bytes"]
+    for t in ("rig_controller", "shorthop_rx"):
+        assert 0 < rep["targets"][t]["app_heap_bytes"] < 100_000, t
 
 
 def test_fw_check_detects_a_parity_break(monkeypatch):

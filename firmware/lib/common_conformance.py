@@ -4,8 +4,11 @@ shim and the summary lines that ``rigloop fw check`` parses.
 - ``ticks_us`` / ``ticks_diff``: MicroPython's, or a CPython stand-in. Only the
   vector runners time anything; logic never reads a clock.
 - ``MP``: True on MicroPython, where ``micropython.heap_lock()`` exists.
-- ``summary(...)``: prints ``HEAP``, ``LOCKED``, ``US``, optionally ``UNIT`` and
-  ``SAMPLES``, then ``DIGEST`` and ``IMPL``. These follow the per-step lines, and
+- ``held_heap(make)``: builds the application with ``make()`` and measures the heap it
+  holds once built (MicroPython; -1 on CPython, which has no ``gc.mem_alloc``): the
+  RAM a board needs besides the code and the stack.
+- ``summary(...)``: prints ``HEAP``, ``LOCKED``, ``US``, optionally ``UNIT``,
+  ``SAMPLES`` and ``HELD``, then ``DIGEST`` and ``IMPL``. These follow the per-step lines, and
   ``rigloop fw check`` splits them off.
 """
 import sys
@@ -28,7 +31,20 @@ except ImportError:
         return a - b
 
 
-def summary(heap, ok, us, digest, digest_fmt="%04x", unit=None, samples=None):
+def held_heap(make):
+    """(app, bytes): the object ``make()`` returns and the heap bytes it holds after a
+    collection (-1 on CPython)."""
+    if not MP:
+        return make(), -1
+    import gc
+    gc.collect()
+    a0 = gc.mem_alloc()
+    app = make()
+    gc.collect()
+    return app, gc.mem_alloc() - a0
+
+
+def summary(heap, ok, us, digest, digest_fmt="%04x", unit=None, samples=None, held=None):
     """The summary lines after the vectors (see the module docstring)."""
     print("HEAP %d" % heap)
     print("LOCKED %s" % ("ok" if ok else "fail"))
@@ -37,5 +53,7 @@ def summary(heap, ok, us, digest, digest_fmt="%04x", unit=None, samples=None):
         print("UNIT " + unit)
     if samples is not None:
         print("SAMPLES %d" % samples)
+    if held is not None and held >= 0:
+        print("HELD %d" % held)
     print("DIGEST " + digest_fmt % digest)
     print("IMPL %s" % sys.implementation.name)

@@ -24,7 +24,7 @@ from rc_protocol import RigProtocol
 from rc_defaults import BUILTIN
 import rc_codes as C
 
-from common_conformance import MP as _MP, ticks_us, ticks_diff, summary
+from common_conformance import MP as _MP, ticks_us, ticks_diff, summary, held_heap
 
 if _MP:
     import micropython
@@ -103,8 +103,8 @@ def _frame(codec, out, can_id, buf, dlc, rx, proto):
         i += 1
 
 
-def run(steps=3000, measure=True, emit=None):
-    ctrl = RigController(BUILTIN)
+def run(steps=3000, measure=True, emit=None, app=None):
+    ctrl = app if app is not None else RigController(BUILTIN)
     proto = RigProtocol(ctrl)
     plant = Plant()
     tx = FrameCodec()     # rig side encoder
@@ -275,8 +275,9 @@ def run(steps=3000, measure=True, emit=None):
 
 
 def main(steps=3000):
-    heap, ok, us, digest = run(steps)
-    summary(heap, ok, us, digest, "%04x")
+    ctrl, held = held_heap(lambda: RigController(BUILTIN))
+    heap, ok, us, digest = run(steps, app=ctrl)
+    summary(heap, ok, us, digest, "%04x", held=held)
 
 
 if __name__ == "__main__":

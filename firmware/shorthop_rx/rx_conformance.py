@@ -24,14 +24,14 @@ from canpack import getsig, setsig
 import sh_phy
 from rx_app import RxSub
 
-from common_conformance import MP as _MP, ticks_us, ticks_diff, summary
+from common_conformance import MP as _MP, ticks_us, ticks_diff, summary, held_heap
 
 if _MP:
     import micropython
 
 
-def run(steps=3000, measure=True, emit=None):
-    rx = RxSub()
+def run(steps=3000, measure=True, emit=None, app=None):
+    rx = app if app is not None else RxSub()
     syms = bytearray(sh_phy.MAX_BURST_SYMS)
     nsamp = 0               # samples of the burst being sent
     pos = 0
@@ -134,8 +134,9 @@ def run(steps=3000, measure=True, emit=None):
 
 
 def main(steps=3000):
-    heap, ok, us, digest = run(steps)
-    summary(heap, ok, us, digest, "%07x", '1 ms: 8 ADC samples + tool bus', 8)
+    rx, held = held_heap(RxSub)
+    heap, ok, us, digest = run(steps, app=rx)
+    summary(heap, ok, us, digest, "%07x", '1 ms: 8 ADC samples + tool bus', 8, held)
 
 
 if __name__ == "__main__":

@@ -22,7 +22,7 @@ import binascii
 
 from tx_app import TxSub
 
-from common_conformance import MP as _MP, ticks_us, ticks_diff, summary
+from common_conformance import MP as _MP, ticks_us, ticks_diff, summary, held_heap
 
 if _MP:
     import micropython
@@ -44,8 +44,8 @@ def _sin_table():
 SIN = _sin_table()
 
 
-def run(steps=3000, measure=True, emit=None):
-    tx = TxSub()
+def run(steps=3000, measure=True, emit=None, app=None):
+    tx = app if app is not None else TxSub()
     raw = array.array("h", [0] * 13)
     dac = array.array("h", [0] * 4)
     seed = 12345
@@ -131,8 +131,9 @@ def run(steps=3000, measure=True, emit=None):
 
 
 def main(steps=3000):
-    heap, ok, us, digest = run(steps)
-    summary(heap, ok, us, digest, "%07x", '2 kHz sensor sample (13 channels) + 4 DAC samples', 1)
+    tx, held = held_heap(TxSub)          # the model tables are loaded here
+    heap, ok, us, digest = run(steps, app=tx)
+    summary(heap, ok, us, digest, "%07x", '2 kHz sensor sample (13 channels) + 4 DAC samples', 1, held)
 
 
 if __name__ == "__main__":

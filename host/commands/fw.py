@@ -39,6 +39,8 @@ def _do_fw(args) -> int:
             for m, n in v["modules"].items():
                 print(f"  {m:34s} {n if n is not None else 'FAILED':>7} B")
             print(f"  {'total .mpy':34s} {v['mpy_bytes']:>7} B")
+            for name, n in v.get("data_files", {}).items():
+                print(f"  {name:34s} {n:>7} B (data)")
             for m, err in v["compile_errors"].items():
                 print(f"  mpy-cross error in {m}: {err}")
             print(f"  parity MicroPython/CPython over {v['vectors_steps']} steps: "
@@ -47,6 +49,8 @@ def _do_fw(args) -> int:
                 print(f"    first mismatch: {v['first_mismatch']}")
             print(f"  heap per control step (MicroPython, heap_lock): {v['heap_bytes_per_step']} B "
                   f"({'locked run ok' if v['heap_locked_ok'] else 'ALLOCATED under heap_lock'})")
+            if v.get("app_heap_bytes") is not None:
+                print(f"  heap held by the built application (MicroPython): {v['app_heap_bytes']} B")
             print(f"  step time: {v['step_us']} us MicroPython (WebAssembly), {v['cpython_step_us']} us CPython"
                   f" per {v['step_unit']}"
                   + (f" ({v['us_per_sample']} us per sample)" if "us_per_sample" in v else ""))

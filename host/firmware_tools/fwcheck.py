@@ -76,7 +76,7 @@ def _split(out: str) -> tuple[list[str], dict[str, str]]:
     lines, summary = [], {}
     for ln in out.splitlines():
         head = ln.split(" ", 1)
-        if head[0] in ("HEAP", "LOCKED", "US", "UNIT", "SAMPLES", "DIGEST", "IMPL") and len(head) == 2:
+        if head[0] in ("HEAP", "LOCKED", "US", "UNIT", "SAMPLES", "HELD", "DIGEST", "IMPL") and len(head) == 2:
             summary[head[0]] = head[1]
         else:
             lines.append(ln)
@@ -107,6 +107,8 @@ def conformance(target: str, steps: int) -> dict:
                                      "cpython_lines": len(l_cp)}
     res["heap_bytes_per_step"] = int(s_mp["HEAP"]) if "HEAP" in s_mp else None
     res["heap_locked_ok"] = s_mp.get("LOCKED") == "ok"
+    # the heap the application holds once built (model tables, buffers), MicroPython
+    res["app_heap_bytes"] = int(s_mp["HELD"]) if "HELD" in s_mp else None
     res["step_us"] = int(s_mp["US"]) if "US" in s_mp else None
     res["cpython_step_us"] = int(s_cp["US"]) if "US" in s_cp else None
     res["step_unit"] = s_mp.get("UNIT", "10 ms control step")
