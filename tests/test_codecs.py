@@ -205,11 +205,15 @@ def test_every_shorthop_golden_block_parses_and_rebuilds():
         assert shp.BLOCK.build(shp.BLOCK.parse(raw)) == raw
         assert shp.parse_synced(shp.build_synced(b.type, b.seq, b.payload)) == b
         assert shp.check(raw) == "ok"
+        assert shp.parse_fast(raw) == b and shp.parse_fast(bytearray(raw)) == b
+        assert isinstance(shp.parse_fast(raw).payload, bytes)
     # the golden stream: every sync-framed unit in it parses
     stream = bytes.fromhex(BLOCKS["stream"])
     units = stream.split(shp.SYNC_BYTES)[1:]
     got = [shp.parse(u[:40]).seq for u in units if len(u) >= 40]
     assert got == [v["seq"] for v in BLOCKS["blocks"]]
+    assert [shp.parse_fast(u[:40]) for u in units if len(u) >= 40] == [shp.parse(u[:40]) for u in units
+                                                                       if len(u) >= 40]
 
 
 @pytest.mark.parametrize("mutate, error", [
@@ -228,6 +232,7 @@ def test_mutated_blocks_are_refused_with_the_named_error(mutate, error):
     with pytest.raises(error):
         shp.parse(bad)
     assert shp.check(bad) == error.reason
+    assert shp.parse_fast(bad) == error.reason          # the fast path names the same check
     if len(bad) == 40:
         assert P.REASONS[P.check(bytearray(bad))] == error.reason
 
@@ -266,6 +271,81 @@ def test_block_codec_agrees_with_the_firmware_on_random_blocks():
         reasons.add(shp.check(bad))
         assert shp.check(bad) == P.REASONS[P.check(bad)]
     assert reasons == set(P.REASONS)
+
+
+def block_verdict(b):
+    """What the declaration makes of ``b``: the Block, or (reason, error class)."""
+    try:
+        return shp.parse(b)
+    except shp.BlockError as e:
+        return e.reason, type(e)
+
+
+def _mutated_block(rnd, blk):
+    """A copy of the 40-byte ``blk`` changed one of the ways a link or a capture
+    changes it (the CRC fixed up half of the time, so the later checks are reached)."""
+    b = bytearray(blk)
+    k = rnd.randrange(9)
+    if k == 0:
+        return bytes(b)                                     # valid
+    if k == 1:
+        return bytes(b[:rnd.randrange(40)])                 # cut
+    if k == 2:
+        return bytes(b) + rnd.randbytes(rnd.randrange(1, 5))    # one block and more
+    if k == 3:
+        return rnd.randbytes(40)                            # noise
+    if k == 4:
+        b[0] = rnd.randrange(256)                           # type
+    elif k == 5:
+        b[1] = rnd.randrange(256)                           # len
+    elif k == 6:
+        b[36 + rnd.randrange(2)] = rnd.randrange(256)       # reserved
+    else:
+        for _ in range(rnd.randrange(1, 4)):                # bit flips anywhere
+            b[rnd.randrange(40)] ^= 1 << rnd.randrange(8)
+    return recrc(b) if rnd.random() < 0.5 else bytes(b)
+
+
+def test_block_fast_path_gives_the_declarations_result_and_the_firmwares_verdict():
+    """Seeded random valid, mutated, cut, extended and noise blocks: parse_fast returns
+    the declaration's Block or the reason of its named error, and the firmware's
+    check() agrees on every 40-byte one; every refusal is hit."""
+    rnd = random.Random(22)
+    blk, pl = bytearray(40), bytearray(32)
+    seen = set()
+    for i in range(4000):
+        t = rnd.choice(sorted(shp.TYPES.values()))
+        pl[:] = rnd.randbytes(32)
+        P.build(blk, t, rnd.randrange(0x10000), pl)
+        b = _mutated_block(rnd, blk)
+        want = block_verdict(b)
+        if isinstance(want, shp.Block):
+            assert shp.parse_fast(b) == want
+            seen.add("ok")
+        else:
+            assert shp.parse_fast(b) == want[0], (b.hex(), want)
+            seen.add(want[1])
+        assert shp.parse_fast(bytearray(b)) == shp.parse_fast(memoryview(b)) == shp.parse_fast(b)
+        if len(b) == 40:
+            fw = bytearray(b)
+            r = P.REASONS[P.check(fw)]
+            assert r == ("ok" if isinstance(want, shp.Block) else want[0]), b.hex()
+            if r == "ok":
+                out = bytearray(32)
+                P.payload_into(fw, out)
+                got = shp.parse_fast(b)
+                assert (got.type_id, got.seq, got.payload) == (fw[0], P.seq_of(fw), bytes(out[:S.DLC[fw[0]]]))
+    assert seen == {"ok", shp.BlockSizeError, shp.BlockCrcError, shp.BlockTypeError, shp.BlockLengthError,
+                    shp.BlockReservedError}
+
+
+def test_block_fast_path_copies_the_payload_out_of_a_reused_buffer():
+    raw = bytes.fromhex(BLOCKS["blocks"][0]["block"])
+    buf = bytearray(raw)
+    got = [shp.parse_fast(buf), shp.parse_fast(memoryview(buf))]
+    buf[4:36] = bytes(32)                  # the demodulator reuses its block buffer
+    assert got == [shp.parse(raw)] * 2
+    assert [type(b.payload) for b in got] == [bytes, bytes]
 
 
 # ------------------------------------------------------------------ uplink
@@ -316,6 +396,48 @@ def test_uplink_payload_fields_match_the_firmware_layout():
     assert up.payload_fields("formation", 0x5F) == {"confidence": 5, "formation": 15}
     assert up.payload_fields(U.WORD_LINK, 0xA3) == {"snr_3db": 10, "frames_ok_of_16": 3}
     assert up.PAYLOADS["sev"].build(up.PAYLOADS["sev"].parse(b"\x99")) == b"\x99"
+
+
+def fields_verdict(fields, word_type, payload):
+    """``fields(word_type, payload)`` as a value: the dict's items in order, None, or
+    the error's class and reason."""
+    try:
+        f = fields(word_type, payload)
+    except up.UplinkError as e:
+        return type(e), e.reason
+    return None if f is None else list(f.items())
+
+
+def test_uplink_payload_fast_path_gives_the_declarations_fields_for_every_word():
+    """Every word type (id and name, and an unknown name) with every payload and
+    payloads out of range: the same fields in the same order, None or the same error."""
+    n = 0
+    for wt in [*range(8), *up.WORD_NAMES, "nope"]:
+        for p in [*range(256), -1, 256, 1000]:
+            want = fields_verdict(up.payload_fields, wt, p)
+            assert fields_verdict(up.payload_fields_fast, wt, p) == want, (wt, p)
+            n += isinstance(want, tuple)
+    assert n == 2 * 3 * 3              # sev, formation, link by id and by name, 3 bad payloads each
+    for w in WORDS["words"]:           # the golden words
+        assert up.payload_fields_fast(w["type"], w["payload"]) == up.payload_fields(w["type"], w["payload"])
+
+
+def test_uplink_payload_fast_path_reads_what_the_firmware_packs():
+    """sev: the receiver firmware's SeverityCompressor.sev_word() for every severity
+    combination; formation and link: the layouts of firmware/lib/uplink.py."""
+    import itertools
+    C = paths.firmware_module("rx_compress", "shorthop_rx")
+    for s in itertools.product(range(4), repeat=4):        # stick-slip, whirl, bounce, shock
+        comp = C.SeverityCompressor()
+        comp.package(*s)
+        f = up.payload_fields_fast(U.WORD_SEV, comp.sev_word())
+        assert list(f.items()) == [(k, up.SEVERITY_NAMES[v]) for k, v in
+                                   zip(("stick_slip", "whirl", "bounce", "shock"), s)]
+    for lo, hi in itertools.product(range(16), repeat=2):
+        assert up.payload_fields_fast(U.WORD_FORMATION, lo | hi << 4) == {"formation": lo, "confidence": hi}
+        assert up.payload_fields_fast(U.WORD_LINK, lo | hi << 4) == {"frames_ok_of_16": lo, "snr_3db": hi}
+    for wt in (U.WORD_WOB, U.WORD_TORQUE, U.WORD_RPM, U.WORD_INCL, U.WORD_TOOLFACE):
+        assert U.SCALES[wt][0] is not None and up.payload_fields_fast(wt, 7) is None
 
 
 # ------------------------------------------------------------------ gain schedule
