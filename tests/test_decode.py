@@ -123,6 +123,7 @@ def _independent_ok(capture: bytes, offset: int) -> bool:
             and int.from_bytes(blk[38:40], "big") == binascii.crc_hqx(blk[:38], 0xFFFF))
 
 
+@pytest.mark.slow
 def test_fuzz_100k_captures_no_crash_no_bad_frame():
     """100,000 random and mutated captures through the bytes and uplink decoders."""
     rng = random.Random(2026)
@@ -169,6 +170,76 @@ def test_fuzz_100k_captures_no_crash_no_bad_frame():
     assert emitted > 10_000          # the mutated captures still carry many good frames
 
 
+def test_block_layer_records_and_counts_are_the_declarations_and_the_firmwares():
+    """Seeded valid and mutated blocks through decode's BlockLayer (the codec's fast
+    path): a record exactly for the blocks the construct declaration accepts, the same
+    record as one built from the declaration's fields, and the reason counts of the
+    declaration and of the firmware's sh_packet.check."""
+    from rigloop.codecs import sh_packet as shp
+    P = paths.firmware_module("sh_packet", "shorthop_rx")
+    rng = random.Random(19)
+    layer, db, seq = decode.BlockLayer(), decode._sh_db(), P.SeqTracker()
+    want, fw = dict.fromkeys(P.REASONS, 0), dict.fromkeys(P.REASONS, 0)
+    blk, pl = bytearray(40), bytearray(32)
+    s, statuses = 0, set()
+    for i in range(2000):
+        pl[:] = rng.randbytes(32)
+        pl[0] &= 0x0F
+        s = (s + rng.choice([1, 1, 1, 0, 3, -2])) & 0xFFFF
+        P.build(blk, rng.choice([P.TYPE_INFO, P.TYPE_TX_STATUS]), s, pl)
+        b = bytearray(blk)
+        k = i % 6
+        if k == 1:
+            b[rng.randrange(40)] ^= 1 << rng.randrange(8)
+        elif k in (2, 3):
+            b[rng.choice([0, 1, 36, 37])] = rng.randrange(256)
+            b[38:40] = binascii.crc_hqx(bytes(b[:38]), 0xFFFF).to_bytes(2, "big")
+        elif k == 4 and i % 4 == 0:
+            b = b[:rng.randrange(40)]                       # a cut block
+        fw["bad_len" if len(b) != 40 else P.REASONS[P.check(b)]] += 1
+        rec = layer.block(b, 0.5, {"offset": i})
+        try:
+            ok = shp.parse(b)
+        except shp.BlockError as e:
+            assert rec is None, (i, b.hex())
+            want[e.reason] += 1
+            continue
+        want["ok"] += 1
+        status = decode.SEQ_NAMES[seq.update(ok.seq)]
+        statuses.add(status)
+        msg = db.get_message_by_frame_id(ok.type_id)
+        assert rec == {"layer": "shorthop", "t": 0.5, "type": ok.type, "seq": ok.seq, "seq_status": status,
+                       "offset": i, "signals": decode._clean(msg.decode(ok.payload))}
+        assert list(rec) == ["layer", "t", "type", "seq", "seq_status", "offset", "signals"]
+    assert layer.counts == want == fw
+    assert all(want.values()) and statuses == set(decode.SEQ_NAMES)
+    assert (layer.seq.lost, layer.seq.duplicated, layer.seq.reordered) == (seq.lost, seq.duplicated, seq.reordered)
+
+
+def _pre_codec_value(U, wt, payload, field):
+    """An uplink word's value as decode computed it before the codecs (75b6265~1)."""
+    if wt == U.WORD_SEV:
+        names = ("none", "mild", "severe", "unknown")
+        return {k: names[(payload >> (2 * i)) & 3] for i, k in enumerate(("stick_slip", "whirl", "bounce", "shock"))}
+    if wt == U.WORD_FORMATION:
+        fid = payload & 15
+        return {"formation": None if fid == 15 else fid, "confidence": round((payload >> 4) / 15, 3)}
+    if wt == U.WORD_LINK:
+        return {"frames_ok_of_16": payload & 15, "snr_db": 3 * (payload >> 4)}
+    return round(payload * U.SCALES[wt][1 if field else 0], 6)
+
+
+def test_uplink_values_of_every_word_are_the_pre_codec_values():
+    for field in (False, True):
+        d = decode.UplinkDecoder(field=field)
+        for wt in range(8):
+            for p in range(256):
+                got, want = d.value(wt, p), _pre_codec_value(d.U, wt, p, field)
+                assert got == want and type(got) is type(want), (field, wt, p)
+                if isinstance(want, dict):
+                    assert list(got) == list(want)
+
+
 # ---------------------------------------------------------------- samples layer
 def _capture(blocks, gap=500, amp=3000, noise=300, seed=1):
     """ADC samples of bursts of ``blocks`` from the firmware modulator, with noise."""
@@ -193,6 +264,7 @@ def _capture(blocks, gap=500, amp=3000, noise=300, seed=1):
 GOLD = [bytes.fromhex(b["block"]) for b in BLOCKS["blocks"]]
 
 
+@pytest.mark.slow
 def test_samples_layer_wav_npy_csv_and_mid_frame_start(tmp_path):
     import numpy as np
     from scipy.io import wavfile
@@ -209,6 +281,7 @@ def test_samples_layer_wav_npy_csv_and_mid_frame_start(tmp_path):
     assert st["frames_valid"] == 3
 
 
+@pytest.mark.slow
 def test_samples_at_the_wrong_rate_are_detected_and_recovered(tmp_path):
     import numpy as np
     from scipy.signal import resample_poly
@@ -236,6 +309,7 @@ def lines_stats(p):
     return recs[:-1], recs[-1]["stats"]
 
 
+@pytest.mark.slow
 def test_fuzz_sample_captures_never_emit_a_bad_block():
     """500 short sample captures (random, bursts with flipped samples, cut, scaled, clipped)
     through the receiver firmware's demodulator: no crash, only CRC-true blocks."""
@@ -270,6 +344,7 @@ def test_fuzz_sample_captures_never_emit_a_bad_block():
 
 
 # ---------------------------------------------------------------- live (--follow)
+@pytest.mark.slow
 def test_follow_a_serial_port_over_a_socket():
     """--follow --port with a pyserial URL: a TCP server plays the golden stream."""
     import socket
