@@ -313,7 +313,7 @@ def test_block_fast_path_gives_the_declarations_result_and_the_firmwares_verdict
     rnd = random.Random(22)
     blk, pl = bytearray(40), bytearray(32)
     seen = set()
-    for i in range(4000):
+    for _ in range(4000):
         t = rnd.choice(sorted(shp.TYPES.values()))
         pl[:] = rnd.randbytes(32)
         P.build(blk, t, rnd.randrange(0x10000), pl)

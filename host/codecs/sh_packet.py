@@ -200,7 +200,7 @@ def parse_synced(data: bytes) -> Block:
     return parse(data[len(SYNC_BYTES):])
 
 
-def parse_fast(block: bytes | bytearray | memoryview) -> Block | str:
+def parse_fast(block: bytes | bytearray) -> Block | str:
     """The fast path of :func:`parse` for streaming decoders: the same :class:`Block`,
     or the failed check's ``reason`` as a string instead of an exception, from the
     same checks in the same order: ``"bad_len"`` (not 40 bytes), ``"bad_crc"``,
