@@ -23,7 +23,7 @@ run: setup
 	$(VENV)/bin/rigloop hil run
 
 # the whole suite, as CI runs it: lint and type checks, then every test
-test: setup
+test: lint
 	$(PY) -m pytest tests
 
 # the fast lane while working: no HIL drill runs, campaigns or virtual boards (see

@@ -677,7 +677,7 @@ class DrillPlan:
                     add(Phase(s["t"], p.orient_s, "orient", i, "bump", dphi=dphi, bend=s["bend"]))
                 # the bend is the sensor x axis: b = (cos phi, sin phi) in the hole frame
                 b = (math.cos(s["phi"]), math.sin(s["phi"]))
-                drill(i, "slide", math.radians(a["build_deg"]) / kappa, 0.0, v, wob, lambda: (kappa, b))
+                drill(i, "slide", math.radians(a["build_deg"]) / kappa, 0.0, v, wob, lambda: (kappa, b))  # noqa: B023 - drill() calls it before the loop moves on
         if duration_s is not None:
             out = [ph for ph in out if ph.t0 < duration_s]
         return out

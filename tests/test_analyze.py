@@ -76,6 +76,7 @@ def run(argv, capsys) -> tuple[int, dict | None, str]:
 
 
 # ------------------------------------------------------------------ acceptance
+@pytest.mark.slow
 def test_severe_stick_slip_is_severe_at_the_strings_frequency(stick_run, capsys):
     a = np.load(stick_run / "downhole.npy")
     rc, r, err = run([stick_run / "downhole.npy", "--window", "2", "--json"] + ALL_COUNTS, capsys)
@@ -107,6 +108,7 @@ def test_severe_stick_slip_is_severe_at_the_strings_frequency(stick_run, capsys)
           f"record {s['dominant_freq_hz_record']} Hz, SSI mean {s['ssi_mean']}")
 
 
+@pytest.mark.slow
 def test_firmware_ssi_is_the_front_ends_own(stick_run, capsys):
     """One firmware window per analysis window: the SSI is the firmware's F_SSI (Q8)."""
     from rigloop.firmware_tools.paths import firmware_module
@@ -133,6 +135,7 @@ def test_firmware_ssi_is_the_front_ends_own(stick_run, capsys):
 
 
 # ------------------------------------------------------------------ smooth run, surface channels only
+@pytest.mark.slow
 def test_smooth_run_is_none_and_missing_channels_are_absent(smooth_run, capsys):
     rc, r, err = run([smooth_run / "timeseries.csv", "--time", "t_s", "--channel", "bit_rpm=rpm_bit",
                       "--channel", "wob=wob_n", "--channel", "torque=tob_nm", "--window", "2", "--json"], capsys)
@@ -177,6 +180,7 @@ def test_only_bit_rpm(tmp_path, capsys):
     assert r["window"]["used_s"] == 4.096 and r["window"]["firmware_windows_per_window"] == 2
 
 
+@pytest.mark.slow
 def test_classes_from_ssi_bands(tmp_path, capsys):
     fs = 1000.0
     t = np.arange(int(24.576 * fs)) / fs

@@ -359,6 +359,7 @@ def test_mse_intermediates_inside_2_30_at_the_config_limits(checked, rig):
 
 
 @pytest.mark.parametrize("rig", ["lab", "field"])
+@pytest.mark.slow
 def test_autodriller_intermediates_inside_2_30_at_the_rig_limits(checked, rig):
     """The whole auto-driller, instrumented, on inputs at the rig's limits (WOB and RPM
     up to the hardware limit, torque up to the trip, ROP from 0 to rop_max, torque limit
@@ -1531,6 +1532,7 @@ def scenario_runs():
 
 
 @pytest.mark.micropython
+@pytest.mark.slow
 def test_scenario_bit_identical_on_micropython_and_cpython(scenario_runs):
     m, c = scenario_runs
     assert m.returncode == 0, m.stderr[-3000:]

@@ -41,6 +41,7 @@ def autonomous(tmp_path_factory):
     return s, r, out
 
 
+@pytest.mark.slow
 def test_autonomous_run_optimises_and_reaches_target(autonomous):
     s, r, out = autonomous
     assert s["reached_target"] and s["faults"] == [] and s["twist_offs"] == 0
@@ -76,6 +77,7 @@ def test_status_frames_decode_with_cantools(autonomous):
     assert str(st["AdMode"]) in ("OFF", "AUTONOMOUS")
 
 
+@pytest.mark.slow
 def test_advisory_mode_recommends_but_does_not_drive():
     sc = scenario.load(str(AD))
     sc.autodrill = AutoDrill("advisory", False, {})
@@ -90,6 +92,7 @@ def test_advisory_mode_recommends_but_does_not_drive():
     assert (r.view.ad_wob_n, r.view.ad_rpm) != (150.0, 600.0)
 
 
+@pytest.mark.slow
 def test_driller_set_point_overrides_autonomous():
     sc = scenario.load(str(AD))
     sc.program.changes = [{"t": 30.0, "wob_n": 120.0, "rpm": 500.0}]
@@ -125,6 +128,7 @@ def test_scenario_schema_refuses_half_an_envelope(tmp_path):
         scenario.load(str(p))
 
 
+@pytest.mark.slow
 def test_missing_downhole_results_degrade_to_surface_only():
     # downhole use asked for, but only the truth sensors run: no DownholeResult ever arrives
     sc = scenario.load(str(AD))
@@ -139,6 +143,7 @@ def test_missing_downhole_results_degrade_to_surface_only():
     assert a["wob_sp_n"][drill].max() <= 280 and a["rpm_sp"][drill].max() <= 1200
 
 
+@pytest.mark.slow
 def test_downhole_results_reach_the_controller_over_the_rig_bus(tmp_path):
     sc = scenario.load(str(AD))
     sc.autodrill = AutoDrill("autonomous", True, {})
@@ -161,6 +166,7 @@ def test_downhole_results_reach_the_controller_over_the_rig_bus(tmp_path):
     assert s["reached_target"] and s["faults"] == []
 
 
+@pytest.mark.slow
 def test_whirl_at_the_rop_limit_is_ended_by_the_downhole_results():
     """Rubber at 1200 rpm and the ROP limit: the bit whirls with about 30 N on it.  With
     the whole downhole chain the whirl severity reaches the controller and the whirl
@@ -221,6 +227,7 @@ def test_checks_apply_the_issue_criteria():
     assert not c["within_10pct_of_brute_force"]
 
 
+@pytest.mark.slow
 def test_brute_force_grid_picks_the_fastest_point_per_layer():
     sc = scenario.load(str(AD))
     sc.program.target_depth_m = 0.035
@@ -242,6 +249,7 @@ def test_evaluate_cli_bad_input(capsys):
     assert cli(["hil", "evaluate", "--workers", "0"]) == 2
 
 
+@pytest.mark.slow
 def test_evaluate_cli_json(tmp_path, capsys):
     import json
     sc = tmp_path / "col.toml"
@@ -261,6 +269,7 @@ def test_evaluate_cli_json(tmp_path, capsys):
     assert len(full[0]["traces"]["optimiser"]["t"]) > 10
 
 
+@pytest.mark.slow
 def test_micropython_board_drills_the_same_with_the_auto_driller():
     """The auto-driller in the loop on the MicroPython virtual board gives the command
     stream of the CPython firmware, step for step (lockstep, same scenario and seed),

@@ -135,6 +135,7 @@ def test_the_committed_tables_run_on_any_feature_vector(models):
         assert c.min() >= 0 and c.max() < len(mod.CLASSES) and conf.min() >= 0 and conf.max() <= 255
 
 
+@pytest.mark.slow
 def test_train_export_checks_parity_on_held_out_windows_and_every_threshold(tmp_path, capsys):
     """`rigloop train --export` runs the exported tables through the firmware runtime on
     the held-out windows and probes both sides of every node threshold."""

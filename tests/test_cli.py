@@ -4,12 +4,14 @@ import subprocess
 import sys
 
 from rigloop import __version__
+import pytest
 
 
 def rigloop(*args, **kw):
     return subprocess.run([sys.executable, "-m", "rigloop.cli", *args], capture_output=True, text=True, **kw)
 
 
+@pytest.mark.slow
 def test_help_and_version():
     p = rigloop("--help")
     assert p.returncode == 0 and "fw" in p.stdout and "config" in p.stdout
@@ -17,11 +19,13 @@ def test_help_and_version():
     assert p.returncode == 0 and __version__ in p.stdout
 
 
+@pytest.mark.slow
 def test_generated_files_are_up_to_date():
     assert rigloop("gen", "msgs", "--check").returncode == 0
     assert rigloop("gen", "defaults", "--check").returncode == 0
 
 
+@pytest.mark.slow
 def test_config_make_then_check(tmp_path):
     out = tmp_path / "rig_config.json"
     assert rigloop("config", "make", "-o", str(out)).returncode == 0
@@ -32,6 +36,7 @@ def test_config_make_then_check(tmp_path):
     assert json.loads(out.read_text())["defaults"]["wob_sp_dn"] == 2000
 
 
+@pytest.mark.slow
 def test_config_errors_name_the_problem(tmp_path):
     bad = tmp_path / "bad.json"
     bad.write_text("{ not json")

@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from rigloop.firmware_tools import paths
+import pytest
 
 conv = paths.firmware_module("conv", "shorthop_rx")
 VEC = Path(__file__).parent / "vectors" / "conv_k7.json"
@@ -76,6 +77,7 @@ def test_error_free_decode_and_metric():
     assert out == d and n == 0 and m == 64 * 652
 
 
+@pytest.mark.slow
 def test_corrects_every_single_and_spaced_double_error():
     rng = np.random.default_rng(2)
     d = rng.integers(0, 256, 40, dtype=np.uint8).tobytes()

@@ -26,6 +26,7 @@ def _one_layer_run(material: str, seconds: float = 28.0, seed: int = 3) -> tuple
     return tb, tb["names"]
 
 
+@pytest.mark.slow
 def test_texture_force_has_the_layers_cv_and_the_firmware_sees_it():
     """The firmware's wob_cv orders the materials as their textures do, and comes near
     the texture's force CV (strain noise adds to it, the 300 Hz low-pass takes some)."""
@@ -109,6 +110,7 @@ def _same(a, b) -> bool:
     return True
 
 
+@pytest.mark.slow
 def test_a_campaign_gives_the_same_windows_in_one_process_and_on_local_workers(tmp_path):
     specs = _small()
     m1 = D.generate(specs, tmp_path / "a", workers=1, progress=False)
@@ -125,6 +127,7 @@ def test_a_campaign_gives_the_same_windows_in_one_process_and_on_local_workers(t
     assert set(t["dysfunction"]) <= {"none", "stick_slip", "whirl", "bounce"}
 
 
+@pytest.mark.slow
 def test_a_dask_cluster_gives_the_same_windows(tmp_path):
     from distributed import LocalCluster
     specs = _small(8.0)[:2]
@@ -135,6 +138,7 @@ def test_a_dask_cluster_gives_the_same_windows(tmp_path):
     assert _same(_table(tmp_path / "local"), _table(tmp_path / "dask"))
 
 
+@pytest.mark.slow
 def test_an_unreachable_scheduler_is_a_clear_error(tmp_path, capsys):
     rc = cli(["dataset", "--out", str(tmp_path / "x"), "--train-runs", "1", "--test-runs", "1",
               "--scheduler", "tcp://127.0.0.1:1", "--no-progress"])

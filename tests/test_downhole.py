@@ -160,6 +160,7 @@ def test_magnetometer_turns_with_the_bit():
     assert peak_hz(x[:, 6], 2000.0) == pytest.approx(f_rot, abs=1.0)
 
 
+@pytest.mark.slow
 def test_stuck_bit_reads_zero_rate(lab_run):
     m = window(lab_run, 21.5, 24.0)
     gz = cat(lab_run, "c")[m, D.tx.GYRO_Z]
@@ -370,6 +371,7 @@ def test_seeded():
 
 
 # ------------------------------------------------------------------ field set
+@pytest.mark.slow
 def test_field_set_interpolates_to_2khz():
     col = RockColumn([Layer("shale", 0.5, *LIBRARY["shale"]), Layer("sandstone", 5.0, *LIBRARY["sandstone"])])
     pl = Plant(field(), col)

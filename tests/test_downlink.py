@@ -39,6 +39,7 @@ def _flags_between(flags, kind, t0, t1):
     return [f[kind] for f in flags if t0 <= f["t_s"] <= t1]
 
 
+@pytest.mark.slow
 def test_surface_shows_whirl_then_bounce_within_the_latency_target(dh_run):
     s, _ = dh_run
     assert s["error"] is None and not s["twist_off"]
@@ -57,6 +58,7 @@ def test_surface_shows_whirl_then_bounce_within_the_latency_target(dh_run):
     assert all(e["latency_s"] > 2.8 for e in lat["events"])     # at least one uplink word: a real pipe
 
 
+@pytest.mark.slow
 def test_link_statistics_are_consistent(dh_run):
     s, _ = dh_run
     sh, ul, sf = s["downhole"]["shorthop"], s["downhole"]["uplink"], s["downhole"]["surface"]
@@ -69,6 +71,7 @@ def test_link_statistics_are_consistent(dh_run):
     assert s["downhole"]["toolbus"]["bad"] == 0
 
 
+@pytest.mark.slow
 def test_run_captures_decode_to_what_the_run_saw(dh_run):
     s, out = dh_run
     d = s["downhole"]
@@ -87,6 +90,7 @@ def test_run_captures_decode_to_what_the_run_saw(dh_run):
     assert (out / "downhole.npy").stat().st_size > 1000
 
 
+@pytest.mark.slow
 def test_dead_short_hop_reports_unknown_not_clear(tmp_path):
     f = tmp_path / "dead.toml"
     f.write_text(DOWNHOLE.read_text().replace("duration_s = 80.0", "duration_s = 15.0")
@@ -145,6 +149,7 @@ ebn0_db = 10.0
 '''
 
 
+@pytest.mark.slow
 def test_the_hole_follows_a_drill_plan_and_the_tool_bus_reports_its_inclination(tmp_path):
     """[downhole.plan]: the HIL's downhole sensors take the hole's direction from a drill
     plan; the transmitter's orientation filter sees it and the receiver forwards it."""

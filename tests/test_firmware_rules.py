@@ -10,11 +10,13 @@ from pathlib import Path
 
 from rigloop.firmware_tools import fwcheck
 from rigloop.firmware_tools import paths
+import pytest
 
 FW = paths.firmware_root()
 ALL = sorted(p for p in FW.rglob("*.py"))
 
 
+@pytest.mark.slow
 def test_every_firmware_module_compiles_with_mpy_cross(tmp_path):
     assert len(ALL) >= 14
     for f in ALL:
@@ -45,6 +47,7 @@ def test_logic_never_reads_a_clock():
             assert bad not in src, f"{f} reads a clock ({bad})"
 
 
+@pytest.mark.slow
 def test_firmware_type_checks_against_micropython_stubs():
     sp = Path(sysconfig.get_paths()["purelib"])
     assert (sp / "pyb.pyi").exists(), "pip install -e .[test] installs micropython-stm32-stubs"

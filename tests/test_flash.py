@@ -80,11 +80,13 @@ def test_build_over_budget_exits_1(tmp_path, monkeypatch, capsys):
     (["build", "nosuch"], "unknown target"), (["build", "rig_controller", "--board", "esp99"], "unknown board"),
     (["build", "shorthop_tx", "--board", "vboard"], "no board layer"), (["build", "rig_controller", "--config", "/nonexistent.json"],
                                                  "not found")])
+@pytest.mark.slow
 def test_build_bad_input_exits_2(args, msg, tmp_path, capsys):
     assert cli(args + ["--out", str(tmp_path / "b")]) == 2
     assert msg in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_build_rejects_a_garbage_config(tmp_path, capsys):
     bad = tmp_path / "rig_config.json"
     bad.write_bytes(b"\x00\xff{not json")
@@ -109,6 +111,7 @@ def _mpremote(port, *args):
                           text=True, timeout=60)
 
 
+@pytest.mark.slow
 def test_flash_verifies_and_mpremote_lists_the_files(vboard, capsys):
     repl, _, flash_dir = vboard
     assert cli(["flash", "rig_controller", "--port", repl, "--json"]) == 0
@@ -137,12 +140,14 @@ def _tamper_and_reflash(repl, capsys, code: str) -> dict:
     return json.loads(capsys.readouterr().out)
 
 
+@pytest.mark.slow
 def test_a_corrupted_file_on_the_device_is_found_and_replaced(vboard, capsys):
     repl, _, _ = vboard
     r = _tamper_and_reflash(repl, capsys, "f = open('/lib/fx.mpy', 'wb'); f.write(b'garbage'); f.close()")
     assert r["copied"] == ["/lib/fx.mpy"] and r["verified"]
 
 
+@pytest.mark.slow
 def test_config_push_is_atomic_keeps_the_previous_and_skips_code(vboard, tmp_path, capsys):
     repl, _, _ = vboard
     cfg = tmp_path / "rig_config.json"
@@ -159,6 +164,7 @@ def test_config_push_is_atomic_keeps_the_previous_and_skips_code(vboard, tmp_pat
     assert "rig_config.json.bak" in ls.stdout and "rig_config.json.new" not in ls.stdout
 
 
+@pytest.mark.slow
 def test_an_interrupted_flash_leaves_the_old_firmware_bootable(vboard, monkeypatch, capsys, changed_firmware):
     repl, _, _ = vboard
     assert cli(["flash", "rig_controller", "--port", repl]) == 0
@@ -196,6 +202,7 @@ def test_a_device_with_another_mpy_version_is_refused(vboard, monkeypatch, capsy
     assert ".mpy v5" in err and "update the board's MicroPython" in err
 
 
+@pytest.mark.slow
 def test_a_full_filesystem_is_refused(vboard, monkeypatch, capsys, changed_firmware):
     repl, _, _ = vboard
     monkeypatch.setattr(F, "free_bytes", lambda t: 100)
@@ -204,6 +211,7 @@ def test_a_full_filesystem_is_refused(vboard, monkeypatch, capsys, changed_firmw
     assert "filesystem full" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_no_device_and_wrong_port(tmp_path, capsys):
     assert cli(["flash", "rig_controller", "--port", "socket://127.0.0.1:1"]) == 2
     assert "cannot open" in capsys.readouterr().err
@@ -229,6 +237,7 @@ def fresh_vboard(tmp_path):
     proc.wait(5)
 
 
+@pytest.mark.slow
 def test_hil_drives_the_flashed_board_with_the_cpython_digest(fresh_vboard, capsys):
     repl, uart, flash_dir = fresh_vboard
     assert cli(["flash", "rig_controller", "--port", repl]) == 0      # (re)boots main.py
@@ -275,6 +284,7 @@ def test_a_dropped_connection_is_a_clear_error(vboard, monkeypatch, capsys, chan
     assert "connection failed" in err and "Traceback" not in err
 
 
+@pytest.mark.slow
 def test_files_shadowing_the_bundle_are_removed(vboard, capsys):
     """A /lib/NAME.py beside the flashed NAME.mpy would win the import: flash removes it."""
     repl, _, _ = vboard

@@ -35,6 +35,7 @@ def ex():
     return _load(EXAMPLE)
 
 
+@pytest.mark.slow
 def test_predicted_step_overshoot_agrees_with_the_hil(ex, tmp_path):
     model, m, rc = ex.identify_layer(tmp_path, "soft_cement")
     assert rc == 0 and m["fit_percent"] >= ex.MIN_FIT
@@ -229,6 +230,7 @@ def test_plant_overrides_reach_every_run_of_the_chain(ex, tmp_path, monkeypatch)
     assert ex.rock_top_travel_m({"standoff_m": 0.02}) == pytest.approx(0.07)
 
 
+@pytest.mark.slow
 def test_a_step_run_that_ends_early_is_reported_not_averaged(ex, tmp_path):
     """With a stiff line (line_free_m 0.02) the asphalt step run drills through its
     sample before the fourth step is over: a StepTestError naming the layer and the

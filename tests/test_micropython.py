@@ -70,6 +70,7 @@ def test_heap_lock_check_can_fail():
     assert r.stdout.strip() == "caught", r.stderr
 
 
+@pytest.mark.slow
 def test_fw_check_cli_reports_parity_zero_heap_and_sizes():
     p = subprocess.run([sys.executable, "-m", "rigloop.cli", "fw", "check", "--json", "--steps", "1500"],
                        capture_output=True, text=True, timeout=600)
@@ -96,6 +97,7 @@ def test_fw_check_cli_reports_parity_zero_heap_and_sizes():
         assert 0 < rep["targets"][t]["app_heap_bytes"] < 100_000, t
 
 
+@pytest.mark.slow
 def test_fw_check_detects_a_parity_break(monkeypatch):
     """Control experiment: a CPython-only difference must be reported as a mismatch."""
     real = mp.run_cpython
@@ -168,6 +170,7 @@ print("ALLOC", alloc if MP else 0)
 """
 
 
+@pytest.mark.slow
 def test_board_link_lockstep_bit_identical_and_allocation_free():
     """The virtual board's link (rc_link): HilSync ticks step the controller; the
     serial output is byte-identical on both interpreters and allocates nothing."""

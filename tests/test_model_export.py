@@ -81,6 +81,7 @@ def models(data, tmp_path_factory):
 # ---------------------------------------------------------------- parity with scikit-learn
 
 @pytest.mark.parametrize("k", ["dt", "rf"])
+@pytest.mark.slow
 def test_trees_agree_exactly_with_sklearn(models, data, k):
     est, info = models[k]
     _, _, Xt, _ = data
@@ -93,6 +94,7 @@ def test_trees_agree_exactly_with_sklearn(models, data, k):
 
 
 @pytest.mark.parametrize("k", ["mlp", "mlp1", "lda", "lr"])
+@pytest.mark.slow
 def test_dense_models_agree_with_sklearn(models, data, k):
     est, info = models[k]
     _, _, Xt, _ = data
@@ -107,6 +109,7 @@ def test_dense_models_agree_with_sklearn(models, data, k):
         assert 0 < b < 2 ** 29
 
 
+@pytest.mark.slow
 def test_binary_models_decide_by_sign(tmp_path):
     X, y = synth(3000, 3, k=2)
     Xt, _ = synth(1500, 4, k=2)
@@ -118,6 +121,7 @@ def test_binary_models_decide_by_sign(tmp_path):
         assert np.mean(c == est.predict(Xt)) >= 0.995
 
 
+@pytest.mark.slow
 def test_int8_weights_also_export(models, data, tmp_path):
     est, _ = models["mlp1"]
     _, _, Xt, _ = data
@@ -129,6 +133,7 @@ def test_int8_weights_also_export(models, data, tmp_path):
     assert np.mean(c == est.predict(Xt)) >= 0.95       # coarser: int8 is the small option
 
 
+@pytest.mark.slow
 def test_predict_int_full_rows_match_column_rows(models, data):
     _, info = models["rf"]
     _, _, Xt, _ = data
@@ -188,6 +193,7 @@ def _probe_rows(tree, tables, tree_index, base):
 
 
 @pytest.mark.parametrize("k", ["dt", "rf"])
+@pytest.mark.slow
 def test_every_threshold_both_sides_like_sklearn(models, data, k):
     est, info = models[k]
     _, _, Xt, _ = data
@@ -260,6 +266,7 @@ def test_smoother_majority_ties_to_most_recent_and_mean_conf():
 
 # ---------------------------------------------------------------- schema hash
 
+@pytest.mark.slow
 def test_schema_hash_mismatch_is_refused(models):
     _, info = models["dt"]
     with pytest.raises(ValueError) as e:
@@ -275,6 +282,7 @@ def test_schema_hash_mismatch_is_refused(models):
     assert HASH in str(e2.value) and "feat-v4-ffff" in str(e2.value)
 
 
+@pytest.mark.slow
 def test_generated_module_contents(models):
     _, info = models["rf"]
     P = ME.load_params(info["path"])
@@ -285,6 +293,7 @@ def test_generated_module_contents(models):
     assert info["ram_bytes"] == ram
 
 
+@pytest.mark.slow
 def test_export_input_errors(models, tmp_path):
     est, _ = models["dt"]
     with pytest.raises(ValueError, match="feature_index"):
@@ -297,6 +306,7 @@ def test_export_input_errors(models, tmp_path):
 
 # ---------------------------------------------------------------- mpy-cross
 
+@pytest.mark.slow
 def test_mpy_cross_compiles_the_runtime(models, tmp_path):
     n, err = fwcheck.compile_module(TX / "tx_model.py", tmp_path)
     assert n and not err, err
@@ -402,6 +412,7 @@ def _vectors(models, data, k):
 
 
 @pytest.mark.micropython
+@pytest.mark.slow
 def test_micropython_bit_identical_and_allocation_free(models, data):
     ks = ["dt", "rf", "mlp", "lda"]
     files = {f"_m_{k}.bin": Path(models[k][1]["path"]) for k in ks}
@@ -517,6 +528,7 @@ def test_the_firmware_loader_reads_the_golden_bytes(tmp_path):
     assert got[1:] == [f"{c} {q}" for c, q in GOLDEN_DECISIONS.values()]
 
 
+@pytest.mark.slow
 def test_export_is_deterministic_and_records_hashes_and_commit(models, data, tmp_path):
     est, info = models["rf"]
     a = export(est, NAMES, FIDX, HASH, tmp_path / "a.bin", CLASSES, name="rf", git_commit="")
@@ -623,6 +635,7 @@ def held(path):
 
 
 @pytest.mark.micropython
+@pytest.mark.slow
 def test_micropython_loads_the_golden_bytes_and_refuses_damaged_files(models, tmp_path):
     files = {"g.bin": tmp_path / "g.bin", "rf.bin": Path(models["rf"][1]["path"])}
     files["g.bin"].write_bytes(_golden())

@@ -152,6 +152,7 @@ def logs(tmp_path_factory):
     return d, C.euler(q)
 
 
+@pytest.mark.slow
 def test_cli_npy_csv_parquet_agree_and_write_the_csv(logs):
     d, tru = logs
     p1 = rigloop("orient", d / "imu.npy", "--time", 0, "--gyro", "1,2,3", "--acc", "4,5,6", "--mag", "7,8,9",
@@ -182,6 +183,7 @@ def test_cli_npy_csv_parquet_agree_and_write_the_csv(logs):
     (["--gyro", "a,b,c", "--acc", "4,5,6", "--rate", "1000"], "by index"),
     (["--gyro", "1,2,3", "--acc", "4,5,6", "--rate", "1000", "--acc-gain", "3"], "acc_gain"),
 ])
+@pytest.mark.slow
 def test_cli_bad_input_exits_2(logs, args, msg):
     d, _ = logs
     p = rigloop("orient", d / "imu.npy", *args)
@@ -211,6 +213,7 @@ def test_cli_unsorted_and_gappy_log_reports_codes_not_nan(tmp_path):
     assert abs(out[-1, 5] - 20.0) < 0.01                     # re-initialised after the gap
 
 
+@pytest.mark.slow
 def test_drill_plan_accuracy_meets_the_criteria(capsys):
     """The documented accuracy command on a short drill plan: inclination <= 0.5 deg,
     toolface <= 2 deg while rotating at 150 rpm, azimuth <= 1 deg without interference,

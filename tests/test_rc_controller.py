@@ -26,6 +26,7 @@ def start_auto(rig, target_m=0.2):
     assert rig.command("START_AUTO")["AckResult"] == C.ACK_OK
 
 
+@pytest.mark.slow
 def test_auto_sequence_tags_drills_to_target_and_pulls_off(rig):
     start_auto(rig, 0.01)
     seen = []
@@ -82,6 +83,7 @@ def test_auto_to_manual_starts_the_stick_where_auto_was(rig):
     assert abs(rec[0]["vel"] - before) <= rig.cfg["limits"]["vel_slew_umps"]
 
 
+@pytest.mark.slow
 def test_min_select_hands_over_to_torque_loop_and_back(rig):
     start_auto(rig)
     drill_until(rig, C.SEQ_DRILL)

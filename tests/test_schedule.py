@@ -87,6 +87,7 @@ def _sched_scenario(tmp_path, path):
     return scenario.load(str(p))
 
 
+@pytest.mark.slow
 def test_hil_runs_the_schedule_on_cpython_and_micropython(tmp_path):
     schedule.write(tmp_path / "wob.json", _eng(), 0.01)
     sc = _sched_scenario(tmp_path, tmp_path / "wob.json")
@@ -100,6 +101,7 @@ def test_hil_runs_the_schedule_on_cpython_and_micropython(tmp_path):
     assert a["command_digest"] == b["command_digest"] != c["command_digest"]
 
 
+@pytest.mark.slow
 def test_a_board_with_a_corrupted_schedule_warns_and_keeps_drilling(tmp_path):
     doc = schedule.make(_eng(), 0.01)
     doc["ki"][1] += 7

@@ -143,6 +143,7 @@ def _link(ebn0, coded, frames, seed, **kw):
     return link_cmd.run_ber(ebn0, coded, 320 * frames, seed, progress=False, **kw)
 
 
+@pytest.mark.slow
 def test_uncoded_ber_matches_bpsk_theory():
     r = _link(4.0, False, 250, 11)            # 80 000 bits, theory 1.25e-2: ~1000 errors
     assert r["frames_lost"] == 0 and r["false_frames"] == 0
@@ -153,6 +154,7 @@ def test_uncoded_ber_matches_bpsk_theory():
     assert 0.9 < r["ber"] / th < 1.2, r
 
 
+@pytest.mark.slow
 def test_coded_link_with_impulses_and_rotation_am():
     # 20 bursts/s of 8 samples at 10x the signal: a frame (0.36 s) meets ~7 of them,
     # a header (32 ms) one in two; without the blanker 26 of these 120 were lost

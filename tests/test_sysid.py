@@ -407,6 +407,7 @@ def test_order_search_finds_the_arx_structure(capsys, tmp_path):
 
 # -------------------------------------------------------------------- the CLI
 
+@pytest.mark.slow
 def test_cli_json_out_and_plot(capsys, fopdt_data, tmp_path):
     path, _, _ = fopdt_data
     out, png = tmp_path / "model.json", tmp_path / "fit.png"

@@ -268,6 +268,7 @@ def test_firmware_feature_names_match():
     assert "latmag_std" in dyn and "latmag_domf" not in dyn and "bend_x_iqr" not in dyn
 
 
+@pytest.mark.slow
 def test_feature_sets(ds_dir):
     ds = T.load_dataset(ds_dir)
     tr = ds.split == "train"
@@ -345,6 +346,7 @@ def test_no_dataset_and_no_generator_exits_2(monkeypatch, capsys):
 
 # ------------------------------------------------------------------ training and the report
 @pytest.mark.parametrize("model", T.MODELS)
+@pytest.mark.slow
 def test_each_model_trains_and_reports(ds_dir, capsys, model):
     code, r, err = train_json(capsys, ds_dir, "--model", model, "--cv", "2")
     assert code == 0, err
@@ -359,6 +361,7 @@ def test_each_model_trains_and_reports(ds_dir, capsys, model):
     assert r["formation"]["accuracy"] > floor and r["dysfunction"]["macro_f1"] > 0.5
 
 
+@pytest.mark.slow
 def test_json_report_keys_and_quality(ds_dir, capsys):
     # the forest this quality bound was set with (the default is smaller, for the bit's memory)
     code, r, err = train_json(capsys, ds_dir, "--cv", "3", "--smooth", "3", "--trees", "100", "--depth", "12")
@@ -407,6 +410,7 @@ def test_json_report_keys_and_quality(ds_dir, capsys):
     assert f["n_changes"] == n_ch >= 6
 
 
+@pytest.mark.slow
 def test_require_thresholds(ds_dir, capsys):
     code, r, _ = train_json(capsys, ds_dir, "--task", "formation", "--cv", "0",
                             "--require", "formation.accuracy>=0.5", "--require", "formation.latency_s_median<=10")
@@ -420,6 +424,7 @@ def test_require_thresholds(ds_dir, capsys):
     assert code == 2 and "KEY OP NUMBER" in out.err
 
 
+@pytest.mark.slow
 def test_model_selection_by_grouped_cv(ds_dir, capsys):
     code, r, err = train_json(capsys, ds_dir, "--task", "dysfunction", "--model", "tree,lda",
                               "--features", "all,dynamic,topk:10", "--cv", "2")
@@ -502,6 +507,7 @@ def test_smoothing_matches_the_firmware_smoother():
         assert got.tolist() == want, n
 
 
+@pytest.mark.slow
 def test_forest_flags_reach_the_model_and_bad_ones_are_refused(ds_dir, capsys):
     code, r, err = train_json(capsys, ds_dir, "--model", "forest", "--cv", "2", "--trees", "5", "--depth", "4",
                               "--max-features", "0.5", "--min-leaf", "7")

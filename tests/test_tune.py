@@ -340,6 +340,7 @@ def three_depths(tmp_path):
             for i, (d, k, tau) in enumerate(((0.05, 2.0e4, 1.0), (0.15, 1.4e4, 1.4), (0.30, 1.0e4, 2.0)))]
 
 
+@pytest.mark.slow
 def test_robust_breakpoint_holds_the_gains_robust_on_every_model(tmp_path):
     files = three_depths(tmp_path)
     res = T.run(files, ms_target=1.6, robust_at=["depth=0.40"])
@@ -361,6 +362,7 @@ def test_robust_breakpoint_holds_the_gains_robust_on_every_model(tmp_path):
     assert json.loads((tmp_path / "s.json").read_text())["source"]["robust"]["from"] == rb["from"]
 
 
+@pytest.mark.slow
 def test_robust_breakpoint_between_points_is_sorted_in(tmp_path, capsys):
     files = three_depths(tmp_path)
     rc, so, se = tune_cli(capsys, *files, "--ms-target", "1.6", "--robust-at", "depth=0.2", "--json")
@@ -466,6 +468,7 @@ def test_wob_scheduled_file_is_accepted_by_the_controller(tmp_path, capsys):
     GainSchedule(schedule.read(out))
 
 
+@pytest.mark.slow
 def test_plot_and_human_table(tmp_path, capsys):
     f = write_model(tmp_path / "m.json")
     g = write_model(tmp_path / "g.json", "sopdt", at={"depth": 0.2})

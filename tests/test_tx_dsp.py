@@ -153,6 +153,7 @@ def test_decimator_and_window_validation():
         F.Conditioner(256, (0, 0))
 
 
+@pytest.mark.slow
 def test_gen_filters_check_passes_on_the_committed_file():
     p = subprocess.run([sys.executable, "-m", "rigloop.cli", "gen", "filters", "--check"],
                        capture_output=True, text=True)

@@ -63,6 +63,7 @@ def _samples(rng, kind, n):
 #   skew: 0.005 absolute (20 Q12) [0.0023]; kurt: 2 LSB + 1e-3 relative [3.8e-4]
 #   mad: 1 LSB + 5e-3 relative [1.9e-3] (normalisation rounding of small deviations)
 @pytest.mark.parametrize("n", [256, 512, 2048])
+@pytest.mark.slow
 def test_window_statistics_against_numpy_and_scipy(n):
     rng = np.random.default_rng(n)
     fe = TP.TxFrontEnd({"window_n": n, "fft_n": 256 if n >= 256 else n})
@@ -326,6 +327,7 @@ print("ALLOC", alloc if MP else 0, locked)
 @pytest.mark.micropython
 @pytest.mark.parametrize("config", [{"window_n": 512},
                                     {"window_n": 256, "fft_n": 64, "slots": ("lat", "wob", "torque")}])
+@pytest.mark.slow
 def test_micropython_parity_and_zero_heap_per_sample(config):
     script = "CONFIG = %r\n" % (config,) + PARITY
     a = mp.run_micropython("shorthop_tx", script)

@@ -141,6 +141,7 @@ def run_fw(o, raw, nsum):
 
 
 @pytest.mark.parametrize("name", sorted(SCENARIOS))
+@pytest.mark.slow
 def test_per_sample_filter_is_the_host_algorithm(name):
     n, fi, fa, ft = SCENARIOS[name]
     raw, _ = simulate(n, fi, fa, ft, seed=11)
@@ -156,6 +157,7 @@ def test_per_sample_filter_is_the_host_algorithm(name):
 
 
 @pytest.mark.parametrize("name", sorted(SCENARIOS))
+@pytest.mark.slow
 def test_block_filter_agrees_with_host_at_2khz_and_truth(name):
     n, fi, fa, ft = SCENARIOS[name]
     raw, qt = simulate(n, fi, fa, ft, seed=5)
@@ -176,6 +178,7 @@ def test_block_filter_agrees_with_host_at_2khz_and_truth(name):
         assert d[:, 1].max() < 0.5, d[:, 1].max()
 
 
+@pytest.mark.slow
 def test_block_compensations_matter_at_speed():
     """Control: without the lag and tan(h) compensations the block filter's toolface
     lags the host's by degrees at 150 rpm, so the agreement above is their doing."""
@@ -259,6 +262,7 @@ def test_rails_in_add_set_the_flags():
     assert o.status == O.ACC_BAD
 
 
+@pytest.mark.slow
 def test_bias_estimation_converges_while_still():
     bias = (8.0, -6.0, 1.0)     # counts: |b| = 0.0125 rad/s, below still_rate (0.02) as it must be
     raw, _ = simulate(40000, lambda t: math.radians(25), lambda t: math.radians(60),
@@ -278,6 +282,7 @@ def test_bias_estimation_converges_while_still():
     assert list(o2.bias) == [0, 0, 0]
 
 
+@pytest.mark.slow
 def test_garbage_never_raises_and_stays_in_range():
     rng = np.random.default_rng(2024)
     o = O.Orient()
@@ -426,6 +431,7 @@ if MP:
 
 
 @pytest.mark.micropython
+@pytest.mark.slow
 def test_micropython_bit_identical_and_allocation_free():
     # a rotating tilted tool with rails, zeros and a gap sprinkled in
     raw, _ = simulate(3000, lambda t: math.radians(35 + 3 * t), lambda t: math.radians(290),
@@ -451,6 +457,7 @@ def test_micropython_bit_identical_and_allocation_free():
     assert heap == ["HEAP 0 ok"], heap
 
 
+@pytest.mark.slow
 def test_off_axis_accelerometer_is_compensated_like_the_host():
     """An accelerometer 5 mm off the axis on a bit at 600 rpm reads 2 g of centripetal
     acceleration along x: with sensor_radius_um the firmware adds it back (as the host
