@@ -36,6 +36,7 @@ def short_run(tmp_path_factory):
     return s, out
 
 
+@pytest.mark.slow
 def test_short_run_reaches_target_with_no_fault(short_run):
     s, _ = short_run
     for k in SUMMARY_KEYS:
@@ -61,6 +62,7 @@ def test_outputs_written(short_run):
     assert (out / "plot.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+@pytest.mark.slow
 def test_bus_log_decodes_with_the_cantools_cli(short_run):
     _, out = short_run
     log = (out / "bus.log").read_text().splitlines()
@@ -75,6 +77,7 @@ def test_bus_log_decodes_with_the_cantools_cli(short_run):
     assert {"HookLoad", "DrawworksCmd", "TopDriveCmd", "CtrlStatus", "SetPoints", "Command"} <= names
 
 
+@pytest.mark.slow
 def test_same_seed_same_digest_other_seed_differs(short_run):
     s, _ = short_run
     sc = scenario.load(str(SHORT))
@@ -83,6 +86,7 @@ def test_same_seed_same_digest_other_seed_differs(short_run):
     assert _run(sc)["command_digest"] != s["command_digest"]
 
 
+@pytest.mark.slow
 def test_can_serial_and_micropython_give_the_same_command_stream():
     sc = scenario.load(str(SHORT))
     a = _run(sc, max_steps=1800)
@@ -97,6 +101,7 @@ def test_can_serial_and_micropython_give_the_same_command_stream():
 @pytest.mark.parametrize("name, state, code", [
     ("estop", "ESTOP", 1), ("watchdog", "FAULT", 2), ("stuck_loadcell", "FAULT", 5),
     ("corrupt_frames", "FAULT", None), ("torque_limit", "HOLD", 9)])
+@pytest.mark.slow
 def test_fault_scenarios_end_in_the_safe_state(name, state, code, tmp_path):
     sc = scenario.load(name)
     s = _run(sc, out=tmp_path)
@@ -122,6 +127,7 @@ def test_fault_scenarios_end_in_the_safe_state(name, state, code, tmp_path):
         assert float(last[-1]["wob_n"]) == 0.0 and abs(float(last[-1]["torque_nm"])) < 1.0
 
 
+@pytest.mark.slow
 def test_link_faults_are_ridden_through():
     s = _run(scenario.load("link_faults"))
     assert s["reached_target"] and s["faults"] == []
@@ -129,6 +135,7 @@ def test_link_faults_are_ridden_through():
     assert st["dropped"] > 0 and st["delayed"] > 0
 
 
+@pytest.mark.slow
 def test_serial_noise_is_caught_by_the_frame_crc():
     sc = scenario.load(str(SHORT))
     sc.link_faults.append(links.LinkFault("serial_noise", 16.0, 4.0, 0.002))
@@ -148,6 +155,7 @@ def test_sudden_torque_twists_the_pipe_off_and_fails_the_run(tmp_path, capsys):
     assert rc == 1
 
 
+@pytest.mark.slow
 def test_field_scale_runs_the_same_firmware():
     s = _run(scenario.load("field"))
     assert s["end_reason"] == "done" and s["faults"] == [] and not s["twist_off"]
@@ -157,6 +165,7 @@ def test_field_scale_runs_the_same_firmware():
     assert s["stick_slip_index_max"] < 0.3     # 120 rpm: the bit turns smoothly
 
 
+@pytest.mark.slow
 def test_field_string_stick_slips_at_low_rpm():
     """Velocity-weakening bit torque on a torsionally soft 2000 m string: at 30 rpm
     and high WOB the bit stops and spins up again while the top drive turns on."""
@@ -171,6 +180,7 @@ def test_realtime_mode_reports_jitter():
     assert s["realtime_factor"] < 1.5          # paced to the wall clock, not lockstep speed
 
 
+@pytest.mark.slow
 def test_silent_board_triggers_the_rigs_safe_behaviour_and_keeps_the_log(tmp_path):
     """A board on its own clock (the virtual board free-running) that stops
     answering: the drives brake and stop, the run ends and says so, the log stays."""
@@ -214,6 +224,7 @@ def test_cli_scenarios_and_check(capsys):
     assert cli(["hil", "check", str(SHORT)]) == 0
 
 
+@pytest.mark.slow
 def test_serve_drives_a_board_on_its_own_clock_over_a_serial_port(capsys):
     """`rigloop hil serve --port` with a board that runs on its own timer: the
     MicroPython virtual board free-running, its UART a loopback socket."""
@@ -249,6 +260,7 @@ def test_serve_reports_a_board_that_never_answers(tmp_path, capsys):
 
 # ---- review findings: link faults on every transport, outputs kept, input checks ----
 
+@pytest.mark.slow
 def test_frame_faults_act_the_same_on_can_and_serial():
     a = _run(scenario.load("corrupt_frames"))
     b = _run(scenario.load("corrupt_frames"), transport="serial")
@@ -257,6 +269,7 @@ def test_frame_faults_act_the_same_on_can_and_serial():
     assert a["link_stats"]["corrupted"] == b["link_stats"]["corrupted"] > 0
 
 
+@pytest.mark.slow
 def test_heavy_serial_noise_never_loses_the_lockstep_tick():
     sc = scenario.load(str(SHORT))
     sc.link_faults.append(links.LinkFault("serial_noise", 15.0, 3.0, 0.01))
@@ -265,6 +278,7 @@ def test_heavy_serial_noise_never_loses_the_lockstep_tick():
     assert s["steps"] == 2000 and s["link_stats"]["noisy_bytes"] > 100
 
 
+@pytest.mark.slow
 def test_a_crashed_virtual_board_keeps_the_outputs(tmp_path):
     sc = scenario.load(str(SHORT))
     link = links.VirtualBoard(runner.firmware_config(sc))
@@ -286,6 +300,7 @@ def test_a_crashed_virtual_board_keeps_the_outputs(tmp_path):
     assert last == 300
 
 
+@pytest.mark.slow
 def test_dead_bus_makes_the_drives_safe_on_their_own(tmp_path):
     sc = scenario.load(str(SHORT))
     sc.events.append(scenario.Event("silence", 16.0, what="all"))
@@ -297,6 +312,7 @@ def test_dead_bus_makes_the_drives_safe_on_their_own(tmp_path):
     assert float(last["duty"]) == 0.0 and float(last["vel_cmd_m_s"]) == 0.0
 
 
+@pytest.mark.slow
 def test_drill_metrics_exclude_hold(tmp_path):
     s = _run(scenario.load("torque_limit"), out=tmp_path)
     with open(tmp_path / "timeseries.csv") as fh:
@@ -336,6 +352,7 @@ def test_schema_rejects_values_that_would_break_the_plant():
             scenario.parse(bad)
 
 
+@pytest.mark.slow
 def test_identification_to_schedule_chain(tmp_path, capsys):
     """The issue-4 tool chain on one layer: an identification run on the HIL, sysid
     on what the controller logged, tune with equal robustness, the schedule loaded
