@@ -67,30 +67,44 @@ def run_ber(ebn0_db: float, coded: bool, bits: int, seed: int, imp_rate_hz: floa
             imp_rel: float = 10.0, am_depth: float = 0.0, rpm: float = 0.0, delay: int = 0,
             progress: bool = True) -> dict:
     """Run the link; returns the report dictionary (see the module doc)."""
-    from tqdm import tqdm
     from rigloop_hil.emchannel import EmChannel, EmChannelParams
 
-    tx = paths.firmware_module("tx_modem", "shorthop_tx")
-    rx = paths.firmware_module("rx_demod", "shorthop_rx")
-    phy = paths.firmware_module("sh_phy", "shorthop_rx")
     rng = np.random.default_rng(seed)
     prm = EmChannelParams(ebn0_db=ebn0_db, code_rate=0.5 if coded else 1.0, imp_rate_hz=imp_rate_hz,
                           imp_rel=imp_rel, am_depth=am_depth, delay_samples=delay)
     ch = EmChannel(prm, seed=seed + 1)
+    nfr = (bits + BLOCK_BITS - 1) // BLOCK_BITS
+    t0 = time.perf_counter()
+    sent, got, samples, dem = _transmit_and_receive(ch, coded, nfr, delay, rpm, rng, progress,
+                                                    f"link ber {ebn0_db:g} dB")
+    elapsed = time.perf_counter() - t0
+    m = _match_frames(sent, got)
+    return _report(ebn0_db, coded, nfr, m, dem, ch, imp_rate_hz, imp_rel, am_depth, rpm, delay, seed,
+                   elapsed, samples)
+
+
+def _transmit_and_receive(ch, coded: bool, nfr: int, delay: int, rpm: float, rng, progress: bool,
+                          desc: str) -> tuple:
+    """Send ``nfr`` random 40-byte blocks through the firmware modulator, the channel and
+    the firmware demodulator, CHUNK_FRAMES at a time.  Returns ``(sent, got, samples,
+    demodulator)``: ``sent`` maps the RX sample index at which each block should complete
+    to the block, ``got`` lists ``(sample index, block, FEC corrections, Es/N0 dB)`` of
+    every block the demodulator delivered, ``samples`` the ADC samples received."""
+    from tqdm import tqdm
+
+    tx = paths.firmware_module("tx_modem", "shorthop_tx")
+    rx = paths.firmware_module("rx_demod", "shorthop_rx")
+    phy = paths.firmware_module("sh_phy", "shorthop_rx")
     mod = tx.Modulator()
     dem = rx.Demodulator(coded)
-    nfr = (bits + BLOCK_BITS - 1) // BLOCK_BITS
     burst = 4 * (phy.BURST_SYMS_CODED if coded else phy.BURST_SYMS_UNCODED)
     dac = array("h", [0] * (burst + GAP_SAMPLES + 4))
-
     sent: dict[int, bytes] = {}      # expected completing sample (global, RX side) -> block
     got: list[tuple[int, bytes, int, float]] = []
     t_tx = 0                         # global sample index of the DAC stream
     t_rx = 0
     lead = 200
-    t0 = time.perf_counter()
-    bar = tqdm(total=nfr, unit="frame", file=sys.stderr, disable=not progress or None,
-               desc=f"link ber {ebn0_db:g} dB")
+    bar = tqdm(total=nfr, unit="frame", file=sys.stderr, disable=not progress or None, desc=desc)
     done = 0
     first = True
     while done < nfr:
@@ -125,8 +139,13 @@ def run_ber(ebn0_db: float, coded: bool, bits: int, seed: int, imp_rate_hz: floa
         t_rx += m
         bar.update(k)
     bar.close()
-    elapsed = time.perf_counter() - t0
+    return sent, got, t_rx, dem
 
+
+def _match_frames(sent: dict, got: list) -> dict:
+    """Pair each delivered block with the sent block completing within 6 samples of it
+    (each sent block at most once) and count the bit errors.  A delivered block with no
+    partner is a false frame."""
     bit_err = 0
     frame_bad = 0
     delivered = 0
@@ -150,6 +169,15 @@ def run_ber(ebn0_db: float, coded: bool, bits: int, seed: int, imp_rate_hz: floa
         delivered += 1
         corr.append(c)
         esn0.append(es)
+    return {"bit_errors": bit_err, "frame_bad": frame_bad, "delivered": delivered,
+            "false_frames": false_frames, "corrections": corr, "esn0": esn0}
+
+
+def _report(ebn0_db: float, coded: bool, nfr: int, m: dict, dem, ch, imp_rate_hz: float, imp_rel: float,
+            am_depth: float, rpm: float, delay: int, seed: int, elapsed: float, samples: int) -> dict:
+    """The report dictionary of the module doc from the matched frames."""
+    bit_err, frame_bad, delivered = m["bit_errors"], m["frame_bad"], m["delivered"]
+    corr, esn0 = m["corrections"], m["esn0"]
     lost = nfr - delivered
     bits_sent = nfr * BLOCK_BITS
     bits_del = delivered * BLOCK_BITS
@@ -167,7 +195,7 @@ def run_ber(ebn0_db: float, coded: bool, bits: int, seed: int, imp_rate_hz: floa
         "frame_errors": frame_bad + lost,
         "fer": (frame_bad + lost) / nfr,
         "frames_lost": lost,
-        "false_frames": false_frames,
+        "false_frames": m["false_frames"],
         "syncs": dem.syncs,
         "lost_lock": dem.lost_lock,
         "esn0_db_theory": ebn0_db + (10 * math.log10(0.5) if coded else 0.0),
@@ -181,7 +209,7 @@ def run_ber(ebn0_db: float, coded: bool, bits: int, seed: int, imp_rate_hz: floa
                     "adc_sigma_counts": round(ch.sigma_counts(), 1)},
         "seed": seed,
         "elapsed_s": round(elapsed, 2),
-        "samples": t_rx,
+        "samples": samples,
     }
     if coded:
         rep["theory_ber_uncoded"] = rep["theory_ber"]
