@@ -32,7 +32,7 @@ the firmware's ``sh_packet.REASONS`` name: :class:`BlockCrcError` (``bad_crc``),
 ``rigloop.downhole.decode`` parses blocks through the fast path :func:`parse_fast`
 (plain byte indexing and the C CRC), which ``tests/test_codecs.py`` holds to this
 declaration result for result and reason for reason, and to the firmware's
-``sh_packet.check``: construct parses a block in ~40-70 us, the fast path in ~1 us,
+``sh_packet.check``: construct parses a block in ~40-55 us, the fast path in ~1.3 us,
 and a capture carries thousands of blocks.
 """
 from __future__ import annotations
