@@ -42,6 +42,7 @@ import math
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -442,7 +443,8 @@ class Loop:
 
     def char_poly(self) -> np.ndarray:
         """Closed-loop characteristic polynomial Cd*Pd*z**d + Cn*Pn."""
-        den = np.polymul(np.polymul(self.cd, self.pd), np.r_[1.0, np.zeros(self.d)])
+        z_d: np.ndarray = np.r_[1.0, np.zeros(self.d)]   # z**d (np.r_ is untyped)
+        den = np.polymul(np.polymul(self.cd, self.pd), z_d)
         return np.polyadd(den, np.polymul(self.cn, self.pn))
 
 
@@ -799,25 +801,27 @@ def check(m: Model, g: Gains, dt: float, tf_s: float, ms_max: float, act: Actuat
 
 # --------------------------------------------------------------------------- schedule
 
-def robust_gains(points: list[dict], models: list[Model], dt: float, tf_s: float, ms_max: float) -> dict:
+def robust_gains(points: list[dict], models: list[Model], dt: float, tf_s: float,
+                 ms_max: float) -> dict[str, Any]:
     """The tuned gain set that is most robust over *every* model: for each point's
     gains, the worst Ms (and stability) over all the models; the point with the
     smallest worst Ms wins.  Returns {"from": its operating point, "worst_ms",
     "kp", "ki", "kd", "tf_s"}.  Raises TuneError when no gain set meets the
     requirement on every model: then there are no gains to trust where no model is."""
-    best = None
+    best: dict[str, Any] | None = None
     for p in points:
         worst = worst_ms(p["kp"], p["ki"], p["kd"], models, dt, tf_s)
         if best is None or worst < best["worst_ms"]:
             best = {"from": p["at"], "worst_ms": worst, **{k: p[k] for k in ("kp", "ki", "kd", "tf_s")}}
+    assert best is not None   # run gives one point per model and load_models refuses none
     if best["worst_ms"] > ms_max:
         raise TuneError(f"--robust-at: no tuned gain set meets Ms <= {ms_max:g} on every model (the best "
                         f"reaches {best['worst_ms']:.3g}): give a smaller --ms-target or a larger --tau-c")
     return best
 
 
-def schedule_eng(points: list[dict], variable: str, robust: dict | None = None,
-                 robust_at: list[float] = ()) -> tuple[dict, str | None]:
+def schedule_eng(points: list[dict], variable: str, robust: dict[str, Any] | None = None,
+                 robust_at: Sequence[float] = ()) -> tuple[dict, str | None]:
     """Engineering schedule (``fwconfig.schedule_to_firmware`` input) from the
     checked points, sorted by operating point, plus a breakpoint at each of
     ``robust_at`` holding the ``robust`` gains (see :func:`robust_gains`).  A
@@ -825,7 +829,9 @@ def schedule_eng(points: list[dict], variable: str, robust: dict | None = None,
     two breakpoints; its gains are then constant everywhere (outside the table the
     end values hold)."""
     rows = [(p["at"], [p[k] for k in ("kp", "ki", "kd", "tf_s")]) for p in points]
-    rows += [(x, [robust[k] for k in ("kp", "ki", "kd", "tf_s")]) for x in robust_at]
+    if robust_at:
+        assert robust is not None   # robust_at needs the robust gains (run computes them when it is given)
+        rows += [(x, [robust[k] for k in ("kp", "ki", "kd", "tf_s")]) for x in robust_at]
     rows.sort(key=lambda r: r[0])
     x = [r[0] for r in rows]
     cols = {k: [r[1][i] for r in rows] for i, k in enumerate(("kp", "ki", "kd", "tf_s"))}

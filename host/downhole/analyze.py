@@ -48,7 +48,7 @@ UNITS = {
 UNITS["acc_y"] = UNITS["acc_z"] = UNITS["acc_x"]
 BASE = {"bit_rpm": "rpm", "torque": "N*m", "wob": "N", "acc_x": "m/s2", "acc_y": "m/s2", "acc_z": "m/s2"}
 # hints in column names (tokens split at non-alphanumerics), per channel: token -> unit
-HINTS = {
+HINTS: dict[str, dict[str, str | None]] = {
     "bit_rpm": {"rpm": "rpm", "rad": "rad/s", "rads": "rad/s", "radps": "rad/s", "deg": "deg/s", "dps": "deg/s",
                 "degs": "deg/s", "rps": "rev/s", "revs": "rev/s", "cps": "rev/s"},
     "torque": {"nm": "N*m", "knm": "kN*m", "kn": "kN*m", "ftlbf": "ft*lbf", "ftlb": "ft*lbf", "lbf": "ft*lbf"},
@@ -281,6 +281,7 @@ def _classify_ssi(ssi: float | None, rmin: float, rmax: float, rmean: float, sto
     turned in the window, else none (not turning)."""
     if rmean <= stop:
         return ("severe", True) if rmax > stop else ("none", False)
+    assert ssi is not None   # _window leaves the SSI None only for a stopped mean
     if ssi >= SSI_BANDS[2] or rmin <= stop:
         return "severe", True
     if ssi >= SSI_BANDS[1]:
@@ -355,6 +356,7 @@ def _time_base(d: dict, n: int, s: AnalyzeSettings, warnings: list) -> tuple:
     onto a uniform grid when the time is non-uniform and ``s.resample``."""
     tinfo: dict = {"source": f"column {s.time!r}" if s.time is not None else f"--rate {s.rate}"}
     if s.time is None:
+        assert s.rate is not None   # _check_settings: no time column means a --rate > 0
         fs = float(s.rate)
         return np.arange(n) / fs, fs, tinfo
     t = d[s.time] * {"s": 1.0, "ms": 1e-3, "us": 1e-6}[s.time_unit]

@@ -222,7 +222,7 @@ class MargFilter:
         self.init = False
         self.bias = [0.0, 0.0, 0.0]
         self.still = 0.0
-        self.t_last = None
+        self.t_last: float | None = None  # s, time of the last sample taken
         self.mag_ref = self.s.mag_ref_ut
 
     def _acc_ok(self, a) -> float:
@@ -287,7 +287,7 @@ class MargFilter:
     def _time_step(self, t: float) -> tuple:
         """(code, dt s): NEG_DT / REPEATED_T (the sample is skipped, time not taken),
         BIG_DT (re-initialise), else OK; dt is None for the first sample."""
-        dt = None
+        dt: float | None = None
         code = OK
         if self.t_last is not None:
             dt = t - self.t_last

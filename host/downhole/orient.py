@@ -107,7 +107,11 @@ def orient(file: Path, gyro: str, acc: str, settings: M.MargSettings, *, mag: st
     g = np.column_stack([d[c] for c in cols[0:3]]) * GYRO_UNITS[gyro_unit]
     a = np.column_stack([d[c] for c in cols[3:6]]) * ACC_UNITS[acc_unit]
     m = np.column_stack([d[c] for c in cols[6:9]]) * MAG_UNITS[mag_unit] if mag else None
-    t = d[time_col] if time_col is not None else np.arange(n) / rate
+    if time_col is not None:
+        t = d[time_col]
+    else:
+        assert rate is not None  # checked above: no --time means a --rate > 0
+        t = np.arange(n) / rate
     # without --out the angles are only summarised: every STRIDE-th sample (and the last)
     stride = 1 if out is not None else STRIDE
     q, st, bias, ang, kernel = _filter(t, g, a, m, s, stride)

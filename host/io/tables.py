@@ -32,7 +32,7 @@ import csv
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
+from typing import Any, Callable
 
 import numpy as np
 
@@ -426,6 +426,9 @@ def read_can(path: Path, columns: list | None = None, dbc: Path | None = None, t
         db = cantools.database.load_file(str(dbc))
     except Exception as e:   # noqa: BLE001 - cantools raises several parser-specific types
         raise TableError(f"{dbc}: cannot load the DBC ({e}); pass a valid one with --dbc", dbc) from None
+    if not isinstance(db, cantools.database.can.Database):
+        # cantools reads a CDD file as a diagnostics database, which has no CAN messages
+        raise TableError(f"{dbc}: a diagnostics (CDD) database, not a CAN one; pass a DBC with --dbc", dbc)
     frames: dict = {}
     seen, n_frames = set(), 0
     keep_all = names is None
@@ -472,7 +475,7 @@ def read_can(path: Path, columns: list | None = None, dbc: Path | None = None, t
             raise TableError(f"{path}: the log has no {msg.name} frames (id 0x{msg.frame_id:X}) for {n!r}; "
                              f"available in this log: {list_names(available)}", path, n)
         if msg.frame_id not in decoded:
-            vals = []
+            vals: list[Any] = []   # {signal: value} per frame, None where it does not decode
             for d in d_list:
                 try:
                     vals.append(msg.decode(d, decode_choices=False))
