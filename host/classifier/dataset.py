@@ -135,6 +135,7 @@ def _random_column(rng: np.random.Generator, n_layers: int, wob_n: float, rpm: f
         m = prev
         while m == prev:
             m = MATERIALS[int(rng.integers(len(MATERIALS)))]
+        assert m is not None   # the loop drew at least once: m != prev, and prev is None only at first
         out.append((m, round(float(_rop_estimate(m, wob_n, rpm) * rng.uniform(min_s, max_s)), 5)))
         prev = m
     return out
@@ -212,7 +213,9 @@ def run_one(spec: RunSpec | dict) -> dict:
     dh = DownholeConfig(overrides={"noise": noise}, events=ev, log=False)
     run = R.Run(sc, R.Options(progress=False))
     tap = FeatureTap(dh, "lab", spec.seed, TX_CONFIG)
-    run.down = tap
+    # FeatureTap stands in for the DownLink (same attach/before/after/close/summary/sensors);
+    # rigloop_hil.runner types Run.down from the DownLink it builds, hence the ignore
+    run.down = tap   # type: ignore[assignment]
     summ = run.run()
     tb = tap.table(WINDOW_S)
     tb["names"] = list(tap.names)
@@ -247,9 +250,10 @@ def generate(specs: list, out: Path, workers: int | None = None, scheduler: str 
             raise DatasetError(f"cannot reach the Dask scheduler at {scheduler}: {e}. Start one "
                                "(dask scheduler; dask worker ADDRESS) or leave --scheduler out") from e
         try:
-            futs = client.map(run_one, plain, pure=True, key=[f"rigloop-run-{s['run']}-{s['seed']}" for s in plain])
-            index = {f.key: i for i, f in enumerate(futs)}
-            for f in as_completed(futs):
+            dask_futs = client.map(run_one, plain, pure=True,
+                                   key=[f"rigloop-run-{s['run']}-{s['seed']}" for s in plain])
+            index = {f.key: i for i, f in enumerate(dask_futs)}
+            for f in as_completed(dask_futs):
                 results[index[f.key]] = f.result()
                 if bar is not None:
                     bar.update(1)
