@@ -271,8 +271,14 @@ def _input_stage(mean: np.ndarray, scale: np.ndarray) -> dict:
         kj = half - int(round(frac * mj))
         # |(v - c) * m + k| <= dmax * m + |k| < ACC_LIM (checked above: |k| <= m / 2 + half + 1)
         z = max(abs((dmax * mj + kj) >> rj), abs((-dmax * mj + kj) >> rj))
-        a.append(aj), lo.append(loj), hi.append(hij), c.append(cj), m.append(mj), r.append(rj)
-        kk.append(kj), zmax.append(z)
+        a.append(aj)
+        lo.append(loj)
+        hi.append(hij)
+        c.append(cj)
+        m.append(mj)
+        r.append(rj)
+        kk.append(kj)
+        zmax.append(z)
     return {"IN_A": a, "IN_LO": lo, "IN_HI": hi, "IN_C": c, "IN_M": m, "IN_R": r, "IN_K": kk,
             "zmax": zmax}
 
@@ -511,7 +517,9 @@ def export(est, feature_names: list[str], feature_index: list[int], schema_hash:
     if not isinstance(schema_hash, str):
         raise ValueError("schema_hash must be a string")
     fi = [int(i) for i in feature_index]
-    p = MT.ModelParams()
+    # an attribute holder standing in for the generated module: the header values and the
+    # (typecode, values) tables are set by name, as the firmware's tx_model reads them
+    p: Any = MT.ModelParams()
     p.NAME, p.SCHEMA_HASH, p.CLASSES, p.N_CLASSES, p.FEATURES = (name or type(est).__name__, schema_hash,
                                                                   tuple(classes), len(classes), tuple(fi))
     info: dict[str, Any] = {"path": str(out)}
@@ -538,9 +546,9 @@ def export(est, feature_names: list[str], feature_index: list[int], schema_hash:
                       ("IN_R", "B")):
             setattr(p, k, (tc, st[k]))
         p.LAYERS = ("h", dt["layers"])
-        for k in range(nl):
-            setattr(p, f"W{k}", (dt["wtype"], dt["W"][k]))
-            setattr(p, f"B{k}", ("i", dt["B"][k]))
+        for li in range(nl):
+            setattr(p, f"W{li}", (dt["wtype"], dt["W"][li]))
+            setattr(p, f"B{li}", ("i", dt["B"][li]))
         info.update(kind=kind, n_weights=dt["n_weights"], layers=dt["layers"], acc_bounds=dt["acc_bounds"],
                     q_out=dt["q_out"])
     commit = source_commit() if git_commit is None else git_commit
