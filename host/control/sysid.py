@@ -35,6 +35,7 @@ import re
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -112,6 +113,7 @@ def prepare(table: Table, input: str, output: str, time: str | None, ts: float |
     units = {"input": table.units.get(input), "output": table.units.get(output)}
     u, y = table.columns[input], table.columns[output]
     if table.resampling is not None:            # CAN: already on its grid
+        assert table.ts is not None             # read_can sets the grid period with the resampling
         return Record(u, y, float(table.ts), 0.0, dict(table.resampling), warnings, units)
     if time is None:
         if ts is None:
@@ -324,6 +326,7 @@ def simulate(b: np.ndarray, a: np.ndarray, u: np.ndarray, start: int, stop: int,
     yf, f = init_basis(b, a, u, start, stop)
     yf = yf + offset
     if f.shape[1]:
+        assert y is not None, "init='estimate' fits the initial conditions to y"
         c, *_ = np.linalg.lstsq(f, y[start:stop] - yf, rcond=None)
         yf = yf + f @ c
     return yf
@@ -425,11 +428,11 @@ def _numerator(phi: np.ndarray, g: np.ndarray, c: np.ndarray, a: np.ndarray) -> 
     return num
 
 
-def fopdt_ss(k: float, tau: float) -> tuple:
+def fopdt_ss(k: float, tau: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return np.array([[-1.0 / tau]]), np.array([[k / tau]]), np.array([[1.0]])
 
 
-def sopdt_ss(k: float, tau1: float, tau2: float) -> tuple:
+def sopdt_ss(k: float, tau1: float, tau2: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     # two first-order lags in cascade: valid for tau1 == tau2 too (no partial fractions)
     return (np.array([[-1.0 / tau1, 0.0], [1.0 / tau2, -1.0 / tau2]]), np.array([[k / tau1], [0.0]]),
             np.array([[0.0, 1.0]]))
@@ -466,7 +469,7 @@ def process_c2d(kind: str, k: float, lags: tuple, ts: float, theta: float) -> tu
     return c2d_delay(*sopdt_ss(k, *lags), ts, theta, sopdt_zoh(k, *lags))
 
 
-def tf_ss(num: np.ndarray, den: np.ndarray) -> tuple:
+def tf_ss(num: np.ndarray, den: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Controllable canonical form of a strictly proper num(s)/den(s) (den monic, descending powers)."""
     n = len(den) - 1
     a_c = np.zeros((n, n))
@@ -589,7 +592,8 @@ def _grid_start(kind: str, cands: list, u, y, ts, est, init, dmax: int, theta_fi
     a0, b0 = est
     n = b0 - a0
     yv = y[a0:b0]
-    best = (math.inf, None, None, None)
+    best_sse = math.inf
+    best: tuple[float, tuple, int] | None = None     # (gain, lags, delay in samples) of best_sse
     for cand in cands:
         b, a = process_c2d(kind, 1.0, cand, ts, theta_fixed if theta_fixed is not None else 0.0)
         d_hi = 0 if theta_fixed is not None else dmax
@@ -608,13 +612,13 @@ def _grid_start(kind: str, cands: list, u, y, ts, est, init, dmax: int, theta_fi
         ok = s > 1e-300
         sse = np.where(ok, float(yp @ yp) - np.where(ok, c * c / np.where(ok, s, 1.0), 0.0), math.inf)
         d = int(np.argmin(sse))
-        if sse[d] < best[0]:
-            best = (float(sse[d]), float(c[d] / s[d]), cand, d)
-    if best[1] is None:
+        if sse[d] < best_sse:
+            best_sse, best = float(sse[d]), (float(c[d] / s[d]), cand, d)
+    if best is None:
         raise SysidError("no starting point for the fit: the simulated responses are all zero (no excitation "
                          "in the estimation range?)")
-    theta0 = theta_fixed if theta_fixed is not None else best[3] * ts
-    return best[1], best[2], theta0
+    theta0 = theta_fixed if theta_fixed is not None else best[2] * ts
+    return best[0], best[1], theta0
 
 
 def _delay_and_conditioning_warnings(free_theta: bool, theta: float, theta_max: float, ts: float,
@@ -678,6 +682,7 @@ def fit_process(spec: ModelSpec, u, y, ts: float, est: tuple, init: str, delay: 
     theta_max = float(max_delay) if max_delay is not None else MAX_DELAY_FRAC * dur
     dmax = int(min(math.floor(theta_max / ts + 1e-9), n // 2))
     taus = np.geomspace(max(tau_lo, ts / 4), max(2.0 * dur, ts), 40)
+    cands: list[tuple[float, ...]]
     if spec.kind == "fopdt":
         cands = [(t,) for t in taus]
     else:
@@ -708,7 +713,7 @@ def fit_process(spec: ModelSpec, u, y, ts: float, est: tuple, init: str, delay: 
     names = ["K"] + (["tau"] if spec.kind == "fopdt" else ["tau1", "tau2"])
     params = dict(zip(names, [float(k), *map(float, lags)]))
     params["theta"] = float(th)
-    stderr = dict(zip(names, [se_k, *se_lags]))
+    stderr: dict[str, float | None] = dict(zip(names, [se_k, *se_lags]))
     stderr["theta"] = se_th
     b, a = process_c2d(spec.kind, k, lags, ts, th)
     offset = simulate_fit(b, a, u, y, a0, b0, init)[1]
@@ -1033,7 +1038,7 @@ def residual_tests(e: np.ndarray, u: np.ndarray, lags: int = DEFAULT_LAGS) -> di
     band = Z99 / math.sqrt(n)
     e0, u0 = e - e.mean(), u - u.mean()
     see, suu = float(e0 @ e0), float(u0 @ u0)
-    out = {"n": n, "lags": m, "confidence": 0.99, "band": band}
+    out: dict[str, Any] = {"n": n, "lags": m, "confidence": 0.99, "band": band}
     if see == 0.0:
         out["whiteness"] = out["independence"] = {"pass": True, "note": "the residual is exactly zero"}
         out["pass"] = True
@@ -1177,7 +1182,11 @@ def identify(path, input: str, output: str, model: str | None = None, *, time: s
     elif val[0] < est[1] and est[0] < val[1]:
         warnings.append(f"the validation range {val[0]}:{val[1]} overlaps the estimation range {est[0]}:{est[1]}: "
                         "the fit % is not an independent check")
-    p_need = spec.n_params if spec else max(s.n_params for s in specs)
+    if spec is not None:
+        p_need = spec.n_params
+    else:
+        assert specs is not None   # no --model: --order-search was given (checked above)
+        p_need = max(s.n_params for s in specs)
     warnings += _check_record(rec, Path(path), input, output, est, val, p_need,
                               spec.label if spec else "the order search", detrend_method,
                               spec is not None and spec.kind != "arx")
@@ -1188,6 +1197,7 @@ def identify(path, input: str, output: str, model: str | None = None, *, time: s
         if spec is None:
             b = search["best"]
             spec = ModelSpec("arx", na=b["na"], nb=b["nb"], nk=b["nk"])
+    assert spec is not None        # --model, or the best of the order search
     if spec.kind == "arx":
         if theta_fixed is not None:
             raise SysidError("--delay does not apply to ARX: its delay is nk samples in arx:NA,NB,NK")
@@ -1285,7 +1295,7 @@ def _validate(fit: Fit, u, y, val: tuple, init: str, lags: int) -> tuple:
         e_val = yv - yhat
         u_res = u[val[0]:val[1]]
     if len(e_val) < MIN_SAMPLES or not np.all(np.isfinite(e_val)):
-        tests = {"pass": None, "note": f"no residual tests: {len(e_val)} usable residuals on the validation range"}
+        tests: dict[str, Any] = {"pass": None, "note": f"no residual tests: {len(e_val)} usable residuals on the validation range"}
         warnings.append(tests["note"])
     else:
         tests = residual_tests(e_val, u_res, lags)
