@@ -32,6 +32,7 @@ import time
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -43,7 +44,7 @@ WINDOW_S = 0.512
 SEED = 0
 N_JOBS = 2                     # the machine's cores; never more
 # forest (--trees, --depth, --max-features, --min-leaf): the exported tables must fit the bit's memory
-FOREST_DEFAULT = {"n_estimators": 40, "max_depth": 12, "max_features": 0.4, "min_samples_leaf": 2}
+FOREST_DEFAULT: dict[str, Any] = {"n_estimators": 40, "max_depth": 12, "max_features": 0.4, "min_samples_leaf": 2}
 FOREST = dict(FOREST_DEFAULT)   # in force: set from the command line by each run_train
 
 # ---- firmware feature names, from the firmware itself (tx_features, tx_sensors)
@@ -192,6 +193,7 @@ def _feature_columns(names: list, file: Path, meta: dict, meta_path: Path | None
         raise InputError(f"{file}: missing column(s) {what}; available columns: {', '.join(names)}")
     if "feature_names" not in meta:
         return fcols
+    assert meta_path is not None   # _read_meta gives {} without a meta.json
     want = ["f_" + str(n) for n in meta["feature_names"]]
     dup = sorted({n for n in want if want.count(n) > 1})
     if dup:
@@ -406,7 +408,7 @@ def resolve_features(ds: Dataset, task: str, spec: str, train_mask, sev_features
     ``train_mask`` rows (training runs) only."""
     kind, k, method = parse_feature_spec(spec)
     base = base_features(ds.feature_names, task, sev_features)
-    info = {"spec": spec}
+    info: dict[str, Any] = {"spec": spec}
     if kind == "all":
         names = base
     elif kind == "dynamic":
@@ -575,7 +577,7 @@ def train_task(ds, task, models, feature_specs, cv_k, boundary_s=1.0, smooth=1, 
     feats = {s: resolve_features(ds, task, s, tr_mask, sev_features, seed, log) for s in feature_specs}
     cands = [(m, s) for s in feature_specs for m in models]
     n_train_runs = len(np.unique(ds.run[tr_mask]))
-    cv = {"k": min(cv_k, n_train_runs) if cv_k >= 2 else 0, "splitter": "StratifiedGroupKFold (by run)",
+    cv: dict[str, Any] = {"k": min(cv_k, n_train_runs) if cv_k >= 2 else 0, "splitter": "StratifiedGroupKFold (by run)",
           "criterion": "mean macro_f1", "candidates": []}
     if cv["k"] >= 2:
         for m, s in cands:
@@ -831,7 +833,7 @@ def run_train(settings: "TrainSettings", log) -> tuple:
             if a & b:
                 log(f"warning: test runs share {name} with training runs: {sorted(a & b)}")
     info["held_out_disjoint"] = disjoint
-    rep = {"dataset": info, "model": {}, "features": {}, "imbalance": {}, "cv": {}, "seed": s.seed,
+    rep: dict[str, Any] = {"dataset": info, "model": {}, "features": {}, "imbalance": {}, "cv": {}, "seed": s.seed,
            "forest": dict(FOREST)}
     fitted = {}
     for task in tasks:
@@ -889,7 +891,7 @@ def run_train(settings: "TrainSettings", log) -> tuple:
             if task not in fitted:
                 continue
             est, feat, _ = fitted[task]
-            kw = {"name": f"{task} {rep[task]['model']}"}
+            kw: dict[str, Any] = {"name": f"{task} {rep[task]['model']}"}
             if rep[task]["model"] not in ("tree", "forest"):
                 # dense models: training rows size the integer scales (and standardise LDA)
                 tri = np.flatnonzero(task_rows(ds, task) & (ds.split == "train"))
@@ -906,8 +908,8 @@ def run_train(settings: "TrainSettings", log) -> tuple:
                                                           rep[task]["classes"])
     rep["wall_s"] = round(time.perf_counter() - t_start, 2)
     rep["require"] = check_requirements(rep, reqs)
-    for task, e in rep.get("export", {}).items():       # an export that does not decide as its model fails
-        par = e["parity"]
+    for task, exp in rep.get("export", {}).items():     # an export that does not decide as its model fails
+        par = exp["parity"]
         rep["require"].append({"require": f"export.{task}.parity.test_agreement>={PARITY_MIN:g}"
                                           + (" and no threshold probe failure" if "probe_failures" in par else ""),
                                "value": par["test_agreement"], "ok": par["ok"]})
@@ -932,7 +934,7 @@ def export_parity(est, feat: dict, path: Path, X_test: np.ndarray, classes) -> d
     got, _ = predict_int(mod, Xf)
     want = predict(est, Xf)
     same = np.asarray(classes)[got] == want
-    out = {"test_windows": int(len(want))}
+    out: dict[str, Any] = {"test_windows": int(len(want))}
     if mod.KIND in ("tree", "forest") and len(want):
         # a window where the float model's top classes tie (the chosen class within
         # TIE_EPS of the top probability: e.g. 1/3 each) has no preferred answer; scikit-learn takes the
