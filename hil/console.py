@@ -139,8 +139,10 @@ class Console:
                 setsig(b, M.IDENT_KP, int(round(float(arg.get("kp", 1e-4)) / 3.90625e-08)))
                 out.append((M.ID_IDENT_CONFIG, bytes(b)))
             elif kind == "ad_env":
+                assert self.autodrill is not None    # ad_* events are queued only with an [autodrill] table
                 out.extend(self._ad_env(self.autodrill.envelope))
             elif kind == "ad_cmd":
+                assert self.autodrill is not None
                 b = bytearray(M.DLC_AUTO_DRILL_CMD)
                 setsig(b, M.AD_MODE_CMD, AUTODRILL_MODES[self.autodrill.mode])
                 setsig(b, M.AD_USE_DOWNHOLE, 1 if self.autodrill.downhole else 0)

@@ -47,8 +47,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, TypedDict
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
 
 __all__ = [
     "G", "FT", "VERTICAL_DEG", "MODES", "CSV_HEADER", "NPY_COLUMNS",
@@ -407,11 +411,11 @@ class Phase:
     wob: float = 0.0
     torque: float = 0.0
     bend: tuple = (0.0, 0.0)
-    # start state
-    h0: np.ndarray = None
+    # start state, set by DrillPlan.phases before the phase is used
+    h0: np.ndarray | None = None      # hole-frame quaternion (4,)
     phi0: float = 0.0
     md0: float = 0.0
-    pos0: np.ndarray = None
+    pos0: np.ndarray | None = None    # position (3,), NED, m
 
     @property
     def t1(self) -> float:
@@ -443,6 +447,7 @@ class Phase:
         dq[:, 1] = u[0] * sh
         dq[:, 2] = u[1] * sh
         dq[:, 3] = 0.0
+        assert self.h0 is not None and self.pos0 is not None, "Phase.hole before DrillPlan.phases set the start"
         qh = quat_mul(self.h0, dq)
         r = quat_to_matrix(self.h0)
         t_e = r[:, 2]
@@ -460,6 +465,16 @@ def _fmt_seg(i: int, seg: dict) -> str:
 
 def _num(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+class StartState(TypedDict):
+    """:attr:`DrillPlan.start`: the start attitude (3-2-3 Euler, deg), measured depth (m)
+    and sensor position (NED, m, shape (3,))."""
+    azimuth_deg: float
+    inclination_deg: float
+    toolface_deg: float
+    md_m: float
+    pos_ned_m: np.ndarray
 
 
 class DrillPlan:
@@ -503,7 +518,7 @@ class DrillPlan:
         pos = np.asarray(pos_ned_m, dtype=float).reshape(-1)
         if pos.size != 3 or not np.isfinite(pos).all():
             raise ValueError(f"DrillPlan: pos_ned_m = {pos_ned_m!r} must be 3 finite numbers")
-        self.start = {"azimuth_deg": float(azimuth_deg), "inclination_deg": float(inclination_deg),
+        self.start: StartState = {"azimuth_deg": float(azimuth_deg), "inclination_deg": float(inclination_deg),
                       "toolface_deg": float(toolface_deg), "md_m": float(md_m), "pos_ned_m": pos}
         self.segments: list[dict] = []
 
@@ -547,7 +562,11 @@ class DrillPlan:
         self._check(i, seg, "rop_m_h", rop_m_h, strict=True)
         self._check(i, seg, "build_deg_30m", build_deg_30m, lo=None)
         self._check(i, seg, "walk_deg_30m", walk_deg_30m, lo=None)
-        seg["length_m"] = float(length_m) if length_m is not None else float(length_ft) * FT
+        if length_m is not None:
+            seg["length_m"] = float(length_m)
+        else:
+            assert length_ft is not None     # exactly one of the two, checked above
+            seg["length_m"] = float(length_ft) * FT
         self.segments.append(seg)
         return self
 
@@ -586,9 +605,10 @@ class DrillPlan:
         p = self.params
         st = self.start
         out: list[Phase] = []
-        s = {"t": 0.0, "h": euler_323_to_quat(st["azimuth_deg"], st["inclination_deg"], 0.0),
-             "phi": math.radians(st["toolface_deg"]), "md": st["md_m"], "pos": st["pos_ned_m"].copy(),
-             "w": 0.0, "bend": (0.0, 0.0)}
+        s: dict[str, Any] = {   # the propagation state: times s, angles rad, quaternion, md m, pos (3,) m
+            "t": 0.0, "h": euler_323_to_quat(st["azimuth_deg"], st["inclination_deg"], 0.0),
+            "phi": math.radians(st["toolface_deg"]), "md": st["md_m"], "pos": st["pos_ned_m"].copy(),
+            "w": 0.0, "bend": (0.0, 0.0)}
         conn = p.stand_m > 0 and math.isfinite(p.stand_m)
         nxt = [st["md_m"] + p.stand_m] if conn else [math.inf]
 
@@ -962,7 +982,7 @@ class DrillRecord:
         rows = [("acc (m/s²)", self.acc[sl]), ("gyro (rad/s)", self.gyro[sl]), ("mag (µT)", self.mag[sl]),
                 ("WOB (kN), torque (kN·m)", np.column_stack((self.strain[sl, 0] / 1e3, self.strain[sl, 1] / 1e3))),
                 ("bending (kN·m)", self.strain[sl, 2:] / 1e3)]
-        axes = []
+        axes: list[Axes] = []
         for r, (lab, y) in enumerate(rows):
             a = fig.add_subplot(gs[r, 1], sharex=axes[0] if axes else None)
             names = ("x", "y", "z") if y.shape[1] == 3 else (("WOB", "torque") if r == 3 else ("about x", "about y"))
@@ -1012,8 +1032,10 @@ def plan_from_table(table: dict, where: str = "[downhole.plan]") -> tuple[DrillP
     bad = set(table) - _PLAN_TOP
     if bad:
         raise ValueError(f"{where}: unknown key {sorted(bad)[0]!r} (allowed: {', '.join(sorted(_PLAN_TOP))})")
-    kw = {k: float(table[k]) for k in ("azimuth_deg", "inclination_deg", "toolface_deg") if k in table}
-    over = {"stand_m": float(table["stand_m"])} if "stand_m" in table else {}
+    # DrillPlan's keywords: start attitude, DrillParams overrides (Any: mypy would match them to params=)
+    kw: dict[str, Any] = {k: float(table[k]) for k in ("azimuth_deg", "inclination_deg", "toolface_deg")
+                          if k in table}
+    over: dict[str, Any] = {"stand_m": float(table["stand_m"])} if "stand_m" in table else {}
     segs = table.get("segments")
     if not isinstance(segs, list) or not segs:
         raise ValueError(f"{where}: key 'segments' must be a non-empty array of tables")

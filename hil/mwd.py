@@ -21,6 +21,7 @@ Physics-free: no transport here. The HIL runner moves the CAN frames.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 
@@ -153,10 +154,24 @@ class SurfaceWord:
     payload: int
 
 
+class BitDecoder(Protocol):
+    """What :class:`Surface` uses of the firmware's ``uplink.Decoder``."""
+    word_type: int          # of the last valid frame
+    payload: int
+    bits: int               # counters since construction
+    frames: int
+    crc_failures: int
+    gaps: int
+
+    def gap(self) -> None: ...
+
+    def push(self, bit: int) -> bool: ...
+
+
 @dataclass
 class Surface:
     """The surface decoder: the firmware's bit-serial uplink decoder, timestamped."""
-    decoder: object = field(default_factory=lambda: U.Decoder())
+    decoder: BitDecoder = field(default_factory=lambda: U.Decoder())
     words: list[SurfaceWord] = field(default_factory=list)
 
     def push(self, t: float, bit: int | None) -> SurfaceWord | None:
