@@ -22,6 +22,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Protocol
 
 import can
 
@@ -30,7 +31,7 @@ from rigloop.firmware_tools import fwconfig
 from . import links as L
 from .bitrock import mse_pa
 from .console import Console
-from .downhole import DYS_CODES
+from .downhole import DYS_CODES, DownholeSensors
 from .downlink import DownLink
 from .params import by_name
 from .plant import Plant
@@ -175,6 +176,27 @@ def make_link(sc: Scenario, opt: Options, cfg: dict, lf: L.LinkFaults | None = N
     return link_kind(opt).make(sc, opt, cfg, lf)
 
 
+class DownholePath(Protocol):
+    """What a run drives of its downhole data path (``Run.down``): a :class:`DownLink`,
+    or a ``FeatureTap`` (``rigloop dataset``), which puts nothing on the rig bus (no
+    ``rig_frames``)."""
+
+    @property
+    def sensors(self) -> DownholeSensors: ...
+
+    def attach(self, plant: Plant) -> None: ...
+
+    def before(self, plant: Plant, t: float) -> None: ...
+
+    def after(self, plant: Plant, t_end: float) -> None: ...
+
+    def close(self) -> None: ...
+
+    def write(self, out: Path) -> None: ...
+
+    def summary(self) -> dict: ...
+
+
 class Run:
     def __init__(self, sc: Scenario, opt: Options, link: L.FirmwareLink | None = None):
         self.sc, self.opt = sc, opt
@@ -205,11 +227,11 @@ class Run:
         self.error: str | None = None
         self.jitter: list[float] = []
         self.ident: list[tuple] = []      # IdentLog samples: (t_s, u_m_s, wob_n, step)
-        self.writer = None
+        self.writer: can.io.CanutilsLogWriter | None = None
         self.lf = link.faults if link is not None else L.LinkFaults(sc.link_faults, sc.seed)
         self.warnings: list[str] = []
         dh = sc.downhole
-        self.down = (DownLink(dh, sc.shorthop, sc.mwd, sc.plant_set, sc.seed, sc.plant_set == "field",
+        self.down: DownholePath | None = (DownLink(dh, sc.shorthop, sc.mwd, sc.plant_set, sc.seed, sc.plant_set == "field",
                               sc.duration_s)
                      if dh is not None and dh.enabled else None)
         if transport_of(opt) == "can" and any(f.kind == "serial_noise" for f in sc.link_faults):
@@ -278,19 +300,19 @@ class Run:
                          p.whirl, self.acts.vel_cmd, self.acts.duty, v.state, v.seq, v.selected, v.fault_mask,
                          dys, v.ad_mode, v.ad_phase, v.ad_reason))
 
-    def _wait_for_board(self) -> None:
-        """A board on its own clock: send the rig's idle sensor frames at the control
-        rate until the board answers with a DrawworksCmd, so the scenario clock starts
-        with the board alive.  Raises LinkError after ``board_wait_s``."""
+    def _wait_for_board(self, link: L.FirmwareLink) -> None:
+        """A board on its own clock (``link``): send the rig's idle sensor frames at the
+        control rate until the board answers with a DrawworksCmd, so the scenario clock
+        starts with the board alive.  Raises LinkError after ``board_wait_s``."""
         deadline = time.perf_counter() + self.opt.board_wait_s
         while True:
             r = self.sensors.read(self.plant, 0.0, self.dt)
-            for fid, _ in self.link.poll(0.0, self.rigio.frames(r)):
+            for fid, _ in link.poll(0.0, self.rigio.frames(r)):
                 if fid == M.ID_DRAWWORKS_CMD:
                     return
             if time.perf_counter() > deadline:
                 raise L.LinkError(f"the board did not answer within {self.opt.board_wait_s:.0f} s on "
-                                  f"{self.link.name} ({self.link.last_io_error or 'no frames'}): check the "
+                                  f"{link.name} ({link.last_io_error or 'no frames'}): check the "
                                   "port or CAN channel, the bit rate, and that the rig controller firmware runs")
             time.sleep(self.dt)
 
@@ -303,7 +325,7 @@ class Run:
         before the first step; anything that goes wrong later ends the run
         (``end_reason``, ``error``) and keeps the outputs written so far."""
         opt = self.opt
-        self._open()
+        link = self._open()
         steps = int(round(self.sc.duration_s / self.dt))
         if opt.max_steps is not None:
             steps = min(steps, opt.max_steps)
@@ -315,8 +337,8 @@ class Run:
         wall0 = time.perf_counter()
         done = 0                      # control steps completed
         self._was_pulling = False     # the sequence reached PULL_OFF (so ARMED + NONE after it is DONE)
-        self._safe_since = None       # t when the controller entered a safe state
-        self._stall_ref = None        # (t, hole depth) of the last 0.5 mm of progress
+        self._safe_since: float | None = None            # t when the controller entered a safe state
+        self._stall_ref: tuple[float, float] | None = None   # (t, hole depth) of the last 0.5 mm of progress
         try:
             for k in range(steps):
                 t = k * self.dt
@@ -326,12 +348,12 @@ class Run:
                     if due > now:
                         time.sleep(due - now)
                     self.jitter.append(time.perf_counter() - due)
-                self._step(k, t, rig_frames)
+                self._step(k, t, rig_frames, link)
                 done += 1
                 if bar is not None and k % 100 == 0:
                     bar.n = int(t)
                     bar.refresh()
-                end = self._end_of_run(t)
+                end = self._end_of_run(t, link)
                 if end is not None:
                     self.end_reason = end
                     break
@@ -350,27 +372,30 @@ class Run:
             self._close(bar)
         return self._summary(done, wall)
 
-    def _open(self) -> None:
+    def _open(self) -> L.FirmwareLink:
         """Open the link (unless one was given) and the bus log; wait for a board on
-        its own clock to answer.  Closes the link again if that fails."""
+        its own clock to answer.  Closes the link again if that fails.  Returns the
+        link (also ``self.link``)."""
         opt = self.opt
         if self.link is None:
             kind = link_kind(opt)                                # ValueError: nothing started yet
             cfg = self.board_cfg if kind.board_config else self.cfg
             self.link = kind.make(self.sc, opt, cfg, self.lf)    # LinkError/ValueError: nothing started yet
-        if not self.link.lockstep:
+        link = self.link
+        if not link.lockstep:
             try:
-                self._wait_for_board()
+                self._wait_for_board(link)
             except L.LinkError:
-                self.link.close()
+                link.close()
                 raise
         try:
             if opt.out is not None:
                 opt.out.mkdir(parents=True, exist_ok=True)
                 self.writer = can.io.CanutilsLogWriter(str(opt.out / "bus.log"), channel="rig")
         except OSError:
-            self.link.close()
+            link.close()
             raise
+        return link
 
     def _progress_bar(self, steps: int):
         """A tqdm bar in simulated seconds for runs over 5 s with ``progress``, else None."""
@@ -380,10 +405,11 @@ class Run:
         return tqdm(total=int(self.sc.duration_s), unit="sim s", desc=f"hil {self.sc.name}", leave=False,
                     disable=None)
 
-    def _step(self, k: int, t: float, rig_frames) -> None:
+    def _step(self, k: int, t: float, rig_frames, link: L.FirmwareLink) -> None:
         """Control period ``k`` (from ``t`` s): the rig's and console's frames through
-        the link faults to the firmware, its frames back to the drives, the plant
-        integrated over the period, one log row.  LinkError: the link failed."""
+        the link faults to the firmware (on ``link``, the opened ``self.link``), its
+        frames back to the drives, the plant integrated over the period, one log row.
+        LinkError: the link failed."""
         self._events(t)
         r = self.sensors.read(self.plant, t, self.dt)
         frames = self.rigio.frames(r) + self.console.frames(k, t)
@@ -395,7 +421,6 @@ class Run:
         frames = self.lf.frames(t, frames)      # loss/corruption/delay, any transport
         self._log_frames(t, frames, False)      # what reaches the controller
         prev = self.view.fault_mask
-        link = self.link
         if link.lockstep:
             out = link.exchange(k, t, self.dt_us, frames)
         else:
@@ -413,12 +438,12 @@ class Run:
             self.down.after(self.plant, t + self.dt)
         self._record(t + self.dt)
 
-    def _end_of_run(self, t: float) -> str | None:
-        """Why the run ends after the step at ``t``, or None to go on: ``twist_off``,
-        ``through_sample``, ``done`` (ARMED with no step after PULL_OFF, with
-        stop_on_done), ``stalled`` (< 0.5 mm of hole in stall_s of DRILL),
-        ``safe_state`` (HOLD/FAULT/ESTOP for stop_after_safe_s), ``board_silent`` (a
-        board on its own clock silent a second past the drives' watchdog)."""
+    def _end_of_run(self, t: float, link: L.FirmwareLink) -> str | None:
+        """Why the run ends after the step at ``t`` on ``link`` (the opened ``self.link``),
+        or None to go on: ``twist_off``, ``through_sample``, ``done`` (ARMED with no step
+        after PULL_OFF, with stop_on_done), ``stalled`` (< 0.5 mm of hole in stall_s of
+        DRILL), ``safe_state`` (HOLD/FAULT/ESTOP for stop_after_safe_s), ``board_silent``
+        (a board on its own clock silent a second past the drives' watchdog)."""
         p, v, sc = self.plant, self.view, self.sc
         if p.twisted_off:
             return "twist_off"
@@ -441,7 +466,7 @@ class Run:
                     return "safe_state"
             else:
                 self._safe_since = None
-        if not self.link.lockstep and self.acts.age_s > DRIVE_WATCHDOG_S + 1.0:
+        if not link.lockstep and self.acts.age_s > DRIVE_WATCHDOG_S + 1.0:
             return "board_silent"
         return None
 

@@ -213,9 +213,8 @@ def run_one(spec: RunSpec | dict) -> dict:
     dh = DownholeConfig(overrides={"noise": noise}, events=ev, log=False)
     run = R.Run(sc, R.Options(progress=False))
     tap = FeatureTap(dh, "lab", spec.seed, TX_CONFIG)
-    # FeatureTap stands in for the DownLink (same attach/before/after/close/summary/sensors);
-    # rigloop_hil.runner types Run.down from the DownLink it builds, hence the ignore
-    run.down = tap   # type: ignore[assignment]
+    # FeatureTap stands in for the DownLink (a runner.DownholePath: attach/before/after/close/summary/sensors)
+    run.down = tap
     summ = run.run()
     tb = tap.table(WINDOW_S)
     tb["names"] = list(tap.names)
