@@ -140,9 +140,9 @@ class DownholeParams:
     window_s: float = 0.5                   # SSI / WOB-min windows
     on_bottom_n: float = 10.0               # block mean WOB above this: drilling
     on_rpm: float = 5.0
-    whirl_label: tuple = (0.15, 0.7)        # orbit fraction: mild, severe
-    ssi_label: tuple = (0.3, 0.9)           # detrended (max-min)/(2 mean) of bit rpm: mild, severe
-    wob_label: tuple = (0.6, 0.1)           # detrended WOB min/mean below: mild, severe
+    whirl_label: tuple[float, float] = (0.15, 0.7)   # orbit fraction: mild, severe
+    ssi_label: tuple[float, float] = (0.3, 0.9)     # detrended (max-min)/(2 mean) of bit rpm: mild, severe
+    wob_label: tuple[float, float] = (0.6, 0.1)     # detrended WOB min/mean below: mild, severe
 
     def __post_init__(self) -> None:
         for k in ("full_scale", "noise", "bias", "scale_err"):
@@ -388,7 +388,7 @@ class DownholeSensors:
         self.events = list(events or [])
         self.rng = np.random.default_rng(seed)
         self.rng_tex = np.random.default_rng(seed + 7919)   # own stream: the texture leaves the noise as it was
-        self._tex_y = None          # chip-event filter state
+        self._tex_y: float | None = None          # chip-event filter state
         p = params
         fs = np.asarray(p.full_scale, dtype=float)
         self.gain = (1.0 + np.asarray(p.scale_err)) * 32768.0 / fs          # counts per unit
@@ -403,12 +403,12 @@ class DownholeSensors:
         self.lat: LateralBit | None = None
         self.k = 0                  # samples produced
         self.t_last = 0.0
-        self._prev = None           # last substep (for differences and interpolation)
+        self._prev: tuple | None = None           # last substep (for differences and interpolation)
         self.times = np.zeros(0)
         self.phys: dict = {}
         self.labels: dict = {}
         # label windows: per block stats
-        self._ring = None           # per block: t, rpm mean/min/max, WOB mean/min/max
+        self._ring: np.ndarray | None = None      # per block: t, rpm mean/min/max, WOB mean/min/max
         self._nblk = 0
         self._drilling_s = 0.0
         self._wob_ema = 0.0
@@ -497,9 +497,9 @@ class DownholeSensors:
         plant = plant if plant is not None else self.plant
         p = self.p
         tr = plant.trace
-        if tr is None:
+        prev, latbit = self._prev, self.lat
+        if tr is None or prev is None or latbit is None:
             raise RuntimeError("DownholeSensors.block: call attach(plant) first")
-        prev = self._prev
         if tr:
             arr = np.array(tr)
             tr.clear()
@@ -549,7 +549,7 @@ class DownholeSensors:
         s_target = float(wh.sum()) / wh.size if rotating else 0.0
         if plant.whirl_min > s_target and rotating:
             s_target = plant.whirl_min
-        lat = self.lat.block(theta, wb, al, s_target)
+        lat = latbit.block(theta, wb, al, s_target)
         # ---- hole-frame vectors ----
         phi = theta + self.tf0
         c, s = np.cos(phi), np.sin(phi)
@@ -728,7 +728,7 @@ DYS_CODES = {"none": 0, "whirl": 1, "bounce": 2, "stick_slip": 3}
 class DownholeLog:
     """Samples and labels of a run, written as NPY (structured array) or CSV."""
 
-    def __init__(self):
+    def __init__(self) -> None:
         self._t: list = []
         self._c: list = []
         self._l: list = []
