@@ -36,11 +36,13 @@ from rigloop.control.sysid.errors import (  # noqa: F401
 from rigloop.control.sysid.data import (  # noqa: F401
     UNIFORM_RTOL, GAP_FACTOR, Table, Record, zoh_resample, prepare, load, parse_range, detrend,
 )
+from rigloop.control.sysid.models import (  # noqa: F401
+    MAX_TF_POLES, MODEL_STRUCTURE, ModelSpec, parse_model, forced_response, free_basis, init_basis, simulate,
+    simulate_fit, fit_percent, c2d_delay, fopdt_ss, sopdt_ss, fopdt_zoh, sopdt_zoh, process_c2d, tf_ss,
+    step_response,
+)
 from rigloop.control.sysid.fit import (  # noqa: F401
-    Z99, ALPHA, DEFAULT_LAGS, TAU_LO_FRAC, TAU_HI_FRAC, MAX_DELAY_FRAC, MIN_SAMPLES, MAX_TF_POLES,
-    MAX_ORDER_CANDIDATES, MODEL_STRUCTURE, forced_response, free_basis, init_basis, simulate, simulate_fit,
-    fit_percent, c2d_delay, fopdt_ss, sopdt_ss, fopdt_zoh, sopdt_zoh, process_c2d, tf_ss, step_response,
-    ModelSpec, parse_model, Fit, fit_process, fit_tf, arx_regressors, fit_arx, arx_prediction_errors,
-    parse_order_search, order_search, residual_tests, Result, parse_operating_point, identify, plot,
-    print_human,
+    Z99, ALPHA, DEFAULT_LAGS, TAU_LO_FRAC, TAU_HI_FRAC, MAX_DELAY_FRAC, MIN_SAMPLES, MAX_ORDER_CANDIDATES, Fit,
+    fit_process, fit_tf, arx_regressors, fit_arx, arx_prediction_errors, parse_order_search, order_search,
+    residual_tests, Result, parse_operating_point, identify, plot, print_human,
 )
