@@ -159,14 +159,18 @@ class DownLink:
         self.bus_mwd = can.Bus(interface="virtual", channel=chan, receive_own_messages=False)
         import cantools
         from rigloop.firmware_tools import paths
-        self.db = cantools.database.load_file(str(paths.firmware_root() / "lib" / "toolbus.dbc"))
-        self.m_status = self.db.get_message_by_name("MwdStatus")
+        db = cantools.database.load_file(str(paths.firmware_root() / "lib" / "toolbus.dbc"))
+        assert isinstance(db, cantools.database.can.Database)     # a .dbc file loads as a CAN database
+        self.db = db
+        self.m_status = db.get_message_by_name("MwdStatus")
+        self.m_dh_class = db.get_message_by_frame_id(T.ID_DH_CLASS)
+        self.m_uplink_word = db.get_message_by_frame_id(T.ID_UPLINK_WORD)
         self.dac = array.array("h", [0] * 4096)
         self.adc = array.array("h", [0] * 4096)
         self.tmp = array.array("h", [0] * DAC_PER_SAMPLE)
         self.samples: list[np.ndarray] = []
         self.bus_log: list[can.Message] = []
-        self.bits: list[int] = []
+        self.bits: list[int | None] = []          # None: a bit time without signal
         # truth and surface state for the latency measurement
         self.truth_state = {k: False for k in KINDS}
         self.pending: dict[str, tuple[float, bool] | None] = {k: None for k in KINDS}
@@ -174,17 +178,18 @@ class DownLink:
         self.missed: list[dict] = []
         self.too_short: list[dict] = []
         self.surface_sev: list[dict] = []
-        self.last_sev = None
+        self.last_sev: list[int] | None = None
         self.toolbus_frames = 0
         self.toolbus_bad = 0
-        self.dh_orient = None           # (t, inclination, toolface) of the last DhClass with angles
+        self.dh_orient: tuple[float, float, float] | None = None   # (t, inclination, toolface) of the last
+                                                                   # DhClass with angles
         self.cls_stats = {"windows": 0, "formation_windows": 0, "formation_agree": 0, "dysfunction_agree": 0}
         # the surface end on the rig bus: DownholeResult frames for the rig controller
         self.rig_form = FORM_UNKNOWN    # formation index (15 unknown) and confidence 0..15
         self.rig_conf = 0
         self.rig_sev = [3, 3, 3, 3]     # stick-slip, whirl, bounce, shock (3 unknown)
         self.rig_seq = 0
-        self.rig_next_t = None          # next periodic repeat
+        self.rig_next_t: float | None = None      # next periodic repeat
         self.rig_out: list[tuple[int, bytes]] = []
         self.rig_sent = 0
 
@@ -290,17 +295,22 @@ class DownLink:
             m.timestamp = t
             self.bus_log.append(m)
             self.toolbus_frames += 1
+            # toolbus.dbc gives these signals no value tables: they decode to numbers
             if m.arbitration_id == T.ID_DH_CLASS:
-                sig = self.db.decode_message(m.arbitration_id, m.data)
-                if sig["DhInclination"] < 655.35:
-                    self.dh_orient = (t, sig["DhInclination"], sig["DhToolface"])
+                sig = self.m_dh_class.decode_simple(bytes(m.data))
+                inc, tf = sig["DhInclination"], sig["DhToolface"]
+                assert isinstance(inc, (int, float)) and isinstance(tf, (int, float))
+                if inc < 655.35:
+                    self.dh_orient = (t, inc, tf)
             if m.arbitration_id == T.ID_UPLINK_WORD:
                 try:
-                    sig = self.db.decode_message(m.arbitration_id, m.data)
+                    sig = self.m_uplink_word.decode_simple(bytes(m.data))
                 except Exception:       # noqa: BLE001 - a bad frame on the bus is counted
                     self.toolbus_bad += 1
                     continue
-                self.mwd.on_word(t, sig["UlType"], sig["UlPayload"], bool(sig["UlPreempt"]), sig["UlWordSeq"])
+                typ, payload, seq = sig["UlType"], sig["UlPayload"], sig["UlWordSeq"]
+                assert isinstance(typ, int) and isinstance(payload, int) and isinstance(seq, int)
+                self.mwd.on_word(t, typ, payload, bool(sig["UlPreempt"]), seq)
         st = self.mwd.take_status()
         if st is not None:
             msg = can.Message(timestamp=t, arbitration_id=self.m_status.frame_id,
@@ -413,9 +423,9 @@ class DownLink:
             from scipy.io import wavfile
             wavfile.write(str(out / "shorthop.wav"), 8000, np.concatenate(self.samples))
         if self.bus_log:
-            with can.ASCWriter(str(out / "toolbus.asc")) as w:
+            with can.ASCWriter(str(out / "toolbus.asc")) as asc:
                 for m in self.bus_log:
-                    w.on_message_received(m)
+                    asc.on_message_received(m)
         if self.capture:
             (out / "uplink.bits").write_text("".join("." if b is None else str(b) for b in self.bits) + "\n")
         with open(out / "surface.jsonl", "w") as fh:
