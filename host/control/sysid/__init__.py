@@ -30,6 +30,17 @@ cannot be trusted (the message names the file/column and says what to do).
 """
 from __future__ import annotations
 
+# The package, bottom up (each module imports only those above it; the docstring above is
+# the CLI's --help):
+#   errors     SysidError
+#   data       reading through rigloop.io.tables, prepare (checks, uniform grid), ranges, detrend
+#   models     --model specs, fractional-delay ZOH discretisation, simulation, fit %, step responses
+#   fit        process-model (FOPDT/SOPDT), TF and ARX fits, the ARX order search
+#   residuals  whiteness and input-independence tests
+#   pipeline   identify() (read, check, fit, validate) and its Result
+#   report     the validation plots and the human-readable summary
+# Everything other code uses is re-exported here: `from rigloop.control import sysid`, then
+# sysid.identify, sysid.SysidError, sysid.parse_model, ...
 from rigloop.control.sysid.errors import (  # noqa: F401
     SysidError,
 )
@@ -42,7 +53,15 @@ from rigloop.control.sysid.models import (  # noqa: F401
     step_response,
 )
 from rigloop.control.sysid.fit import (  # noqa: F401
-    Z99, ALPHA, DEFAULT_LAGS, TAU_LO_FRAC, TAU_HI_FRAC, MAX_DELAY_FRAC, MIN_SAMPLES, MAX_ORDER_CANDIDATES, Fit,
-    fit_process, fit_tf, arx_regressors, fit_arx, arx_prediction_errors, parse_order_search, order_search,
-    residual_tests, Result, parse_operating_point, identify, plot, print_human,
+    TAU_LO_FRAC, TAU_HI_FRAC, MAX_DELAY_FRAC, MIN_SAMPLES, MAX_ORDER_CANDIDATES, Fit, fit_process, fit_tf,
+    arx_regressors, fit_arx, arx_prediction_errors, parse_order_search, order_search,
+)
+from rigloop.control.sysid.residuals import (  # noqa: F401
+    Z99, ALPHA, DEFAULT_LAGS, residual_tests,
+)
+from rigloop.control.sysid.pipeline import (  # noqa: F401
+    Result, parse_operating_point, identify,
+)
+from rigloop.control.sysid.report import (  # noqa: F401
+    plot, print_human,
 )
