@@ -37,11 +37,19 @@ still reported, and nothing is written to --schedule-out unless --force); 2 bad 
 """
 from __future__ import annotations
 
+from rigloop.control.tune.errors import (  # noqa: F401
+    TuneError,
+)
+from rigloop.control.tune.models import (  # noqa: F401
+    VARIABLES, MAX_POINTS, Model, parse_at, load_model, load_models,
+)
+from rigloop.control.tune.rules import (  # noqa: F401
+    RULES, CONTROLLERS, FORMS, Gains, series_to_parallel, ideal_to_parallel, effective_delay, half_rule,
+    default_tau_c, tune,
+)
 from rigloop.control.tune.loop import (  # noqa: F401
-    RULES, CONTROLLERS, VARIABLES, MAX_POINTS, PADE_ORDER, SETTLE_BAND, FORMS, MARGINS_FROM, TuneError, Model,
-    parse_at, load_model, load_models, Gains, series_to_parallel, ideal_to_parallel, effective_delay, half_rule,
-    default_tau_c, tune, Loop, plant_zoh, pid_z, make_loop, margins, freq_grid, closed_loop_poles,
-    step_setpoint, Actuator, actuator_from_rig, step_actuated, step_metrics, step_horizon, pade_margins,
-    worst_ms, check, robust_gains, schedule_eng, firmware_limits, quantisation, tau_c_for_ms, run, source_of,
-    write_schedule, plot, table,
+    PADE_ORDER, SETTLE_BAND, MARGINS_FROM, Loop, plant_zoh, pid_z, make_loop, margins, freq_grid,
+    closed_loop_poles, step_setpoint, Actuator, actuator_from_rig, step_actuated, step_metrics, step_horizon,
+    pade_margins, worst_ms, check, robust_gains, schedule_eng, firmware_limits, quantisation, tau_c_for_ms, run,
+    source_of, write_schedule, plot, table,
 )
