@@ -23,6 +23,7 @@ from rigloop.control.sysid.models import MODEL_STRUCTURE, ModelSpec, fit_percent
 from rigloop.control.sysid.residuals import DEFAULT_LAGS, residual_tests
 from rigloop.io import tables
 
+
 @dataclass
 class Result:
     """What ``identify`` found: the JSON document and the arrays for the plot."""

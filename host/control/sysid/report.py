@@ -9,6 +9,7 @@ import numpy as np
 
 from rigloop.control.sysid.pipeline import Result
 
+
 def plot(res: Result, out: Path) -> None:
     """PNG: measured vs simulated (validation), residuals, ACF and CCF with 99 % bands, step response."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg

@@ -37,6 +37,19 @@ still reported, and nothing is written to --schedule-out unless --force); 2 bad 
 """
 from __future__ import annotations
 
+# The package, bottom up (each module imports only those above it; the docstring above is
+# the CLI's --help):
+#   errors      TuneError
+#   models      the sysid model files: Model, load_model(s), --at
+#   rules       SIMC, IMC, lambda; tau_c defaults, half rule, series/ideal -> parallel
+#   loop        the sampled loop as the firmware runs it: margins, Ms, Pade cross-check,
+#               set-point steps (also through the actuator's slew and saturation), check()
+#   scheduling  robust gains, the engineering schedule, firmware limits and rounding,
+#               the schedule file (through rigloop.control.schedule)
+#   pipeline    run(): every model tuned and checked, the --json document
+#   report      the text table and the plot
+# Everything other code uses is re-exported here: `from rigloop.control import tune`, then
+# tune.run, tune.TuneError, tune.tune, ...
 from rigloop.control.tune.errors import (  # noqa: F401
     TuneError,
 )
@@ -50,6 +63,14 @@ from rigloop.control.tune.rules import (  # noqa: F401
 from rigloop.control.tune.loop import (  # noqa: F401
     PADE_ORDER, SETTLE_BAND, MARGINS_FROM, Loop, plant_zoh, pid_z, make_loop, margins, freq_grid,
     closed_loop_poles, step_setpoint, Actuator, actuator_from_rig, step_actuated, step_metrics, step_horizon,
-    pade_margins, worst_ms, check, robust_gains, schedule_eng, firmware_limits, quantisation, tau_c_for_ms, run,
-    source_of, write_schedule, plot, table,
+    pade_margins, worst_ms, check,
+)
+from rigloop.control.tune.scheduling import (  # noqa: F401
+    robust_gains, schedule_eng, firmware_limits, quantisation, source_of, write_schedule,
+)
+from rigloop.control.tune.pipeline import (  # noqa: F401
+    tau_c_for_ms, run,
+)
+from rigloop.control.tune.report import (  # noqa: F401
+    plot, table,
 )
