@@ -31,6 +31,7 @@ import math
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -65,7 +66,7 @@ def _tool_db():
 
 def _clean(d: dict) -> dict:
     """cantools NamedSignalValue -> str, floats rounded for output."""
-    out = {}
+    out: dict[str, Any] = {}
     for k, v in d.items():
         if hasattr(v, "name") and hasattr(v, "value"):
             out[k] = str(v.name)
@@ -287,6 +288,7 @@ def read_samples(path: Path, rate: float | None, column: str | None) -> tuple[np
     if fmt == "wav":
         x = tab.columns["0"]
         fs = tab.sample_rate_hz
+        assert fs is not None                # a WAV table carries its header's rate
         fs_txt = int(fs) if float(fs).is_integer() else fs
         how = "WAV header"
         if rate and rate != fs:
@@ -399,7 +401,7 @@ class Output:
     def __init__(self, fmt: str, out: Path | None):
         self.fmt = fmt
         self.fh = out.open("w", newline="") if out else sys.stdout
-        self.writer = None
+        self.writer: csv.DictWriter[str] | None = None   # CSV: made with the first record's columns
         self.n = 0
 
     def write(self, recs: list[dict]) -> None:
@@ -439,45 +441,45 @@ def decode_file(path: Path, layer: str, emit, *, rate: float | None = None, colu
     ``rig`` lab|field value scales.  Raises InputError (unreadable input, unknown layer).
     """
     if layer == "bytes":
-        dec = BytesDecoder()
+        bdec = BytesDecoder()
         with path.open("rb") as fh:
             while True:
                 chunk = fh.read(1 << 16)
                 if not chunk:
                     break
-                emit(dec.feed(chunk))
-        emit(dec.feed(b"", final=True))
-        return dec.stats()
+                emit(bdec.feed(chunk))
+        emit(bdec.feed(b"", final=True))
+        return bdec.stats()
     if layer == "uplink":
-        dec = UplinkDecoder(bit_rate, rig == "field")
-        emit(dec.feed_bits(read_bits(path, packed or path.suffix.lower() not in (".bits", ".txt"))))
-        return dec.stats()
+        udec = UplinkDecoder(bit_rate, rig == "field")
+        emit(udec.feed_bits(read_bits(path, packed or path.suffix.lower() not in (".bits", ".txt"))))
+        return udec.stats()
     if layer == "can":
         import can
-        dec = CanDecoder()
+        cdec = CanDecoder()
         try:
             reader = can.LogReader(str(path))
             for msg in reader:
-                emit([r for r in [dec.message(msg)] if r])
+                emit([r for r in [cdec.message(msg)] if r])
         except (ValueError, OSError, UnicodeDecodeError, IndexError, KeyError) as e:
-            st = dec.stats()
+            st = cdec.stats()
             st["read_error"] = f"{type(e).__name__}: {e}"
             print(f"rigloop decode: {path}: log reading stopped: {e} (frames so far were kept)",
                   file=sys.stderr)
             return st
-        return dec.stats()
+        return cdec.stats()
     if layer == "samples":
         x, fs, how = read_samples(path, rate, column)
-        dec = SamplesDecoder()
+        sdec = SamplesDecoder()
         implied = carrier_rate_check(x, fs)
         if implied is not None and abs(implied - FS_MODEM * 1.0) / FS_MODEM > 0.03 and not rate:
             # the carrier is not where it should be at this rate: the capture is at another rate
-            dec.rate_note = (f"carrier implies a sample rate of {implied:.0f} Hz, not {fs:.0f} Hz ({how}); "
-                             f"decoded as {implied:.0f} Hz - give --rate to override")
-            print(f"rigloop decode: warning: {path}: {dec.rate_note}", file=sys.stderr)
+            sdec.rate_note = (f"carrier implies a sample rate of {implied:.0f} Hz, not {fs:.0f} Hz ({how}); "
+                              f"decoded as {implied:.0f} Hz - give --rate to override")
+            print(f"rigloop decode: warning: {path}: {sdec.rate_note}", file=sys.stderr)
             fs = implied
-        emit(dec.feed(x, fs))
-        st = dec.stats()
+        emit(sdec.feed(x, fs))
+        st = sdec.stats()
         st["sample_rate_hz"] = fs
         return st
     raise InputError(f"unknown layer {layer!r}")
@@ -492,7 +494,7 @@ def follow(emit, *, port: str | None = None, baud: int = 115200, interface: str 
     t_end = time.monotonic() + duration if duration else math.inf
     if port:
         import serial
-        dec = BytesDecoder()
+        bdec = BytesDecoder()
         try:
             ser = serial.serial_for_url(port, baudrate=baud, timeout=0.2)
         except (serial.SerialException, ValueError) as e:
@@ -503,7 +505,7 @@ def follow(emit, *, port: str | None = None, baud: int = 115200, interface: str 
                 # what is waiting, or wait for one byte: a read that spans a disconnect
                 # would lose what it had already got (pyserial raises, dropping it)
                 n = ser.in_waiting
-                emit(dec.feed(ser.read(min(n, 4096) if n else 1)))
+                emit(bdec.feed(ser.read(min(n, 4096) if n else 1)))
         except KeyboardInterrupt:
             pass
         except (serial.SerialException, OSError) as e:
@@ -511,13 +513,13 @@ def follow(emit, *, port: str | None = None, baud: int = 115200, interface: str 
             print(f"rigloop decode: {port}: {e}; stopped (frames so far were kept)", file=sys.stderr)
         finally:
             ser.close()
-        emit(dec.feed(b"", final=True))
-        st = dec.stats()
+        emit(bdec.feed(b"", final=True))
+        st = bdec.stats()
         if err:
             st["read_error"] = err
         return st
     import can
-    dec = CanDecoder()
+    cdec = CanDecoder()
     try:
         bus = can.Bus(interface=interface, channel=channel)
     except (can.CanError, ValueError, OSError, ImportError) as e:
@@ -527,7 +529,7 @@ def follow(emit, *, port: str | None = None, baud: int = 115200, interface: str 
         while time.monotonic() < t_end:
             m = bus.recv(0.2)
             if m is not None:
-                emit([r for r in [dec.message(m)] if r])
+                emit([r for r in [cdec.message(m)] if r])
     except KeyboardInterrupt:
         pass
     except (can.CanError, OSError) as e:
@@ -536,7 +538,7 @@ def follow(emit, *, port: str | None = None, baud: int = 115200, interface: str 
               file=sys.stderr)
     finally:
         bus.shutdown()
-    st = dec.stats()
+    st = cdec.stats()
     if err:
         st["read_error"] = err
     return st
