@@ -85,7 +85,7 @@ class BlockLayer:
     declaration and to the firmware's ``sh_packet.check``: same checks, same order,
     same reason names); records are emitted only for blocks that pass."""
 
-    def __init__(self):
+    def __init__(self) -> None:
         from rigloop.codecs import sh_packet as codec   # here: it loads the DBC (cantools)
         self.P = _fw("sh_packet")
         self.codec = codec
@@ -121,7 +121,7 @@ class BlockLayer:
 class BytesDecoder:
     """Sync-delimited blocks in a byte stream (``sh_packet.SYNC_BYTES`` + 40 bytes)."""
 
-    def __init__(self):
+    def __init__(self) -> None:
         self.blocks = BlockLayer()
         self.buf = bytearray()
         self.offset = 0          # stream offset of buf[0]
@@ -237,7 +237,7 @@ def read_bits(path: Path, packed: bool) -> np.ndarray:
 
 # ---------------------------------------------------------------- tool-bus CAN
 class CanDecoder:
-    def __init__(self):
+    def __init__(self) -> None:
         self.db = _tool_db()
         self.total = self.valid = self.unknown = self.bad_len = self.errors = 0
 
@@ -327,7 +327,7 @@ def carrier_rate_check(x: np.ndarray, fs: float) -> float | None:
 class SamplesDecoder:
     """The receiver firmware's demodulator on a capture, then the block checks."""
 
-    def __init__(self):
+    def __init__(self) -> None:
         self.blocks = BlockLayer()
         D = _fw("rx_demod")
         self.sh_phy = _fw("sh_phy")
