@@ -579,3 +579,14 @@ def test_ms_target_conflicts_and_range(tmp_path, capsys):
     assert e.value.code == 2
     rc, _, err = tune_cli(capsys, a, "--ms-target", "1.9")
     assert rc == 2 and "--ms-target" in err
+
+
+def test_a_negligible_fitted_delay_tunes_instead_of_crashing(tmp_path, capsys):
+    # sysid can fit theta ~ 1e-16 s; its Pade approximation overflows: the margins are
+    # taken without the delay (it moves nothing) instead of a LinAlgError traceback
+    path = write_model(tmp_path / "m.json", "sopdt", theta=1.3e-16)
+    rc, out, err = tune_cli(capsys, path, "--tau-c", "0.1", "--json")
+    assert rc in (0, 1), err
+    rep = json.loads(out)
+    pt = rep["points"][0]
+    assert pt["pade"]["pade_order"] == 0 and pt["pade"]["stable"] is True and pt["stable"] is True

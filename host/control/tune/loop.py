@@ -16,6 +16,7 @@ from rigloop.control.tune.errors import TuneError
 from rigloop.control.tune.models import Model
 from rigloop.control.tune.rules import Gains
 
+NEGLIGIBLE_DELAY = 1e-9                     # a delay below this fraction of the fastest lag is left out
 PADE_ORDER = 6                              # accurate in phase to omega*theta ~ 6 rad, past the crossovers
 SETTLE_BAND = 0.02                          # 2 % settling band
 MARGINS_FROM = ("discrete-time loop at dt: zero-order-hold plant, delay rounded to whole samples, "
@@ -333,14 +334,20 @@ def pade_margins(m: Model, kp: float, ki: float, kd: float, tf_s: float) -> dict
     s = control.tf("s")
     c = kp + ki / s + (kd * s / (tf_s * s + 1) if kd else 0)
     g = control.tf([m.K], np.polymul([m.tau1, 1.0], [m.tau2, 1.0]) if m.tau2 else [m.tau1, 1.0])
-    if m.theta > 0:
+    order = 0
+    # a delay many orders below the fastest lag (sysid can fit 1e-16 s) makes the Pade
+    # coefficients overflow the margin computation; it moves no margin, so the loop is
+    # taken without it
+    lags = [x for x in (m.tau1, m.tau2, m.ts) if x is not None and x > 0]
+    if m.theta > NEGLIGIBLE_DELAY * (min(lags) if lags else 1.0):
         num, den = control.pade(m.theta, PADE_ORDER)
         g = g * control.tf(num, den)
+        order = PADE_ORDER
     L = c * g
     gm, pm, sm, *_ = control.stability_margins(L)
     poles = np.roots(np.polyadd(L.den[0][0], L.num[0][0]))
     return {"gm": _finite(gm), "pm_deg": _finite(pm), "ms": _finite(1.0 / sm if sm > 0 else math.inf),
-            "stable": bool(np.all(poles.real < 0)), "pade_order": PADE_ORDER if m.theta > 0 else 0}
+            "stable": bool(np.all(poles.real < 0)), "pade_order": order}
 
 
 def _finite(x) -> float | None:
