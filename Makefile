@@ -1,6 +1,6 @@
 # Two entry points for a fresh machine (see README "Quick start"):
 #   make run    set up, then run the main job
-#   make test   set up, then run the whole test suite (what CI runs)
+#   make test   set up, lint (ruff, mypy), then run the whole test suite (what CI runs)
 VENV := .venv
 PY   := $(VENV)/bin/python
 
