@@ -160,6 +160,16 @@ def test_can_log_signals_through_the_dbc_on_a_uniform_grid(tmp_path):
         T.read_table(tmp_path / "bus.log", ["CtrlMeas.Nope"])
 
 
+@pytest.mark.filterwarnings("ignore:cantools.database.diagnostics.Database is deprecated:DeprecationWarning")
+def test_a_diagnostics_database_instead_of_a_dbc_is_named(tmp_path, monkeypatch):
+    # cantools reads a .cdd file as a diagnostics database, which has no CAN messages
+    import cantools
+    _candump(tmp_path / "bus.log")
+    monkeypatch.setattr(cantools.database, "load_file", lambda *a, **k: cantools.database.diagnostics.Database())
+    with pytest.raises(T.TableError, match=r"x\.cdd: a diagnostics \(CDD\) database, not a CAN one; pass a DBC"):
+        T.read_table(tmp_path / "bus.log", ["CtrlMeas.Wob"], dbc=tmp_path / "x.cdd")
+
+
 def test_unknown_suffix_is_sniffed_or_refused(tmp_path):
     import pyarrow as pa
     import pyarrow.parquet as pq
