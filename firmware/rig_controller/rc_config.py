@@ -10,6 +10,14 @@ Q14, _ms milliseconds, _us microseconds; gains are [mantissa, shift] pairs.
 (SOURCE_BUILTIN); a file that cannot be parsed or fails validation gives the
 built-in default too, with SOURCE_INVALID and the reason in ``error`` so the
 controller raises warning F_CONFIG and reports it.
+
+Safety bounds: SAFETY_BOUNDS (one row per safety-relevant key: section, key, lo,
+hi, inclusive, in the key's firmware unit), SAFETY_ORDER (cross-key rules: a < b or
+a <= b) and SAFETY_PERIODS (a timeout of at least n control periods) are the single
+definition of the documented ranges (firmware/README.md "Safety bounds").
+``check_bounds(cfg)`` returns the first violated rule as (table, index) or None;
+``validate`` raises on it, and the host (rigloop config) reads these tables to name
+the engineering key.
 """
 from rc_defaults import BUILTIN
 
@@ -22,6 +30,114 @@ except ImportError:
 SOURCE_BUILTIN = const(0)
 SOURCE_FILE = const(1)
 SOURCE_INVALID = const(2)
+
+# (section, key, lo, hi): inclusive range in the key's firmware unit.  Lab rig
+# (fwconfig.lab_rig) and field set (fwconfig.field_rig) both inside; see firmware/README.md.
+SAFETY_BOUNDS = (
+    # a dead console stops the rig within watchdog + 1 period: at most 5.1 s
+    ("safety", "watchdog_ms", 50, 5000),
+    ("safety", "sensor_timeout_ms", 10, 1000),
+    ("safety", "stuck_ms", 100, 10000),
+    ("safety", "tach_missing_ms", 200, 10000),
+    ("safety", "hook_spike_dn", 1, 10000000),               # 0.1 N .. 1 MN
+    ("safety", "hook_spike_samples", 1, 100),
+    ("safety", "hook_min_dn", -10000000, 50000000),         # -1 MN .. 5 MN
+    ("safety", "hook_max_dn", -10000000, 50000000),
+    ("safety", "backoff_dmm", 1, 10000),                    # 0.1 mm .. 1 m
+    ("safety", "lift_umps", 100, 200000),                   # 0.1 mm/s .. 0.2 m/s
+    ("safety", "rotate_duty_min_q14", 1, 16383),
+    ("limits", "wob_max_dn", 100, 5000000),                 # 10 N .. 500 kN
+    ("limits", "rpm_max_drpm", 10, 30000),                  # 1 .. 3000 rpm
+    ("limits", "rop_max_umps", 10, 100000),                 # 10 µm/s .. 0.1 m/s
+    # below the torque sensor's range (rc_app TORQUE_SENSOR_MAX 8388000), so the trip can fire
+    ("limits", "torque_trip_cnm", 10, 8000000),             # 0.1 N·m .. 80 kN·m
+    ("limits", "torque_op_max_cnm", 10, 8000000),
+    ("limits", "vel_max_umps", 100, 200000),                # 0.1 mm/s .. 0.2 m/s
+    ("limits", "vel_slew_umps", 1, 200000),                 # per control period
+    ("limits", "target_depth_max_dmm", 1, 1000000),         # 0.1 mm .. 100 m
+    ("limits", "duty_max_q14", 1, 16384),
+    ("limits", "travel_max_dmm", 100, 1000000),             # 1 cm .. 100 m
+    ("sequence", "tag_wob_dn", 1, 5000000),
+    ("sequence", "approach_umps", 1, 200000),
+    ("sequence", "pulloff_umps", 1, 200000),
+    ("sequence", "pulloff_dmm", 1, 100000),                 # 0.1 mm .. 10 m
+    ("sequence", "stop_drpm", 1, 1000),
+    ("sequence", "rpm_ok_pct", 1, 100),
+)
+# (section a, key a, section b, key b, strict): a < b when strict, else a <= b
+SAFETY_ORDER = (
+    ("safety", "hook_min_dn", "safety", "hook_max_dn", 1),
+    ("limits", "torque_op_max_cnm", "limits", "torque_trip_cnm", 0),
+    ("limits", "vel_slew_umps", "limits", "vel_max_umps", 0),
+    ("safety", "lift_umps", "limits", "vel_max_umps", 0),
+    ("sequence", "approach_umps", "limits", "vel_max_umps", 0),
+    ("sequence", "pulloff_umps", "limits", "vel_max_umps", 0),
+    ("safety", "rotate_duty_min_q14", "limits", "duty_max_q14", 1),
+    ("sequence", "tag_wob_dn", "limits", "wob_max_dn", 1),
+    ("safety", "backoff_dmm", "limits", "travel_max_dmm", 1),
+    ("sequence", "pulloff_dmm", "limits", "travel_max_dmm", 1),
+)
+# (section, key in ms, n): key * 1000 >= n * dt_us (a timeout spans n control periods)
+SAFETY_PERIODS = (
+    ("safety", "watchdog_ms", 3),
+    ("safety", "sensor_timeout_ms", 2),
+    ("safety", "stuck_ms", 5),
+    ("safety", "tach_missing_ms", 2),
+)
+T_BOUNDS = const(0)
+T_ORDER = const(1)
+T_PERIODS = const(2)
+
+
+def _iv(cfg, sec, k):
+    """The integer at cfg[sec][k], or None when absent or not an integer."""
+    s = cfg.get(sec)
+    if not isinstance(s, dict):
+        return None
+    v = s.get(k)
+    if not isinstance(v, int):
+        return None
+    return v
+
+
+def check_bounds(cfg):
+    """First violated safety rule as (T_BOUNDS|T_ORDER|T_PERIODS, index), or None.
+    Keys that are absent or not integers are skipped (validate reports them)."""
+    for i in range(len(SAFETY_BOUNDS)):
+        sec, k, lo, hi = SAFETY_BOUNDS[i]
+        v = _iv(cfg, sec, k)
+        if v is not None and not (lo <= v <= hi):
+            return (T_BOUNDS, i)
+    for i in range(len(SAFETY_ORDER)):
+        sa, ka, sb, kb, strict = SAFETY_ORDER[i]
+        a = _iv(cfg, sa, ka)
+        b = _iv(cfg, sb, kb)
+        if a is not None and b is not None and (a >= b if strict else a > b):
+            return (T_ORDER, i)
+    dt = cfg.get("dt_us")
+    if isinstance(dt, int):
+        for i in range(len(SAFETY_PERIODS)):
+            sec, k, n = SAFETY_PERIODS[i]
+            v = _iv(cfg, sec, k)
+            if v is not None and v * 1000 < n * dt:
+                return (T_PERIODS, i)
+    return None
+
+
+def bounds_message(cfg, hit):
+    """The firmware-key message of a check_bounds result."""
+    t, i = hit
+    if t == T_BOUNDS:
+        sec, k, lo, hi = SAFETY_BOUNDS[i]
+        return "%s.%s = %d out of range %d..%d" % (sec, k, cfg[sec][k], lo, hi)
+    if t == T_ORDER:
+        sa, ka, sb, kb, strict = SAFETY_ORDER[i]
+        return "%s.%s = %d must be %s %s.%s = %d" % (sa, ka, cfg[sa][ka], "<" if strict else "<=",
+                                                      sb, kb, cfg[sb][kb])
+    sec, k, n = SAFETY_PERIODS[i]
+    return "%s.%s = %d must span at least %d control periods (dt_us = %d)" % (sec, k, cfg[sec][k], n,
+                                                                              cfg["dt_us"])
+
 
 # section -> keys that must be integers (ranges checked where they matter)
 _INT_KEYS = {
@@ -54,6 +170,9 @@ def validate(cfg):
     dt = cfg.get("dt_us")
     if not isinstance(dt, int) or not (500 <= dt <= 100000):
         raise ValueError("dt_us must be an integer in 500..100000")
+    hit = check_bounds(cfg)
+    if hit is not None:
+        raise ValueError(bounds_message(cfg, hit))
     for sec, keys in _INT_KEYS.items():
         s = cfg.get(sec)
         if not isinstance(s, dict):
@@ -63,12 +182,6 @@ def validate(cfg):
             if not isinstance(v, int) or not (-(1 << 28) < v < (1 << 28)):
                 raise ValueError("%s.%s must be an integer within +-2**28, got %r" % (sec, k, v))
     lim = cfg["limits"]
-    if lim["vel_max_umps"] <= 0 or lim["vel_max_umps"] >= (1 << 21):
-        raise ValueError("limits.vel_max_umps must be in 1..2**21")
-    if not (0 < lim["duty_max_q14"] <= 16384):
-        raise ValueError("limits.duty_max_q14 must be in 1..16384")
-    if lim["torque_op_max_cnm"] > lim["torque_trip_cnm"]:
-        raise ValueError("limits.torque_op_max_cnm must not exceed limits.torque_trip_cnm")
     d = cfg["defaults"]
     for k, lk in (("wob_sp_dn", "wob_max_dn"), ("rpm_sp_drpm", "rpm_max_drpm"), ("rop_limit_umps", "rop_max_umps"),
                   ("torque_limit_cnm", "torque_op_max_cnm"), ("wob_limit_dn", "wob_max_dn"),

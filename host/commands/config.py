@@ -32,7 +32,7 @@ def _do_config(args) -> int:
                 return 2
         try:
             cfg = fwconfig.to_firmware(eng)
-            firmware_validate(cfg)
+            firmware_validate(cfg, eng)
         except (ValueError, KeyError) as e:
             print(f"cannot build config: {e}", file=sys.stderr)
             return 2

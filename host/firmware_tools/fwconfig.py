@@ -246,6 +246,41 @@ def field_rig() -> dict:
 
 RIGS = {"lab": lab_rig, "field": field_rig}
 
+# firmware "section.key" -> (engineering "section.key", firmware units per engineering
+# unit, engineering unit, per control period): how to_firmware scales each key that the
+# firmware's safety bounds (rc_config.SAFETY_BOUNDS / SAFETY_ORDER / SAFETY_PERIODS)
+# check, so rigloop config names the key the user wrote.  A per-period key is scaled
+# by dt_s too (vel_slew_umps = accel_max_m_s2 * 1e6 * dt_s).
+ENG_KEYS = {
+    "safety.watchdog_ms": ("safety.watchdog_s", 1e3, "s", False),
+    "safety.sensor_timeout_ms": ("safety.sensor_timeout_s", 1e3, "s", False),
+    "safety.stuck_ms": ("safety.stuck_s", 1e3, "s", False),
+    "safety.tach_missing_ms": ("safety.tach_missing_s", 1e3, "s", False),
+    "safety.hook_spike_dn": ("safety.hook_spike_n", 10.0, "N", False),
+    "safety.hook_spike_samples": ("safety.hook_spike_samples", 1.0, "samples", False),
+    "safety.hook_min_dn": ("safety.hook_min_n", 10.0, "N", False),
+    "safety.hook_max_dn": ("safety.hook_max_n", 10.0, "N", False),
+    "safety.backoff_dmm": ("safety.backoff_m", 1e4, "m", False),
+    "safety.lift_umps": ("safety.lift_m_s", 1e6, "m/s", False),
+    "safety.rotate_duty_min_q14": ("safety.rotate_duty_min", 16384.0, "(duty fraction)", False),
+    "limits.wob_max_dn": ("limits.wob_max_n", 10.0, "N", False),
+    "limits.rpm_max_drpm": ("limits.rpm_max", 10.0, "rpm", False),
+    "limits.rop_max_umps": ("limits.rop_max_m_s", 1e6, "m/s", False),
+    "limits.torque_trip_cnm": ("limits.torque_trip_nm", 100.0, "N·m", False),
+    "limits.torque_op_max_cnm": ("limits.torque_op_max_nm", 100.0, "N·m", False),
+    "limits.vel_max_umps": ("limits.vel_max_m_s", 1e6, "m/s", False),
+    "limits.vel_slew_umps": ("limits.accel_max_m_s2", 1e6, "m/s²", True),
+    "limits.target_depth_max_dmm": ("limits.target_depth_max_m", 1e4, "m", False),
+    "limits.duty_max_q14": ("limits.duty_max", 16384.0, "(duty fraction)", False),
+    "limits.travel_max_dmm": ("limits.travel_max_m", 1e4, "m", False),
+    "sequence.tag_wob_dn": ("sequence.tag_wob_n", 10.0, "N", False),
+    "sequence.approach_umps": ("sequence.approach_m_s", 1e6, "m/s", False),
+    "sequence.pulloff_umps": ("sequence.pulloff_m_s", 1e6, "m/s", False),
+    "sequence.pulloff_dmm": ("sequence.pulloff_m", 1e4, "m", False),
+    "sequence.stop_drpm": ("sequence.stop_rpm", 10.0, "rpm", False),
+    "sequence.rpm_ok_pct": ("sequence.rpm_ok_frac", 100.0, "(fraction)", False),
+}
+
 
 def _i(x: float) -> int:
     return int(round(x))
@@ -311,6 +346,9 @@ def to_firmware(eng: dict) -> dict:
     dn_per_count = lc["full_scale_n"] * 10.0 / lc["counts_full_scale"]
     gm, gs = gain_from_float(dn_per_count)
     L, S, Q = e["limits"], e["safety"], e["sequence"]
+    if not L["accel_max_m_s2"] > 0:
+        # the per-period slew is rounded up to 1 µm/s, which would hide a zero or negative value
+        raise ValueError(f"limits.accel_max_m_s2 = {L['accel_max_m_s2']!r} must be > 0 m/s²")
     ms = lambda s: _i(s * 1000)  # noqa: E731
     fw_sched = schedule_to_firmware(e["wob_pid"], dt)
 
