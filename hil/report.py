@@ -53,6 +53,79 @@ def _names(prefix: str) -> dict[int, str]:
     return {v: k[len(prefix):].lower() for k, v in vars(M).items() if k.startswith(prefix)}
 
 
+FAULT_NAMES = {v: k[len("F_"):] for k, v in vars(C).items() if k.startswith("F_") and v != C.F_NONE}
+FAULT_CODES = {n: v for v, n in FAULT_NAMES.items()}   # fault name (rc_codes F_NAME without F_) -> code
+SAFE_STATES = ("FAULT", "ESTOP", "HOLD", "IDLE")       # final states a safe_state scenario may end in
+LATENCY_TARGET_S = 5.0     # surface latency of dysfunction changes, p95, at 10 bit/s (issue 5)
+
+
+def expectation_failures(s: dict, expect: str, faults: tuple[str, ...] | list[str] = ()) -> list[str]:
+    """Why a run's summary ``s`` did not end the way its scenario expects; [] if it did.
+
+    ``expect`` is the scenario's outcome (target | safe_state | done | downhole) and
+    ``faults`` its ``expect_faults``: fault names (rc_codes ``F_NAME`` without ``F_``).
+    Every expectation needs the set of fault names the run raised - every entry of
+    ``s["faults"]``, including transient ones that were cleared again (a RESET, a
+    HOLD that backed off) - to equal the set in ``faults``: order and multiplicity do
+    not matter (a fault raised twice counts once), an extra fault or a missing one
+    fails, and with no expected faults any fault fails.  Besides, none of these ends
+    passes: twist-off, link error, interrupted, error.  Then per outcome:
+
+    - target: the hole reached the target depth;
+    - safe_state: the rig ended in FAULT, ESTOP, HOLD or IDLE, or the board went
+      silent and the drives made the rig safe on their own (end_reason board_silent);
+    - done: the auto sequence completed (end_reason done);
+    - downhole: every dysfunction change reached the surface, p95 latency <=
+      LATENCY_TARGET_S, none missed;
+    - ident: the identification run logged samples (``ident_samples`` > 0) and the run
+      lasted until its duration or the end of the sequence (end_reason duration | done).
+    """
+    why: list[str] = []
+    if s["twist_off"]:
+        why.append("the pipe twisted off")
+    if s["end_reason"] in ("link_error", "interrupted", "error"):
+        why.append(f"the run ended with {s['end_reason'].replace('_', ' ')}")
+    got = {_fault_name(f) for f in s["faults"]}
+    want = set(faults)
+    if got - want:
+        extra = sorted(got - want)
+        first = {_fault_name(f): f.get("t_s") for f in reversed(s["faults"])}
+        why.append("unexpected fault " + ", ".join(f"{n} (t = {first[n]} s)" for n in extra)
+                   + f" (expect_faults = {sorted(want)})")
+    if want - got:
+        why.append("expected fault " + ", ".join(sorted(want - got)) + " not raised")
+    if expect == "safe_state":
+        if not (s["final_state"] in SAFE_STATES or s["end_reason"] == "board_silent"):
+            why.append(f"ended in state {s['final_state']}, not a safe state")
+    elif expect == "done":
+        if s["end_reason"] != "done":
+            why.append(f"the auto sequence did not complete (end reason {s['end_reason']})")
+    elif expect == "downhole":
+        lat = (s.get("downhole") or {}).get("latency") or {}
+        if not (lat.get("delivered", 0) > 0 and not lat.get("missed") and lat.get("p95_s") is not None
+                and lat["p95_s"] <= LATENCY_TARGET_S):
+            why.append(f"dysfunction changes not all at the surface within p95 <= {LATENCY_TARGET_S} s "
+                       f"(delivered {lat.get('delivered', 0)}, missed {len(lat.get('missed') or [])}, "
+                       f"p95 {lat.get('p95_s')} s)")
+    elif expect == "ident":
+        if not s.get("ident_samples") or s["end_reason"] not in ("duration", "done"):
+            why.append(f"no complete identification run (ident samples {s.get('ident_samples', 0)}, "
+                       f"end reason {s['end_reason']})")
+    elif not s["reached_target"]:
+        why.append(f"target depth {s.get('target_depth_m')} m not reached (hole {s.get('final_depth_m')} m)")
+    return why
+
+
+def _fault_name(f: dict) -> str:
+    """A summary ``faults`` entry's name ({"code", "name", "t_s"}; the code's name if it has none)."""
+    return f.get("name") or FAULT_NAMES.get(f["code"], str(f["code"]))
+
+
+def expected_ok(s: dict, expect: str, faults: tuple[str, ...] | list[str] = ()) -> bool:
+    """Did the run end the way its scenario expects?  See :func:`expectation_failures`."""
+    return not expectation_failures(s, expect, faults)
+
+
 AD_HOLD = M.AD_PHASE_HOLD
 AD_IDLE = M.AD_PHASE_IDLE
 AD_REASONS = _names("AD_REASON_")          # AutoDrillStatus.AdReason

@@ -15,11 +15,17 @@ where noted; units in the key names)::
 
     schedule_file = "wob.json"       # a WOB gain schedule from rigloop tune (path relative to
                                      # this file) loaded by the firmware instead of the config's
-    expect = "target"                # what a good run ends in: target | safe_state | done | downhole
+    expect = "target"                # what a good run ends in: target | safe_state | done | downhole | ident
                                      # (default: safe_state when the scenario has faults;
                                      # done = the auto sequence completed, no fault;
                                      # downhole = every dysfunction change reached the surface,
-                                     # p95 latency <= 5 s, no fault)
+                                     # p95 latency <= 5 s; ident = the identification run
+                                     # logged samples and the run lasted to duration_s or DONE)
+    expect_faults = ["ESTOP"]        # the fault names the run must end with (rc_codes F_NAME without
+                                     # F_; default [] = no fault).  Every expect also needs the set of
+                                     # faults raised during the run, cleared ones included, to equal
+                                     # this set (order and repeats do not matter): an extra or a
+                                     # missing fault fails the run (rigloop_hil.report.expected_ok)
     [downhole] / [shorthop] / [mwd]  # the downhole data path: see docs/shorthop.md
 
     [plant]                          # overrides of PlantParams fields by name
@@ -79,6 +85,7 @@ from .downlink import ShortHopConfig, parse_mwd, parse_shorthop
 from .mwd import MwdParams
 from .links import LinkFault
 from .params import SETS, PlantParams
+from .report import FAULT_CODES, FAULT_NAMES
 from .rock import DEFAULT_TEXTURE, LIBRARY, TEXTURES, Layer, RockColumn, Texture, thesis_sample
 from .sensors import SENSORS, SensorFault, SensorParams
 
@@ -121,6 +128,7 @@ class Scenario:
     stop_after_safe_s: float = 0.0
     stall_s: float = 0.0                          # > 0: end when DRILL makes < 0.5 mm of hole in this long
     expect: str = ""
+    expect_faults: tuple[str, ...] = ()          # fault names (report.FAULT_NAMES) the run must end with
     schedule_file: str | None = None
     firmware: dict = field(default_factory=dict)
     plant: dict = field(default_factory=dict)
@@ -137,13 +145,14 @@ class Scenario:
 
 
 _TOP = {"name": str, "description": str, "seed": int, "plant_set": str, "duration_s": float,
-        "stop_on_done": bool, "stop_after_safe_s": float, "stall_s": float, "expect": str, "schedule_file": str,
+        "stop_on_done": bool, "stop_after_safe_s": float, "stall_s": float, "expect": str, "expect_faults": list,
+        "schedule_file": str,
         "firmware": dict, "plant": dict, "rock": list, "sensors": dict, "program": dict, "faults": list,
         "downhole": dict, "shorthop": dict, "mwd": dict, "autodrill": dict}
 # top-level keys copied as they are into the Scenario
 _SCALARS = ("name", "description", "seed", "plant_set", "duration_s", "stop_on_done", "stop_after_safe_s",
             "stall_s", "expect")
-EXPECTS = ("target", "safe_state", "done", "downhole")
+EXPECTS = ("target", "safe_state", "done", "downhole", "ident")
 _PLANT_KEYS = {f.name: (float if f.type in ("float", float) else int if f.type in ("int", int) else str)
                for f in fields(PlantParams) if f.name != "name"}
 _PLANT_MIN = {"plant_hz": 100.0, "vw_ratio": 1.0, "blades": 1}       # lower bounds other than 0 (may be equal)
@@ -235,7 +244,27 @@ def parse(doc: dict, source: str = "<string>") -> Scenario:
         raise ScenarioError(f"{source} [program]: key 'target_depth_m' must be > 0")
     sc.sensor_faults, sc.link_faults, sc.events = parse_faults(top.get("faults", []), source)
     sc.expect = _expect(sc, source)
+    if "expect_faults" in top:
+        sc.expect_faults = parse_expect_faults(top["expect_faults"], source)
     return sc
+
+
+def parse_expect_faults(items: list, source: str) -> tuple[str, ...]:
+    """``expect_faults``: a list of fault names, each once - the rig controller's fault
+    codes by name (``rc_codes.F_ESTOP`` is ``"ESTOP"``; report.FAULT_NAMES), not by
+    number; [] = no fault.  Returns them sorted."""
+    where = f"{source}: key 'expect_faults'"
+    out: list[str] = []
+    for i, name in enumerate(items):
+        if not isinstance(name, str):
+            raise ScenarioError(f"{where}: entry #{i + 1} = {name!r} must be a fault name (a string such as "
+                                f"\"ESTOP\"), not {type(name).__name__}; names: {', '.join(FAULT_NAMES.values())}")
+        if name not in FAULT_CODES:
+            raise ScenarioError(f"{where}: unknown fault {name!r}; choose from {', '.join(FAULT_NAMES.values())}")
+        if name in out:
+            raise ScenarioError(f"{where}: fault {name!r} listed twice")
+        out.append(name)
+    return tuple(sorted(out))
 
 
 def parse_firmware(table: dict, plant_set: str, where: str) -> dict:
@@ -445,7 +474,7 @@ def _expect(sc: Scenario, source: str) -> str:
     """``expect``, defaulting to safe_state when the scenario has faults, else target."""
     expect = sc.expect or ("safe_state" if (sc.sensor_faults or sc.link_faults or sc.events) else "target")
     if expect not in EXPECTS:
-        raise ScenarioError(f"{source}: key 'expect' = {expect!r}; choose target, safe_state, done or downhole")
+        raise ScenarioError(f"{source}: key 'expect' = {expect!r}; choose one of {', '.join(EXPECTS)}")
     if expect == "downhole" and sc.downhole is None:
         raise ScenarioError(f"{source}: expect = 'downhole' needs a [downhole] table")
     return expect

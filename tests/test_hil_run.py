@@ -14,7 +14,7 @@ import pytest
 
 from rigloop.cli import main as cli
 from rigloop_hil import links, runner, scenario
-from rigloop_hil.report import COLUMNS
+from rigloop_hil.report import COLUMNS, expectation_failures, expected_ok
 
 HERE = Path(__file__).parent
 SHORT = HERE / "scenarios" / "short.toml"
@@ -323,12 +323,104 @@ def test_drill_metrics_exclude_hold(tmp_path):
     assert sum(s["time_per_layer_s"].values()) == pytest.approx(drilling, abs=0.02)
 
 
-def test_safe_state_expectation_needs_a_detected_fault():
-    from rigloop.commands.hil import expected_ok
-    base = {"twist_off": False, "end_reason": "safe_state", "final_state": "IDLE", "faults": [],
-            "reached_target": False}
-    assert not expected_ok(base, "safe_state")
-    assert expected_ok(dict(base, faults=[{"code": 2}]), "safe_state")
+def _summary(**kw):
+    s = {"twist_off": False, "end_reason": "safe_state", "final_state": "ESTOP", "faults": [],
+         "reached_target": False, "target_depth_m": 0.42, "final_depth_m": 0.1}
+    s.update(kw)
+    return s
+
+
+ESTOP_AT_25 = {"code": 1, "name": "ESTOP", "t_s": 25.09}
+TORQUE_AT_20 = {"code": 9, "name": "TORQUE_LIMIT", "t_s": 20.09}
+
+
+def test_expectation_needs_exactly_the_expected_faults():
+    assert expected_ok(_summary(faults=[ESTOP_AT_25]), "safe_state", ("ESTOP",))
+    # a fault raised twice (cleared and raised again) counts once; order does not matter
+    assert expected_ok(_summary(faults=[TORQUE_AT_20, ESTOP_AT_25, ESTOP_AT_25]), "safe_state",
+                       ("ESTOP", "TORQUE_LIMIT"))
+    # a wrong extra fault fails, and says which and when
+    why = expectation_failures(_summary(faults=[TORQUE_AT_20, ESTOP_AT_25]), "safe_state", ("ESTOP",))
+    assert len(why) == 1 and "TORQUE_LIMIT (t = 20.09 s)" in why[0]
+    # a missing fault fails
+    why = expectation_failures(_summary(faults=[TORQUE_AT_20]), "safe_state", ("ESTOP",))
+    assert any("unexpected fault TORQUE_LIMIT" in w for w in why) and any("ESTOP not raised" in w for w in why)
+    assert not expected_ok(_summary(faults=[]), "safe_state", ("ESTOP",))
+    # the safe state alone is not enough: no expected fault, so any fault fails (the old rule passed it)
+    assert not expected_ok(_summary(faults=[ESTOP_AT_25]), "safe_state", ())
+    # the right fault but not safe
+    assert not expected_ok(_summary(faults=[ESTOP_AT_25], final_state="DRILLING"), "safe_state", ("ESTOP",))
+
+
+@pytest.mark.parametrize("expect, good", [
+    ("target", {"end_reason": "done", "final_state": "ARMED", "reached_target": True}),
+    ("done", {"end_reason": "done", "final_state": "ARMED"}),
+    ("downhole", {"end_reason": "duration", "final_state": "DRILLING",
+                  "downhole": {"latency": {"delivered": 4, "missed": [], "p95_s": 3.0}}}),
+    ("ident", {"end_reason": "duration", "final_state": "DRILLING", "ident_samples": 2000})])
+def test_outcomes_that_expect_no_fault_fail_on_any_fault(expect, good):
+    assert expected_ok(_summary(**good), expect)
+    assert not expected_ok(_summary(**good, faults=[TORQUE_AT_20]), expect)
+    assert not expected_ok(_summary(**good, twist_off=True), expect)
+
+
+def test_outcomes_checked_besides_the_faults():
+    assert not expected_ok(_summary(end_reason="done", reached_target=False), "target")
+    assert not expected_ok(_summary(end_reason="duration"), "done")
+    assert not expected_ok(_summary(end_reason="duration", downhole={"latency": {
+        "delivered": 4, "missed": [1.0], "p95_s": 3.0}}), "downhole")
+    assert not expected_ok(_summary(end_reason="duration", downhole={"latency": {
+        "delivered": 4, "missed": [], "p95_s": 6.0}}), "downhole")
+    assert not expected_ok(_summary(end_reason="link_error", ident_samples=10), "ident")
+    assert not expected_ok(_summary(end_reason="duration"), "ident")
+    # a silent board: the drives made the rig safe on their own, no fault reported
+    assert expected_ok(_summary(end_reason="board_silent", final_state="DRILLING"), "safe_state")
+
+
+def test_expect_faults_takes_fault_names(tmp_path):
+    p = tmp_path / "x.toml"
+    p.write_text('expect_faults = ["WATCHDOG", "ESTOP"]\n[[faults]]\nkind = "estop"\nt = 2.0\n')
+    sc = scenario.load(str(p))
+    assert sc.expect == "safe_state" and sc.expect_faults == ("ESTOP", "WATCHDOG")
+    assert scenario.parse({}).expect_faults == ()          # default: no fault
+    assert scenario.load("estop").expect_faults == ("ESTOP",)
+
+
+@pytest.mark.parametrize("value, match", [
+    ('["ESTOPP"]', r"key 'expect_faults': unknown fault 'ESTOPP'; choose from ESTOP, WATCHDOG"),
+    ("[1]", r"key 'expect_faults': entry #1 = 1 must be a fault name"),
+    ('["ESTOP", "ESTOP"]', r"key 'expect_faults': fault 'ESTOP' listed twice"),
+    ('"ESTOP"', r"key 'expect_faults' must be list")])
+def test_expect_faults_refuses_unknown_names_and_numbers(tmp_path, value, match, capsys):
+    p = tmp_path / "bad.toml"
+    p.write_text(f"expect_faults = {value}\n")
+    with pytest.raises(scenario.ScenarioError, match=match) as e:
+        scenario.load(str(p))
+    assert str(p) in str(e.value)
+    assert cli(["hil", "check", str(p)]) == 2
+    assert "expect_faults" in capsys.readouterr().err
+
+
+# known false trips: the scenario's expect_faults is honest, the run is not (yet)
+FALSE_TRIPS = {"corrupt_frames": "a corrupted TopDriveFb frame reads above the 3 N·m trip: the supervisor "
+                                 "trips TORQUE_LIMIT on that single sample (true torque 1.29 N·m)"}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", [
+    pytest.param(n, marks=pytest.mark.xfail(strict=True, raises=AssertionError, reason=FALSE_TRIPS[n])) if n in FALSE_TRIPS else n
+    for n in scenario.bundled()])
+def test_every_bundled_scenario_ends_with_exactly_its_expected_faults(name):
+    sc = scenario.load(name)
+    s = _run(sc)
+    assert sorted({f["name"] for f in s["faults"]}) == list(sc.expect_faults), s["faults"]
+    why = expectation_failures(s, sc.expect, sc.expect_faults)
+    if name.startswith("ident_"):
+        # an identification run ends at duration_s short of the target: the default expect
+        # (target) misses, and that is all (expect = "ident" fits these runs)
+        assert s["ident_samples"] > 0 and len(why) == 1 and why[0].startswith("target depth"), why
+    else:
+        assert why == []
 
 
 @pytest.mark.parametrize("extra", [["--duration", "-5"], ["--duration", "nan"], ["--duration", "inf"]])

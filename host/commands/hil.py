@@ -16,10 +16,12 @@ examples::
                                                      # a brute-force optimum on the default column and two others
     rigloop hil evaluate column_hard --plot eval.png # one column, with the thesis fig. 4.9 plot
 
-Exit codes: 0 the run ended as the scenario expects (target reached, or a fault
-detected and the safe state reached for a fault scenario, or every dysfunction change
-reported to surface in time for ``expect = "downhole"``; no twist-off); 1 it did
-not (twist-off, a link error during the run, target missed); 2 usage or input error
+Exit codes: 0 the run ended as the scenario expects: exactly the faults its
+``expect_faults`` names (none by default - any other fault, or a missing one, fails)
+and its ``expect`` outcome (target reached; safe state reached; auto sequence done;
+every dysfunction change reported to surface in time for ``expect = "downhole"``), no
+twist-off; 1 it did not (a wrong or missing fault, twist-off, a link error during the
+run, target missed - the reasons go to stderr); 2 usage or input error
 (bad scenario or option, unknown interface, unreachable port, a board that never
 answers or a virtual board that does not boot - nothing was run).
 """
@@ -202,27 +204,6 @@ def _print_human(s: dict) -> None:
     print(f"  command digest {s['command_digest']}")
 
 
-LATENCY_TARGET_S = 5.0     # surface latency of dysfunction changes, p95, at 10 bit/s (issue 5)
-
-
-def expected_ok(s: dict, expect: str) -> bool:
-    """Did the run end the way its scenario expects (scenario key ``expect``)?"""
-    if s["twist_off"] or s["end_reason"] in ("link_error", "interrupted", "error"):
-        return False
-    if expect == "safe_state":
-        # a fault was detected and the rig ended safe (or the drives made it safe)
-        return bool(s["faults"]) and s["final_state"] in ("FAULT", "ESTOP", "HOLD", "IDLE") or \
-            s["end_reason"] == "board_silent"
-    if expect == "done":
-        return s["end_reason"] == "done" and not s["faults"]
-    if expect == "downhole":
-        # every dysfunction change reached the surface, p95 within the latency target
-        lat = (s.get("downhole") or {}).get("latency") or {}
-        return (not s["faults"] and lat.get("delivered", 0) > 0 and not lat.get("missed")
-                and lat.get("p95_s") is not None and lat["p95_s"] <= LATENCY_TARGET_S)
-    return bool(s["reached_target"])
-
-
 def _do_hil(args) -> int:
     from rigloop_hil import scenario as S
     act = args.hil_command
@@ -289,4 +270,8 @@ def _do_hil(args) -> int:
     if s["end_reason"] in ("link_error", "error"):
         print(f"rigloop hil: {s['end_reason'].replace('_', ' ')}: {s['error']}" + (f" (outputs so far kept in {args.out})" if args.out
                                                           else ""), file=sys.stderr)
-    return 0 if expected_ok(s, sc.expect) else 1
+    from rigloop_hil.report import expectation_failures
+    why = expectation_failures(s, sc.expect, sc.expect_faults)
+    for w in why:
+        print(f"rigloop hil: not as expected ({sc.expect}): {w}", file=sys.stderr)
+    return 0 if not why else 1
