@@ -172,10 +172,12 @@ def test_the_issues_examples_are_refused():
     eng["safety"]["watchdog_s"] = 100000.0
     with pytest.raises(ValueError, match=r"^safety.watchdog_s = 100000.0 out of range 0.05..5 s$"):
         config.firmware_validate(fwconfig.to_firmware(eng), eng)
-    eng = fwconfig.lab_rig()
-    eng["limits"]["accel_max_m_s2"] = 0.0
-    with pytest.raises(ValueError, match="accel_max_m_s2"):
-        fwconfig.to_firmware(eng)
+    for sec, k in (("limits", "accel_max_m_s2"), ("sequence", "wob_ramp_n_s"), ("sequence", "rpm_ramp_rpm_s")):
+        for v in (0.0, -1.0):
+            eng = fwconfig.lab_rig()
+            eng[sec][k] = v
+            with pytest.raises(ValueError, match=f"{sec}.{k} = {v!r} must be > 0"):
+                fwconfig.to_firmware(eng)
 
 
 def test_an_earlier_error_is_not_replaced_by_a_bound(builtin_cfg):

@@ -63,6 +63,9 @@ SAFETY_BOUNDS = (
     ("sequence", "pulloff_dmm", 1, 100000),                 # 0.1 mm .. 10 m
     ("sequence", "stop_drpm", 1, 1000),
     ("sequence", "rpm_ok_pct", 1, 100),
+    ("sequence", "settle_ms", 0, 60000),
+    ("sequence", "wob_ramp_dn", 1, 5000000),                # per control period
+    ("sequence", "rpm_ramp_drpm", 1, 30000),                # per control period
 )
 # (section a, key a, section b, key b, strict): a < b when strict, else a <= b
 SAFETY_ORDER = (

@@ -279,6 +279,9 @@ ENG_KEYS = {
     "sequence.pulloff_dmm": ("sequence.pulloff_m", 1e4, "m", False),
     "sequence.stop_drpm": ("sequence.stop_rpm", 10.0, "rpm", False),
     "sequence.rpm_ok_pct": ("sequence.rpm_ok_frac", 100.0, "(fraction)", False),
+    "sequence.settle_ms": ("sequence.settle_s", 1e3, "s", False),
+    "sequence.wob_ramp_dn": ("sequence.wob_ramp_n_s", 10.0, "N/s", True),
+    "sequence.rpm_ramp_drpm": ("sequence.rpm_ramp_rpm_s", 10.0, "rpm/s", True),
 }
 
 
@@ -346,9 +349,11 @@ def to_firmware(eng: dict) -> dict:
     dn_per_count = lc["full_scale_n"] * 10.0 / lc["counts_full_scale"]
     gm, gs = gain_from_float(dn_per_count)
     L, S, Q = e["limits"], e["safety"], e["sequence"]
-    if not L["accel_max_m_s2"] > 0:
-        # the per-period slew is rounded up to 1 µm/s, which would hide a zero or negative value
-        raise ValueError(f"limits.accel_max_m_s2 = {L['accel_max_m_s2']!r} must be > 0 m/s²")
+    # the per-period rates are rounded up to 1 firmware unit, which would hide a zero or negative value
+    for sec, k, unit in (("limits", "accel_max_m_s2", "m/s²"), ("sequence", "wob_ramp_n_s", "N/s"),
+                         ("sequence", "rpm_ramp_rpm_s", "rpm/s")):
+        if not e[sec][k] > 0:
+            raise ValueError(f"{sec}.{k} = {e[sec][k]!r} must be > 0 {unit}")
     ms = lambda s: _i(s * 1000)  # noqa: E731
     fw_sched = schedule_to_firmware(e["wob_pid"], dt)
 
