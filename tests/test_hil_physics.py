@@ -494,7 +494,7 @@ def test_bundled_scenario_loads(name):
     sc = scenario.load(name)
     assert sc.name == name
     assert sc.duration_s > 0 and sc.rock.total_m > 0
-    assert sc.expect in ("target", "safe_state", "done", "downhole")
+    assert sc.expect in scenario.EXPECTS
     assert scenario.load(str(scenario.BUNDLED / f"{name}.toml")).name == name
 
 

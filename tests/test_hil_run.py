@@ -414,13 +414,10 @@ def test_every_bundled_scenario_ends_with_exactly_its_expected_faults(name):
     sc = scenario.load(name)
     s = _run(sc)
     assert sorted({f["name"] for f in s["faults"]}) == list(sc.expect_faults), s["faults"]
-    why = expectation_failures(s, sc.expect, sc.expect_faults)
+    assert expectation_failures(s, sc.expect, sc.expect_faults) == []
     if name.startswith("ident_"):
-        # an identification run ends at duration_s short of the target: the default expect
-        # (target) misses, and that is all (expect = "ident" fits these runs)
-        assert s["ident_samples"] > 0 and len(why) == 1 and why[0].startswith("target depth"), why
-    else:
-        assert why == []
+        # an identification run ends at duration_s, short of the target: expect = "ident"
+        assert sc.expect == "ident" and s["ident_samples"] > 0
 
 
 @pytest.mark.parametrize("extra", [["--duration", "-5"], ["--duration", "nan"], ["--duration", "inf"]])
