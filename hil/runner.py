@@ -35,14 +35,13 @@ from .downhole import DYS_CODES, DownholeSensors
 from .downlink import DownLink
 from .params import by_name
 from .plant import Plant
-from .report import AD_DOWNHOLE, AD_REASONS, Log, drilling_metrics, metrics, plot
+from .report import AD_DOWNHOLE, AD_REASONS, FAULT_NAMES, Log, drilling_metrics, metrics, plot
 from .rigio import Actuators, C, CtrlView, M, RigIO, getsig
 from .scenario import Scenario
 from .sensors import Sensors
 
 DRIVE_WATCHDOG_S = 0.2
-# the controller's fault codes (FaultMask bit n = code n + 1) and states by name, from rc_codes
-FAULT_NAMES = {v: k[len("F_"):] for k, v in vars(C).items() if k.startswith("F_") and v != C.F_NONE}
+# the controller's states by name, from rc_codes (fault names: report.FAULT_NAMES; FaultMask bit n = code n + 1)
 STATE_NAMES = {getattr(C, n): n for n in ("IDLE", "ARMED", "DRILLING", "HOLD", "FAULT", "ESTOP")}
 SAFE_STATES = (C.HOLD, C.FAULT, C.ESTOP)     # where stop_after_safe_s counts from
 CMD_IDS = (M.ID_DRAWWORKS_CMD, M.ID_TOP_DRIVE_CMD)

@@ -32,8 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rigloop.downhole.orient import InputError
-from rigloop.io import tables
+from rigloop.downhole.orient import InputError, load as read_columns
 
 CHANNELS = ("bit_rpm", "torque", "wob", "acc_x", "acc_y", "acc_z")
 # unit -> factor to the engineering unit the firmware's scales use (rpm, N*m, N, m/s2);
@@ -88,32 +87,6 @@ def _fw():
 
 
 # ------------------------------------------------------------------ input
-def _pairs(items, what: str, allowed) -> dict:
-    out = {}
-    for it in items or ():
-        if "=" not in it:
-            raise InputError(f"--{what} needs NAME=VALUE, got {it!r}")
-        k, v = (x.strip() for x in it.split("=", 1))
-        if k not in allowed:
-            raise InputError(f"--{what} {it!r}: unknown channel {k!r}; channels are {', '.join(allowed)}")
-        if not v:
-            raise InputError(f"--{what} {it!r}: empty value")
-        if k in out:
-            raise InputError(f"--{what}: channel {k!r} given twice")
-        out[k] = v
-    return out
-
-
-def read_columns(path: Path, cols: list[str]) -> dict[str, np.ndarray]:
-    """The named columns as float64 arrays, through ``rigloop.io.tables`` (CSV/Parquet by
-    name, a structured NPY by field name, a 2-D NPY by index).  InputError naming the
-    file and the column (a missing one: the available ones)."""
-    try:
-        return tables.read_table(path, cols).columns
-    except tables.TableError as e:
-        raise InputError(str(e)) from e
-
-
 def _hint(channel: str, column: str) -> str | None:
     toks = [t for t in re.split(r"[^a-z0-9]+", column.lower()) if t]
     if any(t in COUNT_HINTS for t in toks):
@@ -334,7 +307,19 @@ class AnalyzeSettings:
 def parse_pairs(items, what: str, allowed=CHANNELS) -> dict:
     """``["NAME=VALUE", ...]`` (``--channel``/``--unit``) as a dict; InputError on a
     malformed item, an unknown or repeated channel, an empty value."""
-    return _pairs(items, what, allowed)
+    out = {}
+    for it in items or ():
+        if "=" not in it:
+            raise InputError(f"--{what} needs NAME=VALUE, got {it!r}")
+        k, v = (x.strip() for x in it.split("=", 1))
+        if k not in allowed:
+            raise InputError(f"--{what} {it!r}: unknown channel {k!r}; channels are {', '.join(allowed)}")
+        if not v:
+            raise InputError(f"--{what} {it!r}: empty value")
+        if k in out:
+            raise InputError(f"--{what}: channel {k!r} given twice")
+        out[k] = v
+    return out
 
 
 def _check_settings(s: AnalyzeSettings) -> None:
