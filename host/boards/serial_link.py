@@ -18,10 +18,7 @@ from rigloop.codecs import serial_frame as codec
 def encode_frame(can_id: int, data: bytes) -> bytes:
     """Wire bytes (COBS + delimiter) of one message.  Raises ValueError
     (``codec.LengthError``) for an id outside 11 bits or more than 8 data bytes."""
-    if not 0 <= can_id <= codec.MAX_ID:
-        raise codec.LengthError(f"CAN id 0x{can_id:X} is not an 11-bit id")
-    if len(data) > codec.MAX_DLC:
-        raise codec.LengthError(f"{len(data)} data bytes > {codec.MAX_DLC}")
+    codec.check_message(can_id, data)
     return codec.build_fast(can_id, data)
 
 

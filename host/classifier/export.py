@@ -601,7 +601,7 @@ def load_params(path: Path | str, expected_hash: str | None = None):
 def check_schema(params, expected_hash: str) -> None:
     """Raise ValueError naming both hashes when ``params`` (loaded model or path) was
     exported for another feature layout."""
-    mod = load_params(params) if isinstance(params, (str, Path)) else params
+    mod = _module(params)
     got = getattr(mod, "SCHEMA_HASH", None)
     if got != expected_hash:
         where = getattr(mod, "PATH", None) or getattr(mod, "__file__", None) or "model"

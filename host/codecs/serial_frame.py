@@ -144,15 +144,21 @@ def _named(e: ConstructError) -> FrameError:
     return FrameError(str(e))
 
 
+def check_message(can_id: int, data: bytes) -> None:
+    """Raise :class:`LengthError` (a ValueError) for an id outside 0..0x7FF or more
+    than 8 data bytes: what a frame can carry."""
+    if not 0 <= can_id <= MAX_ID:
+        raise LengthError(f"CAN id 0x{can_id:X} is not an 11-bit id")
+    if len(data) > MAX_DLC:
+        raise LengthError(f"{len(data)} data bytes > {MAX_DLC}")
+
+
 def build(can_id: int, data: bytes) -> bytes:
     """Wire bytes (COBS + delimiter) of one message.
 
     Raises :class:`LengthError` (a ValueError) for an id outside 0..0x7FF or more
     than 8 data bytes."""
-    if not 0 <= can_id <= MAX_ID:
-        raise LengthError(f"CAN id 0x{can_id:X} is not an 11-bit id")
-    if len(data) > MAX_DLC:
-        raise LengthError(f"{len(data)} data bytes > {MAX_DLC}")
+    check_message(can_id, data)
     return WIRE_FRAME.build({"fields": {"value": {"can_id": can_id, "data": bytes(data)}}})
 
 

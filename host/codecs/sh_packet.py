@@ -63,14 +63,15 @@ def dbc_path() -> Path:
 
 
 @functools.lru_cache(maxsize=None)
-def _dbc():
+def database():
+    """shorthop.dbc loaded by cantools (once)."""
     import cantools
     return cantools.database.load_file(str(dbc_path()))
 
 
 #: DBC message name -> id (the block's type byte), and name -> DLC (its len byte)
-TYPES = {m.name: m.frame_id for m in _dbc().messages}
-DLC = {m.name: m.length for m in _dbc().messages}
+TYPES = {m.name: m.frame_id for m in database().messages}
+DLC = {m.name: m.length for m in database().messages}
 _NAME = {i: n for n, i in TYPES.items()}
 _DLC_OF_ID = {i: DLC[n] for n, i in TYPES.items()}     # type byte -> its len byte
 

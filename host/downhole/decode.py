@@ -52,10 +52,10 @@ def _fw(name: str, target: str = "shorthop_rx"):
     return paths.firmware_module(name, target)
 
 
-@functools.lru_cache(maxsize=None)
 def _sh_db():
-    import cantools
-    return cantools.database.load_file(str(paths.firmware_root() / "lib" / "shorthop.dbc"))
+    """shorthop.dbc, loaded once by the host codec."""
+    from rigloop.codecs import sh_packet
+    return sh_packet.database()
 
 
 @functools.lru_cache(maxsize=None)
@@ -88,7 +88,6 @@ class BlockLayer:
     def __init__(self) -> None:
         from rigloop.codecs import sh_packet as codec   # here: it loads the DBC (cantools)
         self.P = _fw("sh_packet")
-        self.codec = codec
         self._parse = codec.parse_fast
         self.db = _sh_db()
         self.seq = self.P.SeqTracker()
@@ -407,8 +406,6 @@ class Output:
     def write(self, recs: list[dict]) -> None:
         for r in recs:
             self.n += 1
-            if self.fh is None:
-                continue
             if self.fmt == "jsonl":
                 self.fh.write(json.dumps(r) + "\n")
             else:
@@ -422,11 +419,10 @@ class Output:
                     self.writer = csv.DictWriter(self.fh, fieldnames=list(flat), extrasaction="ignore")
                     self.writer.writeheader()
                 self.writer.writerow(flat)
-        if self.fh is not None:
-            self.fh.flush()
+        self.fh.flush()
 
     def close(self):
-        if self.fh is not None and self.fh is not sys.stdout:
+        if self.fh is not sys.stdout:
             self.fh.close()
 
 

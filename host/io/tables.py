@@ -155,7 +155,7 @@ def _csv_exact(path: Path, names: list | None) -> tuple:
     if start is None:
         raise TableError(f"{path}: empty file; a CSV needs a header row and data rows", path)
     head = lines[start]
-    delim = max((",", "\t", ";"), key=head.count) if any(c in head for c in ",\t;") else ","
+    delim = _delim(head)
     reader = csv.reader(lines[start:], delimiter=delim)
     header = [h.strip() for h in next(reader)]
     want = header if names is None else names
@@ -429,7 +429,6 @@ def read_can(path: Path, columns: list | None = None, dbc: Path | None = None, t
     if not isinstance(db, cantools.database.can.Database):
         # cantools reads a CDD file as a diagnostics database, which has no CAN messages
         raise TableError(f"{dbc}: a diagnostics (CDD) database, not a CAN one; pass a DBC with --dbc", dbc)
-    frames: dict = {}
     seen, n_frames = set(), 0
     keep_all = names is None
     wanted, unknown = {}, []
@@ -440,7 +439,7 @@ def read_can(path: Path, columns: list | None = None, dbc: Path | None = None, t
             wanted[n] = (msg, msg.get_signal_by_name(sname))
         except KeyError:
             unknown.append(n)
-    frames = {m.frame_id: ([], []) for m, _ in wanted.values()}
+    frames: dict = {m.frame_id: ([], []) for m, _ in wanted.values()}
     try:
         with can.LogReader(str(path)) as reader:
             for m in reader:
@@ -459,9 +458,10 @@ def read_can(path: Path, columns: list | None = None, dbc: Path | None = None, t
     if n_frames == 0:
         raise TableError(f"{path}: no CAN frames read: is it a candump (.log), Vector ASCII (.asc) or BLF (.blf) "
                          "log with data frames?", path)
-    available = [f"{m.name}.{s.name}" for m in db.messages if m.frame_id in seen for s in m.signals]
+    in_log = {f"{m.name}.{s.name}": (m, s) for m in db.messages if m.frame_id in seen for s in m.signals}
+    available = list(in_log)
     if keep_all:
-        wanted = {f"{m.name}.{s.name}": (m, s) for m in db.messages if m.frame_id in seen for s in m.signals}
+        wanted = in_log
         if not wanted:
             raise TableError(f"{path}: no frame of the log is a message of {dbc.name}; give the log's DBC", path)
     if unknown:
