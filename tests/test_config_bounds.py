@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import copy
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -234,6 +235,7 @@ def _vectors():
 
 PARITY = r"""
 import json
+import re
 import rc_config
 from rc_defaults import BUILTIN
 base = json.dumps(BUILTIN)
@@ -279,3 +281,13 @@ def test_bundled_scenarios_still_validate(capsys):
         assert cli(["hil", "check", str(path)]) == 0, (path, capsys.readouterr())
         # the firmware config the HIL boots with passes the firmware's validator
         config.firmware_validate(runner.firmware_config(scenario.load(str(path))))
+
+
+def test_the_readme_table_is_the_safety_bounds():
+    # firmware/README.md's "Safety bounds" table is written by hand: it must list exactly
+    # the firmware's SAFETY_BOUNDS, with the same firmware ranges
+    text = (Path(__file__).resolve().parents[1] / "firmware" / "README.md").read_text()
+    rows = re.findall(r"^\| `([\w.]+)` \| `([\w.]+)` \| [^|]+ \| (-?\d+)\.\.(-?\d+) \|", text, re.M)
+    assert rows
+    assert {(fk, int(lo), int(hi)) for _, fk, lo, hi in rows} == \
+        {(f"{s}.{k}", lo, hi) for s, k, lo, hi in rc_config.SAFETY_BOUNDS}

@@ -5,7 +5,7 @@ shim and the summary lines that ``rigloop fw check`` parses.
   vector runners time anything; logic never reads a clock.
 - ``MP``: True on MicroPython, where ``micropython.heap_lock()`` exists.
 - ``held_heap(make)``: builds the application with ``make()`` and measures the heap it
-  holds once built (MicroPython; -1 on CPython, which has no ``gc.mem_alloc``): the
+  holds once built (MicroPython; None on CPython, which has no ``gc.mem_alloc``): the
   RAM a board needs besides the code and the stack.
 - ``summary(...)``: prints ``HEAP``, ``LOCKED``, ``US``, optionally ``UNIT``,
   ``SAMPLES`` and ``HELD``, then ``DIGEST`` and ``IMPL``. These follow the per-step lines, and
@@ -33,9 +33,9 @@ except ImportError:
 
 def held_heap(make):
     """(app, bytes): the object ``make()`` returns and the heap bytes it holds after a
-    collection (-1 on CPython)."""
+    collection (None on CPython)."""
     if not MP:
-        return make(), -1
+        return make(), None
     import gc
     gc.collect()
     a0 = gc.mem_alloc()
@@ -53,7 +53,7 @@ def summary(heap, ok, us, digest, digest_fmt="%04x", unit=None, samples=None, he
         print("UNIT " + unit)
     if samples is not None:
         print("SAMPLES %d" % samples)
-    if held is not None and held >= 0:
+    if held is not None:
         print("HELD %d" % held)
     print("DIGEST " + digest_fmt % digest)
     print("IMPL %s" % sys.implementation.name)

@@ -12,7 +12,7 @@ built-in default too, with SOURCE_INVALID and the reason in ``error`` so the
 controller raises warning F_CONFIG and reports it.
 
 Safety bounds: SAFETY_BOUNDS (one row per safety-relevant key: section, key, lo,
-hi, inclusive, in the key's firmware unit), SAFETY_ORDER (cross-key rules: a < b or
+hi: an inclusive range in the key's firmware unit), SAFETY_ORDER (cross-key rules: a < b or
 a <= b) and SAFETY_PERIODS (a timeout of at least n control periods) are the single
 definition of the documented ranges (firmware/README.md "Safety bounds").
 ``check_bounds(cfg)`` returns the first violated rule as (table, index) or None;

@@ -208,7 +208,7 @@ def load_model(name, schema_hash=None, n_features=None):
     p = find(name)
     if p is None:
         raise ValueError("%s: no such model table file beside tx_model or on sys.path: %s" % (name, _MISSING_HINT))
-    return Model(load(p, schema_hash, n_features), schema_hash)
+    return Model(load(p, schema_hash, n_features))        # load checked the schema
 
 
 def _read(f, where, schema_hash, n_features):
@@ -314,6 +314,11 @@ def _read(f, where, schema_hash, n_features):
     return t
 
 
+def _child_bad(c, n, nn, n_rows):
+    """A LEFT/RIGHT code of node ``n`` that is neither a later node nor a leaf row in range."""
+    return (c >= 0 and (c <= n or c >= nn)) or (c < 0 and ~c >= n_rows)
+
+
 def _check_trees(t, width, n_rows, where):
     """Every path ends at a leaf row in range (a child's index is above its parent's),
     every feature index is below ``width`` and every leaf value at most 1.0 (Q15)."""
@@ -324,14 +329,13 @@ def _check_trees(t, width, n_rows, where):
     for n in range(nn):
         if nf[n] >= width:
             raise _bad(where, "node %d reads feature %d, beyond the width %d" % (n, nf[n], width))
-        c = left[n]             # (no tuple here: the loop runs once per node and must not allocate)
-        if (c >= 0 and (c <= n or c >= nn)) or (c < 0 and ~c >= n_rows):
-            raise _bad(where, "node %d has child code %d out of range" % (n, c))
-        c = right[n]
-        if (c >= 0 and (c <= n or c >= nn)) or (c < 0 and ~c >= n_rows):
-            raise _bad(where, "node %d has child code %d out of range" % (n, c))
+        # (no tuple here: the loop runs once per node and must not allocate)
+        if _child_bad(left[n], n, nn, n_rows):
+            raise _bad(where, "node %d has child code %d out of range" % (n, left[n]))
+        if _child_bad(right[n], n, nn, n_rows):
+            raise _bad(where, "node %d has child code %d out of range" % (n, right[n]))
     for c in getattr(t, "ROOTS"):
-        if (c >= 0 and c >= nn) or (c < 0 and ~c >= n_rows):
+        if c >= nn or (c < 0 and ~c >= n_rows):
             raise _bad(where, "root code %d out of range" % c)
     for v in getattr(t, "VAL"):
         if v > 32768:

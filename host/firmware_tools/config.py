@@ -117,10 +117,10 @@ def bounds_error(cfg: dict, eng: dict | None = None) -> str | None:
 def firmware_validate(cfg: dict, eng: dict | None = None) -> None:
     """Run the firmware validator under CPython; raises ValueError with its message,
     a safety bound's named by the engineering key (see :func:`bounds_error`)."""
+    rc = paths.firmware_module("rc_config")
     try:
-        paths.firmware_module("rc_config").validate(cfg)
+        rc.validate(cfg)
     except ValueError as e:
-        rc = paths.firmware_module("rc_config")
         hit = rc.check_bounds(cfg) if isinstance(cfg, dict) else None
         # only the validator's own verdict is translated (not an earlier error)
         if hit is None or str(e) != rc.bounds_message(cfg, hit):
