@@ -68,6 +68,8 @@ class PlantParams:
     td_r_ohm: float
     td_imax_a: float
     td_brake_ohm: float        # dynamic-braking resistor across the motor when the drive is disabled
+    td_torque_limit_nm: float  # motor torque limit the drive enforces (current limit torque / ke, besides
+                               # td_imax_a); 0 = none.  Bounds only the motor's torque (stall, quasi-static)
     td_inertia: float          # kg*m^2 (motor + gearbox + top of string)
     td_damping: float          # N*m*s/rad
     # torsion (eq. 2.1-2.2)
@@ -76,6 +78,7 @@ class PlantParams:
     bit_inertia: float         # kg*m^2
     bit_damping: float         # N*m*s/rad (mud/wall viscous)
     twist_off_nm: float
+    coupling_slip_nm: float    # torque-limiting (slip) coupling between top drive and string; 0 = rigid
     # geometry of the run
     standoff_m: float          # bit above the rock at the start
     start_travel_m: float      # block travel at the start
@@ -98,6 +101,7 @@ def lab() -> PlantParams:
     kt = 26e9 * _tube_j(od, wall) / length          # aluminium G = 26 GPa
     ka = 69e9 * _tube_area(od, wall) / length       # aluminium E = 69 GPa
     mb, ib = 0.3, 1.0e-5
+    twist_off = 3.6
     return PlantParams(
         name="lab", plant_hz=2000.0,
         bit_diameter_m=1.125 * IN, blades=3, wear_flat_m=0.1e-3, zeta=0.8, efficiency=0.25,
@@ -111,9 +115,13 @@ def lab() -> PlantParams:
         contact_k_n_m=5.0e6, contact_c_n_s_m=1.0 * math.sqrt(5.0e6 * mb),
         dw_tau_s=0.03, dw_vmax_m_s=0.03, dw_amax_m_s2=0.5, travel_max_m=1.0,
         td_vmax_v=90.0, td_ke_v_s=90.0 / (1500 * 2 * math.pi / 60), td_r_ohm=1.0, td_imax_a=25.0, td_brake_ohm=10.0,
+        # the drive's torque limit and the slip coupling sit between the firmware's 3.0 N*m trip and the
+        # pipe's 3.6 N*m rating: trip < drive limit (0.9 x) < coupling (0.95 x) < twist-off, so a slow rise
+        # trips first, a stalled drive cannot keep the coupling slipping, and a fast one slips (docs/safety.md)
+        td_torque_limit_nm=0.9 * twist_off,
         td_inertia=5e-3, td_damping=2e-4,
         string_kt=kt, string_ct=2 * 0.05 * math.sqrt(kt * ib), bit_inertia=ib, bit_damping=2e-5,
-        twist_off_nm=3.6,
+        twist_off_nm=twist_off, coupling_slip_nm=0.95 * twist_off,
         standoff_m=0.01, start_travel_m=0.05,
     )
 
@@ -134,9 +142,13 @@ def field() -> PlantParams:
         contact_k_n_m=2.0e8, contact_c_n_s_m=1.0 * math.sqrt(2.0e8 * mb),
         dw_tau_s=0.2, dw_vmax_m_s=0.5, dw_amax_m_s2=0.5, travel_max_m=30.0,
         td_vmax_v=700.0, td_ke_v_s=700.0 / (220 * 2 * math.pi / 60), td_r_ohm=0.05, td_imax_a=1500.0, td_brake_ohm=1.0,
+        # no extra torque limit: the 1500 A current limit already caps the motor at 1500 * ke = 45.6 kN*m,
+        # 0.76 x the rating and above the firmware's 40 kN*m trip.  No coupling: the soft 2000 m string
+        # stores 3.8 MJ at its rating, far more than the top drive's 0.25 MJ at 220 rpm (docs/safety.md)
+        td_torque_limit_nm=0.0,
         td_inertia=930.0, td_damping=20.0,
         string_kt=kt, string_ct=2 * 0.05 * math.sqrt(kt * ib), bit_inertia=ib, bit_damping=15.0,
-        twist_off_nm=60e3,
+        twist_off_nm=60e3, coupling_slip_nm=0.0,
         standoff_m=0.05, start_travel_m=1.0,
     )
 

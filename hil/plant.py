@@ -12,12 +12,23 @@ speed, a first-order follower of the velocity command with speed/acceleration
 limits and a brake.
 
 Torsion (thesis eq. 2.1-2.2): top-drive inertia I_p driven by a DC motor (duty ->
-voltage, current-limited drive; a disabled drive brakes dynamically through
-``td_brake_ohm``), string torsional spring-damper (k_t, c_t) to the
-bit inertia I_b, which feels the torque on bit from :mod:`rigloop_hil.bitrock`;
+voltage, current-limited drive: ``td_imax_a`` and the drive's motor torque limit
+``td_torque_limit_nm``, i.e. a current limit of that / k_e; a disabled drive brakes
+dynamically through ``td_brake_ohm``), string torsional spring-damper (k_t, c_t) to
+the bit inertia I_b, which feels the torque on bit from :mod:`rigloop_hil.bitrock`;
 a stuck bit (Karnopp) stays stuck while the string torque is below the static
 torque.  Pipe torque above ``twist_off_nm`` twists the pipe off: ``twisted_off``
 latches and the string no longer transmits torque.
+
+Slip coupling (``coupling_slip_nm`` > 0): an ideal Coulomb torque limiter between
+the top drive and the pipe top, which is massless.  In a substep where the string
+torque k_t*twist + c_t*(w_td - w_bit) would exceed the slip torque, the coupling
+slips: the bit's backward-Euler solve sees the constant torque +-slip, the twist is
+clamped so the string carries exactly +-slip, and the top drive feels +-slip.  The
+clamped-away twist is the relative rotation of the coupling; slip torque times it
+is the heat it dissipates (``coupling_energy_j``), so slipping only removes energy.
+``coupling_slip_s`` is the time it slipped, ``torque_limited_s`` the time the drive
+held the motor at its current/torque limit.
 
 Integration: ``plant_hz`` substeps per second.  The stiff linear parts (line,
 string, contact, torsional spring on the bit) are integrated by backward Euler -
@@ -73,6 +84,10 @@ class Plant:
         self.doc = 0.0
         self.whirl = 0.0
         self.max_pipe_torque = 0.0
+        self.coupling_slips = 0         # substeps in which the slip coupling slipped
+        self.coupling_slip_s = 0.0      # ... as time (s)
+        self.coupling_energy_j = 0.0    # heat dissipated in the coupling (J)
+        self.torque_limited_s = 0.0     # time the drive held the motor at its current/torque limit (s)
         self.ext_tob = 0.0      # extra torque on bit while on bottom (junk, ledge: fault scenarios)
         self.layer = 0
         # ---- downhole dysfunction drives, set by rigloop_hil.downhole before a step.
@@ -137,6 +152,11 @@ class Plant:
         ct = 0.0 if self.twisted_off else p.string_ct
         ip, ib, dp, db = p.td_inertia, p.bit_inertia, p.td_damping, p.bit_damping
         ke, r, imax = p.td_ke_v_s, p.td_r_ohm, p.td_imax_a
+        if p.td_torque_limit_nm > 0.0 and p.td_torque_limit_nm / ke < imax:
+            imax = p.td_torque_limit_nm / ke     # the drive's torque limit as a current limit
+        slip = p.coupling_slip_nm if p.coupling_slip_nm > 0.0 else math.inf
+        n_slip = n_lim = 0
+        e_slip = 0.0
         rb_total = r + p.td_brake_ohm
         vmax, amax = p.dw_vmax_m_s, p.dw_amax_m_s2
         pmin = -p.hanging_n / self.line_k(0.0)
@@ -227,10 +247,12 @@ class Plant:
             # ---- top drive motor (explicit) ----
             if td_enable:
                 i = (volt - ke * wp) / r
-                if i > imax:
+                if i >= imax:
                     i = imax
-                elif i < -imax:
+                    n_lim += 1
+                elif i <= -imax:
                     i = -imax
+                    n_lim += 1
             else:
                 i = -ke * wp / rb_total      # dynamic braking: the disabled drive stops the motor
             tpipe = kt * th + ct * (wp - wb)
@@ -249,9 +271,18 @@ class Plant:
                     t_base *= 1.0 + wave[0] * math.sin(wave[1] * (t0 + isub * h))
             else:
                 wh = d = t_base = 0.0
+            # string torque at the new bit speed w: drive - (kt*h + ct)*w; a slipping coupling
+            # replaces it by the constant +-slip (the bit then sees no spring, only that torque)
             drive = kt * (th + h * wp) + ct * wp
+            kw = kt * h + ct
             denom = ib / h + kt * h + ct + db
+            slipping = 0.0         # +-slip while the coupling slips this substep
             if stuck or (wb == 0.0):
+                if abs(drive) > slip:
+                    slipping = slip if drive > 0 else -slip
+                    drive = slipping
+                    kw = 0.0
+                    denom = ib / h + db
                 if abs(drive) <= t_base * (1.0 + vw1):
                     wb = 0.0
                     stuck = t_base > 0.0
@@ -265,11 +296,21 @@ class Plant:
                 sgn = 1.0 if wb > 0 else -1.0
                 tob = sgn * t_base * (1.0 + vw1 * math.exp(-abs(wb) / vws))
                 wb_new = (ib * wb / h + drive - tob) / denom
+                if abs(drive - kw * wb_new) > slip:      # the string would carry more than the coupling
+                    slipping = slip if drive - kw * wb_new > 0 else -slip
+                    wb_new = (ib * wb / h + slipping - tob) / (ib / h + db)
                 if wb_new * sgn <= 0.0 and t_base > 0.0:
                     wb_new = 0.0    # the bit stops within this substep
                 wb = wb_new
-            th += h * (wp - wb)
-            tpipe = kt * th + ct * (wp - wb)
+            th_free = th + h * (wp - wb)
+            if slipping != 0.0:
+                th = (slipping - ct * (wp - wb)) / kt    # the string carries exactly +-slip
+                n_slip += 1
+                e_slip += abs(slipping * (th_free - th))
+                tpipe = slipping
+            else:
+                th = th_free
+                tpipe = kt * th + ct * (wp - wb)
             if abs(tpipe) > tq_max:
                 tq_max = abs(tpipe)
             if wb > 0.0 and d > 0.0:
@@ -302,6 +343,10 @@ class Plant:
         self.doc = s_doc / n
         self.whirl = s_wh / n
         self.max_pipe_torque = tq_max
+        self.coupling_slips += n_slip
+        self.coupling_slip_s += n_slip * h
+        self.coupling_energy_j += e_slip
+        self.torque_limited_s += n_lim * h
         if tq_max > p.twist_off_nm:
             self.twisted_off = True
         self.t += dt
