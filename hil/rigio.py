@@ -82,6 +82,58 @@ class Actuators:
         self.vel_cmd, self.dw_enable, self.brake, self.duty, self.td_enable = 0.0, False, True, 0.0, False
 
 
+# what the drives receive: (vel_cmd m/s, drawworks enable, brake, top-drive duty, top-drive enable)
+DriveInputs = tuple[float, bool, bool, float, bool]
+DE_ENERGISED: DriveInputs = (0.0, False, True, 0.0, False)
+
+
+class Interlock:
+    """The hardwired E-stop chain, the one place that decides what the drives get.
+
+    Wiring assumption (docs/safety.md): the E-stop circuit opens the drives'
+    enable / safe-torque-off input directly, through a safety relay; the controller
+    only reads the circuit (RigIO's ``Estop`` signal) and has no way to override it.
+    While the circuit is open the drawworks is disabled with its brake set and the
+    top drive is disabled (dynamic braking through ``td_brake_ohm``), whatever the
+    controller commands and whatever DrawworksCmd/TopDriveCmd frames arrive: the
+    commanded values in :class:`Actuators` are kept (they are the controller's) but
+    do not reach the drives.  Closing the circuit (the end of the scenario's
+    ``estop`` event) stands for the safety relay's manual reset: the drives take the
+    latest commands again.
+
+    ``opened`` counts the openings, ``t_first_s`` is the start of the first control
+    period with the circuit open, ``drives_off_t_s`` the plant time from which the
+    drives were first de-energised (the same period: the interlock acts before the
+    plant integrates it), ``open_s`` the total time de-energised.
+    """
+
+    def __init__(self) -> None:
+        self.opened = 0
+        self.t_first_s: float | None = None
+        self.drives_off_t_s: float | None = None
+        self.open_s = 0.0
+        self._open = False
+
+    def drive_inputs(self, acts: Actuators, estop_open: bool, t: float, dt: float) -> DriveInputs:
+        """What the drives get for the control period from ``t`` (s, ``dt`` long):
+        :data:`DE_ENERGISED` while ``estop_open``, else the commands in ``acts``."""
+        if estop_open:
+            if not self._open:
+                self.opened += 1
+                if self.t_first_s is None:
+                    self.t_first_s = round(t, 4)
+                    self.drives_off_t_s = round(t, 4)
+            self._open = True
+            self.open_s += dt
+            return DE_ENERGISED
+        self._open = False
+        return acts.vel_cmd, acts.dw_enable, acts.brake, acts.duty, acts.td_enable
+
+    def summary(self) -> dict:
+        return {"opened": self.opened, "t_first_s": self.t_first_s, "drives_off_t_s": self.drives_off_t_s,
+                "open_s": round(self.open_s, 4)}
+
+
 @dataclass
 class CtrlView:
     """What the controller reports about itself (CtrlStatus / CtrlMeas / CtrlDiag)."""

@@ -7,7 +7,9 @@ adds its frames; the link delivers them and the firmware runs one step (lockstep
 or runs on its own clock (real board); the drives take the controller's latest
 commands; the plant integrates the period.  The drives have their own watchdog: no
 DrawworksCmd for ``DRIVE_WATCHDOG_S`` sets the brake and switches the top drive off
-(the rig's safe behaviour when the controller goes silent).
+(the rig's safe behaviour when the controller goes silent).  The hardwired E-stop
+chain (``rigio.Interlock``) sits between the commands and the drives: while the
+E-stop circuit is open the drives are de-energised whatever the controller says.
 
 Every frame goes to the bus log (candump format, simulated timestamps) and the
 actuator commands into the SHA-256 ``command_digest``.  Whatever happens - a link
@@ -36,7 +38,7 @@ from .downlink import DownLink
 from .params import by_name
 from .plant import Plant
 from .report import AD_DOWNHOLE, AD_REASONS, FAULT_NAMES, Log, drilling_metrics, metrics, plot
-from .rigio import Actuators, C, CtrlView, M, RigIO, getsig
+from .rigio import Actuators, C, CtrlView, Interlock, M, RigIO, getsig
 from .scenario import Scenario
 from .sensors import Sensors
 
@@ -216,6 +218,7 @@ class Run:
                                        if e.kind == "silence" and e.what == "console"]
         self.all_silent = [(e.t, e.t + e.duration) for e in sc.events if e.kind == "silence" and e.what == "all"]
         self.acts = Actuators()
+        self.interlock = Interlock()      # the hardwired E-stop chain between the commands and the drives
         self.view = CtrlView()
         self.log = Log()
         self.link = link
@@ -432,7 +435,8 @@ class Run:
         acts = self.acts
         if self.down is not None:
             self.down.before(self.plant, t)
-        self.plant.step(self.dt, acts.vel_cmd, acts.dw_enable, acts.brake, acts.duty, acts.td_enable)
+        # the E-stop chain opens the drives' enable/STO directly, whatever the commands say
+        self.plant.step(self.dt, *self.interlock.drive_inputs(acts, bool(self.sensors.estop), t, self.dt))
         if self.down is not None:
             self.down.after(self.plant, t + self.dt)
         self._record(t + self.dt)
@@ -518,6 +522,9 @@ class Run:
             "link_stats": self.link.stats() if self.link else {},
             "controller_diag": {"bad_frames": self.view.bad_frames, "unknown_ids": self.view.unknown_ids,
                                 "rejected": self.view.rejected},
+            "estop_interlock": self.interlock.summary(),
+            "coupling_slip_s": round(p.coupling_slip_s, 4),
+            "drive_torque_limited_s": round(p.torque_limited_s, 4),
         }
         if self.ident:
             s["ident_samples"] = len(self.ident)

@@ -91,10 +91,11 @@ from .sensors import SENSORS, SensorFault, SensorParams
 
 BUNDLED = Path(__file__).with_name("scenarios")
 
-SENSOR_FAULTS = ("stuck", "dropout", "spikes", "out_of_range", "offset")
-# which sensor supports which fault (sensors.py)
+SENSOR_FAULTS = ("stuck", "dropout", "spikes", "out_of_range", "offset", "drift")
+# which sensor supports which fault (sensors.py); drift (magnitude per second) on the load cell and torque sub
 SENSOR_FAULT_SUPPORT = {
-    "hook_load": SENSOR_FAULTS, "block": SENSOR_FAULTS, "torque": SENSOR_FAULTS,
+    "hook_load": SENSOR_FAULTS, "torque": SENSOR_FAULTS,
+    "block": ("stuck", "dropout", "spikes", "out_of_range", "offset"),
     "tacho": ("stuck", "dropout", "out_of_range"),
 }
 LINK_FAULTS = ("can_loss", "can_corrupt", "can_delay", "serial_noise")
@@ -429,7 +430,8 @@ def parse_autodrill(table: dict, where: str) -> AutoDrill:
 def parse_faults(items: list, source: str) -> tuple[list[SensorFault], list[LinkFault], list[Event]]:
     """``[[faults]]``: each has a ``kind`` (FAULT_KINDS) and a start ``t`` (s); a
     ``duration`` (s, > 0, default inf) and ``p`` (0..1, per frame or byte); sensor
-    faults a ``sensor`` that supports the kind (SENSOR_FAULT_SUPPORT), ``magnitude``;
+    faults a ``sensor`` that supports the kind (SENSOR_FAULT_SUPPORT), ``magnitude``
+    (per second for ``drift``);
     link faults ``delay_s``; events ``magnitude``, ``ramp_s`` and ``what`` (silence:
     console | all).  Returns (sensor faults, link faults, events) in file order.
     Errors name ``[[faults]] #n``."""
@@ -458,6 +460,9 @@ def parse_faults(items: list, source: str) -> tuple[list[SensorFault], list[Link
             if kind not in SENSOR_FAULT_SUPPORT[d["sensor"]]:
                 raise ScenarioError(f"{where}: the {d['sensor']} sensor has no '{kind}' fault; it has "
                                     f"{', '.join(SENSOR_FAULT_SUPPORT[d['sensor']])}")
+            if kind == "drift" and not d.get("magnitude"):
+                raise ScenarioError(f"{where}: a 'drift' fault needs a non-zero 'magnitude' (N/s for hook_load, "
+                                    "N*m/s for torque)")
             sensor_faults.append(SensorFault(kind, d["sensor"], d["t"], dur, d.get("magnitude", 0.0),
                                              d.get("p", 1.0)))
         elif kind in LINK_FAULTS:

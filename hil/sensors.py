@@ -15,7 +15,10 @@ Sensor faults (``SensorFault`` from the scenario, active for ``t..t+duration``):
 ``stuck`` (holds the value), ``dropout`` (no frame), ``spikes`` (adds
 ``magnitude`` with probability ``p`` per sample), ``out_of_range`` (the ADC's fault
 code, an invalid laser, a torque at the sensor's rail, the tachometer's top period
-code), ``offset`` (adds ``magnitude``).  The tachometer has stuck, dropout and
+code), ``offset`` (adds ``magnitude``), ``drift`` (load cell and torque sub: adds
+``magnitude`` x (t - fault t), ``magnitude`` in N/s or N*m/s, growing for the whole
+``duration``; when the fault ends the reading is true again, as after the cell is
+re-zeroed).  The block laser has no drift, the tachometer has stuck, dropout and
 out_of_range only (scenario.SENSOR_FAULT_SUPPORT).  Deterministic for a seed.
 """
 from __future__ import annotations
@@ -31,7 +34,7 @@ SENSORS = ("hook_load", "block", "tacho", "torque")
 
 @dataclass
 class SensorFault:
-    kind: str           # stuck | dropout | spikes | out_of_range | offset
+    kind: str           # stuck | dropout | spikes | out_of_range | offset | drift
     sensor: str         # hook_load | block | tacho | torque
     t: float
     duration: float = math.inf
@@ -104,6 +107,8 @@ class Sensors:
                 hook += f.magnitude
             elif f.kind == "offset":
                 hook += f.magnitude
+            elif f.kind == "drift":
+                hook += f.magnitude * (t - f.t)
         counts = int(round(hook * p.counts_per_n))
         if counts >= ADC_MAX:
             counts, status = ADC_MAX, 1
@@ -176,5 +181,7 @@ class Sensors:
                 r.torque_nm += f.magnitude
             elif f.kind == "offset":
                 r.torque_nm += f.magnitude
+            elif f.kind == "drift":
+                r.torque_nm += f.magnitude * (t - f.t)
         r.estop = self.estop
         return r
