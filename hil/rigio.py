@@ -172,7 +172,7 @@ class CtrlView:
             self.mode = getsig(data, M.MODE)
             self.selected = getsig(data, M.SELECTED_LOOP)
             self.fault_code = getsig(data, M.FAULT_CODE)
-            self.fault_mask = getsig(data, M.FAULT_MASK)
+            self.fault_mask = getsig(data, M.FAULT_MASK) | getsig(data, M.FAULT_MASK_HI) << 16
             self.status_frames += 1
         elif can_id == M.ID_CTRL_MEAS and len(data) == M.DLC_CTRL_MEAS:
             self.wob_n = getsig(data, M.WOB) * 0.1

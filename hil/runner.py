@@ -282,7 +282,7 @@ class Run:
 
     def _faults(self, t: float, prev_mask: int) -> None:
         new = self.view.fault_mask & ~prev_mask
-        for b in range(16):
+        for b in range(24):      # FaultMask (codes 1..16) and FaultMaskHi (17..24)
             if new >> b & 1:
                 self.faults.append({"code": b + 1, "name": FAULT_NAMES[b + 1], "t_s": round(t, 2)})
 

@@ -131,8 +131,9 @@ def test_ident_stop_and_supervisor_stays_in_charge(rig):
     # torque above the trip during the run: the supervisor holds the rig as always
     rig.step()
     rig.torque_nm = 3.5
-    rig.sensors()
-    rig.ctrl.step(rig.dt_us)
+    for _ in range(2):                 # the trip needs two samples in a row above it
+        rig.sensors()
+        rig.ctrl.step(rig.dt_us)
     assert rig.ctrl.state == C.HOLD and rig.ctrl.fault_mask & (1 << (C.F_TORQUE_LIMIT - 1))
 
 

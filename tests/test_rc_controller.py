@@ -133,11 +133,33 @@ def test_estop_reaches_safe_state_in_one_period_and_latches(rig):
     assert rig.out["DrawworksCmd"]["VelocityCmd"] == 0
     assert rig.command("RESET")["AckResult"] == C.ACK_BAD_STATE   # still pressed
     rig.estop = 0
-    rig.run(0.1, physics=False)
+    release = rig.cfg["safety"]["estop_release_ms"] / 1000.0
+    rig.run(release - 0.1, physics=False)
     assert rig.ctrl.state == C.ESTOP                               # latched
+    # released, but not yet for estop_release_ms: RESET is refused
+    assert rig.command("RESET")["AckResult"] == C.ACK_BAD_STATE
+    assert rig.ctrl.state == C.ESTOP and rig.safe()
+    rig.run(0.15, physics=False)
+    assert rig.ctrl.state == C.ESTOP and rig.safe()                # released long enough, still latched
     assert rig.command("RESET")["AckResult"] == C.ACK_OK
     rig.step()
     assert rig.ctrl.state == C.IDLE and rig.safe()
+
+
+def test_estop_release_timer_restarts_on_a_bounce(rig):
+    """A contact bounce (pressed again for one period) restarts the release time."""
+    _drilling(rig)
+    rig.estop = 1
+    rig.step()
+    rig.estop = 0
+    release = rig.cfg["safety"]["estop_release_ms"] / 1000.0
+    rig.run(release - 0.05, physics=False)
+    rig.estop = 1
+    rig.step()
+    rig.estop = 0
+    rig.run(0.1, physics=False)
+    assert rig.command("RESET")["AckResult"] == C.ACK_BAD_STATE
+    assert rig.ctrl.state == C.ESTOP and rig.safe()
 
 
 def test_watchdog_on_silent_host_link(rig):
@@ -165,15 +187,22 @@ def test_stuck_load_cell_faults_in_the_period_it_is_detected(rig):
     assert rig.ctrl.state == C.FAULT and rig.ctrl.fault_mask & (1 << (C.F_HOOK_STUCK - 1)) and rig.safe()
 
 
-def test_torque_trip_holds_and_backs_off_in_the_same_period(rig):
+def test_torque_trip_removes_rotation_and_backs_off_on_the_second_sample(rig):
+    """Two torque samples in a row above the trip (one corrupt frame never trips; the
+    margin for the extra period is in docs/safety.md): HOLD with the top drive
+    disabled in that period, the bit lifted, never lowering."""
     _drilling(rig)
     rig.torque_nm = 3.2   # above the 3.0 N·m twist-off protection
     rig.step()
+    assert rig.ctrl.state == C.DRILLING and rig.out["TopDriveCmd"]["TopDriveEnable"] == 1   # one sample: not yet
+    rig.step()
     assert rig.ctrl.state == C.HOLD and rig.ctrl.fault_code == C.F_TORQUE_LIMIT
     assert rig.out["DrawworksCmd"]["VelocityCmd"] <= 0   # lowering stopped in the same period
+    assert rig.out["TopDriveCmd"]["TopDriveEnable"] == 0 and rig.out["TopDriveCmd"]["DutyCmd"] == 0   # rotation torque off
     rec = rig.run(1.0, physics=False)
     assert all(r["vel"] <= 0 for r in rec[1:])        # never lowering while held
     assert min(r["vel"] for r in rec) < 0             # backing off
+    assert rig.out["TopDriveCmd"]["TopDriveEnable"] == 0      # and the top drive stays off
     # resume once the torque is gone
     rig.torque_nm = 0.5
     assert rig.command("RESUME")["AckResult"] == C.ACK_OK

@@ -182,6 +182,7 @@ SEQ_STEP_DRILL = const(5)
 SEQ_STEP_PULL_OFF = const(6)
 SEQ_STEP_DONE = const(7)
 SEQ_STEP_IDENT = const(8)
+SEQ_STEP_CHECK = const(9)
 MODE = const(136)  # bits 8+2, unsigned, scale 1
 MODE_MANUAL = const(0)
 MODE_AUTO = const(1)
@@ -197,6 +198,7 @@ CONFIG_SOURCE = const(176)  # bits 48+2, unsigned, scale 1
 CONFIG_SOURCE_BUILTIN = const(0)
 CONFIG_SOURCE_FILE = const(1)
 CONFIG_SOURCE_FILE_INVALID_BUILTIN_USED = const(2)
+FAULT_MASK_HI = const(568)  # bits 56+8, unsigned, scale 1
 
 # CtrlMeas (CTRL -> HMI)
 ID_CTRL_MEAS = const(0x401)

@@ -38,7 +38,7 @@ from rc_rpm import Tacho
 from rc_autodrill import AutoDriller, MODE_OFF, MODE_AUTONOMOUS, PH_IDLE
 from rc_codes import (IDLE, ARMED, DRILLING, HOLD, FAULT, ESTOP,
                       SEQ_NONE, SEQ_SETTLE, SEQ_TARE, SEQ_SPIN_UP, SEQ_LOWER, SEQ_DRILL, SEQ_PULL_OFF, SEQ_DONE,
-                      SEQ_IDENT, CMD_IDENT, CMD_IDENT_STOP, ACK_OUT_OF_RANGE,
+                      SEQ_IDENT, SEQ_CHECK, CMD_IDENT, CMD_IDENT_STOP, ACK_OUT_OF_RANGE,
                       SEL_NONE, SEL_WOB, SEL_ROP, SEL_TORQUE,
                       CMD_NONE, CMD_ARM, CMD_DISARM, CMD_START_AUTO, CMD_HOLD, CMD_RESUME, CMD_ABORT,
                       CMD_RESET, CMD_TARE, CMD_MANUAL,
@@ -46,6 +46,7 @@ from rc_codes import (IDLE, ARMED, DRILLING, HOLD, FAULT, ESTOP,
                       F_ESTOP, F_WATCHDOG, F_SENSOR_TIMEOUT, F_HOOK_RANGE, F_HOOK_STUCK, F_HOOK_SPIKE,
                       F_BLOCK_POS, F_TACH_MISSING, F_TORQUE_LIMIT, F_WOB_LIMIT, F_DRIVE, F_LIMIT_SWITCH,
                       F_LOOP_EXCEPTION, F_CONFIG, F_TORQUE_RANGE, F_BAD_DT,
+                      F_STALL, F_WOB_IMPLAUSIBLE, F_TAG_TIMEOUT, F_HOOK_DRIFT,
                       FAULT_MASK_STOP, FAULT_MASK_HOLD)
 
 try:
@@ -60,6 +61,14 @@ HOOK_CODE_MIN = const(-8388608)
 ADC_OK = const(0)
 N_SENSORS = const(5)            # hook load, block position, tacho, top drive, rig I/O
 TORQUE_SENSOR_MAX = const(8388000)
+TORQUE_TRIP_SAMPLES = const(2)  # consecutive torque samples above the trip (one corrupt frame never trips)
+WOB_BAD_MS = const(500)         # an implausible WOB estimate for this long faults
+CHECK_WIN_MS = const(250)       # drill-off check: hook-load steadiness window
+CHECK_QUIET_WINS = const(2)     # ... windows of < drift_tol/8 change that prove the bit off bottom
+CHECK_LIFT_MAX = const(10)      # ... lift at most this many pulloff_dmm looking for a steady hook load
+CK_LIFT = const(0)
+CK_SETTLE = const(1)
+CK_RELOWER = const(2)
 
 
 def _pid_from(p, lo, hi):
@@ -94,6 +103,14 @@ class RigController:
         self.stuck_us = S["stuck_ms"] * 1000
         self.tach_missing_us = S["tach_missing_ms"] * 1000
         self.settle_us = Q["settle_ms"] * 1000
+        # timers in ms (the long ones would overflow 2**30 in µs); us_rem carries the rest
+        self.estop_release_ms = S["estop_release_ms"]
+        self.stall_ms = S["stall_ms"]
+        self.drift_check_ms = S["drift_check_ms"]
+        self.tag_timeout_ms = Q["tag_timeout_ms"]
+        self.quiet_dn = S["drift_tol_dn"] // 8
+        self.us_rem = 0
+        self.ms_inc = 0
         # estimators
         self.wob_est = WobEstimator(cfg)
         self.tacho = Tacho(2000000)
@@ -129,6 +146,7 @@ class RigController:
         self.new_hook = False
         self.new_block = False
         self.new_tacho = False
+        self.new_torque = False
         self.age_us = [_T_MAX] * N_SENSORS  # per sensor message, since last receipt
         self.host_age_us = _T_MAX
         # --- set points (validated by the protocol layer) ---
@@ -167,6 +185,23 @@ class RigController:
         self.wob_sp_r = 0        # ramped WOB set point
         self.rpm_sp_r = 0        # ramped RPM set point
         self.no_pulse_us = 0
+        # --- safety supervisor (issue 20) ---
+        self.estop_ok_ms = 0     # how long the E-stop input has read released
+        self.tq_over = 0         # consecutive torque samples above the trip
+        self.hold_rot = True     # HOLD keeps rotating (False after a torque trip: rotation torque removed)
+        self.wob_bad_ms = 0      # implausible WOB estimate, for this long
+        self.stall_ref = 0       # travel at the last depth progress
+        self.stall_acc = 0       # ms loaded without progress
+        self.seq_ms = 0          # ms in the current sequencer step (tag timeout)
+        self.drill_ms = 0        # ms drilled since the last drill-off check (or tare)
+        self.ck_phase = CK_LIFT  # drill-off check: lift, settle, re-lower
+        self.ck_ms = 0
+        self.ck_ref = 0          # hook load at the start of the steadiness window
+        self.ck_quiet = 0        # steady windows in a row
+        self.ck_start = 0        # travel where the check started (on bottom)
+        self.ck_off = 0          # travel where the bit was proven off bottom
+        self.ck_active = False   # a check is in progress (until re-tag): the auto-driller pauses
+        self.off_ok = False      # lifting: the hook load proved the bit off bottom
         # --- identification run (IdentConfig + CMD_IDENT) ---
         self.gen = SigGen()
         self.id_cfg = False
@@ -198,6 +233,8 @@ class RigController:
         if bit & FAULT_MASK_HOLD:
             if self.state == DRILLING or self.state == ARMED:
                 self._enter_hold()
+            if code == F_TORQUE_LIMIT and self.state == HOLD:
+                self.hold_rot = False    # twist-off protection: take the rotation torque off now
             return
         if code == F_ESTOP:
             self.state = ESTOP
@@ -212,6 +249,8 @@ class RigController:
 
     def _enter_hold(self):
         self.state = HOLD
+        self.hold_rot = True
+        self.ck_active = False
         self.hold_target = self.travel_dmm - self.S["backoff_dmm"]
         if self.hold_target < 0:
             self.hold_target = 0
@@ -290,7 +329,8 @@ class RigController:
             return ACK_BAD_STATE
         if cmd == CMD_RESET:
             if st == ESTOP:
-                if self.estop_in:
+                # latched: the circuit must have read closed (released) for estop_release_ms
+                if self.estop_in or self.estop_ok_ms < self.estop_release_ms:
                     return ACK_BAD_STATE
                 self.fault_mask = 0
                 self.fault_code = 0
@@ -375,6 +415,9 @@ class RigController:
         self.stuck_us_acc = 0
         self.spikes = 0
         self.no_pulse_us = 0
+        self.tq_over = 0
+        self.wob_bad_ms = 0
+        self.stall_acc = 0
 
     def host_seen(self):
         """A valid frame from the host/console arrived: feed the watchdog."""
@@ -411,12 +454,18 @@ class RigController:
         if dt_us * 2 < self.dt_nom or dt_us > self.dt_nom * 2:
             self.raise_fault(F_BAD_DT)
             dt_us = self.dt_nom
+        r = self.us_rem + dt_us
+        self.ms_inc = r // 1000
+        self.us_rem = r - self.ms_inc * 1000
         self._age(dt_us)
         self._measure(dt_us)
         # ---- supervisor checks, in order of severity ----
         if self.estop_in:
+            self.estop_ok_ms = 0
             if self.state != ESTOP or not (self.fault_mask & 1):
                 self.raise_fault(F_ESTOP)
+        elif self.estop_ok_ms < _T_MAX:
+            self.estop_ok_ms += self.ms_inc
         if active:
             if self.host_age_us > self.watchdog_us:
                 self.raise_fault(F_WATCHDOG)
@@ -427,12 +476,13 @@ class RigController:
             if self.drive_fault:
                 self.raise_fault(F_DRIVE)
         if self.state == ARMED or self.state == DRILLING or self.state == HOLD:
-            if self.torque_cnm > self.torque_trip or -self.torque_cnm > self.torque_trip:
-                if self.state != HOLD:
-                    self.raise_fault(F_TORQUE_LIMIT)
+            if self.tq_over >= TORQUE_TRIP_SAMPLES and (self.state != HOLD or self.hold_rot):
+                self.raise_fault(F_TORQUE_LIMIT)
             if self.wob_dn > self.wob_limit and self.wob_est.tared:
                 if self.state != HOLD:
                     self.raise_fault(F_WOB_LIMIT)
+            self._plausibility()
+            self._stall()
         # ---- act ----
         st = self.state
         if st == ARMED:
@@ -454,8 +504,8 @@ class RigController:
                 self._safe_outputs()
         if self.limit_top and self.vel_cmd_umps < 0:
             self.vel_cmd_umps = 0
-        if self.state != DRILLING or self.seq != SEQ_DRILL:
-            self.ad.stop()            # the auto-driller only acts while drilling on bottom
+        if (self.state != DRILLING or self.seq != SEQ_DRILL) and not (self.state == DRILLING and self.ck_active):
+            self.ad.stop()            # the auto-driller only acts while drilling on bottom (a drill-off check pauses it)
         # final guarantee of the safe state
         if self.state == FAULT or self.state == ESTOP or self.state == IDLE:
             self._safe_outputs()
@@ -532,6 +582,14 @@ class RigController:
             self.no_pulse_us = 0
         if active and self.no_pulse_us > self.tach_missing_us:
             self.raise_fault(F_TACH_MISSING)
+        # torque samples above the twist-off trip, in a row
+        if self.new_torque:
+            self.new_torque = False
+            if self.torque_cnm > self.torque_trip or -self.torque_cnm > self.torque_trip:
+                if self.tq_over < 100:
+                    self.tq_over += 1
+            else:
+                self.tq_over = 0
         # torque sensor range
         if active and (self.torque_cnm > TORQUE_SENSOR_MAX or self.torque_cnm < -TORQUE_SENSOR_MAX):
             self.raise_fault(F_TORQUE_RANGE)
@@ -585,7 +643,9 @@ class RigController:
         self._rpm_loop(sat(self.manual_drpm, 0, self.rpm_max))
 
     def _hold(self):
-        """Lift ``backoff_dmm`` at ``lift_umps``, then stop; keep rotating."""
+        """Lift ``backoff_dmm`` at ``lift_umps``, then stop; keep rotating - except after
+        a torque trip (``hold_rot`` False): the top drive is disabled at once, so its
+        dynamic braking and the bit's load stop the rotation, while the bit is unloaded."""
         if self.travel_dmm > self.hold_target and not self.limit_top:
             u = self._apply_vel(-self.S["lift_umps"], True)
         else:
@@ -593,13 +653,101 @@ class RigController:
         self._track_all(u)
         self.selected = SEL_NONE
         self.wob_sp_r = self.wob_dn
-        self._rpm_loop(self.rpm_sp)
+        if self.hold_rot:
+            self._rpm_loop(self.rpm_sp)
+        else:
+            self.duty_q14 = 0
+            self.td_enable = 0
+            self.rpm_pid.reset(self.drpm, 0)
+            self.rpm_sp_r = self.drpm
+
+    # ------------------------------------------------------------ supervision
+    def _plausibility(self):
+        """WOB estimate against physics: below -wob_neg_dn (more than noise; the bit
+        cannot pull the string down) or above the tared hanging weight (the line would
+        carry a negative load) for WOB_BAD_MS -> F_WOB_IMPLAUSIBLE."""
+        if not self.wob_est.tared or not self.hook_valid:
+            self.wob_bad_ms = 0
+            return
+        w = self.wob_dn
+        if w < -self.S["wob_neg_dn"] or w > self.wob_est.tare_dn:
+            if self.wob_bad_ms < _T_MAX:
+                self.wob_bad_ms += self.ms_inc
+            if self.wob_bad_ms >= WOB_BAD_MS:
+                self.raise_fault(F_WOB_IMPLAUSIBLE)
+        else:
+            self.wob_bad_ms = 0
+
+    def _stall(self):
+        """No depth progress (block travel < stall_progress_dmm) for stall_ms with the
+        bit loaded (WOB >= tag WOB) and rotation commanded or turning, drilling
+        (auto or by hand) -> F_STALL: HOLD picks the bit up and waits for the driller."""
+        st = self.state
+        drilling = st == ARMED or (st == DRILLING and (self.seq == SEQ_DRILL or self.seq == SEQ_IDENT))
+        turning = self.rpm_sp_r > 0 or self.drpm > self.Q["stop_drpm"]
+        if (not drilling or not turning or not self.wob_est.tared or self.wob_dn < self.Q["tag_wob_dn"]
+                or self.travel_dmm - self.stall_ref >= self.S["stall_progress_dmm"]
+                or self.travel_dmm < self.stall_ref):
+            self.stall_ref = self.travel_dmm
+            self.stall_acc = 0
+            return
+        if self.stall_acc < _T_MAX:
+            self.stall_acc += self.ms_inc
+        if self.stall_acc > self.stall_ms:
+            self.stall_acc = 0
+            self.raise_fault(F_STALL)
+
+    def _lift_off(self, target, speed):
+        """Lift at ``speed`` until the block is above ``target`` and the hook load has
+        been steady (< drift_tol/8 change per CHECK_WIN_MS) for CHECK_QUIET_WINS windows:
+        the bit is off bottom whatever the WOB estimate says (a drifted load cell cannot
+        fool it).  Sets ``off_ok``; returns the velocity applied."""
+        if self.off_ok or self.limit_top:
+            self.off_ok = True
+            return self._apply_vel(0)
+        self.ck_ms += self.ms_inc
+        if self.ck_ms >= CHECK_WIN_MS:
+            h = self.wob_est.hook_lp
+            d = h - self.ck_ref
+            if d < 0:
+                d = -d
+            if d < self.quiet_dn and self.travel_dmm <= target:
+                self.ck_quiet += 1
+            else:
+                self.ck_quiet = 0
+            self.ck_ref = h
+            self.ck_ms = 0
+            if self.ck_quiet >= CHECK_QUIET_WINS:
+                self.off_ok = True
+                self.ck_off = self.travel_dmm
+                return self._apply_vel(0)
+        return self._apply_vel(-speed)
+
+    def _start_lift(self):
+        self.off_ok = False
+        self.ck_ms = 0
+        self.ck_quiet = 0
+        self.ck_ref = self.wob_est.hook_lp
+
+    def _drift_ok(self):
+        """Off bottom and settled: the hook load against the tare.  Beyond drift_tol_dn
+        -> F_HOOK_DRIFT (False); within it, re-tare (the drift never accumulates)."""
+        d = self.wob_est.hook_lp - self.wob_est.tare_dn
+        if d > self.S["drift_tol_dn"] or -d > self.S["drift_tol_dn"]:
+            self.raise_fault(F_HOOK_DRIFT)
+            return False
+        self.wob_est.tare()
+        self.wob_dn = self.wob_est.wob_dn
+        self.drill_ms = 0
+        return True
 
     def _auto(self, dt_us):
         Q = self.Q
         sq = self.seq
         if self.seq_timer_us < _T_MAX - dt_us:
             self.seq_timer_us += dt_us
+        if self.seq_ms < _T_MAX:
+            self.seq_ms += self.ms_inc
         if sq == SEQ_SETTLE:
             # off bottom, block still, not rotating: wait for a steady hook load
             u = self._apply_vel(0)
@@ -628,16 +776,31 @@ class RigController:
                     self.tag_travel = self.travel_dmm
                     self.tagged = True
                 self.wob_sp_r = self.wob_dn
+                self.ck_active = False
                 self._next(SEQ_DRILL)
+            elif self.seq_ms > self.tag_timeout_ms:
+                self.raise_fault(F_TAG_TIMEOUT)
         elif sq == SEQ_DRILL:
             self._supervise()
             self._rpm_loop(self.rpm_sp)
             u = self._drill()
+            if self.drill_ms < _T_MAX:
+                self.drill_ms += self.ms_inc
             if self.travel_dmm - self.tag_travel >= self.target_depth:
                 self.hold_target = self.travel_dmm - Q["pulloff_dmm"]
                 if self.hold_target < 0:
                     self.hold_target = 0
+                self._start_lift()
                 self._next(SEQ_PULL_OFF)
+            elif self.drill_ms >= self.drift_check_ms:
+                # drill-off check (a lab rig has no connections): off bottom, the hook
+                # load against the tare, then back to bottom
+                self.ck_start = self.travel_dmm
+                self.hold_target = self.travel_dmm - Q["pulloff_dmm"]
+                self.ck_phase = CK_LIFT
+                self.ck_active = True
+                self._start_lift()
+                self._next(SEQ_CHECK)
         elif sq == SEQ_IDENT:
             self._rpm_loop(self.rpm_sp)
             u = self._ident()
@@ -645,16 +808,21 @@ class RigController:
                 self.hold_target = self.travel_dmm - Q["pulloff_dmm"]
                 if self.hold_target < 0:
                     self.hold_target = 0
+                self._start_lift()
                 self._next(SEQ_PULL_OFF)
+        elif sq == SEQ_CHECK:
+            u = self._check(Q)
         elif sq == SEQ_PULL_OFF:
-            if (self.travel_dmm > self.hold_target or self.wob_dn > Q["tag_wob_dn"]) and not self.limit_top:
-                u = self._apply_vel(-Q["pulloff_umps"])
+            if not self.off_ok:
+                u = self._lift_off(self.hold_target, Q["pulloff_umps"])
                 self._rpm_loop(self.rpm_sp)
             else:
                 u = self._apply_vel(0)
                 self._rpm_loop(0)
                 if self.rpm_sp_r == 0 and self.drpm <= Q["stop_drpm"]:
-                    self._next(SEQ_DONE)
+                    # off bottom and still: the last drift check of the run
+                    if self._drift_ok():
+                        self._next(SEQ_DONE)
         else:  # SEQ_DONE
             u = self._apply_vel(0)
             self._rpm_loop(0)
@@ -670,6 +838,33 @@ class RigController:
     def _next(self, sq):
         self.seq = sq
         self.seq_timer_us = 0
+        self.seq_ms = 0
+
+    def _check(self, Q):
+        """The drill-off check (SEQ_CHECK), rotating throughout: lift until the hook
+        load proves the bit off bottom (at most CHECK_LIFT_MAX pull-off distances, else
+        F_HOOK_DRIFT: the load cell cannot be verified), settle settle_ms, compare with
+        the tare (:meth:`_drift_ok`), lower fast (pull-off speed) back to where the bit
+        left bottom, then LOWER re-tags at the approach speed."""
+        self._rpm_loop(self.rpm_sp)
+        ph = self.ck_phase
+        if ph == CK_LIFT:
+            u = self._lift_off(self.hold_target, Q["pulloff_umps"])
+            if self.off_ok:
+                self.ck_phase = CK_SETTLE
+                self.ck_ms = 0
+            elif self.ck_start - self.travel_dmm > CHECK_LIFT_MAX * Q["pulloff_dmm"]:
+                self.raise_fault(F_HOOK_DRIFT)
+        elif ph == CK_SETTLE:
+            u = self._apply_vel(0)
+            self.ck_ms += self.ms_inc
+            if self.ck_ms >= Q["settle_ms"] and self._drift_ok():
+                self.ck_phase = CK_RELOWER
+        else:
+            u = self._apply_vel(Q["pulloff_umps"])
+            if self.travel_dmm >= self.ck_off or self.wob_dn >= Q["tag_wob_dn"]:
+                self._next(SEQ_LOWER)
+        return u
 
     def _supervise(self):
         """The MSE auto-driller (rc_autodrill): measurements every step, its tick once a

@@ -5,7 +5,8 @@ The numeric values are the DBC's value tables (CtrlStatus.State, .SeqStep,
 ``tests/test_can_layout.py::test_firmware_codes_match_dbc_value_tables`` checks the
 states, steps, commands and results against rig.dbc (the loop selection is not
 checked there).  Fault codes are reported in CtrlStatus.FaultCode (most recent) and
-CtrlStatus.FaultMask (bit n = code n+1 active).
+CtrlStatus.FaultMask (bit n = code n+1 active, codes 1..16) and CtrlStatus.FaultMaskHi
+(bit n = code n+17 active, codes 17..24).
 """
 try:
     from micropython import const
@@ -31,6 +32,7 @@ SEQ_DRILL = const(5)
 SEQ_PULL_OFF = const(6)
 SEQ_DONE = const(7)
 SEQ_IDENT = const(8)         # identification run (on bottom, replaces DRILL until it ends)
+SEQ_CHECK = const(9)         # drill-off check: off bottom, hook load against the tare, then re-tag
 
 # auto-driller loop selection
 SEL_NONE = const(0)
@@ -78,10 +80,15 @@ F_LOOP_EXCEPTION = const(13)  # unexpected exception in the control step -> FAUL
 F_CONFIG = const(14)          # config file invalid, built-in default used (warning only)
 F_TORQUE_RANGE = const(15)    # torque reading outside the sensor range -> FAULT
 F_BAD_DT = const(16)          # control step dt outside 0.5..2x nominal -> FAULT
+F_STALL = const(17)           # bit loaded, no depth progress for stall_ms -> HOLD (pick up, wait for the driller)
+F_WOB_IMPLAUSIBLE = const(18) # WOB estimate below -wob_neg_dn or above the tared hanging weight -> FAULT
+F_TAG_TIMEOUT = const(19)     # lowering for tag_timeout_ms without tagging bottom -> FAULT
+F_HOOK_DRIFT = const(20)      # off bottom, hook load differs from the tare by more than drift_tol_dn -> FAULT
 
 # faults that stop the rig (FAULT state) vs hold it (HOLD state); others are warnings
 FAULT_MASK_STOP = const((1 << (F_WATCHDOG - 1)) | (1 << (F_SENSOR_TIMEOUT - 1)) | (1 << (F_HOOK_RANGE - 1))
                         | (1 << (F_HOOK_STUCK - 1)) | (1 << (F_HOOK_SPIKE - 1)) | (1 << (F_BLOCK_POS - 1))
                         | (1 << (F_TACH_MISSING - 1)) | (1 << (F_DRIVE - 1)) | (1 << (F_LIMIT_SWITCH - 1))
-                        | (1 << (F_LOOP_EXCEPTION - 1)) | (1 << (F_TORQUE_RANGE - 1)) | (1 << (F_BAD_DT - 1)))
-FAULT_MASK_HOLD = const((1 << (F_TORQUE_LIMIT - 1)) | (1 << (F_WOB_LIMIT - 1)))
+                        | (1 << (F_LOOP_EXCEPTION - 1)) | (1 << (F_TORQUE_RANGE - 1)) | (1 << (F_BAD_DT - 1))
+                        | (1 << (F_WOB_IMPLAUSIBLE - 1)) | (1 << (F_TAG_TIMEOUT - 1)) | (1 << (F_HOOK_DRIFT - 1)))
+FAULT_MASK_HOLD = const((1 << (F_TORQUE_LIMIT - 1)) | (1 << (F_WOB_LIMIT - 1)) | (1 << (F_STALL - 1)))

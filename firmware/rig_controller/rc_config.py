@@ -46,6 +46,14 @@ SAFETY_BOUNDS = (
     ("safety", "backoff_dmm", 1, 10000),                    # 0.1 mm .. 1 m
     ("safety", "lift_umps", 100, 200000),                   # 0.1 mm/s .. 0.2 m/s
     ("safety", "rotate_duty_min_q14", 1, 16383),
+    ("safety", "estop_release_ms", 100, 10000),             # released 0.1 .. 10 s before RESET
+    ("safety", "stall_ms", 1000, 600000),                   # 1 s .. 10 min without progress
+    ("safety", "stall_progress_dmm", 1, 1000),              # 0.1 mm .. 10 cm
+    ("safety", "wob_neg_dn", 1, 10000000),                  # 0.1 N .. 1 MN
+    ("safety", "drift_tol_dn", 1, 10000000),
+    # a drill-off check at least every hour of drilling (the hidden WOB error is at most
+    # the drift rate times this interval)
+    ("safety", "drift_check_ms", 5000, 3600000),
     ("limits", "wob_max_dn", 100, 5000000),                 # 10 N .. 500 kN
     ("limits", "rpm_max_drpm", 10, 30000),                  # 1 .. 3000 rpm
     ("limits", "rop_max_umps", 10, 100000),                 # 10 µm/s .. 0.1 m/s
@@ -66,6 +74,7 @@ SAFETY_BOUNDS = (
     ("sequence", "settle_ms", 0, 60000),
     ("sequence", "wob_ramp_dn", 1, 5000000),                # per control period
     ("sequence", "rpm_ramp_drpm", 1, 30000),                # per control period
+    ("sequence", "tag_timeout_ms", 1000, 3600000),          # 1 s .. 1 h of lowering
 )
 # (section a, key a, section b, key b, strict): a < b when strict, else a <= b
 SAFETY_ORDER = (
@@ -79,6 +88,8 @@ SAFETY_ORDER = (
     ("sequence", "tag_wob_dn", "limits", "wob_max_dn", 1),
     ("safety", "backoff_dmm", "limits", "travel_max_dmm", 1),
     ("sequence", "pulloff_dmm", "limits", "travel_max_dmm", 1),
+    ("safety", "wob_neg_dn", "limits", "wob_max_dn", 1),
+    ("safety", "drift_tol_dn", "limits", "wob_max_dn", 1),
 )
 # (section, key in ms, n): key * 1000 >= n * dt_us (a timeout spans n control periods)
 SAFETY_PERIODS = (
@@ -148,9 +159,10 @@ _INT_KEYS = {
                "vel_max_umps", "vel_slew_umps", "target_depth_max_dmm", "duty_max_q14", "travel_max_dmm"),
     "safety": ("watchdog_ms", "sensor_timeout_ms", "stuck_ms", "hook_spike_dn", "hook_spike_samples",
                "tach_missing_ms", "hook_min_dn", "hook_max_dn", "backoff_dmm", "lift_umps",
-               "rotate_duty_min_q14"),
+               "rotate_duty_min_q14", "estop_release_ms", "stall_ms", "stall_progress_dmm", "wob_neg_dn",
+               "drift_tol_dn", "drift_check_ms"),
     "sequence": ("settle_ms", "tag_wob_dn", "approach_umps", "pulloff_umps", "pulloff_dmm",
-                 "wob_ramp_dn", "rpm_ramp_drpm", "rpm_ok_pct", "stop_drpm"),
+                 "wob_ramp_dn", "rpm_ramp_drpm", "rpm_ok_pct", "stop_drpm", "tag_timeout_ms"),
     "defaults": ("wob_sp_dn", "rpm_sp_drpm", "rop_limit_umps", "torque_limit_cnm", "wob_limit_dn",
                  "target_depth_dmm"),
     "filters": ("hook_alpha_q14", "vel_alpha_q14"),

@@ -52,6 +52,7 @@ class Plant:
         self.stuck = False
         self.stuck_counts = 0
         self.estop = 0
+        self.spike = 0                # steps left of a junk-torque reading (0.01 N·m 350)
 
     def rnd(self, span):
         self.seed = (self.seed * 1103515245 + 12345) & 0x3FFFFFFF
@@ -104,7 +105,7 @@ def _frame(codec, out, can_id, buf, dlc, rx, proto):
 
 
 def run(steps=3000, measure=True, emit=None, app=None):
-    ctrl = app if app is not None else RigController(BUILTIN)
+    ctrl = app if app is not None else RigController(vector_config())
     proto = RigProtocol(ctrl)
     plant = Plant()
     tx = FrameCodec()     # rig side encoder
@@ -138,7 +139,7 @@ def run(steps=3000, measure=True, emit=None, app=None):
         if k == 5:
             cmd = C.CMD_ARM
         elif k == 8:
-            setsig(b_dp, M.TARGET_DEPTH, 60)       # 6 mm below tag
+            setsig(b_dp, M.TARGET_DEPTH, 200)      # 20 mm below tag
             _frame(tx, out, M.ID_DRILL_PLAN, b_dp, M.DLC_DRILL_PLAN, rx, proto)
         elif k == 10:
             cmd = C.CMD_START_AUTO
@@ -205,6 +206,12 @@ def run(steps=3000, measure=True, emit=None, app=None):
             wire[2] ^= 0x40
             for i in range(n):
                 rx.feed(wire[i])
+        elif k == 1000:
+            plant.spike = 1                        # one torque sample above the trip: no trip
+        elif k == 1100:
+            plant.spike = 2                        # two in a row: HOLD with the top drive off
+        elif k == 1260:
+            cmd = C.CMD_RESUME
         elif k == 2400:
             plant.stuck = True
             plant.stuck_counts = plant.hook_counts()
@@ -215,6 +222,12 @@ def run(steps=3000, measure=True, emit=None, app=None):
             cmd = C.CMD_ARM
         elif k == 2800:
             plant.estop = 1
+        elif k == 2850:
+            plant.estop = 0
+        elif k == 2870:
+            cmd = C.CMD_RESET                      # released 0.2 s ago: refused (latched)
+        elif k == 2950:
+            cmd = C.CMD_RESET                      # released for 1 s: accepted
         if cmd:
             setsig(b_cmd, M.CMD, cmd)
             setsig(b_cmd, M.CMD_SEQ, k & 0xFF)
@@ -226,7 +239,9 @@ def run(steps=3000, measure=True, emit=None, app=None):
         setsig(b_bp, M.LIMIT_TOP, 1 if plant.z_um <= 0 else 0)
         setsig(b_ta, M.PULSE_COUNT, plant.pulses)
         setsig(b_ta, M.PULSE_PERIOD, plant.period_us)
-        setsig(b_td, M.SURFACE_TORQUE, plant.tq_cnm)
+        setsig(b_td, M.SURFACE_TORQUE, 350 if plant.spike > 0 else plant.tq_cnm)
+        if plant.spike > 0:
+            plant.spike -= 1
         setsig(b_io, M.ESTOP, plant.estop)
         setsig(b_hb, M.HEARTBEAT_COUNTER, k & 0xFF)
         # ---- the measured part: receive, step, transmit ----
@@ -242,7 +257,7 @@ def run(steps=3000, measure=True, emit=None, app=None):
             _frame(tx, out, M.ID_TACHO, b_ta, M.DLC_TACHO, rx, proto)
             _frame(tx, out, M.ID_TOP_DRIVE_FB, b_td, M.DLC_TOP_DRIVE_FB, rx, proto)
             _frame(tx, out, M.ID_RIG_IO, b_io, M.DLC_RIG_IO, rx, proto)
-            if k % 10 == 0 and not (1800 <= k < 1900):   # heartbeats; a silent link at 1.8-1.9 s
+            if k % 10 == 0 and not (2150 <= k < 2250):   # heartbeats; a silent link at 21.5-22.5 s
                 _frame(tx, out, M.ID_HEARTBEAT, b_hb, M.DLC_HEARTBEAT, rx, proto)
             ctrl.step(DT_US)
             nq = proto.collect()
@@ -274,8 +289,17 @@ def run(steps=3000, measure=True, emit=None, app=None):
     return res
 
 
+def vector_config():
+    """BUILTIN with a drill-off check every 6 s (the 5 s minimum .. the built-in 60 s)
+    so the 30 s vectors cover it."""
+    cfg = dict(BUILTIN)
+    cfg["safety"] = dict(BUILTIN["safety"])
+    cfg["safety"]["drift_check_ms"] = 6000
+    return cfg
+
+
 def main(steps=3000):
-    ctrl, held = held_heap(lambda: RigController(BUILTIN))
+    ctrl, held = held_heap(lambda: RigController(vector_config()))
     heap, ok, us, digest = run(steps, app=ctrl)
     summary(heap, ok, us, digest, "%04x", held=held)
 

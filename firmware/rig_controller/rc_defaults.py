@@ -175,6 +175,9 @@ BUILTIN = {
  },
  "safety": {
   "backoff_dmm": 50,
+  "drift_check_ms": 60000,
+  "drift_tol_dn": 200,
+  "estop_release_ms": 500,
   "hook_max_dn": 9900,
   "hook_min_dn": -500,
   "hook_spike_dn": 1000,
@@ -182,9 +185,12 @@ BUILTIN = {
   "lift_umps": 10000,
   "rotate_duty_min_q14": 819,
   "sensor_timeout_ms": 100,
+  "stall_ms": 20000,
+  "stall_progress_dmm": 5,
   "stuck_ms": 1000,
   "tach_missing_ms": 1500,
-  "watchdog_ms": 500
+  "watchdog_ms": 500,
+  "wob_neg_dn": 300
  },
  "schedule": {
   "d_alpha_q14": [
@@ -225,6 +231,7 @@ BUILTIN = {
   "rpm_ramp_drpm": 50,
   "settle_ms": 1000,
   "stop_drpm": 50,
+  "tag_timeout_ms": 30000,
   "tag_wob_dn": 100,
   "wob_ramp_dn": 10
  },

@@ -82,6 +82,7 @@ class RigProtocol:
         elif can_id == M.ID_TOP_DRIVE_FB:
             c.torque_cnm = getsig(d, M.SURFACE_TORQUE)
             c.drive_fault = getsig(d, M.DRIVE_FAULT)
+            c.new_torque = True
             a[3] = 0
         elif can_id == M.ID_RIG_IO:
             c.estop_in = getsig(d, M.ESTOP)
@@ -228,7 +229,8 @@ class RigProtocol:
             setsig(b, M.MODE, 1 if c.auto else 0)
             setsig(b, M.SELECTED_LOOP, c.selected)
             setsig(b, M.FAULT_CODE, c.fault_code)
-            setsig(b, M.FAULT_MASK, c.fault_mask)
+            setsig(b, M.FAULT_MASK, c.fault_mask & 0xFFFF)
+            setsig(b, M.FAULT_MASK_HI, c.fault_mask >> 16)
             setsig(b, M.STATUS_COUNTER, self.status_counter)
             setsig(b, M.CONFIG_SOURCE, c.config_source)
             b = self.b_m1

@@ -41,11 +41,22 @@ def lab_rig() -> dict:
             "hook_spike_n": 100.0, "hook_spike_samples": 3, "tach_missing_s": 1.5,
             "hook_min_n": -50.0, "hook_max_n": 990.0, "backoff_m": 0.005,
             "lift_m_s": 0.01, "rotate_duty_min": 0.05,
+            # latched E-stop: RESET leaves ESTOP only after the input read released this long
+            "estop_release_s": 0.5,
+            # stall: bit loaded (WOB >= tag) with less than stall_progress_m of travel in stall_s
+            "stall_s": 20.0, "stall_progress_m": 0.0005,
+            # WOB plausibility: an estimate below -wob_neg_n (beyond noise) or above the tared
+            # hanging weight for 0.5 s faults
+            "wob_neg_n": 30.0,
+            # drift: off bottom (drill-off check every drift_check_s of drilling, and pull-off)
+            # the hook load must be within drift_tol_n of the tare (then it is re-tared)
+            "drift_tol_n": 20.0, "drift_check_s": 60.0,
         },
         "sequence": {
             "settle_s": 1.0, "tag_wob_n": 10.0, "approach_m_s": 0.001,
             "pulloff_m_s": 0.003, "pulloff_m": 0.01, "wob_ramp_n_s": 100.0,
             "rpm_ramp_rpm_s": 500.0, "rpm_ok_frac": 0.1, "stop_rpm": 5.0,
+            "tag_timeout_s": 30.0,      # lowering this long without tagging bottom faults
         },
         # WOB PID: velocity command (m/s) per N of WOB error.  Scheduled on bit depth.
         "wob_pid": {
@@ -222,10 +233,12 @@ def field_rig() -> dict:
                    "accel_max_m_s2": 0.05, "target_depth_max_m": 28.0, "duty_max": 1.0,
                    "travel_max_m": 30.0}
     e["safety"].update({"hook_spike_n": 100e3, "hook_min_n": -50e3, "hook_max_n": 2.4e6,
-                        "backoff_m": 0.05, "lift_m_s": 0.01, "tach_missing_s": 3.0})
+                        "backoff_m": 0.05, "lift_m_s": 0.01, "tach_missing_s": 3.0,
+                        "stall_s": 60.0, "stall_progress_m": 0.002, "wob_neg_n": 10e3,
+                        "drift_tol_n": 10e3, "drift_check_s": 900.0})
     e["sequence"].update({"tag_wob_n": 5e3, "approach_m_s": 0.005, "pulloff_m_s": 0.02,
                           "pulloff_m": 0.1, "wob_ramp_n_s": 5e3, "rpm_ramp_rpm_s": 20.0,
-                          "stop_rpm": 3.0})
+                          "stop_rpm": 3.0, "tag_timeout_s": 120.0})
     e["wob_pid"] = {"variable": "depth", "x": [0.0, 10.0, 20.0],
                     "kp": [5.0e-7, 5.0e-7, 5.0e-7], "ki": [5.0e-8, 5.0e-8, 5.0e-8],
                     "kd": [0.0, 0.0, 0.0], "tf_s": [0.05, 0.05, 0.05]}
@@ -263,6 +276,12 @@ ENG_KEYS = {
     "safety.backoff_dmm": ("safety.backoff_m", 1e4, "m", False),
     "safety.lift_umps": ("safety.lift_m_s", 1e6, "m/s", False),
     "safety.rotate_duty_min_q14": ("safety.rotate_duty_min", 16384.0, "(duty fraction)", False),
+    "safety.estop_release_ms": ("safety.estop_release_s", 1e3, "s", False),
+    "safety.stall_ms": ("safety.stall_s", 1e3, "s", False),
+    "safety.stall_progress_dmm": ("safety.stall_progress_m", 1e4, "m", False),
+    "safety.wob_neg_dn": ("safety.wob_neg_n", 10.0, "N", False),
+    "safety.drift_tol_dn": ("safety.drift_tol_n", 10.0, "N", False),
+    "safety.drift_check_ms": ("safety.drift_check_s", 1e3, "s", False),
     "limits.wob_max_dn": ("limits.wob_max_n", 10.0, "N", False),
     "limits.rpm_max_drpm": ("limits.rpm_max", 10.0, "rpm", False),
     "limits.rop_max_umps": ("limits.rop_max_m_s", 1e6, "m/s", False),
@@ -282,6 +301,7 @@ ENG_KEYS = {
     "sequence.settle_ms": ("sequence.settle_s", 1e3, "s", False),
     "sequence.wob_ramp_dn": ("sequence.wob_ramp_n_s", 10.0, "N/s", True),
     "sequence.rpm_ramp_drpm": ("sequence.rpm_ramp_rpm_s", 10.0, "rpm/s", True),
+    "sequence.tag_timeout_ms": ("sequence.tag_timeout_s", 1e3, "s", False),
 }
 
 
@@ -393,13 +413,16 @@ def to_firmware(eng: dict) -> dict:
             "hook_min_dn": _i(S["hook_min_n"] * 10), "hook_max_dn": _i(S["hook_max_n"] * 10),
             "backoff_dmm": _i(S["backoff_m"] * 1e4), "lift_umps": _i(S["lift_m_s"] * 1e6),
             "rotate_duty_min_q14": _i(S["rotate_duty_min"] * 16384),
+            "estop_release_ms": ms(S["estop_release_s"]), "stall_ms": ms(S["stall_s"]),
+            "stall_progress_dmm": _i(S["stall_progress_m"] * 1e4), "wob_neg_dn": _i(S["wob_neg_n"] * 10),
+            "drift_tol_dn": _i(S["drift_tol_n"] * 10), "drift_check_ms": ms(S["drift_check_s"]),
         },
         "sequence": {
             "settle_ms": ms(Q["settle_s"]), "tag_wob_dn": _i(Q["tag_wob_n"] * 10),
             "approach_umps": _i(Q["approach_m_s"] * 1e6), "pulloff_umps": _i(Q["pulloff_m_s"] * 1e6),
             "pulloff_dmm": _i(Q["pulloff_m"] * 1e4), "wob_ramp_dn": max(1, _i(Q["wob_ramp_n_s"] * 10 * dt)),
             "rpm_ramp_drpm": max(1, _i(Q["rpm_ramp_rpm_s"] * 10 * dt)), "rpm_ok_pct": _i(Q["rpm_ok_frac"] * 100),
-            "stop_drpm": _i(Q["stop_rpm"] * 10),
+            "stop_drpm": _i(Q["stop_rpm"] * 10), "tag_timeout_ms": ms(Q["tag_timeout_s"]),
         },
         "schedule": fw_sched,
         "rop_pid": rop, "torque_pid": tq, "rpm_pid": rpm,
