@@ -39,7 +39,6 @@ import json
 import os
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -233,45 +232,17 @@ def generate(specs: list, out: Path, workers: int | None = None, scheduler: str 
     out.mkdir(parents=True, exist_ok=True)
     plain = [asdict(s) for s in specs]
     t0 = time.perf_counter()
-    results: list = [None] * len(plain)
     bar = None
     if progress:
         from tqdm import tqdm
         bar = tqdm(total=len(plain), unit="run", desc="dataset", file=sys.stderr, disable=None)
-    if scheduler:
-        try:
-            from distributed import Client, as_completed
-        except ImportError as e:      # pinned in pyproject; a broken install
-            raise DatasetError(f"--scheduler needs dask.distributed ({e})") from e
-        try:
-            client = Client(scheduler, timeout=10)
-        except (OSError, TimeoutError) as e:
-            raise DatasetError(f"cannot reach the Dask scheduler at {scheduler}: {e}. Start one "
-                               "(dask scheduler; dask worker ADDRESS) or leave --scheduler out") from e
-        try:
-            dask_futs = client.map(run_one, plain, pure=True,
-                                   key=[f"rigloop-run-{s['run']}-{s['seed']}" for s in plain])
-            index = {f.key: i for i, f in enumerate(dask_futs)}
-            for f in as_completed(dask_futs):
-                results[index[f.key]] = f.result()
-                if bar is not None:
-                    bar.update(1)
-        finally:
-            client.close()
-    elif workers == 1:
-        for i, s in enumerate(plain):
-            results[i] = run_one(s)
-            if bar is not None:
-                bar.update(1)
-    else:
-        n = workers or os.cpu_count() or 1
-        with ProcessPoolExecutor(max_workers=n) as ex:
-            futs = {ex.submit(run_one, s): i for i, s in enumerate(plain)}
-            from concurrent.futures import as_completed as done
-            for f in done(futs):
-                results[futs[f]] = f.result()
-                if bar is not None:
-                    bar.update(1)
+    from rigloop.parallel import SchedulerError, map_ordered
+    try:
+        results = map_ordered(run_one, plain, workers=workers, scheduler=scheduler,
+                              keys=[f"rigloop-run-{s['run']}-{s['seed']}" for s in plain],
+                              on_done=(lambda i: bar.update(1)) if bar is not None else None)
+    except SchedulerError as e:
+        raise DatasetError(str(e)) from e
     if bar is not None:
         bar.close()
     names = results[0]["names"]

@@ -11,6 +11,7 @@ examples::
     rigloop hil serve --port /dev/ttyACM0            # a real board on serial, real time
     rigloop hil serve --interface pcan --channel PCAN_USBBUS1 --bitrate 500000
     rigloop hil scenarios                            # list the bundled scenarios
+    rigloop hil campaign --runs 200 --seed 1         # Monte Carlo safety campaign, invariants on every run
     rigloop hil check my.toml                        # schema check only
     rigloop hil evaluate --json                      # the MSE auto-driller against fixed parameters and
                                                      # a brute-force optimum on the default column and two others
@@ -83,6 +84,22 @@ def add_subparser(sub):
     e.add_argument("--out", type=Path, default=None, help="write evaluation.json (with the 1 Hz traces) here")
     e.add_argument("--json", action="store_true", help="print the results as JSON on stdout")
     e.set_defaults(evaluate=True)
+    k = hs.add_parser("campaign", help="Monte Carlo safety campaign: N seeded runs with faults, invariants "
+                                       "checked on every run", description=CAMPAIGN_HELP,
+                      formatter_class=argparse.RawDescriptionHelpFormatter)
+    k.add_argument("--runs", type=int, default=200, help="number of runs (default 200)")
+    k.add_argument("--seed", type=int, default=1, help="campaign seed (default 1); run k's seed derives from it")
+    k.add_argument("--workers", type=int, default=None, help="local worker processes (default: the CPU count)")
+    k.add_argument("--scheduler", default=None,
+                   help="a Dask scheduler address (tcp://HOST:PORT), or 'local' for a Dask LocalCluster")
+    k.add_argument("--case", type=int, default=None, metavar="SEED",
+                   help="run only the case of this run seed (as printed with each violation)")
+    k.add_argument("--out", type=Path, default=None,
+                   help="with --case: write case.toml, summary.json, timeseries.csv, bus.log, plot.png here; "
+                        "otherwise campaign.json (every run's result)")
+    k.add_argument("--json", action="store_true", help="print the report as JSON on stdout")
+    k.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    k.set_defaults(campaign=True)
     hs.add_parser("scenarios", help="list the bundled scenarios")
     c = hs.add_parser("check", help="check a scenario file against the schema")
     c.add_argument("scenario")
@@ -109,6 +126,96 @@ examples:
   rigloop hil evaluate default --strategies fixed,optimiser --workers 1
   rigloop hil evaluate my_column.toml --plot eval.png --out runs/eval
 """
+
+
+CAMPAIGN_HELP = """Monte Carlo safety campaign (docs/campaign.md).
+
+Draws --runs cases from a seeded space of the lab rig (short rock columns with hard
+stringers and soft breaks; WOB 80-250 N, 300-900 rpm; sensor faults of every kind,
+load-cell drift, torque spikes up to 1.5x the twist-off rating, E-stops at random
+moments, at tag and during pull-off, console or whole-bus silence, CAN loss,
+corruption and delay, noise), runs each with the CPython firmware in the loop and
+checks on every control step: twist_off, overload (true WOB above the limit for
+more than 1 s), estop_stop (drives and controller safe within one control period),
+stall_unalarmed, unsafe_end (a material fault must end in HOLD/FAULT/ESTOP with a
+fault code, or the sequence completed).  Results are the same with any --workers
+or on Dask.
+
+Exit codes: 0 no violation; 1 a violation (or a run that failed); 2 usage error or
+an unreachable Dask scheduler.
+
+examples:
+  rigloop hil campaign --runs 200 --seed 1
+  rigloop hil campaign --runs 2000 --seed 1 --workers 2 --json > campaign.json
+  rigloop hil campaign --runs 200 --scheduler local
+  rigloop hil campaign --case 123456789 --out runs/case    # then: rigloop hil run runs/case/case.toml
+"""
+
+
+def _do_campaign(args) -> int:
+    from rigloop.parallel import SchedulerError
+    from rigloop_hil import campaign as K
+    err = None
+    if args.runs < 1:
+        err = f"--runs must be >= 1, got {args.runs}"
+    elif args.workers is not None and args.workers < 1:
+        err = f"--workers must be >= 1, got {args.workers}"
+    elif args.case is not None and not 0 <= args.case < 2 ** 63:
+        err = f"--case must be a run seed (a non-negative integer), got {args.case}"
+    elif args.out is not None and args.out.exists() and not args.out.is_dir():
+        err = f"--out {args.out} exists and is not a directory"
+    if err:
+        print(f"rigloop hil campaign: {err}", file=sys.stderr)
+        return 2
+    if args.case is not None:
+        if args.out is not None:
+            args.out.mkdir(parents=True, exist_ok=True)
+        res = K.run_case(K.draw_case(args.case), args.out)["result"]
+        rep = K.summarise([dict(res, index=0)])
+        rep["results"] = [res]
+    else:
+        try:
+            rep = K.campaign(args.runs, args.seed, args.workers, args.scheduler, progress=not args.no_progress)
+        except SchedulerError as e:
+            print(f"rigloop hil campaign: {e}", file=sys.stderr)
+            return 2
+        if args.out is not None:
+            args.out.mkdir(parents=True, exist_ok=True)
+            (args.out / "campaign.json").write_text(json.dumps(rep, indent=1) + "\n")
+    results = rep.pop("results")
+    if args.json:
+        print(json.dumps(rep if args.case is None else dict(rep, result=results[0]), indent=1))
+    else:
+        _print_campaign(rep, results if args.case is not None else None)
+    if args.case is not None and args.out is not None:
+        print(f"rigloop hil campaign: case {args.case} written to {args.out} (replay: rigloop hil run "
+              f"{args.out / 'case.toml'})", file=sys.stderr)
+    return 1 if rep["violations"] or rep["errors"] else 0
+
+
+def _print_campaign(rep: dict, results: list | None) -> None:
+    if results is not None:
+        r = results[0]
+        print(f"case {r['seed']}: {r['case']}")
+        print(f"  ended {r['end_reason']} in {r['final_state']} after {r['sim_s']} s; faults raised: "
+              f"{', '.join(r['faults_raised']) or 'none'}; material: "
+              f"{', '.join(m['fault'] + ' @' + str(m['t_s']) + 's' for m in r['material']) or 'none'}")
+    else:
+        print(f"campaign seed {rep['seed']}: {rep['runs']} runs on {rep['where']} ({rep['link']}), "
+              f"{rep['sim_s']} s simulated in {rep['wall_s']} s wall: {rep['runs_per_min_per_core']} runs/min/core")
+        print(f"  faults injected {rep['faults_injected']}, runs with a material fault {rep['material_runs']}, "
+              f"ended safe or done {rep['ended_safe']}")
+    print(f"  twist-offs {rep['twist_offs']}, max overload {rep['max_overload_s']} s, E-stop stop max "
+          f"{rep['estop_stop_ms_max']} ms ({rep['estops']} E-stops), unalarmed stalls {rep['stalls_unalarmed']}")
+    print("  violations by invariant: " + ", ".join(f"{k} {v}" for k, v in rep["by_invariant"].items()))
+    for e in rep["errors"]:
+        print(f"  run {e['index']} (seed {e['seed']}) failed: {e['error']}")
+    if rep["violations"]:
+        print(f"  {'seed':>10s}  {'invariant':15s} {'t (s)':>7s}  detail / case")
+        for v in rep["violations"]:
+            print(f"  {v['seed']:>10d}  {v['invariant']:15s} {v['t_s']:>7.2f}  {v['detail']}")
+            print(f"  {'':>10s}  {'':15s} {'':>7s}  case: {v['case']}")
+        print("  rerun one: rigloop hil campaign --case SEED --out DIR")
 
 
 def _do_evaluate(args) -> int:
@@ -212,6 +319,8 @@ def _do_hil(args) -> int:
         return 2
     if act == "evaluate":
         return _do_evaluate(args)
+    if act == "campaign":
+        return _do_campaign(args)
     if act == "scenarios":
         for name in S.bundled():
             sc = S.load(name)
