@@ -53,3 +53,4 @@ bench: setup
 	$(PY) tests/benchmarks/bench_dataset.py
 	$(PY) tests/benchmarks/bench_analyze.py
 	$(PY) tests/benchmarks/bench_autodrill.py
+	$(PY) tests/benchmarks/bench_campaign.py
