@@ -29,9 +29,11 @@ import random
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import cast
 
 from . import runner as R
 from . import scenario as S
+from .links import FirmwareLink
 from .report import FAULT_CODES
 from .rigio import C, M, Actuators, CtrlView, getsig
 from .scenario import Event
@@ -67,7 +69,7 @@ STOP_AFTER_SAFE_S = 2.0
 DRIFT_MAX_N_S = 1.5
 STANDOFF_M = (0.002, 0.006)   # bit above the rock at the start: tag within a few seconds of approach
 # what a perturbation is, with its weight in the draw
-PERTURBATIONS = (("sensor", 5), ("torque_spike", 2), ("estop", 2), ("silence", 1), ("link", 2))
+PERTURBATIONS: dict[str, float] = {"sensor": 5, "torque_spike": 2, "estop": 2, "silence": 1, "link": 2}
 # (sensor, fault kind) -> the config key of its detection time ("" = one control period); absent: immaterial
 DETECT = {("hook_load", "stuck"): "safety.stuck_s",
           ("hook_load", "dropout"): "safety.sensor_timeout_s", ("block", "dropout"): "safety.sensor_timeout_s",
@@ -187,8 +189,7 @@ def draw_case(seed: int) -> dict:
     faults: list[dict] = []
     notes: list[dict] = []
     triggers: list[dict] = []
-    kinds, weights = zip(*PERTURBATIONS)
-    for kind in rng.choices(kinds, weights, k=rng.choice((0, 1, 1, 2, 2, 3))):
+    for kind in rng.choices(list(PERTURBATIONS), list(PERTURBATIONS.values()), k=rng.choice((0, 1, 1, 2, 2, 3))):
         if kind == "sensor":
             f, note = _sensor_fault(rng, dur)
         elif kind == "torque_spike":
@@ -396,7 +397,7 @@ class CampaignRun(R.Run):
         if self._tap is None or self._tap._link is not link:
             self._tap = _Tap(link, self)
         self._estop_seen = False
-        super()._step(k, t, rig_frames, self._tap)
+        super()._step(k, t, rig_frames, cast(FirmwareLink, self._tap))
         self._triggers(t)
         self._check(t)
 
