@@ -270,11 +270,14 @@ def parse_expect_faults(items: list, source: str) -> tuple[str, ...]:
 
 def parse_firmware(table: dict, plant_set: str, where: str) -> dict:
     """``[firmware]``: dotted overrides of the rig's engineering config (see
-    :func:`engineering_config`), checked by building the firmware config from them;
-    returns a copy of the table."""
-    from rigloop.firmware_tools import fwconfig
+    :func:`engineering_config`), checked by building the firmware config from them
+    and running the firmware's validator on it (safety bounds: the message names the
+    engineering key and its range); returns a copy of the table."""
+    from rigloop.firmware_tools import config, fwconfig
     try:
-        fwconfig.to_firmware(engineering_config(plant_set, table))
+        eng = engineering_config(plant_set, table)
+        # the firmware's own validator, safety bounds included, named by the engineering key
+        config.firmware_validate(fwconfig.to_firmware(eng), eng)
     except KeyError as e:
         raise ScenarioError(f"{where}: {e.args[0]}") from e
     except (ValueError, TypeError) as e:

@@ -126,8 +126,13 @@ def _drilling(rig):
 
 
 def test_estop_reaches_safe_state_in_one_period_and_latches(rig):
+    """Pressed in two RigIO frames in a row (the drives' hardwired interlock has cut
+    them at once; the controller's input is debounced so one corrupt frame cannot
+    trip it): ESTOP and safe outputs one control period after the press."""
     _drilling(rig)
     rig.estop = 1
+    rig.step()
+    assert rig.ctrl.state == C.DRILLING      # one frame: not yet
     rig.step()
     assert rig.ctrl.state == C.ESTOP and rig.safe()
     assert rig.out["DrawworksCmd"]["VelocityCmd"] == 0
@@ -146,15 +151,26 @@ def test_estop_reaches_safe_state_in_one_period_and_latches(rig):
     assert rig.ctrl.state == C.IDLE and rig.safe()
 
 
+def test_a_single_pressed_estop_frame_does_not_trip(rig):
+    _drilling(rig)
+    rig.estop = 1
+    rig.step()
+    rig.estop = 0
+    rig.run(0.2)
+    assert rig.ctrl.state == C.DRILLING and rig.ctrl.fault_mask == 0
+
+
 def test_estop_release_timer_restarts_on_a_bounce(rig):
     """A contact bounce (pressed again for one period) restarts the release time."""
     _drilling(rig)
     rig.estop = 1
     rig.step()
+    rig.step()
     rig.estop = 0
     release = rig.cfg["safety"]["estop_release_ms"] / 1000.0
     rig.run(release - 0.05, physics=False)
     rig.estop = 1
+    rig.step()
     rig.step()
     rig.estop = 0
     rig.run(0.1, physics=False)

@@ -62,6 +62,7 @@ ADC_OK = const(0)
 N_SENSORS = const(5)            # hook load, block position, tacho, top drive, rig I/O
 TORQUE_SENSOR_MAX = const(8388000)
 TORQUE_TRIP_SAMPLES = const(2)  # consecutive torque samples above the trip (one corrupt frame never trips)
+ESTOP_SAMPLES = const(2)        # consecutive RigIO frames reading pressed (the drives' own interlock acts at once)
 WOB_BAD_MS = const(500)         # an implausible WOB estimate for this long faults
 CHECK_WIN_MS = const(250)       # drill-off check: hook-load steadiness window
 CHECK_QUIET_WINS = const(2)     # ... windows of < drift_tol/8 change that prove the bit off bottom
@@ -147,6 +148,9 @@ class RigController:
         self.new_block = False
         self.new_tacho = False
         self.new_torque = False
+        self.new_io = False
+        self.estop_raw = 0       # the E-stop bit of the last RigIO frame
+        self.estop_n = 0         # ... pressed in this many frames in a row
         self.age_us = [_T_MAX] * N_SENSORS  # per sensor message, since last receipt
         self.host_age_us = _T_MAX
         # --- set points (validated by the protocol layer) ---
@@ -458,6 +462,16 @@ class RigController:
         self.ms_inc = r // 1000
         self.us_rem = r - self.ms_inc * 1000
         self._age(dt_us)
+        if self.new_io:
+            # the E-stop input, debounced over RigIO frames; released at once (RESET needs
+            # estop_release_ms of released on top)
+            self.new_io = False
+            if self.estop_raw:
+                if self.estop_n < ESTOP_SAMPLES:
+                    self.estop_n += 1
+            else:
+                self.estop_n = 0
+            self.estop_in = 1 if self.estop_n >= ESTOP_SAMPLES else 0
         self._measure(dt_us)
         # ---- supervisor checks, in order of severity ----
         if self.estop_in:
@@ -666,7 +680,8 @@ class RigController:
         """WOB estimate against physics: below -wob_neg_dn (more than noise; the bit
         cannot pull the string down) or above the tared hanging weight (the line would
         carry a negative load) for WOB_BAD_MS -> F_WOB_IMPLAUSIBLE."""
-        if not self.wob_est.tared or not self.hook_valid:
+        if not self.wob_est.tared or not self.hook_valid or self.seq == SEQ_CHECK or self.seq == SEQ_PULL_OFF:
+            # off-bottom checks compare the hook load with the tare themselves (HOOK_DRIFT)
             self.wob_bad_ms = 0
             return
         w = self.wob_dn

@@ -85,7 +85,8 @@ class RigProtocol:
             c.new_torque = True
             a[3] = 0
         elif can_id == M.ID_RIG_IO:
-            c.estop_in = getsig(d, M.ESTOP)
+            c.estop_raw = getsig(d, M.ESTOP)
+            c.new_io = True
             a[4] = 0
         elif can_id == M.ID_HEARTBEAT:
             c.host_seen()
