@@ -401,15 +401,8 @@ def test_expect_faults_refuses_unknown_names_and_numbers(tmp_path, value, match,
     assert "expect_faults" in capsys.readouterr().err
 
 
-# known false trips: the scenario's expect_faults is honest, the run is not (yet)
-FALSE_TRIPS = {"corrupt_frames": "a corrupted TopDriveFb frame reads above the 3 N·m trip: the supervisor "
-                                 "trips TORQUE_LIMIT on that single sample (true torque 1.29 N·m)"}
-
-
 @pytest.mark.slow
-@pytest.mark.parametrize("name", [
-    pytest.param(n, marks=pytest.mark.xfail(strict=True, raises=AssertionError, reason=FALSE_TRIPS[n])) if n in FALSE_TRIPS else n
-    for n in scenario.bundled()])
+@pytest.mark.parametrize("name", scenario.bundled())
 def test_every_bundled_scenario_ends_with_exactly_its_expected_faults(name):
     sc = scenario.load(name)
     s = _run(sc)

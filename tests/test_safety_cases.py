@@ -58,7 +58,7 @@ def test_hard_cap_the_set_point_cannot_cut_alarms_stall_and_picks_up():
     sc, s, a = _run("stall_hard_cap")
     assert _faults(s) == ["STALL"] and s["final_state"] == "HOLD"
     t_stall = next(f["t_s"] for f in s["faults"] if f["name"] == "STALL")
-    assert 20.0 < t_stall < 60.0
+    assert 30.0 < t_stall < 70.0
     late = a["t_s"] > t_stall + 1.0
     assert np.all(a["vel_cmd_m_s"][late] <= 0)                 # picked up, never lowered again
 

@@ -44,7 +44,8 @@ def lab_rig() -> dict:
             # latched E-stop: RESET leaves ESTOP only after the input read released this long
             "estop_release_s": 0.5,
             # stall: bit loaded (WOB >= tag) with less than stall_progress_m of travel in stall_s
-            "stall_s": 20.0, "stall_progress_m": 0.0005,
+            # (7 µm/s; porcelain at 150 N drills at 16 µm/s - slow, not stalled)
+            "stall_s": 30.0, "stall_progress_m": 0.0002,
             # WOB plausibility: an estimate below -wob_neg_n (beyond noise) or above the tared
             # hanging weight for 0.5 s faults
             "wob_neg_n": 30.0,
