@@ -495,7 +495,7 @@ class CampaignRun(R.Run):
         self.stall_max_s = max(self.stall_max_s, since)
         limit = self.th["safety.stall_s"] + STALL_GRACE_S
         if since > limit:
-            layer = self.sc.rock.layers[p.layer].name if p.depth_in_rock > 0 else "above rock"
+            layer = self.sc.rock.layers[p.layer].name
             self._violate("stall_unalarmed", te, f"bit loaded (true WOB {p.wob:.0f} N) in {layer} at "
                                                  f"{h * 1000:.1f} mm with < {self.th['safety.stall_progress_m'] * 1000} mm progress "
                                                  f"for {since:.1f} s > {limit:.0f} s, controller "

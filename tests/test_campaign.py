@@ -171,7 +171,8 @@ class _FakeProgress(K.CampaignRun):
 
 @pytest.mark.slow
 def test_stall_unalarmed_fires_when_the_bit_rubs_without_an_alarm():
-    stall = K.DEFAULTS["safety.stall_s"]
+    from rigloop.firmware_tools import fwconfig
+    stall = K.cfg_get(fwconfig.lab_rig(), "safety.stall_s")
     case = _case(duration_s=stall + K.STALL_GRACE_S + 15.0, rock=[{"name": "granite", "thickness_m": 0.1}],
                  program={"wob_n": 120.0, "target_depth_m": 0.09})
     run = _FakeProgress(case)
