@@ -49,6 +49,21 @@ def test_counter_garbage_is_ignored_and_counted():
     assert t.bad_jumps == 1 and t.drpm == 0
 
 
+def test_invalid_period_code_is_no_pulse():
+    """The sensor's 'no valid period' code (0xFFFFFF) with the count advancing must not
+    read as 3.5 rpm (the loop would drive the top drive to full duty): it is no pulse,
+    the estimate decays and the missing-pulse check takes over."""
+    t = Tacho(2000000)
+    feed(t, [i * 100000 for i in range(1, 20)], 2000000)
+    assert t.drpm == 6000
+    count = t.last_count
+    for k in range(200):                      # 2 s of pulses whose period is the invalid code
+        if k % 10 == 0:
+            count += 1
+        t.update(count & 0xFFFF, 0xFFFFFF, DT)
+    assert t.age_us > 1000000 and t.drpm == 0
+
+
 def test_wob_tare_and_depth_correction(builtin_cfg):
     cfg = copy.deepcopy(builtin_cfg)
     cfg["wob_correction"] = {"travel_dmm": [0, 1000, 2000], "corr_dn": [0, 100, 300]}

@@ -10,6 +10,8 @@ last two pulses (µs).  Per control step:
   median period the speed can be at most 60e6/age, so the estimate decays towards 0
   as the string slows or stops; after ``stop_us`` it is 0.
 * a count jump > MAX_PULSES_PER_STEP (counter reset, garbage) is ignored and counted.
+* a period of PERIOD_INVALID (the sensor's "no valid period" code) is no pulse either:
+  the estimate decays and the controller's missing-pulse check (F_TACH_MISSING) runs.
 """
 import array
 
@@ -20,6 +22,7 @@ except ImportError:
         return x
 
 MAX_PULSES_PER_STEP = const(50)
+PERIOD_INVALID = const(0xFFFFFF)   # the PulsePeriod field's top code: "no valid period" - not a pulse
 _AGE_MAX = const(0x1FFFFFFF)
 
 
@@ -53,7 +56,7 @@ class Tacho:
         if n > MAX_PULSES_PER_STEP:
             self.bad_jumps += 1
             n = 0
-        if n and period_us > 0:
+        if n and 0 < period_us < PERIOD_INVALID:
             p = self.per
             p[2] = p[1]
             p[1] = p[0]
