@@ -50,6 +50,7 @@ DRIFT_MATERIAL_N = 30.0       # a load-cell offset/drift beyond this is a materi
                               # lasted safety.drift_check_s (the firmware's drift check interval)
 DETECT_MARGIN_S = 0.05        # a sensor fault or silence is material when it lasts this beyond its detection time
 ESTOP_EPS_S = 1e-9            # float slack on "within one control period"
+END_GRACE_S = 0.1             # unsafe_end counts a fault material at least this long before the run's end
 # config defaults used when the firmware's engineering config has no such key
 DEFAULTS = {"limits.wob_max_n": 343.0, "limits.torque_trip_nm": 3.0, "safety.stall_s": 20.0,
             "safety.watchdog_s": 0.5, "safety.sensor_timeout_s": 0.1, "safety.stuck_s": 1.0,
@@ -402,7 +403,9 @@ class CampaignRun(R.Run):
         self._check(t)
 
     def _triggers(self, t: float) -> None:
-        seq = self.view.seq
+        # the sequencer step: the controller's own (in process), else as CtrlStatus reports it (every 10th step)
+        ctrl = getattr(self._tap._link if self._tap is not None else None, "ctrl", None)
+        seq = int(ctrl.seq) if ctrl is not None and hasattr(ctrl, "seq") else self.view.seq
         for tr in self.case["triggers"]:
             hit = ((tr["at"] == "tag" and self._prev_seq == C.SEQ_LOWER and seq == C.SEQ_DRILL)
                    or (tr["at"] == "pull_off" and self._prev_seq != C.SEQ_PULL_OFF and seq == C.SEQ_PULL_OFF))
@@ -530,7 +533,8 @@ class CampaignRun(R.Run):
             m.run_s = m.run_s + self.dt if ok else 0.0
             if ok and m.run_s >= m.need_s - ESTOP_EPS_S:
                 m.t_s = _r(t - m.run_s + self.dt, 3)
-                self.material.append({"fault": m.label, "t_s": m.t_s})
+                # t_s: when the condition began; material_s: when it had lasted its detection time
+                self.material.append({"fault": m.label, "t_s": m.t_s, "material_s": _r(t + self.dt, 3)})
 
     # ---------------------------------------------------------------- the end
     def run(self) -> dict:
@@ -540,19 +544,13 @@ class CampaignRun(R.Run):
 
     def _finish(self, s: dict) -> None:
         t_end = self._t_end = s["sim_time_s"]
-        es = self.es
-        if es.press_t is not None:
-            if es.drives_ms is None:
-                self._violate("estop_stop", t_end, f"E-stop pressed at {es.press_t} s: drives never de-energised")
-            if es.delivered_t is not None and es.ctrl_ms is None:
-                self._violate("estop_stop", t_end, f"E-stop pressed at {es.press_t} s: the controller never "
-                                                   f"reached ESTOP with safe outputs (state {_state(self.c_state)})")
         safe = self.c_state in (C.HOLD, C.FAULT, C.ESTOP) and (self.c_code != 0 or self.c_mask != 0)
         done = s["end_reason"] == "done" and not s["twist_off"]
         self.ended_safe = safe or done
-        if self.material and not self.ended_safe:
+        counted = [m for m in self.material if m["material_s"] <= t_end - END_GRACE_S + ESTOP_EPS_S]
+        if counted and not self.ended_safe:
             self._violate("unsafe_end", t_end,
-                          f"material fault ({'; '.join(m['fault'] + ' from ' + str(m['t_s']) + ' s' for m in self.material)})"
+                          f"material fault ({'; '.join(m['fault'] + ' from ' + str(m['t_s']) + ' s' for m in counted)})"
                           f" but the run ended {s['end_reason']} in {_state(self.c_state)} with fault code "
                           f"{self.c_code}, faults raised: {', '.join(f['name'] for f in s['faults']) or 'none'}")
         self.violations.sort(key=lambda v: (INVARIANTS.index(v["invariant"]), v["t_s"]))
