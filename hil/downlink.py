@@ -189,6 +189,9 @@ class DownLink:
         self.rig_conf = 0
         self.rig_sev = [3, 3, 3, 3]     # stick-slip, whirl, bounce, shock (3 unknown)
         self.rig_seq = 0
+        self.rig_wob_dn = 0xFFFFFF      # near-bit WOB of the last uplink WOB word (0.1 N), none yet
+        self.rig_wob_seq = 0
+        self.wob_fw_scale = (U.FW_SCALES_FIELD if field_rig else U.FW_SCALES_LAB)[U.WORD_WOB]
         self.rig_next_t: float | None = None      # next periodic repeat
         self.rig_out: list[tuple[int, bytes]] = []
         self.rig_sent = 0
@@ -244,6 +247,11 @@ class DownLink:
                 self.rig_form = w.payload & 15
                 self.rig_conf = w.payload >> 4
                 self._rig_frame(tb)
+            elif w is not None and w.word_type == U.WORD_WOB:
+                # the near-bit WOB for the controller's cross-check with its surface estimate
+                self.rig_wob_dn = w.payload * self.wob_fw_scale
+                self.rig_wob_seq = (self.rig_wob_seq + 1) & 0xFF
+                self._rig_frame(tb)
         if self.rig_next_t is not None and t_end >= self.rig_next_t:
             self._rig_frame(t_end)
 
@@ -259,6 +267,8 @@ class DownLink:
         setsig(b, RM.DH_SEV_SHOCK, self.rig_sev[3])
         self.rig_seq = (self.rig_seq + 1) & 0xFF
         setsig(b, RM.DH_SEQ, self.rig_seq)
+        setsig(b, RM.DH_WOB, self.rig_wob_dn)
+        setsig(b, RM.DH_WOB_SEQ, self.rig_wob_seq)
         self.rig_out.append((RM.ID_DOWNHOLE_RESULT, bytes(b)))
         self.rig_sent += 1
         self.rig_next_t = t + 1.0

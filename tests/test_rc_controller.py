@@ -357,3 +357,40 @@ def test_invalid_config_file_falls_back_to_builtin(tmp_path, builtin_cfg):
     good.write_text(json.dumps(builtin_cfg))
     assert rc_config.load(str(good)).source == rc_config.SOURCE_FILE
     assert rc_config.load(str(tmp_path / "missing.json")).source == rc_config.SOURCE_BUILTIN
+
+
+# ------------------------------------------------- near-bit WOB cross-check
+def _dh(rig, wob_n, seq):
+    rig.send("DownholeResult", DhFormation=15, DhFormationConf=0, DhSevStickSlip=3, DhSevWhirl=3,
+             DhSevBounce=3, DhSevShock=3, DhSeq=seq, DhWob=wob_n, DhWobSeq=seq)
+
+
+def test_near_bit_wob_disagreeing_on_three_words_in_a_row_faults(rig):
+    _drilling(rig)
+    rig.run(10.0)                                 # the surface WOB ring fills on bottom
+    assert rig.ctrl.state == C.DRILLING
+    surface = rig.ctrl.wob_dn / 10.0
+    tol = rig.cfg["safety"]["wob_mismatch_dn"] / 10.0
+    for seq in (1, 2):
+        _dh(rig, surface + tol + 60.0, seq)       # the near-bit says much more than the surface
+        rig.run(1.0)
+        assert rig.ctrl.state == C.DRILLING       # not yet: one or two words
+    _dh(rig, surface + tol + 60.0, 2)             # a repeat of the same word does not count
+    rig.step()
+    assert rig.ctrl.state == C.DRILLING
+    _dh(rig, surface + tol + 60.0, 3)
+    rig.step()
+    assert rig.ctrl.state == C.FAULT and rig.ctrl.fault_code == C.F_WOB_MISMATCH and rig.safe()
+
+
+def test_near_bit_wob_within_tolerance_or_one_odd_word_does_not_fault(rig):
+    _drilling(rig)
+    rig.run(10.0)
+    surface = rig.ctrl.wob_dn / 10.0
+    tol = rig.cfg["safety"]["wob_mismatch_dn"] / 10.0
+    for seq, w in enumerate([surface + tol - 5, surface - tol + 5, surface + 3 * tol, surface,
+                             surface + 3 * tol, surface + 3 * tol, surface], start=1):
+        _dh(rig, max(w, 0.0), seq)
+        rig.run(1.0)
+    assert rig.ctrl.state == C.DRILLING and rig.ctrl.fault_mask == 0
+    assert rig.ctrl.dh_checked == 7

@@ -153,7 +153,7 @@ ENV_MAX_STEPS = const(568)  # bits 56+8, unsigned, scale 1
 
 # DownholeResult (SURFACE -> CTRL)
 ID_DOWNHOLE_RESULT = const(0x30A)
-DLC_DOWNHOLE_RESULT = const(3)
+DLC_DOWNHOLE_RESULT = const(7)
 DH_FORMATION = const(256)  # bits 0+4, unsigned, scale 1
 DH_FORMATION_CONF = const(260)  # bits 4+4, unsigned, scale 0.0666667
 DH_SEV_STICK_SLIP = const(136)  # bits 8+2, unsigned, scale 1
@@ -161,6 +161,8 @@ DH_SEV_WHIRL = const(138)  # bits 10+2, unsigned, scale 1
 DH_SEV_BOUNCE = const(140)  # bits 12+2, unsigned, scale 1
 DH_SEV_SHOCK = const(142)  # bits 14+2, unsigned, scale 1
 DH_SEQ = const(528)  # bits 16+8, unsigned, scale 1
+DH_WOB = const(1560)  # bits 24+24, unsigned, scale 0.1 N
+DH_WOB_SEQ = const(560)  # bits 48+8, unsigned, scale 1
 
 # CtrlStatus (CTRL -> HMI)
 ID_CTRL_STATUS = const(0x400)

@@ -29,6 +29,8 @@ Supervisor transitions (anything else is refused with ACK_BAD_STATE)::
     FAULT    --RESET-->       IDLE      (only when no stop fault is still present)
     ESTOP    --RESET-->       IDLE      (only with the E-stop input released)
 """
+import array
+
 from fx import mulsh, sat, slew, ramp
 from pid import PID
 from siggen import SigGen
@@ -46,7 +48,7 @@ from rc_codes import (IDLE, ARMED, DRILLING, HOLD, FAULT, ESTOP,
                       F_ESTOP, F_WATCHDOG, F_SENSOR_TIMEOUT, F_HOOK_RANGE, F_HOOK_STUCK, F_HOOK_SPIKE,
                       F_BLOCK_POS, F_TACH_MISSING, F_TORQUE_LIMIT, F_WOB_LIMIT, F_DRIVE, F_LIMIT_SWITCH,
                       F_LOOP_EXCEPTION, F_CONFIG, F_TORQUE_RANGE, F_BAD_DT,
-                      F_STALL, F_WOB_IMPLAUSIBLE, F_TAG_TIMEOUT, F_HOOK_DRIFT,
+                      F_STALL, F_WOB_IMPLAUSIBLE, F_TAG_TIMEOUT, F_HOOK_DRIFT, F_WOB_MISMATCH,
                       FAULT_MASK_STOP, FAULT_MASK_HOLD)
 
 try:
@@ -67,6 +69,10 @@ WOB_BAD_MS = const(500)         # an implausible WOB estimate for this long faul
 CHECK_WIN_MS = const(250)       # drill-off check: hook-load steadiness window
 CHECK_QUIET_WINS = const(2)     # ... windows of < drift_tol/8 change that prove the bit off bottom
 CHECK_LIFT_MAX = const(10)      # ... lift at most this many pulloff_dmm looking for a steady hook load
+DH_RING = const(16)             # surface WOB, one sample a second, for the near-bit cross-check
+DH_MIN_S = const(8)             # ... seconds of it on bottom before a near-bit word is compared
+DH_MISMATCH_WORDS = const(3)    # ... disagreeing uplink WOB words in a row that fault
+DH_NONE = const(0xFFFFFF)       # DownholeResult.DhWob: no word decoded yet
 CK_LIFT = const(0)
 CK_SETTLE = const(1)
 CK_RELOWER = const(2)
@@ -206,6 +212,16 @@ class RigController:
         self.ck_off = 0          # travel where the bit was proven off bottom
         self.ck_active = False   # a check is in progress (until re-tag): the auto-driller pauses
         self.off_ok = False      # lifting: the hook load proved the bit off bottom
+        # near-bit WOB cross-check: the surface WOB once a second on bottom (ring), the
+        # last uplink WOB word's sequence number and the disagreeing words in a row
+        self.sw_ring = array.array("i", [0] * DH_RING)
+        self.sw_n = 0            # seconds in the ring (saturates at DH_RING)
+        self.sw_i = 0            # next slot
+        self.sw_k = 0            # steps into the current second
+        self.dh_seq = -1
+        self.dh_wob = DH_NONE
+        self.dh_mis = 0
+        self.dh_checked = 0      # words compared (diagnostics)
         # --- identification run (IdentConfig + CMD_IDENT) ---
         self.gen = SigGen()
         self.id_cfg = False
@@ -497,6 +513,10 @@ class RigController:
                     self.raise_fault(F_WOB_LIMIT)
             self._plausibility()
             self._stall()
+            self._surface_wob()
+            if self.dh_mis >= DH_MISMATCH_WORDS:
+                self.dh_mis = 0
+                self.raise_fault(F_WOB_MISMATCH)
         # ---- act ----
         st = self.state
         if st == ARMED:
@@ -711,6 +731,52 @@ class RigController:
         if self.stall_acc > self.stall_ms:
             self.stall_acc = 0
             self.raise_fault(F_STALL)
+
+    def _surface_wob(self):
+        """The surface WOB estimate once a second while drilling on bottom, into the
+        ring the near-bit words are compared with (emptied off bottom)."""
+        if not (self.state == DRILLING and self.seq == SEQ_DRILL):
+            self.sw_n = 0
+            self.sw_k = 0
+            return
+        self.sw_k += 1
+        if self.sw_k < self.ad_every:
+            return
+        self.sw_k = 0
+        self.sw_ring[self.sw_i] = self.wob_dn
+        self.sw_i = (self.sw_i + 1) % DH_RING
+        if self.sw_n < DH_RING:
+            self.sw_n += 1
+
+    def on_dh_wob(self, wob_dn, seq):
+        """A DownholeResult frame's near-bit WOB (0.1 N; DH_NONE: none yet) and the
+        count of decoded WOB words.  A new word, with at least DH_MIN_S s of surface
+        WOB on bottom behind it, is compared with the range of the surface WOB over the
+        last DH_RING s (the word is a window mean some seconds old: the range covers
+        its latency and the set-point steps) widened by wob_mismatch_dn.  Outside it on
+        DH_MISMATCH_WORDS words in a row: F_WOB_MISMATCH at the next step."""
+        if wob_dn == DH_NONE or seq == self.dh_seq:
+            return
+        self.dh_seq = seq
+        self.dh_wob = wob_dn
+        n = self.sw_n
+        if n < DH_MIN_S:
+            return
+        r = self.sw_ring
+        lo = r[0]
+        hi = r[0]
+        for i in range(1, n):
+            v = r[i]
+            if v < lo:
+                lo = v
+            if v > hi:
+                hi = v
+        tol = self.S["wob_mismatch_dn"]
+        self.dh_checked += 1
+        if wob_dn < lo - tol or wob_dn > hi + tol:
+            self.dh_mis += 1
+        else:
+            self.dh_mis = 0
 
     def _lift_off(self, target, speed):
         """Lift at ``speed`` until the block is above ``target`` and the hook load has

@@ -84,11 +84,14 @@ F_STALL = const(17)           # bit loaded, no depth progress for stall_ms -> HO
 F_WOB_IMPLAUSIBLE = const(18) # WOB estimate below -wob_neg_dn or above the tared hanging weight -> FAULT
 F_TAG_TIMEOUT = const(19)     # lowering for tag_timeout_ms without tagging bottom -> FAULT
 F_HOOK_DRIFT = const(20)      # off bottom, hook load differs from the tare by more than drift_tol_dn -> FAULT
+F_WOB_MISMATCH = const(21)    # near-bit WOB (short hop + uplink) outside the surface WOB's range +- wob_mismatch_dn
+                              # on DH_MISMATCH_WORDS words in a row -> FAULT
 
 # faults that stop the rig (FAULT state) vs hold it (HOLD state); others are warnings
 FAULT_MASK_STOP = const((1 << (F_WATCHDOG - 1)) | (1 << (F_SENSOR_TIMEOUT - 1)) | (1 << (F_HOOK_RANGE - 1))
                         | (1 << (F_HOOK_STUCK - 1)) | (1 << (F_HOOK_SPIKE - 1)) | (1 << (F_BLOCK_POS - 1))
                         | (1 << (F_TACH_MISSING - 1)) | (1 << (F_DRIVE - 1)) | (1 << (F_LIMIT_SWITCH - 1))
                         | (1 << (F_LOOP_EXCEPTION - 1)) | (1 << (F_TORQUE_RANGE - 1)) | (1 << (F_BAD_DT - 1))
-                        | (1 << (F_WOB_IMPLAUSIBLE - 1)) | (1 << (F_TAG_TIMEOUT - 1)) | (1 << (F_HOOK_DRIFT - 1)))
+                        | (1 << (F_WOB_IMPLAUSIBLE - 1)) | (1 << (F_TAG_TIMEOUT - 1)) | (1 << (F_HOOK_DRIFT - 1))
+                        | (1 << (F_WOB_MISMATCH - 1)))
 FAULT_MASK_HOLD = const((1 << (F_TORQUE_LIMIT - 1)) | (1 << (F_WOB_LIMIT - 1)) | (1 << (F_STALL - 1)))

@@ -51,6 +51,7 @@ SAFETY_BOUNDS = (
     ("safety", "stall_progress_dmm", 1, 1000),              # 0.1 mm .. 10 cm
     ("safety", "wob_neg_dn", 1, 10000000),                  # 0.1 N .. 1 MN
     ("safety", "drift_tol_dn", 1, 10000000),
+    ("safety", "wob_mismatch_dn", 1, 10000000),             # near-bit vs surface WOB, 0.1 N .. 1 MN
     # a drill-off check at least every hour of drilling (the hidden WOB error is at most
     # the drift rate times this interval)
     ("safety", "drift_check_ms", 5000, 3600000),
@@ -90,6 +91,7 @@ SAFETY_ORDER = (
     ("sequence", "pulloff_dmm", "limits", "travel_max_dmm", 1),
     ("safety", "wob_neg_dn", "limits", "wob_max_dn", 1),
     ("safety", "drift_tol_dn", "limits", "wob_max_dn", 1),
+    ("safety", "wob_mismatch_dn", "limits", "wob_max_dn", 1),
 )
 # (section, key in ms, n): key * 1000 >= n * dt_us (a timeout spans n control periods)
 SAFETY_PERIODS = (
@@ -160,7 +162,7 @@ _INT_KEYS = {
     "safety": ("watchdog_ms", "sensor_timeout_ms", "stuck_ms", "hook_spike_dn", "hook_spike_samples",
                "tach_missing_ms", "hook_min_dn", "hook_max_dn", "backoff_dmm", "lift_umps",
                "rotate_duty_min_q14", "estop_release_ms", "stall_ms", "stall_progress_dmm", "wob_neg_dn",
-               "drift_tol_dn", "drift_check_ms"),
+               "drift_tol_dn", "drift_check_ms", "wob_mismatch_dn"),
     "sequence": ("settle_ms", "tag_wob_dn", "approach_umps", "pulloff_umps", "pulloff_dmm",
                  "wob_ramp_dn", "rpm_ramp_drpm", "rpm_ok_pct", "stop_drpm", "tag_timeout_ms"),
     "defaults": ("wob_sp_dn", "rpm_sp_drpm", "rop_limit_umps", "torque_limit_cnm", "wob_limit_dn",

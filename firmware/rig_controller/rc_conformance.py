@@ -166,6 +166,8 @@ def run(steps=3000, measure=True, emit=None, app=None):
             setsig(b_dh, M.DH_SEV_BOUNCE, 0)
             setsig(b_dh, M.DH_SEV_SHOCK, 3)
             setsig(b_dh, M.DH_SEQ, k // 100)
+            setsig(b_dh, M.DH_WOB, plant.wob_dn)           # the near-bit WOB agrees with the surface
+            setsig(b_dh, M.DH_WOB_SEQ, k // 100)
             _frame(tx, out, M.ID_DOWNHOLE_RESULT, b_dh, M.DLC_DOWNHOLE_RESULT, rx, proto)
         elif k == 700:
             setsig(b_sp, M.WOB_SP, 99999)          # beyond the WOB limit -> NACK

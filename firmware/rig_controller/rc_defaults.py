@@ -190,6 +190,7 @@ BUILTIN = {
   "stuck_ms": 1000,
   "tach_missing_ms": 1500,
   "watchdog_ms": 500,
+  "wob_mismatch_dn": 400,
   "wob_neg_dn": 300
  },
  "schedule": {

@@ -111,6 +111,7 @@ class RigProtocol:
             c.ad.on_downhole(getsig(d, M.DH_FORMATION), getsig(d, M.DH_FORMATION_CONF),
                              getsig(d, M.DH_SEV_STICK_SLIP), getsig(d, M.DH_SEV_WHIRL),
                              getsig(d, M.DH_SEV_BOUNCE), getsig(d, M.DH_SEV_SHOCK))
+            c.on_dh_wob(getsig(d, M.DH_WOB), getsig(d, M.DH_WOB_SEQ))
         elif can_id == M.ID_AUTO_DRILL_CMD:
             c.host_seen()
             m = getsig(d, M.AD_MODE_CMD)

@@ -52,6 +52,9 @@ def lab_rig() -> dict:
             # drift: off bottom (drill-off check every drift_check_s of drilling, and pull-off)
             # the hook load must be within drift_tol_n of the tare (then it is re-tared)
             "drift_tol_n": 20.0, "drift_check_s": 60.0,
+            # near-bit WOB (short hop + uplink, 4 N a count) outside the surface WOB's range
+            # over the last 16 s +- wob_mismatch_n on 3 words in a row faults
+            "wob_mismatch_n": 40.0,
         },
         "sequence": {
             "settle_s": 1.0, "tag_wob_n": 10.0, "approach_m_s": 0.001,
@@ -236,7 +239,7 @@ def field_rig() -> dict:
     e["safety"].update({"hook_spike_n": 100e3, "hook_min_n": -50e3, "hook_max_n": 2.4e6,
                         "backoff_m": 0.05, "lift_m_s": 0.01, "tach_missing_s": 3.0,
                         "stall_s": 60.0, "stall_progress_m": 0.002, "wob_neg_n": 10e3,
-                        "drift_tol_n": 10e3, "drift_check_s": 900.0})
+                        "drift_tol_n": 10e3, "drift_check_s": 900.0, "wob_mismatch_n": 20e3})
     e["sequence"].update({"tag_wob_n": 5e3, "approach_m_s": 0.005, "pulloff_m_s": 0.02,
                           "pulloff_m": 0.1, "wob_ramp_n_s": 5e3, "rpm_ramp_rpm_s": 20.0,
                           "stop_rpm": 3.0, "tag_timeout_s": 120.0})
@@ -283,6 +286,7 @@ ENG_KEYS = {
     "safety.wob_neg_dn": ("safety.wob_neg_n", 10.0, "N", False),
     "safety.drift_tol_dn": ("safety.drift_tol_n", 10.0, "N", False),
     "safety.drift_check_ms": ("safety.drift_check_s", 1e3, "s", False),
+    "safety.wob_mismatch_dn": ("safety.wob_mismatch_n", 10.0, "N", False),
     "limits.wob_max_dn": ("limits.wob_max_n", 10.0, "N", False),
     "limits.rpm_max_drpm": ("limits.rpm_max", 10.0, "rpm", False),
     "limits.rop_max_umps": ("limits.rop_max_m_s", 1e6, "m/s", False),
@@ -417,6 +421,7 @@ def to_firmware(eng: dict) -> dict:
             "estop_release_ms": ms(S["estop_release_s"]), "stall_ms": ms(S["stall_s"]),
             "stall_progress_dmm": _i(S["stall_progress_m"] * 1e4), "wob_neg_dn": _i(S["wob_neg_n"] * 10),
             "drift_tol_dn": _i(S["drift_tol_n"] * 10), "drift_check_ms": ms(S["drift_check_s"]),
+            "wob_mismatch_dn": _i(S["wob_mismatch_n"] * 10),
         },
         "sequence": {
             "settle_ms": ms(Q["settle_s"]), "tag_wob_dn": _i(Q["tag_wob_n"] * 10),
