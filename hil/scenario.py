@@ -158,7 +158,8 @@ _PLANT_KEYS = {f.name: (float if f.type in ("float", float) else int if f.type i
                for f in fields(PlantParams) if f.name != "name"}
 _PLANT_MIN = {"plant_hz": 100.0, "vw_ratio": 1.0, "blades": 1}       # lower bounds other than 0 (may be equal)
 _PLANT_MAY_BE_ZERO = {"founder_slope", "standoff_m", "start_travel_m", "td_damping", "bit_damping", "line_ea_n",
-                      "line_c_n_s_m", "string_c_n_s_m", "contact_c_n_s_m", "string_ct", "wear_flat_m"}
+                      "line_c_n_s_m", "string_c_n_s_m", "contact_c_n_s_m", "string_ct", "wear_flat_m",
+                      "td_torque_limit_nm", "coupling_slip_nm"}   # 0 = no drive torque limit, rigid coupling
 _SENSOR_KEYS = {f.name: float for f in fields(SensorParams)}
 _PROGRAM_KEYS = {f.name: (float if f.type in ("float", float) else bool if f.type in ("bool", bool) else list)
                  for f in fields(Program)}

@@ -250,7 +250,9 @@ def test_mild_bounce_keeps_contact():
 
 def test_natural_bounce_in_hard_rock_at_high_rpm():
     col = RockColumn([Layer("porcelain", 0.1, *LIBRARY["porcelain"])])
-    pl = Plant(dataclasses.replace(lab(), standoff_m=0.002), col)
+    # the bounce model at full duty, without the drive's torque limit (it slows the
+    # spin-up and so moves the oscillation's phase at the 8 s sample)
+    pl = Plant(dataclasses.replace(lab(), standoff_m=0.002, td_torque_limit_nm=0.0), col)
     dh = D.DownholeSensors(D.lab_downhole(), seed=1)
     dh.attach(pl)
     drill(pl, dh, 8.0, feed=0.0015, duty=0.8)

@@ -277,8 +277,9 @@ def _twist_off(pl: Plant) -> None:
 
 
 def test_twist_off_from_junk_torque():
+    """The pipe itself: rigid coupling (no slip coupling), junk beyond the rating."""
     p = lab()
-    pl = lab_plant(standoff_m=0.001)
+    pl = lab_plant(standoff_m=0.001, coupling_slip_nm=0.0)
     lower_until_wob(pl, 30.0, 0.001, 0.4, True)
     run(pl, 0.5, vel=0.001, duty=0.4, td=True)
     assert not pl.twisted_off and pl.max_pipe_torque < p.twist_off_nm

@@ -145,13 +145,28 @@ def test_serial_noise_is_caught_by_the_frame_crc():
     assert s["reached_target"]
 
 
-def test_sudden_torque_twists_the_pipe_off_and_fails_the_run(tmp_path, capsys):
+def test_sudden_torque_twists_a_rigid_pipe_off_and_fails_the_run(tmp_path, capsys):
+    """A 4 N*m step of junk torque at 600 rpm: no controller can save the lab's stiff
+    pipe (docs/safety.md) - with a rigid coupling it twists off and the run fails."""
     p = tmp_path / "junk.toml"
-    p.write_text(SHORT.read_text() + '\n[[faults]]\nkind = "torque_load"\nt = 18.0\nmagnitude = 4.0\n'
-                 'expect = "target"\n'.replace('expect = "target"\n', ""))
+    p.write_text(SHORT.read_text() + '\n[plant]\ncoupling_slip_nm = 0.0\n'
+                 '\n[[faults]]\nkind = "torque_load"\nt = 18.0\nmagnitude = 4.0\n')
     rc = cli(["hil", "run", str(p), "--json", "--no-progress"])
     s = json.loads(capsys.readouterr().out)
     assert s["twist_off"] and s["end_reason"] == "twist_off" and s["max_pipe_torque_nm"] > 3.6
+    assert rc == 1
+
+
+def test_sudden_torque_slips_the_coupling_and_trips_without_twist_off(tmp_path, capsys):
+    """The same step with the lab rig's slip coupling: the string carries at most the
+    slip torque, the firmware trips TORQUE_LIMIT and the rig holds; the run still fails
+    its scenario (it expected the target), with exit 1."""
+    p = tmp_path / "junk.toml"
+    p.write_text(SHORT.read_text() + '\n[[faults]]\nkind = "torque_load"\nt = 18.0\nmagnitude = 4.0\n')
+    rc = cli(["hil", "run", str(p), "--json", "--no-progress"])
+    s = json.loads(capsys.readouterr().out)
+    assert not s["twist_off"] and s["max_pipe_torque_nm"] < 3.6 and s["coupling_slip_s"] > 0
+    assert [f["name"] for f in s["faults"]] == ["TORQUE_LIMIT"] and s["final_state"] == "HOLD"
     assert rc == 1
 
 
