@@ -394,3 +394,31 @@ def test_near_bit_wob_within_tolerance_or_one_odd_word_does_not_fault(rig):
         rig.run(1.0)
     assert rig.ctrl.state == C.DRILLING and rig.ctrl.fault_mask == 0
     assert rig.ctrl.dh_checked == 7
+
+
+def test_a_delayed_older_rigio_frame_is_ignored_and_counted(rig):
+    """RigIOSeq must advance: a released frame delayed past a newer pressed one cannot
+    reset the E-stop debounce (campaign seed 1071270072)."""
+    _drilling(rig)
+    rig.estop = 1
+    rig.step()                                           # pressed, frame k
+    stale = (rig.k - 2) & 0xFF
+    rig.send("RigIO", EStop=0, RigIOSeq=stale)           # an older released frame arrives late
+    assert rig.proto.stale_io == 1
+    rig.step()
+    assert rig.ctrl.state == C.ESTOP and rig.safe()
+
+
+def test_stall_timer_ignores_laser_flicker_and_alarms_on_time(rig):
+    """Loaded, no progress, the laser flickering by one count: STALL after stall_s."""
+    _drilling(rig)
+    stall_s = rig.cfg["safety"]["stall_ms"] / 1000.0
+    base = rig.travel_m
+    t0 = rig.t
+    while rig.ctrl.state == C.DRILLING and rig.t - t0 < stall_s + 5.0:
+        rig.travel_m = base + (0.0001 if rig.k % 2 else 0.0)   # ±0.1 mm of noise, no progress
+        rig.hook_n = 400.0 - 150.0                                # 150 N on the bit
+        rig.step()
+    assert rig.ctrl.state == C.HOLD and rig.ctrl.fault_code == C.F_STALL
+    # the smoothed travel (1.3 s) first catches up with the drilling before the stop
+    assert stall_s - 0.1 <= rig.t - t0 <= stall_s + 3.0

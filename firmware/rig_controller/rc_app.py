@@ -200,7 +200,9 @@ class RigController:
         self.tq_over = 0         # consecutive torque samples above the trip
         self.hold_rot = True     # HOLD keeps rotating (False after a torque trip: rotation torque removed)
         self.wob_bad_ms = 0      # implausible WOB estimate, for this long
-        self.stall_ref = 0       # travel at the last depth progress
+        self.stall_ref = 0       # smoothed travel (0.1 mm Q4) at the last depth progress
+        self.travel_q4 = 0       # block travel low-passed over ~1.3 s, 0.1 mm Q4 (the WOB loop moves the
+                                 # block by tenths of a mm with the line's stretch: not progress)
         self.stall_acc = 0       # ms loaded without progress
         self.seq_ms = 0          # ms in the current sequencer step (tag timeout)
         self.drill_ms = 0        # ms drilled since the last drill-off check (or tare)
@@ -594,6 +596,7 @@ class RigController:
             elif not self.travel_primed:
                 self.last_travel = t
                 self.travel_primed = True
+                self.travel_q4 = t * 16
                 self.block_elapsed_us = 0
             else:
                 ms = self.block_elapsed_us // 1000
@@ -714,16 +717,21 @@ class RigController:
             self.wob_bad_ms = 0
 
     def _stall(self):
-        """No depth progress (block travel < stall_progress_dmm) for stall_ms with the
-        bit loaded (WOB >= tag WOB) and rotation commanded or turning, drilling
-        (auto or by hand) -> F_STALL: HOLD picks the bit up and waits for the driller."""
+        """No depth progress (smoothed block travel < stall_progress_dmm deeper than at
+        the last progress) for stall_ms with the bit loaded (WOB >= tag WOB) and
+        rotation commanded or turning, drilling (auto or by hand) -> F_STALL: HOLD
+        picks the bit up and waits for the driller.  The reference is a ratchet: it
+        moves with progress, and back only on a real pick-up (10 x stall_progress_dmm)
+        or when the bit unloads, so the WOB loop's back-and-forth is no progress."""
+        self.travel_q4 += (self.travel_dmm * 16 - self.travel_q4) >> 7
         st = self.state
         drilling = st == ARMED or (st == DRILLING and (self.seq == SEQ_DRILL or self.seq == SEQ_IDENT))
         turning = self.rpm_sp_r > 0 or self.drpm > self.Q["stop_drpm"]
+        p16 = self.S["stall_progress_dmm"] * 16
+        d = self.travel_q4 - self.stall_ref
         if (not drilling or not turning or not self.wob_est.tared or self.wob_dn < self.Q["tag_wob_dn"]
-                or self.travel_dmm - self.stall_ref >= self.S["stall_progress_dmm"]
-                or self.travel_dmm < self.stall_ref):
-            self.stall_ref = self.travel_dmm
+                or d >= p16 or -d >= 10 * p16):
+            self.stall_ref = self.travel_q4
             self.stall_acc = 0
             return
         if self.stall_acc < _T_MAX:

@@ -245,6 +245,7 @@ def run(steps=3000, measure=True, emit=None, app=None):
         if plant.spike > 0:
             plant.spike -= 1
         setsig(b_io, M.ESTOP, plant.estop)
+        setsig(b_io, M.RIG_IOSEQ, k & 0xFF)
         setsig(b_hb, M.HEARTBEAT_COUNTER, k & 0xFF)
         # ---- the measured part: receive, step, transmit ----
         if measure and _MP:

@@ -31,6 +31,8 @@ class RigProtocol:
     def __init__(self, ctrl):
         self.c = ctrl
         self.bad_frames = 0
+        self.io_seq = -1          # RigIOSeq of the last RigIO frame accepted
+        self.stale_io = 0         # RigIO frames older than (or a repeat of) the last one: ignored
         self.unknown_ids = 0
         self.rejected = 0
         self.status_counter = 0
@@ -85,6 +87,13 @@ class RigProtocol:
             c.new_torque = True
             a[3] = 0
         elif can_id == M.ID_RIG_IO:
+            # a delayed older frame must not undo a newer one (the E-stop debounce counts
+            # frames): RigIOSeq must advance by 1..127 (mod 256)
+            s = getsig(d, M.RIG_IOSEQ)
+            if self.io_seq >= 0 and not (0 < ((s - self.io_seq) & 0xFF) < 128):
+                self.stale_io += 1
+                return
+            self.io_seq = s
             c.estop_raw = getsig(d, M.ESTOP)
             c.new_io = True
             a[4] = 0
@@ -248,7 +257,7 @@ class RigProtocol:
             setsig(b, M.UNKNOWN_IDS, self.unknown_ids)
             setsig(b, M.REJECTED, self.rejected)
             setsig(b, M.LOOP_EXCEPTIONS, c.loop_exceptions)
-            setsig(b, M.STALE_INPUTS, c.tacho.bad_jumps)
+            setsig(b, M.STALE_INPUTS, (c.tacho.bad_jumps + self.stale_io) & 0xFF)
             n = self._q(n, M.ID_CTRL_STATUS, self.b_st)
             n = self._q(n, M.ID_CTRL_MEAS, self.b_m1)
             n = self._q(n, M.ID_CTRL_MEAS2, self.b_m2)
