@@ -46,15 +46,20 @@ FIRMWARE, TRANSPORT = "cpython", "can"      # the faster in-process link (bench_
 OVERLOAD_S = 1.0              # true WOB above the limit in force for longer than this: overload
 STALL_WOB_N = 20.0            # the bit is loaded at or above this true WOB
 STALL_GRACE_S = 5.0           # beyond the controller's own stall time
-DRIFT_MATERIAL_N = 30.0       # a load-cell offset/drift beyond this is a material fault once it has
-                              # lasted safety.drift_check_s (the firmware's drift check interval)
+DRIFT_MARGIN_N = 10.0         # a load-cell offset/drift whose part since the last tare is beyond the
+                              # firmware's drift tolerance + this, while drilling, is a material fault once
+                              # it has lasted safety.drift_check_s + CHECK_S (the next drill-off check)
+CHECK_S = 15.0                # a drill-off check's own time (lift, settle, compare), with margin
+DRILLOFF_S = (15.0, 45.0)     # half the cases draw the drill-off check interval from here (the
+                              # built-in 60 s otherwise), so the short runs see checks
 DETECT_MARGIN_S = 0.05        # a sensor fault or silence is material when it lasts this beyond its detection time
 ESTOP_EPS_S = 1e-9            # float slack on "within one control period"
 END_GRACE_S = 0.1             # unsafe_end counts a fault material at least this long before the run's end
 # config defaults used when the firmware's engineering config has no such key
 DEFAULTS = {"limits.wob_max_n": 343.0, "limits.torque_trip_nm": 3.0, "safety.stall_s": 20.0,
             "safety.watchdog_s": 0.5, "safety.sensor_timeout_s": 0.1, "safety.stuck_s": 1.0,
-            "safety.tach_missing_s": 1.5, "safety.drift_check_s": 60.0, "safety.stall_progress_m": 0.0005}
+            "safety.tach_missing_s": 1.5, "safety.drift_check_s": 60.0, "safety.stall_progress_m": 0.0005,
+            "safety.drift_tol_n": 20.0}
 
 # the space (docs/campaign.md "The space")
 SOFT = ("soft_cement", "asphalt", "rubber", "granular_cement")
@@ -230,13 +235,17 @@ def draw_case(seed: int) -> dict:
         faults.append(f)
         notes.append(note)
     plant = {"standoff_m": _r(rng.uniform(*STANDOFF_M))}
+    firmware = {"safety.drift_check_s": _r(rng.uniform(*DRILLOFF_S), 1)} if rng.random() < 0.5 else {}
     doc = {"name": f"campaign-{seed}", "seed": seed, "plant_set": "lab", "duration_s": dur, "plant": plant,
+           "firmware": firmware,
            "stop_on_done": True, "stop_after_safe_s": STOP_AFTER_SAFE_S,
            "rock": rock, "sensors": sensors, "program": program, "faults": faults}
     col = "/".join(f"{lay['name']} {lay['thickness_m'] * 1000:.0f}mm" for lay in rock)
     parts = [f"standoff {plant['standoff_m'] * 1000:.1f} mm, {col}; WOB {wob} N, {rpm:.0f} rpm, target {program['target_depth_m'] * 100:.1f} cm, {dur} s"]
     if drift:
         parts.append(f"load-cell drift {drift:+} N/s")
+    if firmware:
+        parts.append(f"drill-off check every {firmware['safety.drift_check_s']} s")
     for f, n in zip(faults, notes):
         end = "" if f.get("duration", math.inf) == math.inf else f"+{f['duration']}s"
         parts.append(f"{n['label']} @{f['t']}s{end}")
@@ -327,6 +336,9 @@ class CampaignRun(R.Run):
         self.fault_mask_hi = 0          # FaultMaskHi (codes 17..24) where rig.dbc has it
         self.c_state, self.c_code, self.c_mask = C.IDLE, 0, 0     # the controller's state, fault code and mask
         self._material: list[tuple[dict, _Material, str]] = []
+        self._tare_at: dict[int, float] = {}      # drift faults' error at the last tare (N)
+        self._mat_seq = 0
+        self.c_seq = 0                            # the controller's sequencer step
         self._over_v: dict | None = None
         self._t_end = 0.0
         self.ended_safe = False
@@ -358,9 +370,10 @@ class CampaignRun(R.Run):
         ctrl = getattr(self._tap._link if self._tap is not None else None, "ctrl", None)
         if ctrl is not None and hasattr(ctrl, "state"):
             self.c_state, self.c_code, self.c_mask = int(ctrl.state), int(ctrl.fault_code), int(ctrl.fault_mask)
+            self.c_seq = int(ctrl.seq)
         else:
             cv = self.ctrl_view
-            self.c_state, self.c_code = cv.state, cv.fault_code
+            self.c_state, self.c_code, self.c_seq = cv.state, cv.fault_code, cv.seq
             self.c_mask = cv.fault_mask | (self.fault_mask_hi << 16)
 
     def _violate(self, inv: str, t: float, detail: str) -> dict | None:
@@ -383,15 +396,35 @@ class CampaignRun(R.Run):
             elif rule == "silence":
                 self._material.append((f, _Material(note["label"], th["safety.watchdog_s"] + DETECT_MARGIN_S), rule))
             elif rule == "drift":
-                self._material.append((f, _Material(note["label"] + f" beyond {DRIFT_MATERIAL_N:.0f} N",
-                                                    th["safety.drift_check_s"]), rule))
+                self._material.append((f, _Material(note["label"] + self._drift_label(),
+                                                    th["safety.drift_check_s"] + CHECK_S), rule))
             elif rule in ("torque", "estop"):
                 self._material.append((f, _Material(note["label"], 0.0), rule))
         if sc.sensors.hook_drift_n_s:
             self._material.append(({"t": 0.0, "duration": math.inf, "magnitude": sc.sensors.hook_drift_n_s,
                                     "kind": "drift"},
-                                   _Material(f"load-cell drift {sc.sensors.hook_drift_n_s:+} N/s beyond "
-                                             f"{DRIFT_MATERIAL_N:.0f} N", th["safety.drift_check_s"]), "drift"))
+                                   _Material(f"load-cell drift {sc.sensors.hook_drift_n_s:+} N/s"
+                                             + self._drift_label(), th["safety.drift_check_s"] + CHECK_S),
+                                   "drift"))
+
+    def _drift_label(self) -> str:
+        return f" beyond {self.th['safety.drift_tol_n'] + DRIFT_MARGIN_N:.0f} N since the last tare"
+
+    def _offset(self, f: dict, t: float) -> float:
+        """The load-cell error of drift/offset fault ``f`` at ``t`` (N)."""
+        if not f["t"] <= t < f["t"] + f.get("duration", math.inf):
+            return 0.0
+        mag = f.get("magnitude", 0.0)
+        return mag * (t - f["t"]) if f["kind"] == "drift" else mag
+
+    def _tare_moment(self, t: float) -> None:
+        """The controller (re-)tares at TARE and when a drill-off check passes (CHECK ->
+        LOWER): the error then is calibrated out, so a drift is judged from here."""
+        seq = self.c_seq
+        if seq != self._mat_seq:
+            if seq == C.SEQ_TARE or (self._mat_seq == C.SEQ_CHECK and seq == C.SEQ_LOWER):
+                self._tare_at = {id(f): self._offset(f, t) for f, _, rule in self._material if rule == "drift"}
+            self._mat_seq = seq
 
     # ---------------------------------------------------------------- per step
     def _step(self, k: int, t: float, rig_frames, link) -> None:
@@ -512,6 +545,7 @@ class CampaignRun(R.Run):
         return self.c_code == code or bool(self.c_mask >> (code - 1) & 1)
 
     def _check_material(self, t: float) -> None:
+        self._tare_moment(t)
         p = self.plant
         active = self.c_state in (C.ARMED, C.DRILLING)
         for f, m, rule in self._material:
@@ -523,9 +557,9 @@ class CampaignRun(R.Run):
             elif rule == "torque":
                 ok = on and p.pipe_torque > self.th["limits.torque_trip_nm"]
             elif rule == "drift":
-                mag = f.get("magnitude", 0.0)
-                off = mag * (t - f["t"]) if f["kind"] == "drift" else mag
-                ok = on and active and abs(off) > DRIFT_MATERIAL_N
+                hidden = self._offset(f, t) - self._tare_at.get(id(f), 0.0)
+                ok = (on and self.c_state == C.DRILLING
+                      and abs(hidden) > self.th["safety.drift_tol_n"] + DRIFT_MARGIN_N)
             elif rule == "sensor" and f.get("sensor") == "tacho":
                 ok = on and self.c_state == C.DRILLING and self.ctrl_cmd.td_enable
             else:
@@ -619,6 +653,11 @@ def _tv(v) -> str:
     raise TypeError(f"no TOML for {type(v).__name__}")
 
 
+def _tk(k: str) -> str:
+    """A TOML key: quoted when dotted (``[firmware]`` keys such as "safety.drift_check_s")."""
+    return f'"{k}"' if "." in k else k
+
+
 def to_toml(doc: dict) -> str:
     """A scenario document as TOML: scalars, then tables, then arrays of tables
     (``rock``, ``faults``); floats written so that they read back bit-identical."""
@@ -634,7 +673,7 @@ def to_toml(doc: dict) -> str:
         else:
             lines.append(f"{k} = {_tv(v)}")
     for k, t in tables:
-        lines += ["", f"[{k}]"] + [f"{kk} = {_tv(vv)}" for kk, vv in t.items()]
+        lines += ["", f"[{k}]"] + [f"{_tk(kk)} = {_tv(vv)}" for kk, vv in t.items()]
     for k, items in arrays:
         for it in items:
             lines += ["", f"[[{k}]]"] + [f"{kk} = {_tv(vv)}" for kk, vv in it.items()]

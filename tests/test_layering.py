@@ -31,7 +31,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 # rank of each room: imports go to the same room or a lower rank
 RANK = {
-    "rigloop": 0,            # rigloop/__init__.py: __version__
+    "rigloop": 0,
+    "parallel": 0,           # rigloop.parallel: the local-or-Dask map (imports nothing of rigloop)
     "codecs": 1,
     "firmware_tools": 2,
     "io": 3,                 # finds the DBC through firmware_tools.paths
