@@ -31,7 +31,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 # rank of each room: imports go to the same room or a lower rank
 RANK = {
-    "rigloop": 0,
+    "rigloop": 0,            # rigloop/__init__.py: __version__
     "parallel": 0,           # rigloop.parallel: the local-or-Dask map (imports nothing of rigloop)
     "codecs": 1,
     "firmware_tools": 2,
