@@ -422,3 +422,15 @@ def test_stall_timer_ignores_laser_flicker_and_alarms_on_time(rig):
     assert rig.ctrl.state == C.HOLD and rig.ctrl.fault_code == C.F_STALL
     # the smoothed travel (1.3 s) first catches up with the drilling before the stop
     assert stall_s - 0.1 <= rig.t - t0 <= stall_s + 3.0
+
+
+def test_rigio_sequence_resynchronises_after_three_stale_frames(rig):
+    """A corrupted RigIOSeq that jumped ahead (or a restarted node) must not blind the
+    controller to the E-stop: the third stale frame in a row is taken as the new count."""
+    _drilling(rig)
+    rig.send("RigIO", EStop=0, RigIOSeq=(rig.k + 100) & 0xFF)    # a counter jumping ahead
+    rig.estop = 1
+    for _ in range(4):                                           # frames now look 'older'
+        rig.step()
+    assert rig.proto.stale_io == 2
+    assert rig.ctrl.state == C.ESTOP and rig.safe()

@@ -212,6 +212,7 @@ class RigController:
         self.ck_quiet = 0        # steady windows in a row
         self.ck_start = 0        # travel where the check started (on bottom)
         self.ck_off = 0          # travel where the bit was proven off bottom
+        self.ck_leave = -1       # travel where the WOB estimate fell below the tag WOB (the bit leaving)
         self.ck_active = False   # a check is in progress (until re-tag): the auto-driller pauses
         self.off_ok = False      # lifting: the hook load proved the bit off bottom
         # near-bit WOB cross-check: the surface WOB once a second on bottom (ring), the
@@ -885,7 +886,8 @@ class RigController:
                 # drill-off check (a lab rig has no connections): off bottom, the hook
                 # load against the tare, then back to bottom
                 self.ck_start = self.travel_dmm
-                self.hold_target = self.travel_dmm - Q["pulloff_dmm"]
+                self.ck_leave = -1
+                self.hold_target = self.travel_dmm - self.S["backoff_dmm"]
                 self.ck_phase = CK_LIFT
                 self.ck_active = True
                 self._start_lift()
@@ -930,15 +932,23 @@ class RigController:
         self.seq_ms = 0
 
     def _check(self, Q):
-        """The drill-off check (SEQ_CHECK), rotating throughout: lift until the hook
-        load proves the bit off bottom (at most CHECK_LIFT_MAX pull-off distances, else
-        F_HOOK_DRIFT: the load cell cannot be verified), settle settle_ms, compare with
-        the tare (:meth:`_drift_ok`), lower fast (pull-off speed) back to where the bit
-        left bottom, then LOWER re-tags at the approach speed."""
+        """The drill-off check (SEQ_CHECK), rotating throughout: lift (at least
+        backoff_dmm) until the hook load proves the bit off bottom (at most
+        CHECK_LIFT_MAX pull-off distances, else F_HOOK_DRIFT: the load cell cannot be
+        verified), settle settle_ms, compare with the tare (:meth:`_drift_ok`), lower
+        fast (pull-off speed) to pulloff_dmm/8 above where the bit left bottom, then
+        LOWER re-tags at the approach speed."""
         self._rpm_loop(self.rpm_sp)
         ph = self.ck_phase
         if ph == CK_LIFT:
-            u = self._lift_off(self.hold_target, Q["pulloff_umps"])
+            if self.ck_leave < 0 and self.wob_dn < Q["tag_wob_dn"]:
+                # the bit is leaving: lift half a backoff beyond here (the hook load's
+                # steadiness, not this estimate, proves it off bottom)
+                self.ck_leave = self.travel_dmm
+                t = self.travel_dmm - self.S["backoff_dmm"] // 2
+                if t < self.hold_target:
+                    self.hold_target = t
+            u = self._lift_off(self.hold_target, self.S["lift_umps"])
             if self.off_ok:
                 self.ck_phase = CK_SETTLE
                 self.ck_ms = 0
@@ -950,8 +960,14 @@ class RigController:
             if self.ck_ms >= Q["settle_ms"] and self._drift_ok():
                 self.ck_phase = CK_RELOWER
         else:
+            # fast back to an eighth of the pull-off distance above where the bit left bottom
+            # (the WOB estimate's crossing is off by at most the drift tolerance over the
+            # line's stiffness), then LOWER re-tags at the approach speed
+            tgt = self.ck_off
+            if self.ck_leave >= 0 and self.ck_leave - Q["pulloff_dmm"] // 8 > tgt:
+                tgt = self.ck_leave - Q["pulloff_dmm"] // 8
             u = self._apply_vel(Q["pulloff_umps"])
-            if self.travel_dmm >= self.ck_off or self.wob_dn >= Q["tag_wob_dn"]:
+            if self.travel_dmm >= tgt or self.wob_dn >= Q["tag_wob_dn"]:
                 self._next(SEQ_LOWER)
         return u
 

@@ -33,6 +33,7 @@ class RigProtocol:
         self.bad_frames = 0
         self.io_seq = -1          # RigIOSeq of the last RigIO frame accepted
         self.stale_io = 0         # RigIO frames older than (or a repeat of) the last one: ignored
+        self.stale_run = 0        # ... in a row (3 resynchronise: a node restart, a corrupted counter)
         self.unknown_ids = 0
         self.rejected = 0
         self.status_counter = 0
@@ -88,11 +89,14 @@ class RigProtocol:
             a[3] = 0
         elif can_id == M.ID_RIG_IO:
             # a delayed older frame must not undo a newer one (the E-stop debounce counts
-            # frames): RigIOSeq must advance by 1..127 (mod 256)
+            # frames): RigIOSeq must advance by 1..127 (mod 256).  Three stale frames in a
+            # row resynchronise (a restarted node, or a corrupted counter that jumped ahead)
             s = getsig(d, M.RIG_IOSEQ)
-            if self.io_seq >= 0 and not (0 < ((s - self.io_seq) & 0xFF) < 128):
+            if self.io_seq >= 0 and not (0 < ((s - self.io_seq) & 0xFF) < 128) and self.stale_run < 2:
                 self.stale_io += 1
+                self.stale_run += 1
                 return
+            self.stale_run = 0
             self.io_seq = s
             c.estop_raw = getsig(d, M.ESTOP)
             c.new_io = True
