@@ -1,12 +1,15 @@
 """Rig controller behaviour through its real protocol (cantools-encoded frames in,
 cantools-decoded frames out): sequencer, min-select, bumpless transfers, safety
 transitions and bad input."""
+import copy
 import json
 
 import pytest
 
 import rc_codes as C
 import rc_config
+import rc_defaults
+from helpers import RigHarness
 from rc_app import RigController
 
 DT = 0.01
@@ -434,3 +437,88 @@ def test_rigio_sequence_resynchronises_after_three_stale_frames(rig):
         rig.step()
     assert rig.proto.stale_io == 2
     assert rig.ctrl.state == C.ESTOP and rig.safe()
+
+
+# ------------------------------------------------- review findings (issue 20)
+def _until(rig, pred, limit_s=120.0):
+    t = 0.0
+    while not pred() and t < limit_s:
+        rig.run(0.01)
+        t += 0.01
+    return pred()
+
+
+@pytest.mark.parametrize("where", ["pull_off", "check"])
+def test_a_stuck_bit_is_not_pulled_up_to_the_load_cell_limit(where):
+    """Lifting to prove the bit off bottom (pull-off, drill-off check) with the bit
+    wedged: the hook load keeps rising past the WOB the bit carried, which is an
+    overpull (WOB_IMPLAUSIBLE) within tens of N, not a lift until the cell's range."""
+    cfg = copy.deepcopy(rc_defaults.BUILTIN)
+    cfg["safety"]["drift_check_ms"] = 5000
+    rig = RigHarness(cfg)
+    c = rig.ctrl
+    stuck = {"on": False}
+    phys = rig.physics
+
+    def physics(**kw):
+        phys(**kw)
+        if stuck["on"]:                  # the line stretches, the bit does not come up
+            rig.wob_n = 2.0e4 * (rig.travel_m - 0.06 - rig._drilled)
+            rig.hook_n = 400.0 - rig.wob_n
+    rig.physics = physics
+    rig.send("DrillPlan", TargetDepth=0.01 if where == "pull_off" else 0.2)
+    assert rig.command("ARM")["AckResult"] == C.ACK_OK and rig.command("START_AUTO")["AckResult"] == C.ACK_OK
+    want = C.SEQ_PULL_OFF if where == "pull_off" else C.SEQ_CHECK
+    assert _until(rig, lambda: c.seq == want)
+    stuck["on"] = True
+    pull = 0.0
+    t0 = rig.t
+    while c.state not in (C.FAULT, C.ESTOP) and rig.t - t0 < 30:
+        rig.run(0.01)
+        pull = max(pull, -rig.wob_n)
+    assert c.state == C.FAULT and c.fault_code == C.F_WOB_IMPLAUSIBLE and rig.safe()
+    assert pull < 100.0                  # N of overpull; the cell's range is 990 N
+
+
+def test_a_hung_rigio_node_repeating_its_last_frame_times_out(rig):
+    _drilling(rig)
+    frozen = (rig.k - 1) & 0xFF
+    send = rig.send
+
+    def hung(name, **s):
+        send(name, **(dict(EStop=0, RigIOSeq=frozen) if name == "RigIO" else s))
+    rig.send = hung
+    rig.estop = 1                        # pressed: the hung node never says so
+    rig.run(1.0)
+    assert rig.ctrl.state == C.FAULT and rig.ctrl.fault_code == C.F_SENSOR_TIMEOUT and rig.safe()
+
+
+def test_a_chattering_estop_contact_still_latches(rig):
+    _drilling(rig)
+    for k in range(6):                   # pressed, released, pressed, ...
+        rig.estop = 1 - (k & 1)
+        rig.step()
+    assert rig.ctrl.state == C.ESTOP and rig.safe()
+
+
+def test_a_drill_off_check_that_never_proves_off_bottom_faults_instead_of_lifting_for_ever():
+    """The hook load never steadies (a noisy or broken cell): the lift is bounded by
+    the time of 10 pull-off distances, and the top limit is no proof either."""
+    cfg = copy.deepcopy(rc_defaults.BUILTIN)
+    cfg["safety"]["drift_check_ms"] = 5000
+    rig = RigHarness(cfg)
+    c = rig.ctrl
+    rig.send("DrillPlan", TargetDepth=0.2)
+    assert rig.command("ARM")["AckResult"] == C.ACK_OK and rig.command("START_AUTO")["AckResult"] == C.ACK_OK
+    assert _until(rig, lambda: c.seq == C.SEQ_CHECK)
+    phys = rig.physics
+
+    def noisy(**kw):
+        phys(**kw)
+        rig.hook_n += 40.0 if rig.k % 50 < 25 else -40.0      # a square wave on the cell
+    rig.physics = noisy
+    t0 = rig.t
+    while c.state == C.DRILLING and rig.t - t0 < 60:
+        rig.run(0.01)
+    assert c.state == C.FAULT and c.fault_code in (C.F_HOOK_DRIFT, C.F_WOB_IMPLAUSIBLE, C.F_HOOK_SPIKE)
+    assert rig.t - t0 < 15.0

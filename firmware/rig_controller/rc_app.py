@@ -64,7 +64,7 @@ ADC_OK = const(0)
 N_SENSORS = const(5)            # hook load, block position, tacho, top drive, rig I/O
 TORQUE_SENSOR_MAX = const(8388000)
 TORQUE_TRIP_SAMPLES = const(2)  # consecutive torque samples above the trip (one corrupt frame never trips)
-ESTOP_SAMPLES = const(2)        # consecutive RigIO frames reading pressed (the drives' own interlock acts at once)
+ESTOP_SAMPLES = const(2)        # RigIO frames of the last 3 reading pressed (the drives' own interlock acts at once)
 WOB_BAD_MS = const(500)         # an implausible WOB estimate for this long faults
 CHECK_WIN_MS = const(250)       # drill-off check: hook-load steadiness window
 CHECK_QUIET_WINS = const(2)     # ... windows of < drift_tol/8 change that prove the bit off bottom
@@ -115,7 +115,7 @@ class RigController:
         self.stall_ms = S["stall_ms"]
         self.drift_check_ms = S["drift_check_ms"]
         self.tag_timeout_ms = Q["tag_timeout_ms"]
-        self.quiet_dn = S["drift_tol_dn"] // 8
+        self.quiet_dn = S["drift_tol_dn"] // 8       # >= 1: drift_tol_dn >= 8 (SAFETY_BOUNDS)
         self.us_rem = 0
         self.ms_inc = 0
         # estimators
@@ -156,7 +156,7 @@ class RigController:
         self.new_torque = False
         self.new_io = False
         self.estop_raw = 0       # the E-stop bit of the last RigIO frame
-        self.estop_n = 0         # ... pressed in this many frames in a row
+        self.estop_hist = 0      # the E-stop bit of the last 3 RigIO frames (bit 0 the newest)
         self.age_us = [_T_MAX] * N_SENSORS  # per sensor message, since last receipt
         self.host_age_us = _T_MAX
         # --- set points (validated by the protocol layer) ---
@@ -214,6 +214,10 @@ class RigController:
         self.ck_off = 0          # travel where the bit was proven off bottom
         self.ck_leave = -1       # travel where the WOB estimate fell below the tag WOB (the bit leaving)
         self.ck_active = False   # a check is in progress (until re-tag): the auto-driller pauses
+        self.ck_h0 = 0           # lift: hook load (0.1 N) and WOB at its start, ms lifted, its bound in s
+        self.ck_w0 = 0
+        self.lift_ms = 0
+        self.lift_max_s = 0
         self.off_ok = False      # lifting: the hook load proved the bit off bottom
         # near-bit WOB cross-check: the surface WOB once a second on bottom (ring), the
         # last uplink WOB word's sequence number and the disagreeing words in a row
@@ -336,8 +340,11 @@ class RigController:
                 self.auto = False
                 self.seq = SEQ_NONE
                 # the driller's stick starts where the auto-driller was (bumpless)
-                self.manual_vel_umps = self.vel_cmd_umps if self.vel_cmd_umps < 0 or st == DRILLING else 0
-                self.manual_drpm = self.rpm_sp_r
+                # (lowering carries over only from drilling on bottom; after a torque trip the
+                # top drive stays off until the driller asks for rotation)
+                on_bottom = st == DRILLING and (self.seq == SEQ_DRILL or self.seq == SEQ_IDENT)
+                self.manual_vel_umps = self.vel_cmd_umps if self.vel_cmd_umps < 0 or on_bottom else 0
+                self.manual_drpm = self.rpm_sp_r if st == DRILLING or self.hold_rot else 0
                 self.fault_mask &= ~FAULT_MASK_HOLD
                 return ACK_OK
             if st == ARMED:
@@ -482,15 +489,14 @@ class RigController:
         self.us_rem = r - self.ms_inc * 1000
         self._age(dt_us)
         if self.new_io:
-            # the E-stop input, debounced over RigIO frames; released at once (RESET needs
-            # estop_release_ms of released on top)
+            # the E-stop input, debounced over RigIO frames: pressed in 2 of the last 3
+            # (one corrupt frame never trips it; a chattering contact still does);
+            # RESET needs estop_release_ms of released on top
             self.new_io = False
-            if self.estop_raw:
-                if self.estop_n < ESTOP_SAMPLES:
-                    self.estop_n += 1
-            else:
-                self.estop_n = 0
-            self.estop_in = 1 if self.estop_n >= ESTOP_SAMPLES else 0
+            h = ((self.estop_hist << 1) | (1 if self.estop_raw else 0)) & 7
+            self.estop_hist = h
+            n = (h & 1) + ((h >> 1) & 1) + ((h >> 2) & 1)
+            self.estop_in = 1 if n >= ESTOP_SAMPLES else 0
         self._measure(dt_us)
         # ---- supervisor checks, in order of severity ----
         if self.estop_in:
@@ -704,7 +710,8 @@ class RigController:
         """WOB estimate against physics: below -wob_neg_dn (more than noise; the bit
         cannot pull the string down) or above the tared hanging weight (the line would
         carry a negative load) for WOB_BAD_MS -> F_WOB_IMPLAUSIBLE."""
-        if not self.wob_est.tared or not self.hook_valid or self.seq == SEQ_CHECK or self.seq == SEQ_PULL_OFF:
+        if not self.wob_est.tared or not self.hook_valid or (
+                self.state == DRILLING and (self.seq == SEQ_CHECK or self.seq == SEQ_PULL_OFF)):
             # off-bottom checks compare the hook load with the tare themselves (HOOK_DRIFT)
             self.wob_bad_ms = 0
             return
@@ -745,8 +752,10 @@ class RigController:
         """The surface WOB estimate once a second while drilling on bottom, into the
         ring the near-bit words are compared with (emptied off bottom)."""
         if not (self.state == DRILLING and self.seq == SEQ_DRILL):
-            self.sw_n = 0
+            self.sw_n = 0       # a new stretch on bottom starts an empty ring and a new count
+            self.sw_i = 0
             self.sw_k = 0
+            self.dh_mis = 0
             return
         self.sw_k += 1
         if self.sw_k < self.ad_every:
@@ -781,7 +790,8 @@ class RigController:
             if v > hi:
                 hi = v
         tol = self.S["wob_mismatch_dn"]
-        self.dh_checked += 1
+        if self.dh_checked < _T_MAX:
+            self.dh_checked += 1
         if wob_dn < lo - tol or wob_dn > hi + tol:
             self.dh_mis += 1
         else:
@@ -792,16 +802,26 @@ class RigController:
         been steady (< drift_tol/8 change per CHECK_WIN_MS) for CHECK_QUIET_WINS windows:
         the bit is off bottom whatever the WOB estimate says (a drifted load cell cannot
         fool it).  Sets ``off_ok``; returns the velocity applied."""
-        if self.off_ok or self.limit_top:
-            self.off_ok = True
+        if self.off_ok:
             return self._apply_vel(0)
+        if self.limit_top or self.lift_ms // 1000 > self.lift_max_s:
+            # at the top, or lifted CHECK_LIFT_MAX pull-off distances' time, and the hook
+            # load never steadied: the bit is not proven off bottom, the cell not verified
+            self.raise_fault(F_HOOK_DRIFT)
+            return self._apply_vel(0)
+        if self.lift_ms < _T_MAX:
+            self.lift_ms += self.ms_inc
         self.ck_ms += self.ms_inc
         if self.ck_ms >= CHECK_WIN_MS:
             h = self.wob_est.hook_lp
             d = h - self.ck_ref
-            if d < 0:
-                d = -d
-            if d < self.quiet_dn and self.travel_dmm <= target:
+            moving = d >= self.quiet_dn or -d >= self.quiet_dn
+            # overpull: the hook load still rising beyond the WOB the bit carried when the
+            # lift began (+ wob_neg + drift_tol): the bit is stuck, the string is being pulled
+            if moving and h - self.ck_h0 > self.ck_w0 + self.S["wob_neg_dn"] + self.S["drift_tol_dn"]:
+                self.raise_fault(F_WOB_IMPLAUSIBLE)
+                return self._apply_vel(0)
+            if not moving and self.travel_dmm <= target:
                 self.ck_quiet += 1
             else:
                 self.ck_quiet = 0
@@ -813,16 +833,26 @@ class RigController:
                 return self._apply_vel(0)
         return self._apply_vel(-speed)
 
-    def _start_lift(self):
+    def _start_lift(self, speed):
+        """Start a lift that must prove the bit off bottom (:meth:`_lift_off`) at
+        ``speed`` µm/s: the hook load and WOB now, and the time it may take."""
         self.off_ok = False
         self.ck_ms = 0
+        self.lift_ms = 0
         self.ck_quiet = 0
         self.ck_ref = self.wob_est.hook_lp
+        self.ck_h0 = self.wob_est.hook_lp
+        self.ck_w0 = self.wob_dn if self.wob_dn > 0 else 0
+        # CHECK_LIFT_MAX pull-off distances at the lift speed, in s (intermediates < 2**30)
+        self.lift_max_s = 1 + (CHECK_LIFT_MAX * self.Q["pulloff_dmm"] * 100) // speed
 
     def _drift_ok(self):
         """Off bottom and settled: the hook load against the tare.  Beyond drift_tol_dn
         -> F_HOOK_DRIFT (False); within it, re-tare (the drift never accumulates)."""
-        d = self.wob_est.hook_lp - self.wob_est.tare_dn
+        we = self.wob_est
+        # off bottom the WOB estimate from the low-passed hook load (depth correction
+        # included) must read zero: its error is the drift
+        d = we.hook_lp - we.tare_dn - (we.corr - we.tare_corr)
         if d > self.S["drift_tol_dn"] or -d > self.S["drift_tol_dn"]:
             self.raise_fault(F_HOOK_DRIFT)
             return False
@@ -849,6 +879,7 @@ class RigController:
             self._rpm_loop(0)
             self.wob_est.tare()
             self.wob_dn = self.wob_est.wob_dn
+            self.drill_ms = 0          # the drill-off check interval counts from a tare
             self._next(SEQ_SPIN_UP)
         elif sq == SEQ_SPIN_UP:
             u = self._apply_vel(0)
@@ -880,7 +911,7 @@ class RigController:
                 self.hold_target = self.travel_dmm - Q["pulloff_dmm"]
                 if self.hold_target < 0:
                     self.hold_target = 0
-                self._start_lift()
+                self._start_lift(Q["pulloff_umps"])
                 self._next(SEQ_PULL_OFF)
             elif self.drill_ms >= self.drift_check_ms:
                 # drill-off check (a lab rig has no connections): off bottom, the hook
@@ -890,7 +921,7 @@ class RigController:
                 self.hold_target = self.travel_dmm - self.S["backoff_dmm"]
                 self.ck_phase = CK_LIFT
                 self.ck_active = True
-                self._start_lift()
+                self._start_lift(self.S["lift_umps"])
                 self._next(SEQ_CHECK)
         elif sq == SEQ_IDENT:
             self._rpm_loop(self.rpm_sp)
@@ -899,7 +930,7 @@ class RigController:
                 self.hold_target = self.travel_dmm - Q["pulloff_dmm"]
                 if self.hold_target < 0:
                     self.hold_target = 0
-                self._start_lift()
+                self._start_lift(Q["pulloff_umps"])
                 self._next(SEQ_PULL_OFF)
         elif sq == SEQ_CHECK:
             u = self._check(Q)

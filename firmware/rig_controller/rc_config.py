@@ -50,7 +50,7 @@ SAFETY_BOUNDS = (
     ("safety", "stall_ms", 1000, 600000),                   # 1 s .. 10 min without progress
     ("safety", "stall_progress_dmm", 1, 1000),              # 0.1 mm .. 10 cm
     ("safety", "wob_neg_dn", 1, 10000000),                  # 0.1 N .. 1 MN
-    ("safety", "drift_tol_dn", 1, 10000000),
+    ("safety", "drift_tol_dn", 8, 10000000),                # 0.8 N: the steadiness test uses tol/8
     ("safety", "wob_mismatch_dn", 1, 10000000),             # near-bit vs surface WOB, 0.1 N .. 1 MN
     # a drill-off check at least every hour of drilling (the hidden WOB error is at most
     # the drift rate times this interval)
