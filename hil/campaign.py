@@ -37,6 +37,7 @@ from .links import FirmwareLink
 from .report import FAULT_CODES
 from .rigio import C, M, Actuators, CtrlView, getsig
 from .scenario import Event
+from .fwimport import module
 from .sensors import SENSORS
 
 INVARIANTS = ("twist_off", "overload", "estop_stop", "stall_unalarmed", "unsafe_end")
@@ -54,6 +55,9 @@ DRILLOFF_S = (15.0, 45.0)     # half the cases draw the drill-off check interval
                               # built-in 60 s otherwise), so the short runs see checks
 DETECT_MARGIN_S = 0.05        # a sensor fault or silence is material when it lasts this beyond its detection time
 ESTOP_EPS_S = 1e-9            # float slack on "within one control period"
+# the controller's E-stop input is debounced over this many RigIO frames saying pressed (rc_app);
+# its part of estop_stop is timed from the step in which that many have reached it
+ESTOP_FRAMES = module("rc_app").ESTOP_SAMPLES
 END_GRACE_S = 0.1             # unsafe_end counts a fault material at least this long before the run's end
 # config defaults used when the firmware's engineering config has no such key
 DEFAULTS = {"limits.wob_max_n": 343.0, "limits.torque_trip_nm": 3.0, "safety.stall_s": 20.0,
@@ -323,6 +327,7 @@ class CampaignRun(R.Run):
         self._found: set[str] = set()
         self._tap: _Tap | None = None
         self._estop_seen = False                   # a RigIO frame with the E-stop asserted reached the controller
+        self._estop_frames = 0                     # ... how many so far
         self._prev_seq = 0
         self._fired: set[str] = set()
         self.triggered: list[dict] = []
@@ -359,7 +364,8 @@ class CampaignRun(R.Run):
     def _seen(self, frames: list, out: list) -> None:
         for fid, data in frames:
             if fid == M.ID_RIG_IO and len(data) == M.DLC_RIG_IO and getsig(data, M.ESTOP):
-                self._estop_seen = True
+                self._estop_frames += 1
+                self._estop_seen = self._estop_frames >= ESTOP_FRAMES
         for fid, data in out:
             self.ctrl_cmd.apply(fid, data)
             self.ctrl_view.apply(fid, data)

@@ -423,8 +423,9 @@ def test_stall_timer_ignores_laser_flicker_and_alarms_on_time(rig):
         rig.hook_n = 400.0 - 150.0                                # 150 N on the bit
         rig.step()
     assert rig.ctrl.state == C.HOLD and rig.ctrl.fault_code == C.F_STALL
-    # the smoothed travel (1.3 s) first catches up with the drilling before the stop
-    assert stall_s - 0.1 <= rig.t - t0 <= stall_s + 3.0
+    # the window's first samples still see the smoothed travel (1.28 s) catching up
+    # with the drilling before the stop
+    assert stall_s - 0.1 <= rig.t - t0 <= stall_s + 5.0
 
 
 def test_rigio_sequence_resynchronises_after_three_stale_frames(rig):
@@ -522,3 +523,18 @@ def test_a_drill_off_check_that_never_proves_off_bottom_faults_instead_of_liftin
         rig.run(0.01)
     assert c.state == C.FAULT and c.fault_code in (C.F_HOOK_DRIFT, C.F_WOB_IMPLAUSIBLE, C.F_HOOK_SPIKE)
     assert rig.t - t0 < 15.0
+
+
+def test_rigio_after_a_long_gap_resynchronises_at_once(rig):
+    """After RigIO has been silent past the sensor timeout, the old sequence count
+    means nothing: the first frames are taken whatever their count (campaign seed
+    37945237: a bus silence, then an E-stop seen two frames late)."""
+    _drilling(rig)
+    send = rig.send
+    rig.send = lambda name, **s: None if name == "RigIO" else send(name, **s)
+    rig.run(1.5, physics=False)                          # 150 frames lost: the count jumps past 127
+    assert rig.ctrl.state == C.FAULT and rig.ctrl.fault_code == C.F_SENSOR_TIMEOUT
+    rig.send = send
+    rig.estop = 1
+    rig.step(2)
+    assert rig.ctrl.state == C.ESTOP and rig.proto.stale_io == 0

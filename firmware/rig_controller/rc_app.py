@@ -69,6 +69,7 @@ WOB_BAD_MS = const(500)         # an implausible WOB estimate for this long faul
 CHECK_WIN_MS = const(250)       # drill-off check: hook-load steadiness window
 CHECK_QUIET_WINS = const(2)     # ... windows of < drift_tol/8 change that prove the bit off bottom
 CHECK_LIFT_MAX = const(10)      # ... lift at most this many pulloff_dmm looking for a steady hook load
+STALL_SLOTS = const(32)         # stall window: samples per stall_ms
 DH_RING = const(16)             # surface WOB, one sample a second, for the near-bit cross-check
 DH_MIN_S = const(8)             # ... seconds of it on bottom before a near-bit word is compared
 DH_MISMATCH_WORDS = const(3)    # ... disagreeing uplink WOB words in a row that fault
@@ -200,10 +201,15 @@ class RigController:
         self.tq_over = 0         # consecutive torque samples above the trip
         self.hold_rot = True     # HOLD keeps rotating (False after a torque trip: rotation torque removed)
         self.wob_bad_ms = 0      # implausible WOB estimate, for this long
-        self.stall_ref = 0       # smoothed travel (0.1 mm Q4) at the last depth progress
-        self.travel_q4 = 0       # block travel low-passed over ~1.3 s, 0.1 mm Q4 (the WOB loop moves the
-                                 # block by tenths of a mm with the line's stretch: not progress)
-        self.stall_acc = 0       # ms loaded without progress
+        # stall: the smoothed travel sampled STALL_SLOTS times per stall_ms (a sliding window)
+        self.st_ring = array.array("i", [0] * (STALL_SLOTS + 1))
+        self.st_n = 0            # samples in the window (saturates at STALL_SLOTS + 1)
+        self.st_i = 0            # next slot
+        self.st_every = S["stall_ms"] // STALL_SLOTS     # ms between samples (>= 31)
+        self.travel_q8 = 0       # block travel low-passed over 128 control periods (1.28 s at 10 ms),
+                                 # 0.1 mm Q8, rounded (travel_max_dmm <= 1e6: below 2**28); the WOB loop
+                                 # moves the block by tenths of a mm with the line's stretch: not progress
+        self.stall_acc = 0       # ms since the last window sample
         self.seq_ms = 0          # ms in the current sequencer step (tag timeout)
         self.drill_ms = 0        # ms drilled since the last drill-off check (or tare)
         self.ck_phase = CK_LIFT  # drill-off check: lift, settle, re-lower
@@ -603,7 +609,7 @@ class RigController:
             elif not self.travel_primed:
                 self.last_travel = t
                 self.travel_primed = True
-                self.travel_q4 = t * 16
+                self.travel_q8 = t * 256
                 self.block_elapsed_us = 0
             else:
                 ms = self.block_elapsed_us // 1000
@@ -725,27 +731,34 @@ class RigController:
             self.wob_bad_ms = 0
 
     def _stall(self):
-        """No depth progress (smoothed block travel < stall_progress_dmm deeper than at
-        the last progress) for stall_ms with the bit loaded (WOB >= tag WOB) and
-        rotation commanded or turning, drilling (auto or by hand) -> F_STALL: HOLD
-        picks the bit up and waits for the driller.  The reference is a ratchet: it
-        moves with progress, and back only on a real pick-up (10 x stall_progress_dmm)
-        or when the bit unloads, so the WOB loop's back-and-forth is no progress."""
-        self.travel_q4 += (self.travel_dmm * 16 - self.travel_q4) >> 7
+        """Less than stall_progress_dmm of depth progress over the last stall_ms - the
+        smoothed block travel, newest sample against the one stall_ms before it - with
+        the bit loaded (WOB >= tag WOB) and rotation commanded or turning throughout,
+        drilling (auto or by hand) -> F_STALL: HOLD picks the bit up and waits for the
+        driller.  A sliding window, not a timer restarted by each bit of travel: the WOB
+        loop moves the block back and forth with the line's stretch (after a layer
+        change for seconds) and that is no progress."""
+        self.travel_q8 += (self.travel_dmm * 256 - self.travel_q8 + 64) >> 7
         st = self.state
         drilling = st == ARMED or (st == DRILLING and (self.seq == SEQ_DRILL or self.seq == SEQ_IDENT))
         turning = self.rpm_sp_r > 0 or self.drpm > self.Q["stop_drpm"]
-        p16 = self.S["stall_progress_dmm"] * 16
-        d = self.travel_q4 - self.stall_ref
-        if (not drilling or not turning or not self.wob_est.tared or self.wob_dn < self.Q["tag_wob_dn"]
-                or d >= p16 or -d >= 10 * p16):
-            self.stall_ref = self.travel_q4
-            self.stall_acc = 0
+        if not drilling or not turning or not self.wob_est.tared or self.wob_dn < self.Q["tag_wob_dn"]:
+            self.st_n = 0            # the window restarts when the bit unloads or drilling stops
+            self.stall_acc = self.st_every
             return
-        if self.stall_acc < _T_MAX:
-            self.stall_acc += self.ms_inc
-        if self.stall_acc > self.stall_ms:
-            self.stall_acc = 0
+        self.stall_acc += self.ms_inc
+        if self.stall_acc < self.st_every:
+            return
+        self.stall_acc = 0
+        r = self.st_ring
+        r[self.st_i] = self.travel_q8
+        self.st_i = (self.st_i + 1) % (STALL_SLOTS + 1)
+        if self.st_n < STALL_SLOTS + 1:
+            self.st_n += 1
+            return
+        # full: st_i now indexes the oldest sample, stall_ms before the newest
+        if self.travel_q8 - r[self.st_i] < self.S["stall_progress_dmm"] * 256:
+            self.st_n = 0
             self.raise_fault(F_STALL)
 
     def _surface_wob(self):

@@ -92,9 +92,10 @@ class RigProtocol:
             # frames): RigIOSeq must advance by 1..127 (mod 256).  Three stale frames in a
             # row resynchronise (a restarted node, or a corrupted counter that jumped ahead)
             s = getsig(d, M.RIG_IOSEQ)
-            if self.io_seq >= 0 and (s == self.io_seq or (not ((s - self.io_seq) & 0xFF) < 128
-                                                          and self.stale_run < 2)):
-                # a repeat is never fresh (a hung node resending its last frame times out)
+            # a repeat is never fresh (a hung node resending its last frame times out);
+            # after a gap longer than the sensor timeout the old count means nothing: resync
+            if self.io_seq >= 0 and (s == self.io_seq or (
+                    a[4] <= c.sensor_timeout_us and not ((s - self.io_seq) & 0xFF) < 128 and self.stale_run < 2)):
                 if self.stale_io < 0x3FFFFFFF:
                     self.stale_io += 1
                 self.stale_run += 1
