@@ -21,6 +21,19 @@ HERE = Path(__file__).parent
 SHORT = HERE / "scenarios" / "short.toml"
 
 
+@pytest.fixture(scope="module")
+def _keys(tmp_path_factory):
+    return tmp_path_factory.mktemp("keys")
+
+
+@pytest.fixture(autouse=True)
+def key_dir(_keys, monkeypatch):
+    """rigloop flash provisions the default rig's key: from a key store of the tests'
+    own, never the user's ~/.config/rigloop/keys."""
+    monkeypatch.setenv("RIGLOOP_KEY_DIR", str(_keys))
+    return _keys
+
+
 @pytest.fixture
 def changed_firmware(tmp_path, monkeypatch):
     """A copy of the firmware tree the build uses, with one module changed (a new
@@ -155,13 +168,14 @@ def test_config_push_is_atomic_keeps_the_previous_and_skips_code(vboard, tmp_pat
     cfg.write_text(json.dumps(fwconfig.to_firmware(fwconfig.lab_rig())))
     assert cli(["flash", "rig_controller", "--port", repl, "--config", str(cfg), "--config-only", "--json"]) == 0
     r = json.loads(capsys.readouterr().out)
-    assert r["copied"] == ["/rig_config.json"] and r["verified"]
+    assert r["copied"] == ["/rig_config.json", "/rig_config.json.sig"] and r["verified"]   # signed config
     assert "config file" in r["boot_banner"]                              # the firmware loaded it
     cfg.write_text(cfg.read_text().replace('"dt_us": 10000', '"dt_us": 10000 '))
     assert cli(["flash", "rig_controller", "--port", repl, "--config", str(cfg), "--config-only", "--json"]) == 0
-    assert json.loads(capsys.readouterr().out)["copied"] == ["/rig_config.json"]
+    assert json.loads(capsys.readouterr().out)["copied"] == ["/rig_config.json", "/rig_config.json.sig"]
     ls = _mpremote(repl, "fs", "ls", ":")
     assert "rig_config.json.bak" in ls.stdout and "rig_config.json.new" not in ls.stdout
+    assert "rig_config.json.sig.bak" in ls.stdout                         # the previous one's signature
 
 
 @pytest.mark.slow

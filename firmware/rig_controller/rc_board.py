@@ -5,6 +5,12 @@ board has no CAN), a timer-paced control loop at ``cfg["dt_us"]``.
 Everything below the board layer is pure logic (rc_app, rc_protocol), tested off
 board.  Allocation-free per step: receive buffers are preallocated and ``recv`` is
 given a list to fill.
+
+At boot rc_boot verifies the bundle and the config files (signed with the rig key),
+advances the boot epoch and loads the key, which goes to the protocol's
+authenticator (``proto.sec``).  A refused file: the hardware is not set up and the
+loop does not run (no CAN, no drive commands: the rig stays stopped); the boot line
+says why.
 """
 import pyb  # the board layer is the only module that imports hardware
 
@@ -14,6 +20,7 @@ from rc_config import load
 from rc_codes import F_CONFIG
 from serial_frame import FrameCodec
 import rc_schedule
+import rc_boot
 
 CONFIG_PATH = "/rig_config.json"
 VERSION = "rigloop-rc 0.1.0"
@@ -21,12 +28,20 @@ VERSION = "rigloop-rc 0.1.0"
 
 class Board:
     def __init__(self, use_can=True, uart_id=2, baud=115200):
-        ld = load(CONFIG_PATH)
-        cfg, self.schedule_error = rc_schedule.apply(ld.cfg)
+        self.boot = v = rc_boot.boot("")
+        if not v.ok:
+            return                             # refused: no hardware set up, run() says why
+        ld = load(v.configs.get(CONFIG_PATH, CONFIG_PATH))
+        cfg, self.schedule_error = rc_schedule.apply(
+            ld.cfg, v.configs.get(rc_schedule.SCHEDULE_PATH, rc_schedule.SCHEDULE_PATH))
         self.ctrl = RigController(cfg, ld.source, ld.error)
         if self.schedule_error:
             self.ctrl.raise_fault(F_CONFIG)    # warning: the config's own schedule is used
         self.proto = RigProtocol(self.ctrl)
+        if hasattr(self.proto, "sec"):
+            if v.key is not None:
+                self.proto.sec.set_key(v.key, v.key_id)
+            self.proto.sec.set_epoch(v.epoch)
         self.dt_us = ld.cfg["dt_us"]
         self.use_can = use_can
         self.rx_buf = bytearray(8)
@@ -73,8 +88,12 @@ class Board:
                 self.uart.write(memoryview(self.wire)[:k])
 
     def run(self):
-        print("%s ready, config %s%s" % (VERSION, ("builtin", "file", "invalid file, builtin used")[self.ctrl.config_source],
-                                         ", schedule REFUSED: " + self.schedule_error if self.schedule_error else ""))
+        if not self.boot.ok:
+            print("%s %s" % (VERSION, rc_boot.describe(self.boot)))
+            return                             # back to the REPL: reflash with rigloop flash
+        print("%s ready, config %s%s, %s" % (VERSION, ("builtin", "file", "invalid file, builtin used")[self.ctrl.config_source],
+                                             ", schedule REFUSED: " + self.schedule_error if self.schedule_error else "",
+                                             rc_boot.describe(self.boot)))
         while True:
             if not self.tick:
                 pyb.wfi()

@@ -38,6 +38,7 @@ import time
 from pathlib import Path
 
 from rigloop.firmware_tools import build as B
+from rigloop.boards.keystore import RigKey
 
 # each target's board layer prints its VERSION when it boots
 BOOT_MARKS = {"rig_controller": b"rigloop-rc", "shorthop_tx": b"rigloop-shorthop-tx",
@@ -171,6 +172,24 @@ def _soft_reset_and_wait(t, timeout: float, mark: bytes = BOOT_MARKS["rig_contro
     return False, ""
 
 
+def reboot(port: str, target: str = "rig_controller", baud: int = 115200, timeout: float = 15.0,
+           raw_repl_timeout: float = 5.0) -> tuple[bool, str]:
+    """Interrupt the board's firmware, soft-reset it so main.py runs, and return
+    (booted, the firmware's boot line) - what a bench technician sees after a power cycle."""
+    t = _transport(port, baud)
+    try:
+        try:
+            t.enter_raw_repl(soft_reset=False, timeout_overall=raw_repl_timeout)
+        except Exception as e:  # noqa: BLE001 - mpremote raises its own TransportError types
+            raise FlashError(f"{port}: no MicroPython raw REPL answered ({e})") from e
+        return _soft_reset_and_wait(t, timeout, BOOT_MARKS[target])
+    finally:
+        try:
+            t.close()
+        except Exception:  # noqa: BLE001
+            pass
+
+
 KNOWN_FILES = {"rig_config.json": "the rig controller config (rigloop config make)",
                "wob_schedule.json": "the WOB gain schedule (rigloop tune --schedule-out)"}
 
@@ -194,11 +213,67 @@ def check_configs(configs: list[Path]) -> None:
             raise FlashError(f"{c}: refused before flashing: {e}") from e
 
 
+def _local_files(man: dict, bundle: Path, extra: dict[str, Path]) -> list[tuple[str, Path, str]]:
+    """(board path, local file, SHA-256 of its bytes) of everything to put on the
+    board: the manifest's files, the manifest, its signature and the config
+    signatures present in the bundle, and ``extra`` (the key file).  The hash is of
+    the bytes sent, so the board - not the host - judges them against the manifest."""
+    paths_ = [e["path"] for e in man["files"]] + ["/manifest.json"]
+    sigs = [B.MANIFEST_SIG] + [e["path"] + ".sig" for e in man["files"]]
+    paths_ += [p for p in sigs if (bundle / p.lstrip("/")).is_file()]
+    out = [(p, bundle / p.lstrip("/")) for p in paths_] + list(extra.items())
+    return [(p, f, hashlib.sha256(f.read_bytes()).hexdigest()) for p, f in out]
+
+
+def _verifier_source() -> str:
+    """rc_boot's source, run over the raw REPL: the board's own verifier (the new
+    firmware's, since its .mpy may still be a .new file)."""
+    from rigloop.firmware_tools import paths
+    return (paths.firmware_root() / "rig_controller" / "rc_boot.py").read_text()
+
+
+def verify_staged(t) -> dict:
+    """Run rc_boot's verifier on the board over the staged ``.new`` files (the
+    installed file where none is staged); returns its report (``ok``, ``keyed``,
+    ``key_id``, ``signed``, ``files_verified``, ``configs``, ``refused``,
+    ``refused_path``, ``notes``)."""
+    from mpremote.transport import TransportExecError
+    try:
+        out = t.exec(_verifier_source() + "\nprint(staged_report(''))\n").decode().strip()
+        return json.loads(out.splitlines()[-1])
+    except (TransportExecError, ValueError, IndexError) as e:
+        return {"ok": False, "keyed": None, "key_id": None, "signed": False, "files_verified": 0, "configs": {},
+                "refused": f"the board's verifier failed: {str(e)[-300:]}", "refused_path": None, "notes": []}
+
+
+def _remove(t, paths_: list[str]) -> None:
+    if paths_:
+        t.exec("import os\nfor p in %r:\n try:\n  os.remove(p)\n except OSError:\n  pass" % (paths_,))
+
+
 def flash(target: str, port: str, configs: list[Path] | None = None, dry_run: bool = False,
           board: str | None = None, config_only: bool = False, baud: int = 115200,
-          boot_timeout: float = 15.0, raw_repl_timeout: float = 5.0) -> dict:
+          boot_timeout: float = 15.0, raw_repl_timeout: float = 5.0, key: RigKey | None = None,
+          bundle: Path | None = None) -> dict:
+    """Flash ``target`` to the board on ``port``; returns the report (module docstring).
+
+    ``key``: provision it (``/rig_key.bin``, over the REPL) and sign the bundle and
+    configs with it; None: an unsigned flash (a board holding a key refuses it).
+    ``bundle``: flash this signed build (rigloop build --rig) as it is instead of
+    building; it is never re-signed, so a bundle changed after signing is refused by
+    the board."""
     configs = configs or []
+    if bundle is not None and configs:
+        raise FlashError("--bundle flashes a build as it is: put the config files in it with "
+                         "rigloop build --config ... --rig NAME, not --config")
     check_configs(configs)
+    if bundle is not None:
+        try:
+            bman = json.loads((bundle / "manifest.json").read_text())
+        except (OSError, ValueError) as e:
+            raise FlashError(f"{bundle}/manifest.json: not a rigloop build ({e}); make one with rigloop build") from e
+        if bman.get("target") != target:
+            raise FlashError(f"{bundle}: a build of {bman.get('target')!r}, not {target!r}")
     t = _transport(port, baud)
     try:
         try:
@@ -216,21 +291,45 @@ def flash(target: str, port: str, configs: list[Path] | None = None, dry_run: bo
             raise FlashError(f"{port}: unknown platform {dev['platform']!r}; pass --board "
                              f"({', '.join(B.BOARDS)})")
         with tempfile.TemporaryDirectory() as td:
-            man = B.build(target, prof, Path(td) / "bundle", configs)
-            bundle = Path(man["out"])
-            on_dev = dict(man)
-            on_dev.pop("out")
-            (bundle / "manifest.json").write_text(json.dumps(on_dev, indent=1) + "\n")
+            if bundle is None:
+                man = B.build(target, prof, Path(td) / "bundle", configs)
+                bdir = Path(man["out"])
+                on_dev = dict(man)
+                on_dev.pop("out")
+                (bdir / "manifest.json").write_text(json.dumps(on_dev, indent=1) + "\n")
+                if key is not None:
+                    B.sign_bundle(bdir, key.key, key.key_id, ["/" + c.name for c in configs])
+            else:
+                man, bdir = bman, bundle
+                if man.get("board") != prof:
+                    raise FlashError(f"{bundle}: built for the {man.get('board')} profile, the device is "
+                                     f"{prof}: rebuild with rigloop build --board {prof}")
+                cfg_in = [e["path"] for e in man["files"] if e["path"].lstrip("/") in KNOWN_FILES]
+                configs = [bdir / p.lstrip("/") for p in cfg_in]
+            extra: dict[str, Path] = {}
+            if key is not None:
+                kf = Path(td) / "rig_key.bin"
+                B.write_key_file(kf, key.key, key.key_id)
+                extra[B.KEY_PATH] = kf
             if man["over_budget"]:
                 raise FlashError(f"the build ({man['total_bytes']} B) exceeds the {prof} budget "
                                  f"({man['budget_bytes']} B)")
             cfg_names = {"/" + c.name for c in configs}
-            files = [(e["path"], e["sha256"]) for e in man["files"]]
-            files.append(("/manifest.json", hashlib.sha256((bundle / "manifest.json").read_bytes()).hexdigest()))
+            keep_bak = cfg_names | {c + ".sig" for c in cfg_names}
+            local = _local_files(man, bdir, extra)
+            src = {p: f for p, f, _ in local}
+            files = [(p, h) for p, _, h in local]
             if config_only:
                 if not configs:
                     raise FlashError("--config-only needs at least one --config FILE")
-                files = [f for f in files if f[0] in cfg_names]
+                if key is not None:
+                    have_key = remote_hashes(t, [B.KEY_PATH])[B.KEY_PATH]
+                    if have_key != dict(files)[B.KEY_PATH]:
+                        raise FlashError(f"{port}: the board holds {'another key' if have_key else 'no key'}, "
+                                         f"not rig {key.rig!r}'s key id {key.key_id}: configs signed with it "
+                                         "would not verify against the installed firmware; flash the whole "
+                                         "bundle (without --config-only) to provision the key")
+                files = [f for f in files if f[0] in keep_bak or f[0] == B.KEY_PATH]
             have = remote_hashes(t, [p for p, _ in files])
             todo = [(p, h) for p, h in files if have[p] != h]
             skipped = [(p, h) for p, h in files if have[p] == h]
@@ -239,14 +338,16 @@ def flash(target: str, port: str, configs: list[Path] | None = None, dry_run: bo
             res = {"target": target, "board": prof, "port": port, "device": dev, "dry_run": dry_run,
                    "firmware_version": man["firmware_version"], "commit": man["commit"],
                    "copied": [p for p, _ in todo], "skipped": [p for p, _ in skipped],
-                   "total_bytes": man["total_bytes"], "budget_bytes": man["budget_bytes"]}
+                   "total_bytes": man["total_bytes"], "budget_bytes": man["budget_bytes"],
+                   "key": dict(key.describe(), provisioned=B.KEY_PATH in dict(todo)) if key else None,
+                   "verification": None}
             if dry_run:
                 res.update({"verified": None, "booted": None})
                 return res
             mods = [e["path"][len("/lib/"):-len(".mpy")] for e in man["files"]
                     if e["path"].startswith("/lib/") and e["path"].endswith(".mpy")]
             res["removed_leftovers"] = remove_leftovers(t, mods)
-            need = sum((bundle / p.lstrip("/")).stat().st_size for p, _ in todo)
+            need = sum(src[p].stat().st_size for p, _ in todo)
             free = free_bytes(t)
             if need > free:
                 raise FlashError(f"{port}: filesystem full: {free} B free, the changed files need {need} B "
@@ -254,28 +355,45 @@ def flash(target: str, port: str, configs: list[Path] | None = None, dry_run: bo
                                  "delete files on the board (mpremote fs rm) or build a smaller bundle")
             _ensure_dirs(t, [p for p, _ in todo])
             for path, _ in todo:
-                write_file(t, path + ".new", (bundle / path.lstrip("/")).read_bytes())
+                write_file(t, path + ".new", src[path].read_bytes())
             got = remote_hashes(t, [p + ".new" for p, _ in todo])
             bad_tmp = [p for p, h in todo if got[p + ".new"] != h]
             if bad_tmp:
                 raise FlashError(f"{port}: {', '.join(bad_tmp)} arrived corrupted (hash mismatch); the "
                                  "previous firmware is untouched - flash again")
-            if todo:
-                _replace_all(t, [(p + ".new", p, p + ".bak" if p in cfg_names else None) for p, _ in todo])
-            final = remote_hashes(t, [p for p, _ in files])
-            bad = [p for p, h in files if final[p] != h]
-            res["verified"] = not bad
-            res["mismatched"] = bad
+            # the board's own verifier judges the new bundle before anything is swapped in
+            ver = verify_staged(t)
+            res["verification"] = ver
+            if not ver["ok"]:
+                _remove(t, [p + ".new" for p, _ in todo])
+                res.update({"verified": False, "mismatched": [],
+                            "refused": f"the board refused the new bundle: {ver['refused']}; its .new files "
+                                       "were removed and the previous firmware is left as it was"})
+            else:
+                if todo:
+                    _replace_all(t, [(p + ".new", p, p + ".bak" if p in keep_bak else None) for p, _ in todo])
+                final = remote_hashes(t, [p for p, _ in files])
+                bad = [p for p, h in files if final[p] != h]
+                res["verified"] = not bad
+                res["mismatched"] = bad
+        # (after a refusal too: the previous firmware boots again)
         booted, banner = _soft_reset_and_wait(t, boot_timeout, BOOT_MARKS[target])
+        res["boot_banner"] = banner
+        if "refused" in res:
+            res["booted"] = None
+            res["previous_booted"] = booted
+            return res
         from rigloop import __version__
         res["booted"] = booted and f"rigloop-rc {__version__}" in banner
-        res["boot_banner"] = banner
         problems = []
         if booted and not res["booted"]:
             problems.append(f"the board runs another firmware version ({banner!r}, expected {__version__})")
         for refusal in ("invalid file", "REFUSED"):
             if refusal in banner:
                 problems.append(f"the firmware refused a pushed file at boot: {banner!r}")
+        if booted and key is not None and target == "rig_controller" and f"bundle signed key {key.key_id}" not in banner:
+            problems.append(f"the board did not report the bundle signed with key id {key.key_id} at boot: "
+                            f"{banner!r}")
         res["boot_problems"] = problems
         if problems:
             res["booted"] = False

@@ -9,6 +9,7 @@ import sys
 from rigloop.firmware_tools import paths
 from rigloop.firmware_tools import build as build_lib
 from rigloop.firmware_tools.build import BOARDS, BuildError, build
+from rigloop.boards import keystore
 
 
 def add_subparser(sub):
@@ -18,14 +19,19 @@ def add_subparser(sub):
     p.add_argument("--board", default="stm32", help=f"board profile: {', '.join(BOARDS)} (default stm32)")
     p.add_argument("--out", type=Path, default=None, help="output directory (default build/TARGET-BOARD)")
     p.add_argument("--config", type=Path, action="append", default=[], help="config file to include (repeatable)")
+    p.add_argument("--rig", default=None, help="sign with this rig's key from the key store (never created here: "
+                   "rigloop flash creates it)")
+    p.add_argument("--key-file", type=Path, default=None, help="sign with the key in this file")
     p.add_argument("--json", action="store_true", help="print the manifest as JSON")
     p.set_defaults(func=_do_build)
 
 
 def _do_build(args) -> int:
     try:
-        man = build(args.target, args.board, args.out, args.config)
-    except BuildError as e:
+        k = keystore.load(args.rig, args.key_file, create=False) if (args.rig or args.key_file) else None
+        man = build(args.target, args.board, args.out, args.config, key=k.key if k else None,
+                    key_id=k.key_id if k else 0, provision_key=False)
+    except (BuildError, keystore.KeyStoreError) as e:
         print(f"rigloop build: {e}", file=sys.stderr)
         return 2
     if args.json:
@@ -37,6 +43,11 @@ def _do_build(args) -> int:
         print(f"{man['target']} for {man['board']}: {man['total_bytes']} B of {man['budget_bytes']} B "
               f"({man['budget_used_pct']} %) in {man['out']}, firmware {man['firmware_version']} "
               f"commit {man['commit']}")
+        if "signature" in man:
+            print(f"signed with rig {k.rig!r}'s key id {man['signature']['key_id']}: "  # type: ignore[union-attr]
+                  + ", ".join(man["signature"]["files"]))
+        else:
+            print("unsigned (a board holding a rig key refuses it): sign with --rig NAME or --key-file PATH")
     if man["over_budget"]:
         print(f"rigloop build: {man['total_bytes']} B exceeds the {man['board']} budget of "
               f"{man['budget_bytes']} B", file=sys.stderr)

@@ -15,6 +15,17 @@ Layout on the board::
     /rig_config.json    configuration files given with --config
     /manifest.json      what was built: per file SHA-256 and size, .mpy version,
                         firmware version and git commit
+    /manifest.sig       signed builds (``--rig``/``--key-file``): HMAC-SHA-256 of the
+                        manifest with the rig key (rc_boot's signature file)
+    /NAME.sig           signed builds: each config file's signature
+    /rig_key.bin        only when the library's ``build(key=...)`` provisions the key
+                        into the filesystem (the HIL's virtual board)
+
+Signing: ``rigloop build --rig NAME`` (or ``--key-file PATH``) signs with the rig's key
+from the key store (rigloop.boards.keystore; it never creates one - rigloop flash
+does).  Without a key the bundle is unsigned: a board holding a key refuses it; a
+board without a key boots it, but its controller cannot arm.  The signature is
+symmetric (anyone with the rig key can sign); see docs/security.md.
 
 Bytecode only: no module uses ``@micropython.native``/``viper`` yet, so no ``-march``
 is passed (a native module would need its pure-Python fallback beside it).  Exit
@@ -139,14 +150,85 @@ def sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def build(target: str, board: str = "stm32", out: Path | None = None, configs: list[Path] | None = None) -> dict:
-    """Build ``target`` for ``board`` into ``out``; returns the manifest (+ budget)."""
+# the rig key and signature files (the one definition is firmware/rig_controller/rc_boot.py)
+KEY_PATH = "/rig_key.bin"
+KEY_MAGIC = b"RK"
+KEY_FORMAT = 1
+KEY_LEN = 32
+MANIFEST_SIG = "/manifest.sig"
+SIG_FORMAT = "rigloop-sig"
+
+
+def encode_key(key: bytes, key_id: int) -> bytes:
+    """The 36 bytes of a rig key file (``/rig_key.bin`` and the host's key store):
+    b"RK", format 1, key id, 32 key bytes."""
+    if len(key) != KEY_LEN:
+        raise BuildError(f"a rig key is {KEY_LEN} bytes, not {len(key)}")
+    if not 0 <= key_id <= 255:
+        raise BuildError(f"key id {key_id} out of range 0..255")
+    return KEY_MAGIC + bytes((KEY_FORMAT, key_id)) + key
+
+
+def decode_key(data: bytes, source: str) -> tuple[bytes, int]:
+    """(key, key id) of a key file's bytes; raises BuildError naming ``source``."""
+    if len(data) != 4 + KEY_LEN or data[:2] != KEY_MAGIC or data[2] != KEY_FORMAT:
+        raise BuildError(f"{source}: not a rigloop rig key ({4 + KEY_LEN} bytes starting b'RK', format "
+                         f"{KEY_FORMAT}); make a new one with rigloop flash --rotate-key")
+    return bytes(data[4:]), data[3]
+
+
+def signature(key: bytes, key_id: int, name: str, data: bytes) -> str:
+    """The signature file text for ``data`` stored as board path ``name``:
+    HMAC-SHA-256(key, name + NUL + data) in rc_boot's JSON format."""
+    import hmac
+    mac = hmac.new(key, name.encode() + b"\x00" + data, hashlib.sha256).hexdigest()
+    return json.dumps({"format": SIG_FORMAT, "version": 1, "alg": "hmac-sha256", "key_id": key_id,
+                       "file": name, "mac": mac})
+
+
+def sign_bundle(out: Path, key: bytes, key_id: int, configs: list[str]) -> list[str]:
+    """Sign the bundle in ``out`` as it is now: ``/manifest.sig`` over the bytes of
+    ``/manifest.json``, and ``NAME.sig`` for each config board path in ``configs``;
+    returns the signature files' board paths."""
+    encode_key(key, key_id)                          # checks the key's size and id
+    written = []
+    for name in ["/manifest.json"] + list(configs):
+        sig = MANIFEST_SIG if name == "/manifest.json" else name + ".sig"
+        (out / sig.lstrip("/")).write_text(signature(key, key_id, name, (out / name.lstrip("/")).read_bytes()))
+        written.append(sig)
+    return written
+
+
+def write_key_file(path: Path, key: bytes, key_id: int) -> None:
+    """Write a key file readable by its owner only (mode 0600 from the start)."""
+    import os
+    data = encode_key(key, key_id)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.unlink(missing_ok=True)
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    with os.fdopen(fd, "wb") as f:
+        f.write(data)
+    os.replace(tmp, path)
+
+
+def build(target: str, board: str = "stm32", out: Path | None = None, configs: list[Path] | None = None,
+          key: bytes | None = None, key_id: int = 0, provision_key: bool = True) -> dict:
+    """Build ``target`` for ``board`` into ``out``; returns the manifest (+ budget).
+
+    ``key`` (32 bytes, id ``key_id``): sign the manifest and the config files, and
+    with ``provision_key`` also put the key itself in the filesystem as
+    ``/rig_key.bin`` (for the HIL's virtual board; a real board gets its key over the
+    REPL from rigloop flash).  The returned dict then has ``signature``:
+    ``{"key_id", "files", "key_provisioned"}``.  Without a key the build is what it
+    always was (unsigned)."""
     if target not in paths.TARGETS:
         raise BuildError(f"unknown target {target!r}; choose one of {', '.join(paths.TARGETS)}")
     if board not in BOARDS:
         raise BuildError(f"unknown board {board!r}; choose one of {', '.join(BOARDS)}")
     if target not in MAINS:
         raise BuildError(f"{target}: no firmware to build yet (only a README); build rig_controller")
+    if key is not None:
+        encode_key(key, key_id)                      # a bad key is refused before anything is built
     prof = BOARDS[board]
     out = out or Path("build") / f"{target}-{board}"
     if out.exists():
@@ -193,4 +275,9 @@ def build(target: str, board: str = "stm32", out: Path | None = None, configs: l
            "budget_used_pct": round(100.0 * total / prof.flash_budget, 1), "over_budget": total > prof.flash_budget,
            "out": str(out)}
     (out / "manifest.json").write_text(json.dumps(man, indent=1) + "\n")
+    if key is not None:
+        sigs = sign_bundle(out, key, key_id, ["/" + c.name for c in configs or []])
+        if provision_key:
+            write_key_file(out / KEY_PATH.lstrip("/"), key, key_id)
+        man = dict(man, signature={"key_id": key_id, "files": sigs, "key_provisioned": provision_key})
     return man
