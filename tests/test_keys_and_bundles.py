@@ -79,7 +79,7 @@ def test_the_boot_hmac_equals_pythons_hmac():
 
 
 def test_the_boot_hmac_equals_the_frame_hmac():
-    import hmac_sha256
+    hmac_sha256 = pytest.importorskip("hmac_sha256")       # the frame MAC (firmware/lib)
     out = bytearray(32)
     m = hmac_sha256.HmacSha256(KEY)
     m.mac_into(b"rigloop", 7, out, 0, 32)

@@ -2,32 +2,48 @@
 
 examples::
 
-    rigloop flash rig_controller --port /dev/ttyACM0
+    rigloop flash rig_controller --port /dev/ttyACM0 --rig rig7              # key created if missing
     rigloop flash rig_controller --port socket://127.0.0.1:PORT --json     # the virtual board
-    rigloop flash rig_controller --port /dev/ttyACM0 --config rig_config.json --config-only
+    rigloop flash rig_controller --port /dev/ttyACM0 --rig rig7 --config rig_config.json --config-only
+    rigloop flash rig_controller --port /dev/ttyACM0 --rig rig7 --rotate-key
+    rigloop flash rig_controller --port /dev/ttyACM0 --rig rig7 --bundle build/rc-signed   # a signed build
     rigloop flash rig_controller --port /dev/ttyACM0 --dry-run
 
 What it does, in order:
 
-1. Connects with mpremote's transport (raw REPL, no reset) and reads the device's
+1. Takes the rig's key from the key store (``--rig NAME``, default "rig", in
+   ``$RIGLOOP_KEY_DIR`` or ``~/.config/rigloop/keys/``; ``--key-file PATH``),
+   creating it if missing; ``--rotate-key`` makes a new one with the next key id
+   (the previous kept as ``FILE.prev``); ``--test-key`` takes the HIL's public key.
+2. Connects with mpremote's transport (raw REPL, no reset) and reads the device's
    MicroPython version, ``.mpy`` version and platform; a device whose .mpy major
    version is not the build's (6) is refused before anything is written.
-2. Builds the target for the device's board profile (``rigloop build``; the platform
-   picks the profile unless ``--board`` is given).
-3. Compares every file's SHA-256 on the device with the build; only files that differ
-   are copied (a second flash with nothing changed copies nothing).
-4. Copies each file under a temporary name (``NAME.new``) and checks its hash, then
-   renames them into place, ``main.py`` last - an interrupted copy leaves the previous
-   firmware bootable.  Config files keep the previous version as ``NAME.bak``.
-   ``--config-only`` touches config files only.
-5. Verifies every file's hash on the device, soft-resets the board and waits for the
-   firmware to announce its version.
+3. Builds the target for the device's board profile (``rigloop build``; the platform
+   picks the profile unless ``--board`` is given) and signs the manifest and the
+   config files with the key (``/manifest.sig``, ``/NAME.sig``) - or takes the signed
+   build ``--bundle DIR`` as it is (never re-signed).
+4. Compares every file's SHA-256 on the device with the build; only files that differ
+   are copied (a second flash with nothing changed copies nothing).  The key goes
+   over the REPL as ``/rig_key.bin`` like any other file: never on the CAN bus or the
+   firmware's UART, never printed.
+5. Copies each file under a temporary name (``NAME.new``) and checks its hash, then
+   runs the board's own verifier (rc_boot, sent over the REPL) on the new files: the
+   signature of the manifest and of each config, every listed file's SHA-256.  A
+   refusal removes the ``.new`` files, soft-resets the board so the previous
+   firmware runs again, and exits 1 with the reason.  Otherwise the files are
+   renamed into place, ``main.py`` last - an interrupted copy leaves the previous
+   firmware bootable.  Config files and their signatures keep the previous version
+   as ``NAME.bak``.  ``--config-only`` touches config files only (and needs the key
+   the board already holds).
+6. Verifies every file's hash on the device, soft-resets the board and waits for the
+   firmware to announce its version and ``bundle signed key N``.
 
 Before writing it removes ``*.new`` files an interrupted flash left behind and
 checks the free space (``os.statvfs``) against what the changed files need.
 
-Exit codes: 0 flashed and verified (and booted); 1 verification or boot failed;
-2 no device / wrong port / incompatible MicroPython / bad input.
+Exit codes: 0 flashed and verified (and booted); 1 the board refused the bundle, or
+verification or boot failed; 2 no device / wrong port / incompatible MicroPython /
+bad input / unreadable key.
 """
 from __future__ import annotations
 
