@@ -254,7 +254,8 @@ def fresh_vboard(tmp_path):
 @pytest.mark.slow
 def test_hil_drives_the_flashed_board_with_the_cpython_digest(fresh_vboard, capsys):
     repl, uart, flash_dir = fresh_vboard
-    assert cli(["flash", "rig_controller", "--port", repl]) == 0      # (re)boots main.py
+    # (re)boots main.py; the HIL signs its frames with the test key, so the board holds it
+    assert cli(["flash", "rig_controller", "--port", repl, "--test-key"]) == 0
     capsys.readouterr()
     rc = cli(["hil", "run", str(SHORT), "--firmware", "micropython", "--port", uart, "--json", "--no-progress"])
     board_log = (flash_dir.parent / "vboard-stderr.log").read_text()
