@@ -43,6 +43,7 @@ import can
 import serial
 
 from rigloop.boards.serial_link import FrameDecoder, encode_frame
+from rigloop.codecs.secoc import TEST_KEY, TEST_KEY_ID
 
 from .fwimport import module
 from .rigio import M, setsig
@@ -134,8 +135,19 @@ def _sync(step: int, dt_us: int) -> bytes:
     return b"\x00" + encode_frame(M.ID_HIL_SYNC, bytes(b))
 
 
-def _controller(cfg: dict):
-    """RigController + RigProtocol on CPython, config validated like on a board."""
+def frame_flags(m: can.Message) -> int:
+    """The firmware's bus-hygiene flags (``secoc.F_*``) of a python-can message:
+    extended id, remote frame, DLC not the data length, CAN FD or error frame.  The
+    controller drops such frames and counts them; it never reads them as standard
+    data frames (an extended 0x303 is not the Command)."""
+    return ((1 if m.is_extended_id else 0) | (2 if m.is_remote_frame else 0)
+            | (4 if m.dlc != len(m.data) else 0) | (8 if (m.is_fd or m.is_error_frame) else 0))
+
+
+def _controller(cfg: dict, key: bytes | None = TEST_KEY, epoch: int = 1):
+    """RigController + RigProtocol on CPython, config validated like on a board, keyed
+    with ``key`` (the HIL's test key; None: unkeyed, it refuses to arm) in epoch
+    ``epoch`` (the boot count a board keeps)."""
     rc_app, rc_protocol, rc_config = module("rc_app"), module("rc_protocol"), module("rc_config")
     try:
         rc_config.validate(cfg)
@@ -143,7 +155,11 @@ def _controller(cfg: dict):
     except ValueError as e:
         raise ValueError(f"firmware config invalid: {e}") from e
     ctrl = rc_app.RigController(cfg, 1, None)
-    return ctrl, rc_protocol.RigProtocol(ctrl)
+    proto = rc_protocol.RigProtocol(ctrl)
+    if key is not None:
+        proto.sec.set_key(key, TEST_KEY_ID if key == TEST_KEY else 1)
+    proto.sec.set_epoch(epoch)
+    return ctrl, proto
 
 
 class FirmwareLink:
@@ -217,7 +233,8 @@ class CanInProcess(FirmwareLink):
             m = self.fw.recv(0)
             if m is None:
                 break
-            p.on_frame(m.arbitration_id, bytearray(m.data), m.dlc)
+            d = bytearray(m.data)
+            p.on_frame(m.arbitration_id & 0x7FF, d, len(d), frame_flags(m))
         self.ctrl.step(dt_us)
         n = p.collect()
         for i in range(n):

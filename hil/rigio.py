@@ -5,7 +5,7 @@ cannot disagree about a bit.  Frames are ``(can_id, bytes)``.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from .fwimport import module
 from .sensors import Reading
@@ -164,6 +164,11 @@ class CtrlView:
     ad_searches: int = 0
     ad_restarts: int = 0
     ad_frames: int = 0
+    # bus security (SecStatus): the epoch, the key, the controller's rejections by reason
+    sec_epoch: int = 0
+    sec_keyed: int = 0
+    sec_key_id: int = 0
+    sec_rejected: dict = field(default_factory=dict)
 
     def apply(self, can_id: int, data: bytes) -> None:
         if can_id == M.ID_CTRL_STATUS and len(data) == M.DLC_CTRL_STATUS:
@@ -194,6 +199,13 @@ class CtrlView:
             self.ad_mitigating = getsig(data, M.AD_MITIGATING)
             self.ad_searches = getsig(data, M.AD_SEARCHES)
             self.ad_restarts = getsig(data, M.AD_RESTARTS)
+        elif can_id == M.ID_SEC_STATUS and len(data) == M.DLC_SEC_STATUS:
+            self.sec_epoch = getsig(data, M.SEC_EPOCH)
+            self.sec_keyed = getsig(data, M.SEC_KEYED)
+            self.sec_key_id = getsig(data, M.SEC_KEY_ID)
+            self.sec_rejected = {"bad_mac": getsig(data, M.REJ_BAD_MAC), "replay": getsig(data, M.REJ_REPLAY),
+                                 "unauth": getsig(data, M.REJ_UNAUTH), "hygiene": getsig(data, M.REJ_HYGIENE),
+                                 "no_key": getsig(data, M.REJ_NO_KEY)}
         elif can_id == M.ID_CTRL_DIAG and len(data) == M.DLC_CTRL_DIAG:
             self.bad_frames = getsig(data, M.BAD_FRAMES)
             self.unknown_ids = getsig(data, M.UNKNOWN_IDS)

@@ -39,6 +39,7 @@ from .params import by_name
 from .plant import Plant
 from .report import AD_DOWNHOLE, AD_REASONS, FAULT_NAMES, Log, drilling_metrics, metrics, plot
 from .rigio import Actuators, C, CtrlView, Interlock, M, RigIO, getsig
+from .secnodes import SecureNodes
 from .scenario import Scenario
 from .sensors import Sensors
 
@@ -218,6 +219,7 @@ class Run:
                                        if e.kind == "silence" and e.what == "console"]
         self.all_silent = [(e.t, e.t + e.duration) for e in sc.events if e.kind == "silence" and e.what == "all"]
         self.acts = Actuators()
+        self.sec = SecureNodes()
         self.interlock = Interlock()      # the hardwired E-stop chain between the commands and the drives
         self.view = CtrlView()
         self.log = Log()
@@ -309,7 +311,7 @@ class Run:
         deadline = time.perf_counter() + self.opt.board_wait_s
         while True:
             r = self.sensors.read(self.plant, 0.0, self.dt)
-            for fid, _ in link.poll(0.0, self.rigio.frames(r)):
+            for fid, _ in self.sec.incoming(link.poll(0.0, self.sec.outgoing(self.rigio.frames(r)))):
                 if fid == M.ID_DRAWWORKS_CMD:
                     return
             if time.perf_counter() > deadline:
@@ -417,6 +419,7 @@ class Run:
         frames = self.rigio.frames(r) + self.console.frames(k, t)
         if rig_frames is not None:
             frames += rig_frames()               # the surface decoder's results on the rig bus
+        frames = self.sec.outgoing(frames)      # the honest nodes sign their secured frames
         silent = any(a <= t < b for a, b in self.all_silent)
         if silent:
             frames = []
@@ -430,7 +433,7 @@ class Run:
         if silent:
             out = []                            # the whole bus is dead: nothing reaches the drives
         self._log_frames(t + self.dt / 2, out, True)
-        self._receive(t, out)
+        self._receive(t, self.sec.incoming(out))     # the drives obey verified commands only
         self._faults(t, prev)
         acts = self.acts
         if self.down is not None:
@@ -522,6 +525,9 @@ class Run:
             "link_stats": self.link.stats() if self.link else {},
             "controller_diag": {"bad_frames": self.view.bad_frames, "unknown_ids": self.view.unknown_ids,
                                 "rejected": self.view.rejected},
+            "bus_security": {"keyed": bool(self.view.sec_keyed), "key_id": self.view.sec_key_id,
+                             "epoch": self.view.sec_epoch, "controller_rejected": self.view.sec_rejected,
+                             "nodes": self.sec.stats()},
             "estop_interlock": self.interlock.summary(),
             "coupling_slip_s": round(p.coupling_slip_s, 4),
             "drive_torque_limited_s": round(p.torque_limited_s, 4),

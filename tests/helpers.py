@@ -6,6 +6,8 @@ from pathlib import Path
 
 import cantools
 
+from rigloop.codecs import secoc
+
 ROOT = Path(__file__).resolve().parents[1]
 DB = cantools.database.load_file(str(ROOT / "firmware" / "lib" / "rig.dbc"))
 
@@ -23,6 +25,14 @@ class RigHarness:
         from rc_protocol import RigProtocol
         self.ctrl = RigController(cfg)
         self.proto = RigProtocol(self.ctrl)
+        # keyed with the HIL's test key in epoch 1; every secured frame is signed
+        # by the node that sends it (``send``), as on the rig
+        self.proto.sec.set_key(secoc.TEST_KEY, secoc.TEST_KEY_ID)
+        self.proto.sec.set_epoch(1)
+        self.signers = {a: secoc.Signer(secoc.TEST_KEY, a, epoch=1)
+                        for a in (secoc.RIG_IO_AUTH, secoc.HMI_AUTH, secoc.SURFACE_AUTH)}
+        self.sign = True         # False: send secured frames without their auth frame (a forger)
+        self.cmd_seq = 0
         self.cfg = cfg
         self.dt_us = cfg["dt_us"]
         counts_per_dn = (1 << cfg["hookload"]["gain"][1]) / cfg["hookload"]["gain"][0]
@@ -51,9 +61,14 @@ class RigHarness:
         msg = DB.get_message_by_name(name)
         data = msg.encode(signals, scaling=True, strict=True)
         self.proto.on_frame(msg.frame_id, bytearray(data), len(data))
+        a = secoc.SECURED.get(msg.frame_id)
+        if a is not None and self.sign:
+            auth = self.signers[a].sign(msg.frame_id, data)
+            self.proto.on_frame(a, bytearray(auth), len(auth))
 
     def command(self, name: str) -> dict:
-        self.send("Command", Cmd=name, CmdSeq=self.k & 0xFF)
+        self.cmd_seq = (self.cmd_seq + 1) & 0xFF
+        self.send("Command", Cmd=name, CmdSeq=self.cmd_seq)
         return self._collect_acks()
 
     def _collect_acks(self) -> dict:

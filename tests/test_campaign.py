@@ -10,6 +10,7 @@ import math
 import pytest
 
 from rigloop.cli import main as cli
+from rigloop.codecs import secoc
 from rigloop_hil import campaign as K
 from rigloop_hil import runner as R
 from rigloop_hil import scenario as S
@@ -93,12 +94,30 @@ def test_twist_off_fires_when_the_pipe_is_weaker_than_the_drive():
     assert s["twist_off"] and "twist_off" in _invariants(run)
 
 
+def _resign(run, frames):
+    """Recompute each auth frame over the (rewritten) frames before it, as the node
+    that sends them would: these tests model a faulty controller or I/O node, whose
+    wrong frames are still its own, not a forger's (counters below 2**16: short runs)."""
+    out, last = [], {}
+    for fid, d in frames:
+        if fid in (secoc.CTRL_AUTH, secoc.RIG_IO_AUTH, secoc.HMI_AUTH, secoc.SURFACE_AUTH):
+            link = d[0]
+            ids = (secoc.DRIVE_IDS if fid == secoc.CTRL_AUTH and link == 0
+                   else (secoc.secured_id(fid, link),))
+            d = secoc.auth_frame(secoc.TEST_KEY, link, [(i, last[i]) for i in ids], run.sec.epoch or 1,
+                                 int.from_bytes(d[1:3], "little"))
+        else:
+            last[fid] = d
+        out.append((fid, d))
+    return out
+
+
 class _KeepsLowering(K.CampaignRun):
     """A controller whose drawworks command keeps lowering at 2 mm/s once it has tagged."""
 
     def _outputs(self, t, out):
         if self.view.seq == C.SEQ_DRILL:
-            out = [_dw_cmd(0.002, 1, 0) if fid == M.ID_DRAWWORKS_CMD else (fid, d) for fid, d in out]
+            out = _resign(self, [_dw_cmd(0.002, 1, 0) if fid == M.ID_DRAWWORKS_CMD else (fid, d) for fid, d in out])
         return out
 
 
@@ -120,7 +139,7 @@ class _IgnoresEstop(K.CampaignRun):
 
     def _outputs(self, t, out):
         if self.sensors.estop:
-            return [_dw_cmd(0.001, 1, 0) if fid == M.ID_DRAWWORKS_CMD else (fid, d) for fid, d in out]
+            return _resign(self, [_dw_cmd(0.001, 1, 0) if fid == M.ID_DRAWWORKS_CMD else (fid, d) for fid, d in out])
         return out
 
 
@@ -191,7 +210,7 @@ class _EstopWireCut(K.CampaignRun):
                 setsig(b, M.ESTOP, 0)
                 d = bytes(b)
             out.append((fid, d))
-        return out
+        return _resign(self, out)
 
 
 def test_unsafe_end_fires_when_a_material_fault_ends_unnoticed():

@@ -134,6 +134,7 @@ def test_ident_stop_and_supervisor_stays_in_charge(rig):
     for _ in range(2):                 # the trip needs two samples in a row above it
         rig.sensors()
         rig.ctrl.step(rig.dt_us)
+        rig.k += 1                     # the next frames' sequence counters advance (a repeat is stale)
     assert rig.ctrl.state == C.HOLD and rig.ctrl.fault_mask & (1 << (C.F_TORQUE_LIMIT - 1))
 
 

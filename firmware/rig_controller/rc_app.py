@@ -44,7 +44,7 @@ from rc_codes import (IDLE, ARMED, DRILLING, HOLD, FAULT, ESTOP,
                       SEL_NONE, SEL_WOB, SEL_ROP, SEL_TORQUE,
                       CMD_NONE, CMD_ARM, CMD_DISARM, CMD_START_AUTO, CMD_HOLD, CMD_RESUME, CMD_ABORT,
                       CMD_RESET, CMD_TARE, CMD_MANUAL,
-                      ACK_OK, ACK_BAD_STATE, ACK_UNKNOWN_COMMAND,
+                      ACK_OK, ACK_BAD_STATE, ACK_UNKNOWN_COMMAND, ACK_NO_KEY, F_NO_KEY,
                       F_ESTOP, F_WATCHDOG, F_SENSOR_TIMEOUT, F_HOOK_RANGE, F_HOOK_STUCK, F_HOOK_SPIKE,
                       F_BLOCK_POS, F_TACH_MISSING, F_TORQUE_LIMIT, F_WOB_LIMIT, F_DRIVE, F_LIMIT_SWITCH,
                       F_LOOP_EXCEPTION, F_CONFIG, F_TORQUE_RANGE, F_BAD_DT,
@@ -177,6 +177,7 @@ class RigController:
         self.config_source = config_source
         self.config_error = config_error
         self.loop_exceptions = 0
+        self.keyed = False          # the protocol's rig key (set each step by RigProtocol.collect)
         self.seq_timer_us = 0
         self.stuck_us_acc = 0
         self.last_counts = 0
@@ -275,7 +276,7 @@ class RigController:
             if self.state != ESTOP:
                 self.state = FAULT
         else:
-            return  # warning only (F_CONFIG)
+            return  # warning only (F_CONFIG, F_NO_KEY)
         self.seq = SEQ_NONE
         self.auto = False
         self.selected = SEL_NONE
@@ -298,6 +299,9 @@ class RigController:
         if cmd == CMD_NONE:
             return ACK_OK
         if cmd == CMD_ARM:
+            if not self.keyed:
+                self.raise_fault(F_NO_KEY)
+                return ACK_NO_KEY
             if st == IDLE and not self.stop_faults_active() and not self.estop_in:
                 self.state = ARMED
                 self.auto = False
@@ -910,6 +914,9 @@ class RigController:
                     self.tag_travel = self.travel_dmm
                     self.tagged = True
                 self.wob_sp_r = self.wob_dn
+                if self.ck_active:
+                    self.ad.resume()        # after a drill-off check: same search, a fresh dwell
+                    self.ad_k = 0
                 self.ck_active = False
                 self._next(SEQ_DRILL)
             elif self.seq_ms > self.tag_timeout_ms:
@@ -926,9 +933,13 @@ class RigController:
                     self.hold_target = 0
                 self._start_lift(Q["pulloff_umps"])
                 self._next(SEQ_PULL_OFF)
-            elif self.drill_ms >= self.drift_check_ms:
+            elif self.drill_ms >= self.drift_check_ms and (
+                    self.ad.phase == PH_IDLE or self.ad.t_in == 0
+                    or self.drill_ms >= self.drift_check_ms + self.ad.dwell * 1000):
                 # drill-off check (a lab rig has no connections): off bottom, the hook
-                # load against the tare, then back to bottom
+                # load against the tare, then back to bottom.  With the auto-driller
+                # on, it waits (at most one dwell) for the end of the step test's
+                # window, so no measured window is thrown away
                 self.ck_start = self.travel_dmm
                 self.ck_leave = -1
                 self.hold_target = self.travel_dmm - self.S["backoff_dmm"]

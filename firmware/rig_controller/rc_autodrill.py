@@ -371,6 +371,21 @@ class AutoDriller:
         # is not a dysfunction of the set points: reports during it are not acted on
         self.dys_guard = self.settle + self.mit_wait
 
+    def resume(self):
+        """Back on bottom after a drill-off check: the search goes on where it was,
+        but the step under way starts its dwell again (its window held the lift and
+        the WOB building up after the re-tag, not the set points' MSE), and the tag
+        transient is not a dysfunction (as after :meth:`begin`)."""
+        if self.phase == PH_IDLE:
+            return
+        self.sec_n = 0
+        self.s_w = 0
+        self.s_t = 0
+        self.s_r = 0
+        self.rl_n = 0
+        self._new_window()
+        self.dys_guard = self.settle + self.mit_wait
+
     def driller_override(self):
         """A set point from the driller while autonomous: the driller wins; the
         auto-driller drops to advisory and goes on recommending."""

@@ -61,6 +61,8 @@ ACK_OUT_OF_RANGE = const(1)
 ACK_BAD_STATE = const(2)
 ACK_UNKNOWN_COMMAND = const(3)
 ACK_BAD_LENGTH = const(4)
+ACK_NO_KEY = const(5)        # no rig key provisioned: the controller cannot arm
+ACK_DUPLICATE = const(6)     # CmdSeq not new: the command was already applied
 
 # fault codes: what happened -> where the rig goes
 F_NONE = const(0)
@@ -85,6 +87,8 @@ F_WOB_IMPLAUSIBLE = const(18) # WOB estimate below -wob_neg_dn or above the tare
 F_TAG_TIMEOUT = const(19)     # lowering for tag_timeout_ms without tagging bottom -> FAULT
 F_HOOK_DRIFT = const(20)      # off bottom, hook load differs from the tare by more than drift_tol_dn -> FAULT
 F_WOB_MISMATCH = const(21)    # near-bit WOB (short hop + uplink) outside the surface WOB's range +- wob_mismatch_dn
+F_NO_KEY = const(22)          # no rig key provisioned: secured frames refused, cannot arm (warning)
+F_BUS_CONFLICT = const(23)    # two nodes send the same sensor frame (a spoofer or miswiring) -> FAULT
                               # on DH_MISMATCH_WORDS words in a row -> FAULT
 
 # faults that stop the rig (FAULT state) vs hold it (HOLD state); others are warnings
@@ -93,5 +97,5 @@ FAULT_MASK_STOP = const((1 << (F_WATCHDOG - 1)) | (1 << (F_SENSOR_TIMEOUT - 1)) 
                         | (1 << (F_TACH_MISSING - 1)) | (1 << (F_DRIVE - 1)) | (1 << (F_LIMIT_SWITCH - 1))
                         | (1 << (F_LOOP_EXCEPTION - 1)) | (1 << (F_TORQUE_RANGE - 1)) | (1 << (F_BAD_DT - 1))
                         | (1 << (F_WOB_IMPLAUSIBLE - 1)) | (1 << (F_TAG_TIMEOUT - 1)) | (1 << (F_HOOK_DRIFT - 1))
-                        | (1 << (F_WOB_MISMATCH - 1)))
+                        | (1 << (F_WOB_MISMATCH - 1)) | (1 << (F_BUS_CONFLICT - 1)))
 FAULT_MASK_HOLD = const((1 << (F_TORQUE_LIMIT - 1)) | (1 << (F_WOB_LIMIT - 1)) | (1 << (F_STALL - 1)))

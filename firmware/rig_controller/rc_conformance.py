@@ -11,6 +11,14 @@ lines ``HEAP <bytes per step>``, ``LOCKED <ok|fail>``, ``US <mean µs per step>`
 ``DIGEST <crc of the stream>``.  The per-step lines (everything before HEAP) must be
 identical on every interpreter; HEAP must be 0.
 
+Authenticated bus: the controller holds :data:`KEY` in epoch 1; the scripted rig
+I/O node, console and surface decoder sign their secured frames with
+``secoc.Sender`` (the rig side's signing is outside the measured part, the
+controller's verifying and its own signing are inside it), and the stream's digest
+covers every auth frame the controller sends, so the MACs too must be bit-identical.
+A summary line ``MAC <µs>`` gives the cost of verifying one authenticated frame (a
+RigIO frame and its auth frame through ``on_frame``).
+
 Usage from Python: ``run(steps, measure)``; from the host: ``rigloop fw check``.
 """
 import gc
@@ -23,6 +31,7 @@ from rc_app import RigController
 from rc_protocol import RigProtocol
 from rc_defaults import BUILTIN
 import rc_codes as C
+import secoc
 
 from common_conformance import MP as _MP, ticks_us, ticks_diff, summary, held_heap
 
@@ -95,7 +104,21 @@ class Plant:
         return hook * 839 + self.rnd(40)
 
 
-def _frame(codec, out, can_id, buf, dlc, rx, proto):
+KEY = b"rigloop conformance vector key 1"   # 32 bytes, public: the vectors only
+_SENDERS = {}
+_AUTH = bytearray(8)
+
+
+def _sender(can_id):
+    """The signing node of a secured id (rig I/O, console, surface decoder)."""
+    a = secoc.AUTH_IDS[secoc.SECURED[can_id]]
+    s = _SENDERS.get(a)
+    if s is None:
+        s = _SENDERS[a] = secoc.Sender(KEY, a, 1)
+    return s
+
+
+def _feed(codec, out, can_id, buf, dlc, rx, proto):
     n = codec.encode(can_id, buf, dlc, out)
     i = 0
     while i < n:
@@ -104,9 +127,25 @@ def _frame(codec, out, can_id, buf, dlc, rx, proto):
         i += 1
 
 
+def _frame(codec, out, can_id, buf, dlc, rx, proto, auth=None):
+    """Send a frame over the serial codec; a secured one with its auth frame (``auth``
+    pre-signed, or signed here)."""
+    _feed(codec, out, can_id, buf, dlc, rx, proto)
+    if can_id in secoc.SECURED and dlc == M.DLC.get(can_id, -1):
+        if auth is None:
+            auth = _AUTH
+            _sender(can_id).sign(can_id, buf, dlc, auth)
+        _feed(codec, out, secoc.AUTH_IDS[secoc.SECURED[can_id]], auth, 8, rx, proto)
+
+
 def run(steps=3000, measure=True, emit=None, app=None):
     ctrl = app if app is not None else RigController(vector_config())
     proto = RigProtocol(ctrl)
+    proto.sec.set_key(KEY, 1)
+    proto.sec.set_epoch(1)
+    _SENDERS.clear()
+    a_io = bytearray(8)
+    a_hb = bytearray(8)
     plant = Plant()
     tx = FrameCodec()     # rig side encoder
     rx = FrameCodec()     # controller side decoder
@@ -246,7 +285,15 @@ def run(steps=3000, measure=True, emit=None, app=None):
             plant.spike -= 1
         setsig(b_io, M.ESTOP, plant.estop)
         setsig(b_io, M.RIG_IOSEQ, k & 0xFF)
+        setsig(b_hl, M.HOOK_LOAD_SEQ, k & 0xFF)        # every sensor node counts its frames
+        setsig(b_bp, M.BLOCK_SEQ, k & 0xFF)
+        setsig(b_ta, M.TACHO_SEQ, k & 0xFF)
+        setsig(b_td, M.TOP_DRIVE_SEQ, k & 0xFF)
         setsig(b_hb, M.HEARTBEAT_COUNTER, k & 0xFF)
+        _sender(M.ID_RIG_IO).sign(M.ID_RIG_IO, b_io, M.DLC_RIG_IO, a_io)
+        hb = k % 10 == 0 and not (2150 <= k < 2250)     # heartbeats; a silent link at 21.5-22.5 s
+        if hb:
+            _sender(M.ID_HEARTBEAT).sign(M.ID_HEARTBEAT, b_hb, M.DLC_HEARTBEAT, a_hb)
         # ---- the measured part: receive, step, transmit ----
         if measure and _MP:
             gc.collect()
@@ -259,9 +306,9 @@ def run(steps=3000, measure=True, emit=None, app=None):
             _frame(tx, out, M.ID_BLOCK_POSITION, b_bp, M.DLC_BLOCK_POSITION, rx, proto)
             _frame(tx, out, M.ID_TACHO, b_ta, M.DLC_TACHO, rx, proto)
             _frame(tx, out, M.ID_TOP_DRIVE_FB, b_td, M.DLC_TOP_DRIVE_FB, rx, proto)
-            _frame(tx, out, M.ID_RIG_IO, b_io, M.DLC_RIG_IO, rx, proto)
-            if k % 10 == 0 and not (2150 <= k < 2250):   # heartbeats; a silent link at 21.5-22.5 s
-                _frame(tx, out, M.ID_HEARTBEAT, b_hb, M.DLC_HEARTBEAT, rx, proto)
+            _frame(tx, out, M.ID_RIG_IO, b_io, M.DLC_RIG_IO, rx, proto, a_io)
+            if hb:
+                _frame(tx, out, M.ID_HEARTBEAT, b_hb, M.DLC_HEARTBEAT, rx, proto, a_hb)
             ctrl.step(DT_US)
             nq = proto.collect()
             q = 0
@@ -301,9 +348,36 @@ def vector_config():
     return cfg
 
 
+def mac_cost(n=20):
+    """Mean µs to receive one authenticated RigIO frame: the frame and its auth frame
+    through ``on_frame`` (hold, freshness, HMAC-SHA-256, constant-time compare), the
+    pre-signed auth frames made beforehand."""
+    ctrl = RigController(vector_config())
+    proto = RigProtocol(ctrl)
+    proto.sec.set_key(KEY, 1)
+    proto.sec.set_epoch(1)
+    snd = secoc.Sender(KEY, M.ID_RIG_IOAUTH, 1)
+    b = bytearray(M.DLC_RIG_IO)
+    auths = [bytearray(8) for _ in range(n)]
+    for i in range(n):
+        setsig(b, M.RIG_IOSEQ, i + 1)
+        snd.sign(M.ID_RIG_IO, b, M.DLC_RIG_IO, auths[i])
+    on = proto.on_frame
+    t0 = ticks_us()
+    i = 0
+    while i < n:
+        setsig(b, M.RIG_IOSEQ, i + 1)
+        on(M.ID_RIG_IO, b, M.DLC_RIG_IO)
+        on(M.ID_RIG_IOAUTH, auths[i], 8)
+        i += 1
+    dt = ticks_diff(ticks_us(), t0)
+    return dt // n if proto.sec.accepted == n else -1
+
+
 def main(steps=3000):
     ctrl, held = held_heap(lambda: RigController(vector_config()))
     heap, ok, us, digest = run(steps, app=ctrl)
+    print("MAC %d" % mac_cost())
     summary(heap, ok, us, digest, "%04x", held=held)
 
 

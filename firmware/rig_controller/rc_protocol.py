@@ -9,11 +9,24 @@ Bad input: a known id with the wrong length is counted in ``bad_frames`` and dro
 an unknown id is counted in ``unknown_ids``; a set point or limit out of range is
 refused with CtrlAck OUT_OF_RANGE (the previous value stays - never clamped) and
 counted in ``rejected``.
+
+Authentication (``secoc``, docs/security.md): every frame that can move or stop the
+rig or feeds its safety logic - the console's commands, set points, limits, plans,
+identification and auto-driller settings, heartbeats, the RigIO E-stop frame and the
+surface decoder's DownholeResult - takes effect only after its auth frame verified.
+Extended-id, remote, FD/error frames and frames whose DLC is not their data length
+(``flags``) are dropped before anything else.  The controller signs its drive
+commands (the drives obey only those) and its SecStatus/SecFresh frames.
+Sequence checks: the four sensor frames' counters must advance (a repeat is stale
+and ignored, so a replayed or hung sensor times out; a repeat with other data means
+two nodes claim the sensor: counted in ``conflicts``, BUS_CONFLICT when it repeats), the Heartbeat counter must change, and a
+Command whose CmdSeq repeats the last one is acknowledged DUPLICATE and not applied.
 """
 import rig_msgs as M
 from canpack import getsig, setsig
-from rc_codes import ACK_OK, ACK_OUT_OF_RANGE, ACK_BAD_STATE, ARMED, DRILLING
+from rc_codes import ACK_OK, ACK_OUT_OF_RANGE, ACK_BAD_STATE, ACK_DUPLICATE, ARMED, DRILLING, F_NO_KEY, F_BUS_CONFLICT
 from rc_autodrill import R_RESTART
+import secoc
 
 try:
     from micropython import const
@@ -24,7 +37,10 @@ except ImportError:
 STATUS_EVERY = const(10)  # status frames every 10th step (10 Hz at 100 Hz control)
 AD_STATUS_EVERY = const(100)  # auto-driller status every 100th step (1 Hz at 100 Hz control)
 ACK_SLOTS = const(4)
-MAX_TX = const(2 + 4 + 1 + 3 + ACK_SLOTS)
+MAX_TX = const(3 + 4 + 1 + 3 + 4 + ACK_SLOTS)   # drives + their auth, status, ident, AD, sec (+auth), acks
+NO_KEY_BIT = 1 << (F_NO_KEY - 1)
+SEC_EVERY = const(100)   # SecStatus and SecFresh at 1 Hz (offset by half a second)
+SENSOR_IDS = (M.ID_HOOK_LOAD, M.ID_BLOCK_POSITION, M.ID_TACHO, M.ID_TOP_DRIVE_FB)
 
 
 class RigProtocol:
@@ -36,6 +52,23 @@ class RigProtocol:
         self.stale_run = 0        # ... in a row (3 resynchronise: a node restart, a corrupted counter)
         self.unknown_ids = 0
         self.rejected = 0
+        self.sec = secoc.SecBus()
+        # sensor sequence counters (HookLoad, BlockPosition, Tacho, TopDriveFb): last
+        # accepted counter (-1 none), and the frame, to tell a repeat from a conflict
+        self.sn_seq = [-1] * 4
+        self.sn_last = [bytearray(8) for _ in range(4)]
+        self.sn_run = [0] * 4             # stale frames in a row
+        self.sn_score = [0] * 4           # conflict score: +10 per conflict, -1 per fresh frame
+        self.stale_sensor = 0
+        self.conflicts = 0
+        self.hb_last = -1
+        self.cmd_seq = -1
+        self.sec_sent = False          # SecStatus goes out on the first step too (nodes learn the epoch)
+        self.b_ca = bytearray(M.DLC_CTRL_AUTH)      # CtrlAuth of the drive pair
+        self.b_ss = bytearray(M.DLC_SEC_STATUS)
+        self.b_ca_ss = bytearray(M.DLC_CTRL_AUTH)
+        self.b_sf = bytearray(M.DLC_SEC_FRESH)
+        self.b_ca_sf = bytearray(M.DLC_CTRL_AUTH)
         self.status_counter = 0
         self.b_dw = bytearray(M.DLC_DRAWWORKS_CMD)
         self.b_td = bytearray(M.DLC_TOP_DRIVE_CMD)
@@ -56,7 +89,12 @@ class RigProtocol:
         self.q_dlc = [0] * MAX_TX
 
     # ------------------------------------------------------------------ receive
-    def on_frame(self, can_id, d, dlc):
+    def on_frame(self, can_id, d, dlc, flags=0):
+        """One received frame: ``d[:dlc]`` its data; ``flags`` (secoc.F_*) from the
+        link layer: extended id, remote frame, DLC not the data length, FD/error."""
+        if flags:
+            self.sec.receive(can_id, d, dlc, flags)      # counted as HYGIENE, dropped
+            return
         exp = M.DLC.get(can_id, -1)
         if exp < 0:
             self.unknown_ids += 1
@@ -64,14 +102,69 @@ class RigProtocol:
         if dlc != exp:
             self.bad_frames += 1
             return
+        r = self.sec.receive(can_id, d, dlc, 0)
+        if r == 0:
+            self._dispatch(can_id, d)
+        elif r == 2:
+            sc = self.sec
+            self.c.keyed = True              # verified: a key is provisioned
+            self._dispatch(sc.out_id, sc.out_buf)
+
+    def _sensor_fresh(self, i, d, seq_spec, dlc):
+        """Sensor ``i``'s frame ``d``: True when its counter advanced by 1..127 (use
+        it).  A repeat of the last frame is stale (a replay or a hung node: the sensor
+        then times out); a frame older than the last is stale (delayed); three stale
+        in a row, or the first after a silence longer than the sensor timeout,
+        resynchronise (a restarted node).  The same counter with other data means two
+        nodes send this sensor (a spoofer, or miswiring): ``conflicts``, and
+        BUS_CONFLICT when that repeats (3 within about 20 frames)."""
+        s = getsig(d, seq_spec)
+        last = self.sn_seq[i]
+        c = self.c
+        if last >= 0 and c.age_us[i] <= c.sensor_timeout_us:
+            delta = (s - last) & 0xFF
+            if delta == 0 or (delta >= 128 and self.sn_run[i] < 2):
+                b = self.sn_last[i]
+                same = True
+                j = 0
+                while j < dlc:
+                    if b[j] != d[j]:
+                        same = False
+                    j += 1
+                if delta == 0 and not same:
+                    if self.conflicts < 0x3FFFFFFF:
+                        self.conflicts += 1
+                    self.sn_score[i] += 10
+                    if self.sn_score[i] >= 30:
+                        c.raise_fault(F_BUS_CONFLICT)
+                elif self.stale_sensor < 0x3FFFFFFF:
+                    self.stale_sensor += 1
+                self.sn_run[i] += 1
+                return False
+        self.sn_run[i] = 0
+        if self.sn_score[i] > 0:
+            self.sn_score[i] -= 1
+        self.sn_seq[i] = s
+        b = self.sn_last[i]
+        j = 0
+        while j < dlc:
+            b[j] = d[j]
+            j += 1
+        return True
+
+    def _dispatch(self, can_id, d):
         c = self.c
         a = c.age_us
         if can_id == M.ID_HOOK_LOAD:
+            if not self._sensor_fresh(0, d, M.HOOK_LOAD_SEQ, M.DLC_HOOK_LOAD):
+                return
             c.hook_counts = getsig(d, M.HOOK_LOAD_COUNTS)
             c.hook_status = getsig(d, M.HOOK_LOAD_ADC_STATUS)
             c.new_hook = True
             a[0] = 0
         elif can_id == M.ID_BLOCK_POSITION:
+            if not self._sensor_fresh(1, d, M.BLOCK_SEQ, M.DLC_BLOCK_POSITION):
+                return
             c.travel_dmm = getsig(d, M.BLOCK_TRAVEL)
             c.limit_top = getsig(d, M.LIMIT_TOP)
             c.limit_bottom = getsig(d, M.LIMIT_BOTTOM)
@@ -79,10 +172,14 @@ class RigProtocol:
             c.new_block = True
             a[1] = 0
         elif can_id == M.ID_TACHO:
+            if not self._sensor_fresh(2, d, M.TACHO_SEQ, M.DLC_TACHO):
+                return
             c.pulse_count = getsig(d, M.PULSE_COUNT)
             c.period_us = getsig(d, M.PULSE_PERIOD)
             a[2] = 0
         elif can_id == M.ID_TOP_DRIVE_FB:
+            if not self._sensor_fresh(3, d, M.TOP_DRIVE_SEQ, M.DLC_TOP_DRIVE_FB):
+                return
             c.torque_cnm = getsig(d, M.SURFACE_TORQUE)
             c.drive_fault = getsig(d, M.DRIVE_FAULT)
             c.new_torque = True
@@ -106,9 +203,17 @@ class RigProtocol:
             c.new_io = True
             a[4] = 0
         elif can_id == M.ID_HEARTBEAT:
-            c.host_seen()
+            h = getsig(d, M.HEARTBEAT_COUNTER)
+            if h != self.hb_last:            # a heartbeat that does not count is no sign of life
+                self.hb_last = h
+                c.host_seen()
         elif can_id == M.ID_COMMAND:
             c.host_seen()
+            q = getsig(d, M.CMD_SEQ)
+            if q == self.cmd_seq:
+                self._ack(can_id, ACK_DUPLICATE)
+                return
+            self.cmd_seq = q
             self._ack(can_id, c.command(getsig(d, M.CMD)))
         elif can_id == M.ID_SET_POINTS:
             c.host_seen()
@@ -228,6 +333,28 @@ class RigProtocol:
         setsig(b, M.TOP_DRIVE_ENABLE, c.td_enable)
         n = self._q(0, M.ID_DRAWWORKS_CMD, self.b_dw)
         n = self._q(n, M.ID_TOP_DRIVE_CMD, self.b_td)
+        sc = self.sec
+        sc.sign(secoc.LINK_DRIVES, M.ID_DRAWWORKS_CMD, self.b_dw, M.DLC_DRAWWORKS_CMD,
+                M.ID_TOP_DRIVE_CMD, self.b_td, M.DLC_TOP_DRIVE_CMD, self.b_ca)
+        n = self._q(n, M.ID_CTRL_AUTH, self.b_ca)
+        sc.end_step()
+        c.keyed = sc.mac.keyed
+        if not c.keyed and not (c.fault_mask & NO_KEY_BIT):
+            c.raise_fault(F_NO_KEY)         # says why nothing the console sends is obeyed
+        ph = c.steps % SEC_EVERY
+        if ph == 0 or not self.sec_sent:
+            self.sec_sent = True
+            sc.fill_status(self.b_ss)
+            sc.sign(secoc.LINK_SEC_STATUS, M.ID_SEC_STATUS, self.b_ss, M.DLC_SEC_STATUS, -1, self.b_ss, 0,
+                    self.b_ca_ss)
+            n = self._q(n, M.ID_SEC_STATUS, self.b_ss)
+            n = self._q(n, M.ID_CTRL_AUTH, self.b_ca_ss)
+        elif ph == SEC_EVERY // 2:
+            sc.fill_fresh(self.b_sf, (c.steps // SEC_EVERY) % secoc.N_RX)
+            sc.sign(secoc.LINK_SEC_FRESH, M.ID_SEC_FRESH, self.b_sf, M.DLC_SEC_FRESH, -1, self.b_sf, 0,
+                    self.b_ca_sf)
+            n = self._q(n, M.ID_SEC_FRESH, self.b_sf)
+            n = self._q(n, M.ID_CTRL_AUTH, self.b_ca_sf)
         i = 0
         while i < self.n_ack:
             n = self._q(n, M.ID_CTRL_ACK, self.b_ack[i])
@@ -265,7 +392,7 @@ class RigProtocol:
             setsig(b, M.UNKNOWN_IDS, self.unknown_ids)
             setsig(b, M.REJECTED, self.rejected)
             setsig(b, M.LOOP_EXCEPTIONS, c.loop_exceptions)
-            setsig(b, M.STALE_INPUTS, (c.tacho.bad_jumps + self.stale_io) & 0xFF)
+            setsig(b, M.STALE_INPUTS, (c.tacho.bad_jumps + self.stale_io + self.stale_sensor + self.conflicts) & 0xFF)
             n = self._q(n, M.ID_CTRL_STATUS, self.b_st)
             n = self._q(n, M.ID_CTRL_MEAS, self.b_m1)
             n = self._q(n, M.ID_CTRL_MEAS2, self.b_m2)

@@ -52,6 +52,7 @@ def render(dbc: Path, wide: bool | None = None) -> str:
         "",
     ]
     dlc_items = []
+    emitted: dict[str, int] = {}      # signal constant -> spec (MicroPython's const() cannot be reassigned)
     for m in sorted(db.messages, key=lambda m: m.frame_id):
         if m.is_extended_frame or m.frame_id > 0x7FF:
             raise ValueError(f"{dbc}: message {m.name}: only 11-bit ids are supported")
@@ -74,7 +75,16 @@ def render(dbc: Path, wide: bool | None = None) -> str:
             else:
                 spec = s.start | (s.length << 6) | ((1 if s.is_signed else 0) << 11)
             unit = f" {s.unit}" if s.unit else ""
-            out.append(f"{_snake(s.name)} = const({spec})  # bits {s.start}+{s.length}, "
+            name = _snake(s.name)
+            if name in emitted:
+                # the same signal in several messages (the *Auth frames): one constant
+                if emitted[name] != spec:
+                    raise ValueError(f"{dbc}: {m.name}.{s.name}: the name is used with another layout "
+                                     f"in an earlier message: rename one")
+                out.append(f"# {name}: as above")
+                continue
+            emitted[name] = spec
+            out.append(f"{name} = const({spec})  # bits {s.start}+{s.length}, "
                        f"{'signed' if s.is_signed else 'unsigned'}, scale {s.scale:g}{unit}")
             if s.choices:
                 for val, label in sorted(s.choices.items()):

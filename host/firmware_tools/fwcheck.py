@@ -76,7 +76,7 @@ def _split(out: str) -> tuple[list[str], dict[str, str]]:
     lines, summary = [], {}
     for ln in out.splitlines():
         head = ln.split(" ", 1)
-        if head[0] in ("HEAP", "LOCKED", "US", "UNIT", "SAMPLES", "HELD", "DIGEST", "IMPL") and len(head) == 2:
+        if head[0] in ("HEAP", "LOCKED", "US", "UNIT", "SAMPLES", "HELD", "DIGEST", "IMPL", "MAC") and len(head) == 2:
             summary[head[0]] = head[1]
         else:
             lines.append(ln)
@@ -112,6 +112,10 @@ def conformance(target: str, steps: int) -> dict:
     res["step_us"] = int(s_mp["US"]) if "US" in s_mp else None
     res["cpython_step_us"] = int(s_cp["US"]) if "US" in s_cp else None
     res["step_unit"] = s_mp.get("UNIT", "10 ms control step")
+    if "MAC" in s_mp:
+        # receiving one authenticated frame (frame + auth frame, HMAC-SHA-256), MicroPython
+        res["mac_us_per_frame"] = int(s_mp["MAC"])
+        res["cpython_mac_us_per_frame"] = int(s_cp["MAC"]) if "MAC" in s_cp else None
     if "SAMPLES" in s_mp and res["step_us"] is not None:
         # targets whose step is a block of samples also report the cost per sample
         res["us_per_sample"] = round(res["step_us"] / int(s_mp["SAMPLES"]), 2)
