@@ -416,7 +416,7 @@ class VBoardProcess:
             shutil.copyfile(src, dst)
             extra.append(dst)
         self.flash_dir = self.tmp / "flash"
-        B.build("rig_controller", "vboard", self.flash_dir, [cfg_path] + extra)
+        B.build("rig_controller", "vboard", self.flash_dir, [cfg_path] + extra, key=TEST_KEY, key_id=TEST_KEY_ID)
         self.log_path = log_path or (self.tmp / "vboard.log")
         self._log = open(self.log_path, "wb")
         try:

@@ -32,7 +32,7 @@ import sys
 # the pure version (allocation-free).
 if sys.implementation.name == "cpython":
     import hashlib as _hashlib
-    import hmac as _hmac
+    import hmac as _hmac  # type: ignore[import-not-found]  # CPython only (not in the MicroPython stubs)
 else:
     _hmac = None
 

@@ -105,7 +105,7 @@ class Plant:
 
 
 KEY = b"rigloop conformance vector key 1"   # 32 bytes, public: the vectors only
-_SENDERS = {}
+_SENDERS: dict = {}
 _AUTH = bytearray(8)
 
 
@@ -342,9 +342,10 @@ def run(steps=3000, measure=True, emit=None, app=None):
 def vector_config():
     """BUILTIN with a drill-off check every 6 s (the 5 s minimum .. the built-in 60 s)
     so the 30 s vectors cover it."""
-    cfg = dict(BUILTIN)
-    cfg["safety"] = dict(BUILTIN["safety"])
-    cfg["safety"]["drift_check_ms"] = 6000
+    cfg: dict = dict(BUILTIN)
+    safety: dict = dict(BUILTIN["safety"])  # type: ignore[call-overload]
+    safety["drift_check_ms"] = 6000
+    cfg["safety"] = safety
     return cfg
 
 

@@ -116,7 +116,7 @@ def rotate(current: RigKey) -> RigKey:
     prev = current.path.with_name(current.path.name + ".prev")
     _write(prev, current.key, current.key_id)
     key = secrets.token_bytes(B.KEY_LEN)
-    new_id = (current.key_id + 1) % 256
+    new_id = (current.key_id + 1) % 64     # SecStatus reports 6 bits of it
     _write(current.path, key, new_id)
     return RigKey(key, new_id, current.rig, current.path, created=current.created, rotated=True,
                   previous_id=current.key_id)
