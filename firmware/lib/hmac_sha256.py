@@ -75,21 +75,22 @@ def compress(st, blk, w):
         w[2 * i] = (blk[j] << 8) | blk[j + 1]
         w[2 * i + 1] = (blk[j + 2] << 8) | blk[j + 3]
         i += 1
-    while i < 64:
+    j = 32                    # 2t: W[t]'s hi half at w[j], lo at w[j + 1]
+    while j < 128:
         # s0 = rotr7 ^ rotr18 ^ shr3 of W[t-15]
-        h = w[2 * i - 30]
-        lw = w[2 * i - 29]
+        h = w[j - 30]
+        lw = w[j - 29]
         s0h = ((h >> 7) | ((lw & 0x7F) << 9)) ^ ((lw >> 2) | ((h & 0x3) << 14)) ^ (h >> 3)
         s0l = ((lw >> 7) | ((h & 0x7F) << 9)) ^ ((h >> 2) | ((lw & 0x3) << 14)) ^ ((lw >> 3) | ((h & 0x7) << 13))
         # s1 = rotr17 ^ rotr19 ^ shr10 of W[t-2]
-        h = w[2 * i - 4]
-        lw = w[2 * i - 3]
-        s1h = ((lw >> 1) | ((h & 0x1) << 15)) ^ ((lw >> 3) | ((h & 0x7) << 13)) ^ (h >> 10)
-        s1l = ((h >> 1) | ((lw & 0x1) << 15)) ^ ((h >> 3) | ((lw & 0x7) << 13)) ^ ((lw >> 10) | ((h & 0x3FF) << 6))
-        lo = s1l + w[2 * i - 13] + s0l + w[2 * i - 31]
-        w[2 * i + 1] = lo & 0xFFFF
-        w[2 * i] = (s1h + w[2 * i - 14] + s0h + w[2 * i - 32] + (lo >> 16)) & 0xFFFF
-        i += 1
+        h = w[j - 4]
+        lw = w[j - 3]
+        lo = ((((h >> 1) | ((lw & 0x1) << 15)) ^ ((h >> 3) | ((lw & 0x7) << 13)) ^ ((lw >> 10) | ((h & 0x3FF) << 6)))
+              + w[j - 13] + s0l + w[j - 31])
+        w[j + 1] = lo & 0xFFFF
+        w[j] = ((((lw >> 1) | ((h & 0x1) << 15)) ^ ((lw >> 3) | ((h & 0x7) << 13)) ^ (h >> 10))
+                + w[j - 14] + s0h + w[j - 32] + (lo >> 16)) & 0xFFFF
+        j += 2
     ah = st[0]
     al = st[1]
     bh = st[2]
@@ -106,39 +107,171 @@ def compress(st, blk, w):
     gl = st[13]
     hh = st[14]
     hl = st[15]
+    # 64 rounds, 8 per pass: the working variables' roles rotate by one each round
+    # (no renaming of the eight words), t1/t2 sums of at most five halves + carries
     i = 0
     while i < 128:
-        # S1 = rotr6 ^ rotr11 ^ rotr25 of e
-        S1h = ((eh >> 6) | ((el & 0x3F) << 10)) ^ ((eh >> 11) | ((el & 0x7FF) << 5)) ^ ((el >> 9) | ((eh & 0x1FF) << 7))
-        S1l = ((el >> 6) | ((eh & 0x3F) << 10)) ^ ((el >> 11) | ((eh & 0x7FF) << 5)) ^ ((eh >> 9) | ((el & 0x1FF) << 7))
-        lo = hl + S1l + ((el & fl) ^ ((el ^ 0xFFFF) & gl)) + k[i + 1] + w[i + 1]
-        t1h = hh + S1h + ((eh & fh) ^ ((eh ^ 0xFFFF) & gh)) + k[i] + w[i] + (lo >> 16)
+        # round i/2 + 0: S1(e) + Ch(e, f, g), then S0(a) + Maj(a, b, c)
+        x = (((eh >> 6) | ((el & 0x3F) << 10)) ^ ((eh >> 11) | ((el & 0x7FF) << 5))
+             ^ ((el >> 9) | ((eh & 0x1FF) << 7)))
+        y = (((el >> 6) | ((eh & 0x3F) << 10)) ^ ((el >> 11) | ((eh & 0x7FF) << 5))
+             ^ ((eh >> 9) | ((el & 0x1FF) << 7)))
+        lo = hl + y + (gl ^ (el & (fl ^ gl))) + k[i + 1] + w[i + 1]
+        t1h = hh + x + (gh ^ (eh & (fh ^ gh))) + k[i] + w[i] + (lo >> 16)
         t1l = lo & 0xFFFF
-        # S0 = rotr2 ^ rotr13 ^ rotr22 of a
-        S0h = ((ah >> 2) | ((al & 0x3) << 14)) ^ ((ah >> 13) | ((al & 0x1FFF) << 3)) ^ ((al >> 6) | ((ah & 0x3F) << 10))
-        S0l = ((al >> 2) | ((ah & 0x3) << 14)) ^ ((al >> 13) | ((ah & 0x1FFF) << 3)) ^ ((ah >> 6) | ((al & 0x3F) << 10))
-        lo2 = S0l + ((al & bl) ^ (al & cl) ^ (bl & cl))
-        t2h = S0h + ((ah & bh) ^ (ah & ch) ^ (bh & ch)) + (lo2 >> 16)
-        t2l = lo2 & 0xFFFF
-        hh = gh
-        hl = gl
-        gh = fh
-        gl = fl
-        fh = eh
-        fl = el
+        x = (((ah >> 2) | ((al & 0x3) << 14)) ^ ((ah >> 13) | ((al & 0x1FFF) << 3))
+             ^ ((al >> 6) | ((ah & 0x3F) << 10)))
+        y = (((al >> 2) | ((ah & 0x3) << 14)) ^ ((al >> 13) | ((ah & 0x1FFF) << 3))
+             ^ ((ah >> 6) | ((al & 0x3F) << 10)))
+        y += (al & bl) | (cl & (al | bl))
+        x += ((ah & bh) | (ch & (ah | bh))) + (y >> 16)
         lo = dl + t1l
-        el = lo & 0xFFFF
-        eh = (dh + t1h + (lo >> 16)) & 0xFFFF
-        dh = ch
-        dl = cl
-        ch = bh
-        cl = bl
-        bh = ah
-        bl = al
-        lo = t1l + t2l
+        dl = lo & 0xFFFF
+        dh = (dh + t1h + (lo >> 16)) & 0xFFFF
+        lo = t1l + (y & 0xFFFF)
+        hl = lo & 0xFFFF
+        hh = (t1h + x + (lo >> 16)) & 0xFFFF
+        # round i/2 + 1: S1(e) + Ch(e, f, g), then S0(a) + Maj(a, b, c)
+        x = (((dh >> 6) | ((dl & 0x3F) << 10)) ^ ((dh >> 11) | ((dl & 0x7FF) << 5))
+             ^ ((dl >> 9) | ((dh & 0x1FF) << 7)))
+        y = (((dl >> 6) | ((dh & 0x3F) << 10)) ^ ((dl >> 11) | ((dh & 0x7FF) << 5))
+             ^ ((dh >> 9) | ((dl & 0x1FF) << 7)))
+        lo = gl + y + (fl ^ (dl & (el ^ fl))) + k[i + 3] + w[i + 3]
+        t1h = gh + x + (fh ^ (dh & (eh ^ fh))) + k[i + 2] + w[i + 2] + (lo >> 16)
+        t1l = lo & 0xFFFF
+        x = (((hh >> 2) | ((hl & 0x3) << 14)) ^ ((hh >> 13) | ((hl & 0x1FFF) << 3))
+             ^ ((hl >> 6) | ((hh & 0x3F) << 10)))
+        y = (((hl >> 2) | ((hh & 0x3) << 14)) ^ ((hl >> 13) | ((hh & 0x1FFF) << 3))
+             ^ ((hh >> 6) | ((hl & 0x3F) << 10)))
+        y += (hl & al) | (bl & (hl | al))
+        x += ((hh & ah) | (bh & (hh | ah))) + (y >> 16)
+        lo = cl + t1l
+        cl = lo & 0xFFFF
+        ch = (ch + t1h + (lo >> 16)) & 0xFFFF
+        lo = t1l + (y & 0xFFFF)
+        gl = lo & 0xFFFF
+        gh = (t1h + x + (lo >> 16)) & 0xFFFF
+        # round i/2 + 2: S1(e) + Ch(e, f, g), then S0(a) + Maj(a, b, c)
+        x = (((ch >> 6) | ((cl & 0x3F) << 10)) ^ ((ch >> 11) | ((cl & 0x7FF) << 5))
+             ^ ((cl >> 9) | ((ch & 0x1FF) << 7)))
+        y = (((cl >> 6) | ((ch & 0x3F) << 10)) ^ ((cl >> 11) | ((ch & 0x7FF) << 5))
+             ^ ((ch >> 9) | ((cl & 0x1FF) << 7)))
+        lo = fl + y + (el ^ (cl & (dl ^ el))) + k[i + 5] + w[i + 5]
+        t1h = fh + x + (eh ^ (ch & (dh ^ eh))) + k[i + 4] + w[i + 4] + (lo >> 16)
+        t1l = lo & 0xFFFF
+        x = (((gh >> 2) | ((gl & 0x3) << 14)) ^ ((gh >> 13) | ((gl & 0x1FFF) << 3))
+             ^ ((gl >> 6) | ((gh & 0x3F) << 10)))
+        y = (((gl >> 2) | ((gh & 0x3) << 14)) ^ ((gl >> 13) | ((gh & 0x1FFF) << 3))
+             ^ ((gh >> 6) | ((gl & 0x3F) << 10)))
+        y += (gl & hl) | (al & (gl | hl))
+        x += ((gh & hh) | (ah & (gh | hh))) + (y >> 16)
+        lo = bl + t1l
+        bl = lo & 0xFFFF
+        bh = (bh + t1h + (lo >> 16)) & 0xFFFF
+        lo = t1l + (y & 0xFFFF)
+        fl = lo & 0xFFFF
+        fh = (t1h + x + (lo >> 16)) & 0xFFFF
+        # round i/2 + 3: S1(e) + Ch(e, f, g), then S0(a) + Maj(a, b, c)
+        x = (((bh >> 6) | ((bl & 0x3F) << 10)) ^ ((bh >> 11) | ((bl & 0x7FF) << 5))
+             ^ ((bl >> 9) | ((bh & 0x1FF) << 7)))
+        y = (((bl >> 6) | ((bh & 0x3F) << 10)) ^ ((bl >> 11) | ((bh & 0x7FF) << 5))
+             ^ ((bh >> 9) | ((bl & 0x1FF) << 7)))
+        lo = el + y + (dl ^ (bl & (cl ^ dl))) + k[i + 7] + w[i + 7]
+        t1h = eh + x + (dh ^ (bh & (ch ^ dh))) + k[i + 6] + w[i + 6] + (lo >> 16)
+        t1l = lo & 0xFFFF
+        x = (((fh >> 2) | ((fl & 0x3) << 14)) ^ ((fh >> 13) | ((fl & 0x1FFF) << 3))
+             ^ ((fl >> 6) | ((fh & 0x3F) << 10)))
+        y = (((fl >> 2) | ((fh & 0x3) << 14)) ^ ((fl >> 13) | ((fh & 0x1FFF) << 3))
+             ^ ((fh >> 6) | ((fl & 0x3F) << 10)))
+        y += (fl & gl) | (hl & (fl | gl))
+        x += ((fh & gh) | (hh & (fh | gh))) + (y >> 16)
+        lo = al + t1l
         al = lo & 0xFFFF
-        ah = (t1h + t2h + (lo >> 16)) & 0xFFFF
-        i += 2
+        ah = (ah + t1h + (lo >> 16)) & 0xFFFF
+        lo = t1l + (y & 0xFFFF)
+        el = lo & 0xFFFF
+        eh = (t1h + x + (lo >> 16)) & 0xFFFF
+        # round i/2 + 4: S1(e) + Ch(e, f, g), then S0(a) + Maj(a, b, c)
+        x = (((ah >> 6) | ((al & 0x3F) << 10)) ^ ((ah >> 11) | ((al & 0x7FF) << 5))
+             ^ ((al >> 9) | ((ah & 0x1FF) << 7)))
+        y = (((al >> 6) | ((ah & 0x3F) << 10)) ^ ((al >> 11) | ((ah & 0x7FF) << 5))
+             ^ ((ah >> 9) | ((al & 0x1FF) << 7)))
+        lo = dl + y + (cl ^ (al & (bl ^ cl))) + k[i + 9] + w[i + 9]
+        t1h = dh + x + (ch ^ (ah & (bh ^ ch))) + k[i + 8] + w[i + 8] + (lo >> 16)
+        t1l = lo & 0xFFFF
+        x = (((eh >> 2) | ((el & 0x3) << 14)) ^ ((eh >> 13) | ((el & 0x1FFF) << 3))
+             ^ ((el >> 6) | ((eh & 0x3F) << 10)))
+        y = (((el >> 2) | ((eh & 0x3) << 14)) ^ ((el >> 13) | ((eh & 0x1FFF) << 3))
+             ^ ((eh >> 6) | ((el & 0x3F) << 10)))
+        y += (el & fl) | (gl & (el | fl))
+        x += ((eh & fh) | (gh & (eh | fh))) + (y >> 16)
+        lo = hl + t1l
+        hl = lo & 0xFFFF
+        hh = (hh + t1h + (lo >> 16)) & 0xFFFF
+        lo = t1l + (y & 0xFFFF)
+        dl = lo & 0xFFFF
+        dh = (t1h + x + (lo >> 16)) & 0xFFFF
+        # round i/2 + 5: S1(e) + Ch(e, f, g), then S0(a) + Maj(a, b, c)
+        x = (((hh >> 6) | ((hl & 0x3F) << 10)) ^ ((hh >> 11) | ((hl & 0x7FF) << 5))
+             ^ ((hl >> 9) | ((hh & 0x1FF) << 7)))
+        y = (((hl >> 6) | ((hh & 0x3F) << 10)) ^ ((hl >> 11) | ((hh & 0x7FF) << 5))
+             ^ ((hh >> 9) | ((hl & 0x1FF) << 7)))
+        lo = cl + y + (bl ^ (hl & (al ^ bl))) + k[i + 11] + w[i + 11]
+        t1h = ch + x + (bh ^ (hh & (ah ^ bh))) + k[i + 10] + w[i + 10] + (lo >> 16)
+        t1l = lo & 0xFFFF
+        x = (((dh >> 2) | ((dl & 0x3) << 14)) ^ ((dh >> 13) | ((dl & 0x1FFF) << 3))
+             ^ ((dl >> 6) | ((dh & 0x3F) << 10)))
+        y = (((dl >> 2) | ((dh & 0x3) << 14)) ^ ((dl >> 13) | ((dh & 0x1FFF) << 3))
+             ^ ((dh >> 6) | ((dl & 0x3F) << 10)))
+        y += (dl & el) | (fl & (dl | el))
+        x += ((dh & eh) | (fh & (dh | eh))) + (y >> 16)
+        lo = gl + t1l
+        gl = lo & 0xFFFF
+        gh = (gh + t1h + (lo >> 16)) & 0xFFFF
+        lo = t1l + (y & 0xFFFF)
+        cl = lo & 0xFFFF
+        ch = (t1h + x + (lo >> 16)) & 0xFFFF
+        # round i/2 + 6: S1(e) + Ch(e, f, g), then S0(a) + Maj(a, b, c)
+        x = (((gh >> 6) | ((gl & 0x3F) << 10)) ^ ((gh >> 11) | ((gl & 0x7FF) << 5))
+             ^ ((gl >> 9) | ((gh & 0x1FF) << 7)))
+        y = (((gl >> 6) | ((gh & 0x3F) << 10)) ^ ((gl >> 11) | ((gh & 0x7FF) << 5))
+             ^ ((gh >> 9) | ((gl & 0x1FF) << 7)))
+        lo = bl + y + (al ^ (gl & (hl ^ al))) + k[i + 13] + w[i + 13]
+        t1h = bh + x + (ah ^ (gh & (hh ^ ah))) + k[i + 12] + w[i + 12] + (lo >> 16)
+        t1l = lo & 0xFFFF
+        x = (((ch >> 2) | ((cl & 0x3) << 14)) ^ ((ch >> 13) | ((cl & 0x1FFF) << 3))
+             ^ ((cl >> 6) | ((ch & 0x3F) << 10)))
+        y = (((cl >> 2) | ((ch & 0x3) << 14)) ^ ((cl >> 13) | ((ch & 0x1FFF) << 3))
+             ^ ((ch >> 6) | ((cl & 0x3F) << 10)))
+        y += (cl & dl) | (el & (cl | dl))
+        x += ((ch & dh) | (eh & (ch | dh))) + (y >> 16)
+        lo = fl + t1l
+        fl = lo & 0xFFFF
+        fh = (fh + t1h + (lo >> 16)) & 0xFFFF
+        lo = t1l + (y & 0xFFFF)
+        bl = lo & 0xFFFF
+        bh = (t1h + x + (lo >> 16)) & 0xFFFF
+        # round i/2 + 7: S1(e) + Ch(e, f, g), then S0(a) + Maj(a, b, c)
+        x = (((fh >> 6) | ((fl & 0x3F) << 10)) ^ ((fh >> 11) | ((fl & 0x7FF) << 5))
+             ^ ((fl >> 9) | ((fh & 0x1FF) << 7)))
+        y = (((fl >> 6) | ((fh & 0x3F) << 10)) ^ ((fl >> 11) | ((fh & 0x7FF) << 5))
+             ^ ((fh >> 9) | ((fl & 0x1FF) << 7)))
+        lo = al + y + (hl ^ (fl & (gl ^ hl))) + k[i + 15] + w[i + 15]
+        t1h = ah + x + (hh ^ (fh & (gh ^ hh))) + k[i + 14] + w[i + 14] + (lo >> 16)
+        t1l = lo & 0xFFFF
+        x = (((bh >> 2) | ((bl & 0x3) << 14)) ^ ((bh >> 13) | ((bl & 0x1FFF) << 3))
+             ^ ((bl >> 6) | ((bh & 0x3F) << 10)))
+        y = (((bl >> 2) | ((bh & 0x3) << 14)) ^ ((bl >> 13) | ((bh & 0x1FFF) << 3))
+             ^ ((bh >> 6) | ((bl & 0x3F) << 10)))
+        y += (bl & cl) | (dl & (bl | cl))
+        x += ((bh & ch) | (dh & (bh | ch))) + (y >> 16)
+        lo = el + t1l
+        el = lo & 0xFFFF
+        eh = (eh + t1h + (lo >> 16)) & 0xFFFF
+        lo = t1l + (y & 0xFFFF)
+        al = lo & 0xFFFF
+        ah = (t1h + x + (lo >> 16)) & 0xFFFF
+        i += 16
     _add(st, 0, ah, al)
     _add(st, 2, bh, bl)
     _add(st, 4, ch, cl)
