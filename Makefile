@@ -54,3 +54,4 @@ bench: setup
 	$(PY) tests/benchmarks/bench_analyze.py
 	$(PY) tests/benchmarks/bench_autodrill.py
 	$(PY) tests/benchmarks/bench_campaign.py
+	$(PY) tests/benchmarks/bench_secoc.py

@@ -4,7 +4,9 @@
 
 Runs the conformance vectors (receive 6 serial frames, one control step, pack and
 encode the outputs) under MicroPython (WebAssembly, Node) and CPython and prints
-µs per step, heap bytes per step and .mpy bytes.
+µs per step, heap bytes per step and .mpy bytes, and the cost of receiving one
+authenticated frame (frame + auth frame, HMAC-SHA-256; tests/benchmarks/bench_secoc.py
+has the MAC alone and the bus load).
 """
 import argparse
 
@@ -22,3 +24,5 @@ print(f"  CPython:                        {v['cpython_step_us']} us/step")
 print(f"  heap per step (MicroPython):    {v['heap_bytes_per_step']} B")
 print(f"  .mpy total:                     {v['mpy_bytes']} B over {len(v['modules'])} modules")
 print(f"  parity:                         {'identical' if v['parity_ok'] else 'MISMATCH'}")
+print(f"  authenticated frame received:   {v.get('mac_us_per_frame')} us MicroPython (pure small-int "
+      f"HMAC-SHA-256), {v.get('cpython_mac_us_per_frame')} us CPython (C hmac)")
