@@ -122,6 +122,152 @@ class LinkFaults:
         return bytes(b)
 
 
+@dataclass
+class Foreign:
+    """A frame another node (the HIL's attacker, ``attacker.py``) puts on the bus, as
+    python-can has it (``msg``: extended id, remote frame, DLC as sent).  ``kind``
+    names the attack; ``after``: the honest frame id it follows in the step (-1: it
+    is queued at the step's start)."""
+    msg: can.Message
+    kind: str = "?"
+    after: int = -1
+
+    @property
+    def can_id(self) -> int:
+        return self.msg.arbitration_id
+
+    def wire(self) -> bytes:
+        """Its bytes on the serial line: the framing's own encoding when it can
+        express the frame, else raw bytes the firmware's decoder refuses (bad_len):
+        an extended id sets the id field's bit 15, a remote frame or a DLC longer
+        than the data claims the DLC in the length byte."""
+        m = self.msg
+        data = b"" if m.is_remote_frame else bytes(m.data)
+        if not m.is_extended_id and not m.is_remote_frame and m.dlc == len(data) and m.arbitration_id <= 0x7FF:
+            return encode_frame(m.arbitration_id, data)
+        from .attacker import serial_raw
+        idf = (m.arbitration_id & 0x7FF) | (0x8000 if m.is_extended_id else 0)
+        return serial_raw(idf, m.dlc, data)
+
+
+def frame_bits(dlc: int, extended: bool = False) -> int:
+    """Bits one classic CAN data frame takes on the wire, interframe space included,
+    with worst-case bit stuffing: 47 + 8n + (34 + 8n - 1) // 4 for an 11-bit id (135
+    for 8 bytes), 67 + 8n + (54 + 8n - 1) // 4 for a 29-bit id."""
+    if extended:
+        return 67 + 8 * dlc + (54 + 8 * dlc - 1) // 4
+    return 47 + 8 * dlc + (34 + 8 * dlc - 1) // 4
+
+
+class BusArbiter:
+    """The rig bus's capacity and CAN arbitration where the attacker's frames meet the
+    honest ones (only built when a scenario has an attacker: without one the frame
+    lists pass as they are).
+
+    Per control step the bus carries ``bitrate * dt`` bits (5000 at 500 kbit/s and
+    10 ms: 37 eight-byte frames).  Three transmit queues compete, each first in,
+    first out: the HIL's honest nodes (the rig I/O, console and surface decoder share
+    one queue, so their frames keep the order they are produced in), the attacker,
+    and - after the controller has run its step on what reached it - the
+    controller.  At each frame slot the lowest arbitration id among the queue heads
+    that are ready wins (an 11-bit id before a 29-bit one with the same base; an
+    exact tie goes to the honest node).  An attacker frame placed ``after`` an honest
+    id is ready once that frame has gone.  A flood is a source that always has a
+    frame ready: it takes every slot it wins and, after everything else has gone,
+    the rest of the step (those trailing frames are counted, not delivered).
+    Frames that do not fit in the step are **lost** (counted per node in
+    :meth:`stats`): a node's frame of one period is that period's data, and its
+    next frame replaces it.  The controller's frames sent before the last input of
+    the step are not modelled (in lockstep it runs after its inputs)."""
+
+    def __init__(self, bitrate: int, dt: float):
+        self.capacity = int(bitrate * dt)
+        self.left = self.capacity
+        self.flood: Foreign | None = None
+        self.sent = {"honest": 0, "attacker": 0, "controller": 0, "flood": 0}
+        self.lost = {"honest": 0, "attacker": 0, "controller": 0}
+        self.max_load = 0.0
+        self.full_steps = 0
+
+    @staticmethod
+    def _key(can_id: int, ext: bool) -> tuple[int, int, int]:
+        return (can_id >> 18, 1, can_id) if ext else (can_id, 0, 0)
+
+    def _run(self, queues: dict[str, list], flood: Foreign | None) -> list:
+        out: list = []
+        gone: set[int] = set()
+        heads = {n: 0 for n in queues}
+        fb = frame_bits(8, flood.msg.is_extended_id) if flood is not None else 0
+        fkey = self._key(flood.can_id, flood.msg.is_extended_id) if flood is not None else None
+        while True:
+            best, bkey = None, None
+            for name, q in queues.items():
+                i = heads[name]
+                if i >= len(q):
+                    continue
+                f = q[i]
+                if isinstance(f, Foreign):
+                    if f.after >= 0 and f.after not in gone and any(
+                            not isinstance(h, Foreign) and h[0] == f.after for h in queues.get("honest", [])[
+                                heads.get("honest", 0):]):
+                        continue
+                    key = self._key(f.can_id, f.msg.is_extended_id)
+                else:
+                    key = self._key(f[0], False)
+                if bkey is None or key < bkey:
+                    best, bkey = name, key
+            if best is None:
+                break
+            if fkey is not None and bkey is not None and fkey < bkey:
+                if self.left < fb:
+                    break
+                self.left -= fb
+                out.append(flood)
+                self.sent["flood"] += 1
+                continue
+            f = queues[best][heads[best]]
+            if isinstance(f, Foreign):
+                bits = frame_bits(f.msg.dlc if not f.msg.is_remote_frame else 0, f.msg.is_extended_id)
+            else:
+                bits = frame_bits(len(f[1]))
+            if self.left < bits:
+                break
+            self.left -= bits
+            heads[best] += 1
+            out.append(f)
+            self.sent[best] += 1
+            if not isinstance(f, Foreign):
+                gone.add(f[0])
+        for name, q in queues.items():
+            self.lost[name] += len(q) - heads[name]
+        return out
+
+    def inputs(self, honest: list[Frame], foreign: list[Foreign], flood: Foreign | None = None) -> list:
+        """A new step: the honest and the attacker's frames in the order they win the
+        bus; the ones that did not fit are lost."""
+        self.left = self.capacity
+        self.flood = flood
+        return self._run({"honest": list(honest), "attacker": list(foreign)}, flood)
+
+    def outputs(self, ctrl: list[Frame]) -> list[Frame]:
+        """The controller's frames of the step in what is left of it; then the flood
+        fills the rest."""
+        got = [f for f in self._run({"controller": list(ctrl)}, self.flood) if not isinstance(f, Foreign)]
+        if self.flood is not None:
+            n = self.left // frame_bits(8, self.flood.msg.is_extended_id)
+            self.sent["flood"] += n
+            self.left -= n * frame_bits(8, self.flood.msg.is_extended_id)
+        load = 1.0 - self.left / self.capacity
+        self.max_load = max(self.max_load, load)
+        if self.left < frame_bits(0):
+            self.full_steps += 1
+        return got
+
+    def stats(self) -> dict:
+        return {"capacity_bits_per_step": self.capacity, "sent": dict(self.sent), "lost": dict(self.lost),
+                "max_load": round(self.max_load, 3), "full_steps": self.full_steps}
+
+
 def _from_ctrl(can_id: int) -> bool:
     """Frames the rig controller sends (commands 0x2xx, status 0x4xx)."""
     return 0x200 <= can_id < 0x300 or 0x400 <= can_id < 0x500
@@ -172,6 +318,8 @@ class FirmwareLink:
         self.frames_from_ctrl = 0
         self.io_errors = 0
         self.last_io_error: str | None = None
+        self.n_foreign = 0           # exchange(): frames at the front of its answer that another node sent
+        self.foreign_dropped = 0     # other nodes' frames the drives' side dropped (extended, remote, DLC)
 
     def exchange(self, step: int, t: float, dt_us: int, frames: list[Frame]) -> list[Frame]:
         raise NotImplementedError
@@ -220,14 +368,54 @@ class CanInProcess(FirmwareLink):
         except LinkError:
             self.rig.shutdown()
             raise
+        self._bus_args = (interface, channel, bitrate)
+        self.intruder: can.BusABC | None = None     # a third node on the channel (attacker.py), on demand
+
+    def open_intruder(self) -> can.BusABC:
+        """A third python-can bus on the link's channel: another node, whose frames the
+        controller's bus object receives like the rig's (the HIL's attacker)."""
+        if self.intruder is None:
+            self.intruder = open_bus(*self._bus_args)
+        return self.intruder
+
+    def sniff(self) -> list[Frame] | None:
+        """What the third node received since the last call (everyone else's frames),
+        or None without one."""
+        if self.intruder is None:
+            return None
+        got: list[Frame] = []
+        while True:
+            m = self.intruder.recv(0)
+            if m is None:
+                return got
+            if not (m.is_extended_id or m.is_remote_frame or m.dlc != len(m.data)):
+                got.append((m.arbitration_id, bytes(m.data)))
 
     def exchange(self, step, t, dt_us, frames):
         try:
-            for fid, data in frames:
+            for f in frames:
+                if isinstance(f, Foreign):       # the other node's frame, from its own bus object
+                    self.open_intruder().send(f.msg)
+                    continue
+                fid, data = f
                 self.rig.send(can.Message(arbitration_id=fid, data=data, is_extended_id=False))
                 self.frames_to_ctrl += 1
         except can.CanError as e:
             raise LinkError(f"step {step}: CAN send failed: {e}") from e
+        # the drives' side hears the other node too: its drive-range frames (a forged
+        # DrawworksCmd) come first in the answer; extended/remote/DLC frames are dropped
+        # by the drives' acceptance filters
+        foreign: list[Frame] = []
+        if self.intruder is not None:
+            while True:
+                m = self.rig.recv(0)
+                if m is None:
+                    break
+                if frame_flags(m):
+                    self.foreign_dropped += 1
+                elif _from_ctrl(m.arbitration_id):
+                    foreign.append((m.arbitration_id, bytes(m.data)))
+        self.n_foreign = len(foreign)
         p = self.proto
         while True:
             m = self.fw.recv(0)
@@ -249,13 +437,15 @@ class CanInProcess(FirmwareLink):
                 raise LinkError(f"step {step}: CAN receive failed: {e}") from e
             if m is None:
                 raise LinkError(f"step {step}: {len(out)}/{n} controller frames arrived on the bus")
-            if _from_ctrl(m.arbitration_id):     # other nodes on a real bus are not ours to count
+            if _from_ctrl(m.arbitration_id) and not frame_flags(m):   # other nodes on a real bus are not ours
                 out.append((m.arbitration_id, bytes(m.data)))
         self.frames_from_ctrl += len(out)
-        return out
+        return foreign + out
 
     def close(self):
-        for b in (self.rig, self.fw):
+        for b in (self.rig, self.fw, self.intruder):
+            if b is None:
+                continue
             try:
                 b.shutdown()
             except Exception:  # noqa: BLE001 - closing must not mask the run's result
@@ -322,9 +512,28 @@ class _SerialRig:
     def __init__(self, faults: LinkFaults):
         self.dec = FrameDecoder()
         self.faults = faults
+        self.to_drives = b""         # another node's drive-range frames (wire bytes), for the HIL's side
 
-    def wire(self, t: float, frames: list[Frame]) -> bytes:
-        return self.faults.bytes(t, b"".join(encode_frame(f, d) for f, d in frames))
+    def wire(self, t: float, frames: list) -> bytes:
+        """The bytes to the controller; another node's frames (:class:`Foreign`) go in
+        as they are on the line, except those aimed at the drives (``to_drives``)."""
+        parts: list[bytes] = []
+        drives: list[bytes] = []
+        for f in frames:
+            if isinstance(f, Foreign):
+                (drives if _from_ctrl(f.can_id) else parts).append(f.wire())
+            else:
+                parts.append(encode_frame(f[0], f[1]))
+        self.to_drives = b"".join(drives)
+        return self.faults.bytes(t, b"".join(parts))
+
+    def foreign_frames(self) -> list[Frame]:
+        """The drive-range frames of another node in this step's ``wire``, decoded
+        by the HIL's side (the controller's stream)."""
+        if not self.to_drives:
+            return []
+        got, self.to_drives = self.dec.feed(self.to_drives), b""
+        return got
 
     def read_until_done(self, port, step: int, timeout: float) -> list[Frame]:
         out: list[Frame] = []
@@ -382,10 +591,13 @@ class SerialInProcess(FirmwareLink):
         data = read_available(self.to_fw)
         lk = self.link
         lk.feed(data, len(data))
-        self.from_fw.write(bytes(lk.out[:lk.n_out]))
+        foreign = self.side.to_drives             # the other node on the controller's line
+        self.side.to_drives = b""
+        self.from_fw.write(foreign + bytes(lk.out[:lk.n_out]))
         lk.n_out = 0
         out = self.side.read_until_done(self.from_fw, step, 1.0)
-        self.frames_from_ctrl += len(out)
+        self.n_foreign = len(FrameDecoder().feed(foreign)) if foreign else 0
+        self.frames_from_ctrl += len(out) - self.n_foreign
         return out
 
     def close(self):
@@ -489,16 +701,18 @@ class SerialLockstep(FirmwareLink):
         except (serial.SerialException, OSError) as e:
             raise LinkError(f"step {step}: writing to {self.url} failed: {e}") from e
         self.frames_to_ctrl += len(frames)
+        foreign = self.side.foreign_frames()
+        self.n_foreign = len(foreign)
         try:
-            out = self.side.read_until_done(self.port, step, self.step_timeout if self._answered
-                                            else self.first_step_timeout)
+            out = foreign + self.side.read_until_done(self.port, step, self.step_timeout if self._answered
+                                                      else self.first_step_timeout)
             self._answered = True
         except LinkError as e:
             raise LinkError(f"{e}. Is the rig controller flashed and booted on {self.url} "
                             "(rigloop flash rig_controller --port <REPL port>)?") from e
         except (serial.SerialException, OSError) as e:
             raise LinkError(f"step {step}: reading from {self.url} failed: {e}") from e
-        self.frames_from_ctrl += len(out)
+        self.frames_from_ctrl += len(out) - self.n_foreign
         return out
 
     def close(self):

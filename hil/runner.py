@@ -31,6 +31,7 @@ import can
 from rigloop.firmware_tools import fwconfig
 
 from . import links as L
+from .attacker import Attacker, rejection_failures
 from .bitrock import mse_pa
 from .console import Console
 from .downhole import DYS_CODES, DownholeSensors
@@ -220,6 +221,9 @@ class Run:
         self.all_silent = [(e.t, e.t + e.duration) for e in sc.events if e.kind == "silence" and e.what == "all"]
         self.acts = Actuators()
         self.sec = SecureNodes()
+        # a hostile node on the bus ([[attack]]); None: none, and the frames pass as they are
+        self.attacker = Attacker(sc.attacks, self.dt, opt.bitrate or 500_000, sc.seed) if sc.attacks else None
+        self._drives_off_s = 0.0          # time the drives were de-energised while an attack was active
         self.interlock = Interlock()      # the hardwired E-stop chain between the commands and the drives
         self.view = CtrlView()
         self.log = Log()
@@ -258,7 +262,14 @@ class Run:
     def _log_frames(self, t: float, frames, rx: bool) -> None:
         if self.writer is None:
             return
-        for fid, data in frames:
+        for f in frames:
+            if isinstance(f, L.Foreign):          # another node's frame, flags as it was sent
+                m = f.msg
+                self.writer.on_message_received(can.Message(
+                    timestamp=t, arbitration_id=m.arbitration_id, data=m.data, dlc=m.dlc, is_rx=rx, channel="rig",
+                    is_extended_id=m.is_extended_id, is_remote_frame=m.is_remote_frame, check=False))
+                continue
+            fid, data = f
             self.writer.on_message_received(can.Message(timestamp=t, arbitration_id=fid, data=data,
                                                         is_extended_id=False, is_rx=rx, channel="rig"))
 
@@ -386,6 +397,8 @@ class Run:
             cfg = self.board_cfg if kind.board_config else self.cfg
             self.link = kind.make(self.sc, opt, cfg, self.lf)    # LinkError/ValueError: nothing started yet
         link = self.link
+        if self.attacker is not None and hasattr(link, "open_intruder"):
+            link.open_intruder()                                # the attacker's own python-can node
         if not link.lockstep:
             try:
                 self._wait_for_board(link)
@@ -424,6 +437,8 @@ class Run:
         if silent:
             frames = []
         frames = self.lf.frames(t, frames)      # loss/corruption/delay, any transport
+        if self.attacker is not None:           # the hostile node's frames, by arbitration
+            frames = self.attacker.inputs(k, t, frames)
         self._log_frames(t, frames, False)      # what reaches the controller
         prev = self.view.fault_mask
         if link.lockstep:
@@ -432,6 +447,10 @@ class Run:
             out = link.poll(t, frames)
         if silent:
             out = []                            # the whole bus is dead: nothing reaches the drives
+        if self.attacker is not None:
+            out = self.attacker.outputs(out, link.n_foreign)
+            sniffed = link.sniff() if hasattr(link, "sniff") else None
+            self.attacker.observe(sniffed if sniffed is not None else list(frames) + out)
         self._log_frames(t + self.dt / 2, out, True)
         self._receive(t, self.sec.incoming(out))     # the drives obey verified commands only
         self._faults(t, prev)
@@ -439,7 +458,10 @@ class Run:
         if self.down is not None:
             self.down.before(self.plant, t)
         # the E-stop chain opens the drives' enable/STO directly, whatever the commands say
-        self.plant.step(self.dt, *self.interlock.drive_inputs(acts, bool(self.sensors.estop), t, self.dt))
+        drive = self.interlock.drive_inputs(acts, bool(self.sensors.estop), t, self.dt)
+        if self.attacker is not None and self.attacker.active(t) and not (drive[1] or drive[4]):
+            self._drives_off_s += self.dt
+        self.plant.step(self.dt, *drive)
         if self.down is not None:
             self.down.after(self.plant, t + self.dt)
         self._record(t + self.dt)
@@ -532,6 +554,16 @@ class Run:
             "coupling_slip_s": round(p.coupling_slip_s, 4),
             "drive_torque_limited_s": round(p.torque_limited_s, 4),
         }
+        if self.attacker is not None:
+            a = self.attacker.summary()
+            sec = getattr(self.link, "proto", None)
+            if sec is not None:               # in process: the controller's own counts (SecStatus saturates at 255)
+                a["controller_rejected_total"] = dict(zip(("bad_mac", "replay", "unauth", "hygiene", "no_key"),
+                                                          sec.sec.rej))
+            a["drives_off_during_attack_s"] = round(self._drives_off_s, 3)
+            a["foreign_dropped_by_drives"] = self.link.foreign_dropped if self.link else 0
+            s["attack"] = a
+            a["failures"] = rejection_failures(s, sc.expect_rejections)
         if self.ident:
             s["ident_samples"] = len(self.ident)
         if self.down is not None:

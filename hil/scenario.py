@@ -67,6 +67,18 @@ where noted; units in the key names)::
     sensor = "hook_load"
     t = 40.0
     duration = 5.0
+
+    [[attack]]                       # a hostile node on the bus (rigloop_hil.attacker; ATTACK_KINDS)
+    kind = "spoof"                   # spoof | replay | alias | remote | dlc | flood
+    t = 25.0                         # active from t to t_end (or t + duration), s
+    duration = 10.0
+    id = 0x104                       # target id, or a list (the drive pair 0x200, 0x201)
+    signals = {EStop = 0}            # DBC signals changed in the captured frame
+    auth = "garbage"                 # none | garbage | wrong_key | captured
+    after = 0x10F                    # inject right after this honest frame (default: step start)
+    rate_hz = 10.0                   # 0 (default): every control step
+    expect_rejections = {unauth = ">0"}   # top level: SecStatus counts by reason (and drives,
+                                          # bad_frames) the run must show: ">0", "==0", ">=N", N
 """
 from __future__ import annotations
 
@@ -88,6 +100,7 @@ from .params import SETS, PlantParams
 from .report import FAULT_CODES, FAULT_NAMES
 from .rock import DEFAULT_TEXTURE, LIBRARY, TEXTURES, Layer, RockColumn, Texture, thesis_sample
 from .sensors import SENSORS, SensorFault, SensorParams
+from .attacker import ATTACK_KEYS, ATTACK_KINDS, AUTH_MODES, REJECTION_KEYS, Attack, parse_condition
 
 BUNDLED = Path(__file__).with_name("scenarios")
 
@@ -143,13 +156,16 @@ class Scenario:
     shorthop: ShortHopConfig = field(default_factory=ShortHopConfig)
     mwd: MwdParams = field(default_factory=MwdParams)
     autodrill: AutoDrill | None = None            # None: the console says nothing to the auto-driller
+    attacks: list[Attack] = field(default_factory=list)          # [[attack]]: a hostile node on the bus
+    expect_rejections: dict[str, tuple[str, int]] = field(default_factory=dict)   # reason -> (op, n)
 
 
 _TOP = {"name": str, "description": str, "seed": int, "plant_set": str, "duration_s": float,
         "stop_on_done": bool, "stop_after_safe_s": float, "stall_s": float, "expect": str, "expect_faults": list,
         "schedule_file": str,
         "firmware": dict, "plant": dict, "rock": list, "sensors": dict, "program": dict, "faults": list,
-        "downhole": dict, "shorthop": dict, "mwd": dict, "autodrill": dict}
+        "downhole": dict, "shorthop": dict, "mwd": dict, "autodrill": dict, "attack": list,
+        "expect_rejections": dict}
 # top-level keys copied as they are into the Scenario
 _SCALARS = ("name", "description", "seed", "plant_set", "duration_s", "stop_on_done", "stop_after_safe_s",
             "stall_s", "expect")
@@ -245,6 +261,9 @@ def parse(doc: dict, source: str = "<string>") -> Scenario:
     if not 0 < sc.program.target_depth_m:      # after [autodrill]: its errors come first
         raise ScenarioError(f"{source} [program]: key 'target_depth_m' must be > 0")
     sc.sensor_faults, sc.link_faults, sc.events = parse_faults(top.get("faults", []), source)
+    sc.attacks = parse_attacks(top.get("attack", []), source)
+    if "expect_rejections" in top:
+        sc.expect_rejections = parse_expect_rejections(top["expect_rejections"], source)
     sc.expect = _expect(sc, source)
     if "expect_faults" in top:
         sc.expect_faults = parse_expect_faults(top["expect_faults"], source)
@@ -477,6 +496,71 @@ def parse_faults(items: list, source: str) -> tuple[list[SensorFault], list[Link
                 raise ScenarioError(f"{where}: key 'what' must be 'console' or 'all'")
             events.append(Event(kind, d["t"], dur, d.get("magnitude", 0.0), d.get("ramp_s", 0.0), what))
     return sensor_faults, link_faults, events
+
+
+def parse_attacks(items: list, source: str) -> list[Attack]:
+    """``[[attack]]``: each has a ``kind`` (ATTACK_KINDS), a start ``t`` (s) and
+    ``t_end`` or ``duration`` (s, default: to the end); ``id`` (an 11-bit id, a
+    29-bit one for ``alias``, or a list of ids; required except for ``flood``:
+    0x000), ``signals`` (DBC signal name -> number), ``auth`` (AUTH_MODES),
+    ``after`` (an id), ``rate_hz`` (>= 0), ``dlc`` (0..15), ``data_len`` (0..8),
+    ``capture_t`` (s, replay), ``note``.  Errors name ``[[attack]] #n`` and the key."""
+    out: list[Attack] = []
+    for i, a in enumerate(items):
+        where = f"{source} [[attack]] #{i + 1}"
+        if not isinstance(a, dict):
+            raise ScenarioError(f"{where}: must be a table")
+        d: dict = {k: (v if ATTACK_KEYS[k] is object or ATTACK_KEYS[k] is dict else _check(where, k, v, ATTACK_KEYS[k]))
+                   for k, v in _table(where, a, {k: object for k in ATTACK_KEYS}).items()}
+        kind = d.get("kind")
+        if kind not in ATTACK_KINDS:
+            raise ScenarioError(f"{where}: key 'kind' = {kind!r}; choose one of {', '.join(ATTACK_KINDS)}")
+        if "t" not in d:
+            raise ScenarioError(f"{where}: key 't' (start time, s) is required")
+        if "t_end" in d and "duration" in d:
+            raise ScenarioError(f"{where}: give 't_end' or 'duration', not both")
+        t_end = d.get("t_end", d["t"] + d.get("duration", math.inf))
+        if not t_end > d["t"]:
+            raise ScenarioError(f"{where}: key '{'t_end' if 't_end' in d else 'duration'}' must end after 't'")
+        raw = d.get("id", [0] if kind == "flood" else None)
+        if raw is None:
+            raise ScenarioError(f"{where}: key 'id' (the target frame id, e.g. 0x303) is required for '{kind}'")
+        ids = raw if isinstance(raw, list) else [raw]
+        top = 0x1FFFFFFF if kind == "alias" else 0x7FF
+        if not ids or not all(isinstance(x, int) and not isinstance(x, bool) and 0 <= x <= top for x in ids):
+            raise ScenarioError(f"{where}: key 'id' = {raw!r} must be an id in 0..0x{top:X} or a list of them")
+        sig = d.get("signals", {})
+        if not isinstance(sig, dict) or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                                for v in sig.values()):
+            raise ScenarioError(f"{where}: key 'signals' must be a table of DBC signal names to numbers")
+        auth = d.get("auth", "captured" if kind == "replay" else "none")
+        if auth not in AUTH_MODES:
+            raise ScenarioError(f"{where}: key 'auth' = {auth!r}; choose one of {', '.join(AUTH_MODES)}")
+        if not d.get("rate_hz", 0.0) >= 0:
+            raise ScenarioError(f"{where}: key 'rate_hz' must be >= 0 (0: every control step)")
+        if not -1 <= d.get("dlc", -1) <= 15:
+            raise ScenarioError(f"{where}: key 'dlc' must be 0..15")
+        if not 0 <= d.get("data_len", 2) <= 8:
+            raise ScenarioError(f"{where}: key 'data_len' must be 0..8")
+        out.append(Attack(kind, d["t"], t_end, d.get("rate_hz", 0.0), tuple(ids), dict(sig), auth,
+                          d.get("after", -1), d.get("dlc", -1), d.get("data_len", 2), d.get("capture_t", -1.0),
+                          d.get("note", "")))
+    return out
+
+
+def parse_expect_rejections(table: dict, source: str) -> dict[str, tuple[str, int]]:
+    """``expect_rejections = {unauth = ">0", replay = "==0"}``: per key of
+    attacker.REJECTION_KEYS a condition (``>0``, ``>=N``, ``==N``, ``<N``, or an integer)."""
+    out = {}
+    for k, v in table.items():
+        if k not in REJECTION_KEYS:
+            raise ScenarioError(f"{source}: key 'expect_rejections.{k}' unknown; choose from "
+                                f"{', '.join(REJECTION_KEYS)}")
+        try:
+            out[k] = parse_condition(v)
+        except ValueError as e:
+            raise ScenarioError(f"{source}: key 'expect_rejections.{k}': {e}") from e
+    return out
 
 
 def _expect(sc: Scenario, source: str) -> str:

@@ -381,6 +381,7 @@ def _do_hil(args) -> int:
                                                           else ""), file=sys.stderr)
     from rigloop_hil.report import expectation_failures
     why = expectation_failures(s, sc.expect, sc.expect_faults)
+    why += s.get("attack", {}).get("failures", [])      # [[attack]] scenarios: expect_rejections, attack happened
     for w in why:
         print(f"rigloop hil: not as expected ({sc.expect}): {w}", file=sys.stderr)
     return 0 if not why else 1
