@@ -562,6 +562,9 @@ class Run:
                                                           sec.sec.rej))
             a["drives_off_during_attack_s"] = round(self._drives_off_s, 3)
             a["foreign_dropped_by_drives"] = self.link.foreign_dropped if self.link else 0
+            rx = getattr(getattr(self.link, "link", None), "rx", None)     # in-process serial: the firmware's decoder
+            if rx is not None:
+                a["serial_decoder"] = {"bad_len": rx.bad_len, "bad_crc": rx.bad_crc, "bad_cobs": rx.bad_cobs}
             s["attack"] = a
             a["failures"] = rejection_failures(s, sc.expect_rejections)
         if self.ident:
