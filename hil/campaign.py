@@ -39,6 +39,7 @@ from .rigio import C, M, Actuators, CtrlView, getsig
 from .scenario import Event
 from .fwimport import module
 from .sensors import SENSORS
+from rigloop.codecs import secoc as SC
 
 INVARIANTS = ("twist_off", "overload", "estop_stop", "stall_unalarmed", "unsafe_end")
 FIRMWARE, TRANSPORT = "cpython", "can"      # the faster in-process link (bench_campaign.py measures both)
@@ -328,6 +329,9 @@ class CampaignRun(R.Run):
         self._tap: _Tap | None = None
         self._estop_seen = False                   # a RigIO frame with the E-stop asserted reached the controller
         self._estop_frames = 0                     # ... how many so far
+        # a RigIO frame counts only with its auth frame intact (the controller verifies
+        # before it acts): the campaign verifies the same stream (the HIL's key, epoch 1)
+        self._io_auth = SC.Verifier(SC.TEST_KEY, SC.RIG_IO_AUTH, (M.ID_RIG_IO,), epoch=1)
         self._prev_seq = 0
         self._fired: set[str] = set()
         self.triggered: list[dict] = []
@@ -362,10 +366,11 @@ class CampaignRun(R.Run):
         return out
 
     def _seen(self, frames: list, out: list) -> None:
-        for fid, data in frames:
-            if fid == M.ID_RIG_IO and len(data) == M.DLC_RIG_IO and getsig(data, M.ESTOP):
-                self._estop_frames += 1
-                self._estop_seen = self._estop_frames >= ESTOP_FRAMES
+        for f in frames:
+            for fid, data in self._io_auth.push(*f):
+                if fid == M.ID_RIG_IO and len(data) == M.DLC_RIG_IO and getsig(data, M.ESTOP):
+                    self._estop_frames += 1
+                    self._estop_seen = self._estop_frames >= ESTOP_FRAMES
         for fid, data in out:
             self.ctrl_cmd.apply(fid, data)
             self.ctrl_view.apply(fid, data)
