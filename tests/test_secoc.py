@@ -352,3 +352,65 @@ def test_a_replayed_sensor_frame_is_stale():
     before = rig.ctrl.hook_counts
     rig.send("HookLoad", HookLoadCounts=before + 999, HookLoadAdcStatus=0, HookLoadSeq=(rig.k - 10) & 0xFF)
     assert rig.ctrl.hook_counts == before and rig.proto.stale_sensor == 1
+
+
+# ------------------------------------------------------------- the host's nodes
+def _ctrl_frames(rig):
+    """The controller's frames of one collect() as (id, bytes)."""
+    p = rig.proto
+    n = p.collect()
+    return [(p.q_id[i], bytes(p.q_buf[i][:p.q_dlc[i]])) for i in range(n)]
+
+
+def test_the_nodes_learn_the_epoch_and_a_restarted_console_resumes_from_secfresh():
+    from rigloop_hil.secnodes import SecureNodes
+    rig = _rig()
+    rig.proto.sec.set_epoch(7)
+    nodes = SecureNodes()
+    nodes.incoming(_ctrl_frames(rig))              # the first collect carries SecStatus
+    assert nodes.epoch == 7 and all(s.epoch == 7 for s in nodes.signers.values())
+    hmi = nodes.signers[S.HMI_AUTH]
+    for _ in range(40):                            # the console talks: the controller accepts
+        for fid, d in nodes.outgoing([(0x305, bytes([rig.k & 0xFF]))]):
+            rig.proto.on_frame(fid, bytearray(d), len(d))
+        rig.step()
+    assert rig.proto.sec.last_lo[F.S_HMI] >= 40
+    # a new console process: counter 0 again, until SecFresh of its stream arrives
+    fresh = SecureNodes()
+    rig.ctrl.steps = 100                           # SecStatus (1 Hz): the epoch
+    fresh.incoming(_ctrl_frames(rig))
+    assert fresh.epoch == 7 and fresh.signers[S.HMI_AUTH].counter == 0
+    rig.ctrl.steps = 150                           # SecFresh of stream 1 (HMI) goes out at step 150
+    got = fresh.incoming(_ctrl_frames(rig))
+    assert any(fid == S.SEC_FRESH for fid, _ in got)
+    assert fresh.signers[S.HMI_AUTH].counter > rig.proto.sec.last_lo[F.S_HMI] - 1
+    before = rig.proto.sec.accepted
+    for fid, d in fresh.outgoing([(0x305, b"\x99")]):
+        rig.proto.on_frame(fid, bytearray(d), len(d))
+    assert rig.proto.sec.accepted == before + 1     # resumed above the last accepted counter
+
+
+def test_the_drives_take_only_verified_commands_and_follow_only_a_newer_epoch():
+    from rigloop_hil.secnodes import SecureNodes
+    rig = _rig()
+    rig.proto.sec.set_epoch(3)
+    nodes = SecureNodes()
+    first = _ctrl_frames(rig)
+    got = nodes.incoming(first)
+    assert nodes.epoch == 3
+    rig.step()
+    frames = _ctrl_frames(rig)
+    assert [f for f, _ in nodes.incoming(frames) if f in S.DRIVE_IDS] == [0x200, 0x201]
+    # the same frames again (a replay), and a forged lowering command: nothing reaches the drives
+    assert [f for f, _ in nodes.incoming(frames) if f in S.DRIVE_IDS] == []
+    forged = [(0x200, bytes([0x20, 0x4E, 0x00, 0x01])) if f == 0x200 else (f, d) for f, d in _ctrl_frames(rig)]
+    assert [f for f, _ in nodes.incoming(forged) if f in S.DRIVE_IDS] == []
+    assert nodes.ctrl.rejected["replay"] >= 1 and nodes.ctrl.rejected["bad_mac"] >= 1
+    # an old SecStatus (epoch 3, a replay) after the controller moved to epoch 4 is ignored
+    rig.proto.sec.set_epoch(4)
+    rig.proto.sec_sent = False
+    nodes.incoming(_ctrl_frames(rig))
+    assert nodes.epoch == 4
+    nodes.incoming([f for f in first if f[0] in (S.SEC_STATUS, S.CTRL_AUTH)])
+    assert nodes.epoch == 4
+    assert not S.newer(3, 4) and S.newer(5, 4) and S.newer(1, 65535)
