@@ -369,7 +369,6 @@ def test_the_nodes_learn_the_epoch_and_a_restarted_console_resumes_from_secfresh
     nodes = SecureNodes()
     nodes.incoming(_ctrl_frames(rig))              # the first collect carries SecStatus
     assert nodes.epoch == 7 and all(s.epoch == 7 for s in nodes.signers.values())
-    hmi = nodes.signers[S.HMI_AUTH]
     for _ in range(40):                            # the console talks: the controller accepts
         for fid, d in nodes.outgoing([(0x305, bytes([rig.k & 0xFF]))]):
             rig.proto.on_frame(fid, bytearray(d), len(d))
@@ -396,7 +395,7 @@ def test_the_drives_take_only_verified_commands_and_follow_only_a_newer_epoch():
     rig.proto.sec.set_epoch(3)
     nodes = SecureNodes()
     first = _ctrl_frames(rig)
-    got = nodes.incoming(first)
+    nodes.incoming(first)
     assert nodes.epoch == 3
     rig.step()
     frames = _ctrl_frames(rig)
