@@ -45,7 +45,8 @@ class Board:
         self.dt_us = ld.cfg["dt_us"]
         self.use_can = use_can
         self.rx_buf = bytearray(8)
-        self.rx_msg: list = [0, 0, 0, memoryview(self.rx_buf)]  # filled in place by recv
+        # filled in place by recv (MicroPython >= 1.20: id, extended, rtr, fmi, data)
+        self.rx_msg: list = [0, False, False, 0, memoryview(self.rx_buf)]
         self.wire = bytearray(16)
         self.codec = FrameCodec()
         if use_can:
@@ -67,7 +68,9 @@ class Board:
             while self.can.any(0):
                 self.can.recv(0, self.rx_msg)
                 m = self.rx_msg
-                p.on_frame(m[0], self.rx_buf, len(m[3]))
+                # bus hygiene: an extended id or a remote frame is never read as the
+                # standard data frame of the same number (secoc.F_EXTENDED, F_REMOTE)
+                p.on_frame(m[0] & 0x7FF, self.rx_buf, len(m[4]), (1 if m[1] else 0) | (2 if m[2] else 0))
         else:
             u = self.uart
             c = self.codec
