@@ -94,8 +94,6 @@ def test_an_extended_0x303_abort_is_not_the_command(transport):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="firmware: rc_link drops malformed serial frames (bad_len) without "
-                   "counting them in CtrlDiag.BadFrames or SecStatus (rc_board counts its driver errors)")
 def test_on_serial_the_status_messages_count_the_aliased_frames():
     sc, s = _run("attack_alias", transport="serial")
     assert s["controller_diag"]["bad_frames"] + s["bus_security"]["controller_rejected"]["hygiene"] >= 100

@@ -141,7 +141,10 @@ def test_serial_noise_is_caught_by_the_frame_crc():
     sc.link_faults.append(links.LinkFault("serial_noise", 16.0, 4.0, 0.002))
     s = _run(sc, transport="serial")
     assert s["link_stats"]["noisy_bytes"] > 0
-    assert s["controller_diag"]["bad_frames"] == 0      # bad CRC frames never reach the protocol
+    # the decoder refuses the damaged frames and counts them (CtrlDiag.BadFrames); none
+    # reaches the protocol as a frame (no unknown id, no bad length, no rejected value)
+    assert s["controller_diag"]["bad_frames"] > 0
+    assert s["controller_diag"]["unknown_ids"] == 0 and s["controller_diag"]["rejected"] == 0
     assert s["reached_target"]
 
 

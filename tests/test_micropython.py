@@ -121,15 +121,29 @@ from rc_app import RigController
 from rc_protocol import RigProtocol
 from rc_defaults import BUILTIN
 from rc_link import BoardLink
+import secoc
+KEY = b"board link test key, 32 bytes!!!"
 ctrl = RigController(BUILTIN)
-link = BoardLink(ctrl, RigProtocol(ctrl))
+proto = RigProtocol(ctrl)
+proto.sec.set_key(KEY, 1)
+proto.sec.set_epoch(1)
+link = BoardLink(ctrl, proto)
+io_snd = secoc.Sender(KEY, M.ID_RIG_IOAUTH, 1)      # the rig I/O node and the console sign
+hmi_snd = secoc.Sender(KEY, M.ID_HMI_AUTH, 1)
+au = bytearray(8)
 enc = FrameCodec()
 wire = bytearray(16)
 inbuf = bytearray(256)
-def put(n, can_id, b):
+def put(n, can_id, b, snd=None):
     k = enc.encode(can_id, b, len(b), wire)
     inbuf[n:n + k] = wire[:k]
-    return n + k
+    n += k
+    if snd is not None:
+        snd.sign(can_id, b, len(b), au)
+        k = enc.encode(snd.auth_id, au, 8, wire)
+        inbuf[n:n + k] = wire[:k]
+        n += k
+    return n
 hl = bytearray(8); bp = bytearray(8); ta = bytearray(8); td = bytearray(8); io = bytearray(2); sy = bytearray(4)
 cm = bytearray(2); hb = bytearray(1)
 MP = sys.implementation.name == "micropython"
@@ -148,13 +162,16 @@ for k in range(400):
     setsig(bp, M.BLOCK_TRAVEL, 500 + k // 10); setsig(bp, M.LASER_VALID, 1)
     setsig(ta, M.PULSE_COUNT, k // 10); setsig(ta, M.PULSE_PERIOD, 100000)
     setsig(td, M.SURFACE_TORQUE, 20)
+    q = k & 0xFF                                    # every node counts its frames
+    setsig(hl, M.HOOK_LOAD_SEQ, q); setsig(bp, M.BLOCK_SEQ, q); setsig(ta, M.TACHO_SEQ, q)
+    setsig(td, M.TOP_DRIVE_SEQ, q); setsig(io, M.RIG_IOSEQ, q); setsig(hb, M.HEARTBEAT_COUNTER, k // 10)
     setsig(sy, M.SYNC_STEP, k); setsig(sy, M.SYNC_DT, 10000)
     n = put(0, M.ID_HOOK_LOAD, hl); n = put(n, M.ID_BLOCK_POSITION, bp); n = put(n, M.ID_TACHO, ta)
-    n = put(n, M.ID_TOP_DRIVE_FB, td); n = put(n, M.ID_RIG_IO, io)
+    n = put(n, M.ID_TOP_DRIVE_FB, td); n = put(n, M.ID_RIG_IO, io, io_snd)
     if k % 10 == 0:
-        n = put(n, M.ID_HEARTBEAT, hb)
+        n = put(n, M.ID_HEARTBEAT, hb, hmi_snd)
     if k in (5, 10):
-        setsig(cm, M.CMD, 1 if k == 5 else 3); n = put(n, M.ID_COMMAND, cm)
+        setsig(cm, M.CMD, 1 if k == 5 else 3); setsig(cm, M.CMD_SEQ, k); n = put(n, M.ID_COMMAND, cm, hmi_snd)
     n = put(n, M.ID_HIL_SYNC, sy)
     if MP:
         gc.collect(); gc.disable(); a0 = gc.mem_alloc()

@@ -49,6 +49,7 @@ class Board:
         self.rx_msg: list = [0, False, False, 0, memoryview(self.rx_buf)]
         self.wire = bytearray(16)
         self.codec = FrameCodec()
+        self.rx_errors = 0
         if use_can:
             # 500 kbit/s from the 42 MHz APB1 clock: 42e6 / 6 / (1 + 8 + 5)
             self.can = pyb.CAN(1, pyb.CAN.NORMAL, prescaler=6, sjw=1, bs1=8, bs2=5)
@@ -78,6 +79,10 @@ class Board:
                 b = u.readchar()
                 if b >= 0 and c.feed(b):
                     p.on_frame(c.can_id, c.data, c.dlc)
+            e = c.errors()                  # refused frames count in CtrlDiag.BadFrames
+            if e != self.rx_errors:
+                p.bad_frames += e - self.rx_errors
+                self.rx_errors = e
 
     def _transmit(self):
         p = self.proto

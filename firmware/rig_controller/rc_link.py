@@ -43,6 +43,7 @@ class BoardLink:
         self.ticks = 0
         self.last_frames = 0          # frames queued by the last step
         self.b_done = bytearray(M.DLC_HIL_SYNC_DONE)
+        self.rx_errors = 0            # the decoder's errors already counted in proto.bad_frames
 
     def feed(self, buf, n):
         """Feed ``n`` received bytes of ``buf``; runs a step per HilSync tick."""
@@ -60,6 +61,14 @@ class BoardLink:
                 else:
                     self.proto.on_frame(rx.can_id, rx.data, rx.dlc)
             i += 1
+        # a frame the decoder refused (CRC, COBS, length - e.g. a 29-bit id or a DLC
+        # beyond the data written as raw bytes) counts in CtrlDiag.BadFrames
+        e = rx.errors()
+        if e != self.rx_errors:
+            p = self.proto
+            if p.bad_frames < 0x3FFFFFFF:
+                p.bad_frames += e - self.rx_errors
+            self.rx_errors = e
 
     def step(self, dt_us):
         """One control period, then queue its frames."""
