@@ -236,3 +236,14 @@ def test_bad_attack_tables_are_refused_naming_the_key(doc, msg):
 def test_an_attack_window_defaults_to_the_end_and_flood_to_id_zero():
     sc = scenario.parse({"attack": [{"kind": "flood", "t": 2.0}]}, "x.toml")
     assert sc.attacks[0].ids == (0,) and math.isinf(sc.attacks[0].t_end)
+
+
+@pytest.mark.slow
+def test_the_estop_mask_fails_on_the_micropython_board_too():
+    # the real interpreter on the virtual board, over its serial line: the spoofed
+    # releases are refused there as on CPython, and the E-stop latches
+    sc, s = _run("attack_estop_mask", firmware="micropython")
+    _ok(sc, s)
+    assert s["link"] == "micropython/serial" and s["final_state"] == "ESTOP"
+    assert s["attack"]["injected"]["spoof"] > 0
+    assert s["bus_security"]["controller_rejected"]["bad_mac"] > 0
