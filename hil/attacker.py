@@ -143,7 +143,7 @@ class Attacker:
             if isinstance(f, L.Foreign):
                 continue
             fid, data = f
-            if fid in (S.RIG_IO_AUTH, S.HMI_AUTH, S.SURFACE_AUTH, S.CTRL_AUTH) and len(data) == 8:
+            if fid in S.AUTH_IDS and len(data) == 8:
                 self.counters[fid] = data[1] | data[2] << 8
                 sid = 0x200 if fid == S.CTRL_AUTH and data[0] == 0 else S.secured_id(fid, data[0])
                 if sid >= 0:

@@ -31,7 +31,8 @@ class SecureNodes:
     def __init__(self, key: bytes = S.TEST_KEY):
         self.key = key
         self.signers = {a: S.Signer(key, a) for a in (S.RIG_IO_AUTH, S.HMI_AUTH, S.SURFACE_AUTH)}
-        self.ctrl = S.Verifier(key, S.CTRL_AUTH, S.DRIVE_IDS + (S.SEC_STATUS, S.SEC_FRESH))
+        self.ctrl = S.Verifier(key, S.CTRL_AUTH, S.DRIVE_IDS + (S.SEC_STATUS, S.SEC_FRESH),
+                               extra_auth=(S.CTRL_STATUS_AUTH,))
         self.waiting: list[Frame] = []
         self.drive_rejected = 0
         self.epoch: int | None = None
@@ -66,7 +67,7 @@ class SecureNodes:
                 self.ctrl.push(fid, data)
                 out.append((fid, data))           # the console's view shows it either way
                 continue
-            if fid == S.CTRL_AUTH:
+            if fid in (S.CTRL_AUTH, S.CTRL_STATUS_AUTH):
                 before = self.ctrl.rejected.copy()
                 for vid, vdata in self.ctrl.push(fid, data):
                     if vid in S.DRIVE_IDS:

@@ -46,7 +46,8 @@ def test_a_spoofed_estop_release_does_not_mask_the_pressed_estop():
     a = s["attack"]
     assert s["final_state"] == "ESTOP" and [f["name"] for f in s["faults"]] == ["ESTOP"]
     assert a["injected"]["spoof"] > 2 * 100                       # a spoof + auth every step since 24 s
-    assert a["controller_rejected_total"]["bad_mac"] > 100 and a["controller_rejected_total"]["unauth"] > 100
+    # each spoof gets one MAC check and is dropped; the real frames after it still verify
+    assert a["controller_rejected_total"]["bad_mac"] > 100 and a["controller_rejected_total"]["unauth"] == 0
 
 
 @pytest.mark.slow

@@ -100,7 +100,7 @@ def _resign(run, frames):
     wrong frames are still its own, not a forger's (counters below 2**16: short runs)."""
     out, last = [], {}
     for fid, d in frames:
-        if fid in (secoc.CTRL_AUTH, secoc.RIG_IO_AUTH, secoc.HMI_AUTH, secoc.SURFACE_AUTH):
+        if fid in secoc.AUTH_IDS:
             link = d[0]
             ids = (secoc.DRIVE_IDS if fid == secoc.CTRL_AUTH and link == 0
                    else (secoc.secured_id(fid, link),))

@@ -328,7 +328,8 @@ def test_malformed_and_unknown_frames_are_counted_and_dropped(rig):
 def test_commands_outside_their_states_are_refused(rig):
     assert rig.command("START_AUTO")["AckResult"] == C.ACK_BAD_STATE   # IDLE
     assert rig.command("RESUME")["AckResult"] == C.ACK_BAD_STATE
-    rig.send("Command", Cmd=200, CmdSeq=0)
+    rig.cmd_seq += 1                   # a new CmdSeq (an old one is acknowledged DUPLICATE)
+    rig.send("Command", Cmd=200, CmdSeq=rig.cmd_seq)
     assert rig._collect_acks()["AckResult"] == C.ACK_UNKNOWN_COMMAND
     rig.step()
     assert rig.ctrl.state == C.IDLE and rig.safe()

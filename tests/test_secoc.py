@@ -93,7 +93,7 @@ def test_the_controller_accepts_each_golden_frame_and_signs_its_own():
         bus.set_epoch(case["epoch"])
         c = case["counter"]
         auth = bytearray.fromhex(case["auth"])
-        if case["auth_id"] == S.CTRL_AUTH:
+        if case["auth_id"] in (S.CTRL_AUTH, S.CTRL_STATUS_AUTH):
             bus.tx_hi, bus.tx_lo = (c - 1) >> 16, (c - 1) & 0xFFFF
             out = bytearray(8)
             (f1, d1), *rest = [(fid, bytes.fromhex(d)) for fid, d in case["frames"]]
@@ -210,7 +210,28 @@ def test_the_counter_crosses_16_bits_on_the_wire():
     # steps below 2**16 - WINDOW on the wire are rebuilt exactly across the 16-bit wrap
     for c in (0x7000, 0xE000, 0xFFFE, 0xFFFF, 0x10000, 0x10001, 0x18000, 0x20000, 0x28000, 0x2FFFF):
         assert _send(bus, 0x305, bytes([c & 0xFF]), c) == 2, hex(c)
+        bus.end_step()
     assert (bus.last_hi[1], bus.last_lo[1]) == (2, 0xFFFF)
+
+
+def test_a_held_back_frame_is_refused_later_and_a_burst_of_auths_is_budgeted():
+    bus = _bus()
+    assert _send(bus, 0x305, b"\x01", 10) == 2
+    bus.end_step()
+    bus.end_step()
+    # counter 9 was suppressed (never accepted) and replayed two steps later: the
+    # window below the last is open only right after it advanced
+    assert _send(bus, 0x303, b"\x01\x09", 9) == 1 and bus.rej[F.R_REPLAY] == 1
+    # a forged auth costs one MAC check, then the held frame is gone
+    d = bytearray(b"\x05")
+    bus.receive(0x305, d, 1, 0)
+    junk = bytearray(b"\x05\x0b\x00") + bytearray(5)
+    assert bus.receive(S.HMI_AUTH, junk, 8, 0) == 1 and bus.rej[F.R_BAD_MAC] == 1
+    assert bus.receive(S.HMI_AUTH, junk, 8, 0) == 1 and bus.rej[F.R_UNAUTH] == 1
+    # at most MAC_BUDGET checks per step
+    for c in range(11, 11 + F.MAC_BUDGET + 3):
+        _send(bus, 0x305, bytes([c]), c, key=b"z" * 32)
+    assert bus.macs == F.MAC_BUDGET and bus.rej[F.R_BAD_MAC] == F.MAC_BUDGET
 
 
 def test_a_forged_or_altered_frame_is_refused():
@@ -351,7 +372,20 @@ def test_a_replayed_sensor_frame_is_stale():
     rig.step()
     before = rig.ctrl.hook_counts
     rig.send("HookLoad", HookLoadCounts=before + 999, HookLoadAdcStatus=0, HookLoadSeq=(rig.k - 10) & 0xFF)
-    assert rig.ctrl.hook_counts == before and rig.proto.stale_sensor == 1
+    # ignored; a frame behind the last one while the sensor is alive counts as a conflict
+    assert rig.ctrl.hook_counts == before and rig.proto.conflicts == 1
+    assert not rig.ctrl.fault_mask & (1 << (C.F_BUS_CONFLICT - 1))      # one is not a fault
+    rig.send("HookLoad", HookLoadCounts=before, HookLoadAdcStatus=0, HookLoadSeq=(rig.k - 1) & 0xFF)
+    assert rig.proto.stale_sensor == 1                                      # a repeat is just stale
+
+
+def test_a_spoofer_running_ahead_of_a_live_sensor_is_a_bus_conflict():
+    # the reviewer's attack: the spoofed frame 2 ahead makes every real frame look old
+    rig = _armed(_rig())
+    for _ in range(20):
+        rig.step()
+        rig.send("HookLoad", HookLoadCounts=3150000, HookLoadAdcStatus=0, HookLoadSeq=(rig.k + 1) & 0xFF)
+    assert rig.ctrl.fault_mask & (1 << (C.F_BUS_CONFLICT - 1)) and rig.ctrl.state == C.FAULT
 
 
 # ------------------------------------------------------------- the host's nodes
@@ -376,10 +410,10 @@ def test_the_nodes_learn_the_epoch_and_a_restarted_console_resumes_from_secfresh
     assert rig.proto.sec.last_lo[F.S_HMI] >= 40
     # a new console process: counter 0 again, until SecFresh of its stream arrives
     fresh = SecureNodes()
-    rig.ctrl.steps = 100                           # SecStatus (1 Hz): the epoch
+    rig.proto.sec_ph = 99                          # the next collect sends SecStatus (1 Hz): the epoch
     fresh.incoming(_ctrl_frames(rig))
     assert fresh.epoch == 7 and fresh.signers[S.HMI_AUTH].counter == 0
-    rig.ctrl.steps = 150                           # SecFresh of stream 1 (HMI) goes out at step 150
+    rig.proto.sec_ph = 149                         # ... and then SecFresh of stream 1 (HMI)
     got = fresh.incoming(_ctrl_frames(rig))
     assert any(fid == S.SEC_FRESH for fid, _ in got)
     assert fresh.signers[S.HMI_AUTH].counter > rig.proto.sec.last_lo[F.S_HMI] - 1
@@ -410,6 +444,6 @@ def test_the_drives_take_only_verified_commands_and_follow_only_a_newer_epoch():
     rig.proto.sec_sent = False
     nodes.incoming(_ctrl_frames(rig))
     assert nodes.epoch == 4
-    nodes.incoming([f for f in first if f[0] in (S.SEC_STATUS, S.CTRL_AUTH)])
+    nodes.incoming([f for f in first if f[0] in (S.SEC_STATUS, S.CTRL_STATUS_AUTH)])
     assert nodes.epoch == 4
     assert not S.newer(3, 4) and S.newer(5, 4) and S.newer(1, 65535)

@@ -12,11 +12,12 @@ secured frame (the drawworks and top-drive commands share one), i.e. about 130 b
 on the wire each; see docs/security.md for the bus load.
 
 Auth frame (DLC 8, one CAN id per sender: RigIOAuth 0x10F, CtrlAuth 0x20F, HmiAuth
-0x30F, SurfaceAuth 0x31F)::
+0x30F, SurfaceAuth 0x31F, CtrlStatusAuth 0x40F; each id above the ids it covers)::
 
     byte 0      AuthLink: the low byte of the secured frame's id (the sender's
                 secured ids differ in it); CtrlAuth link 0x00 covers the pair
-                DrawworksCmd 0x200 + TopDriveCmd 0x201 of the same step
+                DrawworksCmd 0x200 + TopDriveCmd 0x201 of the same step;
+                CtrlStatusAuth 0x40F covers SecStatus (0x09) and SecFresh (0x0A)
     bytes 1-2   AuthFresh: low 16 bits of the 32-bit freshness counter, little-endian
     bytes 3-7   AuthMac: the first 5 bytes (40 bits) of the HMAC-SHA-256 tag
 
@@ -68,6 +69,7 @@ except ImportError:
 
 MAC_BYTES = const(5)
 WINDOW = const(16)
+MAC_BUDGET = const(8)       # MAC checks per control step; beyond, frames are dropped (UNAUTH)
 
 # frame flags given by the link layer to on_frame (bus hygiene)
 F_EXTENDED = const(1)
@@ -107,7 +109,9 @@ for _i, _k in enumerate(sorted(SECURED)):
     SLOT[_k] = _i
 N_SLOTS = len(SLOT)
 
-# CtrlAuth links of the controller's own secured frames
+# CtrlAuth links of the controller's own secured frames (SecStatus/SecFresh go with
+# CtrlStatusAuth 0x40F, an id above theirs: a CAN controller that sends its mailboxes
+# lowest id first must not send an auth frame before the frame it covers)
 LINK_DRIVES = const(0x00)      # DrawworksCmd + TopDriveCmd of one step
 LINK_SEC_STATUS = M.ID_SEC_STATUS & 0xFF
 LINK_SEC_FRESH = M.ID_SEC_FRESH & 0xFF
@@ -153,6 +157,9 @@ class SecBus:
         self.last_hi = [0] * N_RX
         self.last_lo = [0] * N_RX
         self.seen = [0xFFFF] * N_RX
+        self.adv_step = [0] * N_RX        # step of the last advance: the back window is open
+                                          # only in that step and the next (reordering, not delay)
+        self.macs = 0                     # MAC checks this step (budget MAC_BUDGET)
         # pending secured frames, one slot per secured id
         self.p_buf = [bytearray(8) for _ in range(N_SLOTS)]
         self.p_dlc = [0] * N_SLOTS
@@ -234,6 +241,11 @@ class SecBus:
         if k < 0 or SECURED[sid] != s or self.p_step[k] < 0:
             self._count(R_UNAUTH)
             return 1
+        if self.macs >= MAC_BUDGET:
+            # a burst of auth frames must not stretch the control step: drop, count
+            self.p_step[k] = -1
+            self._count(R_UNAUTH)
+            return 1
         lo = d[1] | (d[2] << 8)
         last_lo = self.last_lo[s]
         last_hi = self.last_hi[s]
@@ -244,7 +256,9 @@ class SecBus:
             return 1
         if delta > 0xFFFF - WINDOW + 1:        # within the window below the last
             back = 0x10000 - delta
-            if (self.seen[s] >> back) & 1:
+            # only right after the window advanced: one node's queued frames reordered
+            # by arbitration, not a frame held back (suppressed, then replayed later)
+            if (self.seen[s] >> back) & 1 or ((self.step_no - self.adv_step[s]) & 0x3FFFFFFF) > 1:
                 self._count(R_REPLAY)
                 return 1
             hi = last_hi - 1 if lo > last_lo else last_hi
@@ -259,8 +273,10 @@ class SecBus:
         m = self.m
         n = mac_input(m, 0, sid, self.p_buf[k], self.p_dlc[k])
         n = put_fresh(m, n, self.epoch, hi, lo)
+        self.macs += 1
         self.mac.mac_into(m, n, self.tag, 0, MAC_BYTES)
         if not eq_const(self.tag, 0, d, 3, MAC_BYTES):
+            self.p_step[k] = -1                # one MAC check per held frame
             self._count(R_BAD_MAC)
             return 1
         # verified: advance the window, release the frame
@@ -269,6 +285,7 @@ class SecBus:
         else:
             self.last_hi[s] = hi
             self.last_lo[s] = lo
+            self.adv_step[s] = self.step_no
             # mask before the shift: the bitmap stays below 2**16 (small ints)
             self.seen[s] = ((self.seen[s] & (0xFFFF >> delta)) << delta) | 1 if delta < WINDOW else 1
         self.p_step[k] = -1
@@ -283,6 +300,7 @@ class SecBus:
         """After a control step: a secured frame still without its auth frame one
         step after it arrived is dropped (UNAUTH)."""
         self.step_no = (self.step_no + 1) & 0x3FFFFFFF
+        self.macs = 0
         k = 0
         while k < N_SLOTS:
             st = self.p_step[k]
@@ -298,7 +316,11 @@ class SecBus:
         (receivers refuse it).  Advances the transmit counter."""
         lo = (self.tx_lo + 1) & 0xFFFF
         if lo == 0:
-            self.tx_hi = (self.tx_hi + 1) & 0xFFFF
+            if self.tx_hi >= 0xFFFF:
+                lo = 0xFFFF                    # counter exhausted (2**32 frames): never reuse -
+                self.mac.keyed = False         # stop signing, the receivers refuse; a reboot starts an epoch
+            else:
+                self.tx_hi += 1
         self.tx_lo = lo
         out[0] = link
         out[1] = lo & 0xFF

@@ -66,9 +66,10 @@ class RigProtocol:
         self.sec_sent = False          # SecStatus goes out on the first step too (nodes learn the epoch)
         self.b_ca = bytearray(M.DLC_CTRL_AUTH)      # CtrlAuth of the drive pair
         self.b_ss = bytearray(M.DLC_SEC_STATUS)
-        self.b_ca_ss = bytearray(M.DLC_CTRL_AUTH)
+        self.b_ca_ss = bytearray(M.DLC_CTRL_STATUS_AUTH)
         self.b_sf = bytearray(M.DLC_SEC_FRESH)
-        self.b_ca_sf = bytearray(M.DLC_CTRL_AUTH)
+        self.b_ca_sf = bytearray(M.DLC_CTRL_STATUS_AUTH)
+        self.sec_ph = 0                # step phase of SecStatus/SecFresh (0..SEC_EVERY*N_RX-1, wraps)
         self.status_counter = 0
         self.b_dw = bytearray(M.DLC_DRAWWORKS_CMD)
         self.b_td = bytearray(M.DLC_TOP_DRIVE_CMD)
@@ -116,8 +117,10 @@ class RigProtocol:
         then times out); a frame older than the last is stale (delayed); three stale
         in a row, or the first after a silence longer than the sensor timeout,
         resynchronise (a restarted node).  The same counter with other data means two
-        nodes send this sensor (a spoofer, or miswiring): ``conflicts``, and
-        BUS_CONFLICT when that repeats (3 within about 20 frames)."""
+        nodes send this sensor (a spoofer, or miswiring), and so does a frame
+        behind the last while the sensor is alive (a spoofer running ahead of the
+        real node): ``conflicts``; BUS_CONFLICT when they keep coming (score +10 per
+        same-counter conflict, +5 per frame behind, -1 per fresh frame, fault at 30)."""
         s = getsig(d, seq_spec)
         last = self.sn_seq[i]
         c = self.c
@@ -131,14 +134,20 @@ class RigProtocol:
                     if b[j] != d[j]:
                         same = False
                     j += 1
-                if delta == 0 and not same:
+                if delta == 0 and same:
+                    if self.stale_sensor < 0x3FFFFFFF:
+                        self.stale_sensor += 1       # a repeat (a retransmission, a hung node)
+                else:
+                    # the same counter with other data, or a frame behind the last one
+                    # while the sensor is alive: one node does not send its frames out
+                    # of order, so a second node sends this sensor (its frames running
+                    # ahead make the real ones look old)
                     if self.conflicts < 0x3FFFFFFF:
                         self.conflicts += 1
-                    self.sn_score[i] += 10
+                    self.sn_score[i] += 10 if delta == 0 else 5
                     if self.sn_score[i] >= 30:
+                        self.sn_score[i] = 30
                         c.raise_fault(F_BUS_CONFLICT)
-                elif self.stale_sensor < 0x3FFFFFFF:
-                    self.stale_sensor += 1
                 self.sn_run[i] += 1
                 return False
         self.sn_run[i] = 0
@@ -210,8 +219,8 @@ class RigProtocol:
         elif can_id == M.ID_COMMAND:
             c.host_seen()
             q = getsig(d, M.CMD_SEQ)
-            if q == self.cmd_seq:
-                self._ack(can_id, ACK_DUPLICATE)
+            if self.cmd_seq >= 0 and ((q - self.cmd_seq) & 0xFF) >= 128 or q == self.cmd_seq:
+                self._ack(can_id, ACK_DUPLICATE)   # the same or an older CmdSeq: already applied
                 return
             self.cmd_seq = q
             self._ack(can_id, c.command(getsig(d, M.CMD)))
@@ -341,20 +350,21 @@ class RigProtocol:
         c.keyed = sc.mac.keyed
         if not c.keyed and not (c.fault_mask & NO_KEY_BIT):
             c.raise_fault(F_NO_KEY)         # says why nothing the console sends is obeyed
-        ph = c.steps % SEC_EVERY
+        self.sec_ph = (self.sec_ph + 1) % (SEC_EVERY * secoc.N_RX)
+        ph = self.sec_ph % SEC_EVERY
         if ph == 0 or not self.sec_sent:
             self.sec_sent = True
             sc.fill_status(self.b_ss)
             sc.sign(secoc.LINK_SEC_STATUS, M.ID_SEC_STATUS, self.b_ss, M.DLC_SEC_STATUS, -1, self.b_ss, 0,
                     self.b_ca_ss)
             n = self._q(n, M.ID_SEC_STATUS, self.b_ss)
-            n = self._q(n, M.ID_CTRL_AUTH, self.b_ca_ss)
+            n = self._q(n, M.ID_CTRL_STATUS_AUTH, self.b_ca_ss)
         elif ph == SEC_EVERY // 2:
-            sc.fill_fresh(self.b_sf, (c.steps // SEC_EVERY) % secoc.N_RX)
+            sc.fill_fresh(self.b_sf, self.sec_ph // SEC_EVERY)
             sc.sign(secoc.LINK_SEC_FRESH, M.ID_SEC_FRESH, self.b_sf, M.DLC_SEC_FRESH, -1, self.b_sf, 0,
                     self.b_ca_sf)
             n = self._q(n, M.ID_SEC_FRESH, self.b_sf)
-            n = self._q(n, M.ID_CTRL_AUTH, self.b_ca_sf)
+            n = self._q(n, M.ID_CTRL_STATUS_AUTH, self.b_ca_sf)
         i = 0
         while i < self.n_ack:
             n = self._q(n, M.ID_CTRL_ACK, self.b_ack[i])

@@ -30,7 +30,9 @@ WINDOW = 16              # receive window below the last accepted counter
 
 # auth frame id of each sender, and the base of its secured ids (secured = base | link)
 RIG_IO_AUTH, CTRL_AUTH, HMI_AUTH, SURFACE_AUTH = 0x10F, 0x20F, 0x30F, 0x31F
-BASE = {RIG_IO_AUTH: 0x100, CTRL_AUTH: 0x200, HMI_AUTH: 0x300, SURFACE_AUTH: 0x300}
+CTRL_STATUS_AUTH = 0x40F   # SecStatus/SecFresh's (the controller's counter, like CtrlAuth)
+AUTH_IDS = (RIG_IO_AUTH, CTRL_AUTH, HMI_AUTH, SURFACE_AUTH, CTRL_STATUS_AUTH)
+BASE = {RIG_IO_AUTH: 0x100, CTRL_AUTH: 0x200, HMI_AUTH: 0x300, SURFACE_AUTH: 0x300, CTRL_STATUS_AUTH: 0x400}
 STREAM = {RIG_IO_AUTH: 0, HMI_AUTH: 1, SURFACE_AUTH: 2}     # SecFresh's FreshStream
 SECURED = {0x104: RIG_IO_AUTH, **{i: HMI_AUTH for i in range(0x300, 0x30A)}, 0x30A: SURFACE_AUTH}
 DRIVE_IDS = (0x200, 0x201)       # DrawworksCmd + TopDriveCmd, one CtrlAuth (link 0x00)
@@ -44,8 +46,10 @@ CTRL_LINKS = {SEC_STATUS & 0xFF: SEC_STATUS, SEC_FRESH & 0xFF: SEC_FRESH}
 def secured_id(auth_id: int, link: int) -> int:
     """The secured frame an auth frame's link names (CtrlAuth: 0x09 SecStatus, 0x0A
     SecFresh; link 0x00 is the drive pair)."""
-    if auth_id == CTRL_AUTH:
+    if auth_id == CTRL_STATUS_AUTH:
         return CTRL_LINKS.get(link, -1)
+    if auth_id == CTRL_AUTH:
+        return -1                        # CtrlAuth covers only the drive pair (link 0x00)
     return BASE[auth_id] | link
 
 
@@ -115,6 +119,7 @@ class Verifier:
     auth_id: int
     ids: tuple[int, ...]               # secured ids of this stream
     epoch: int | None = None
+    extra_auth: tuple[int, ...] = ()   # more auth ids on the same counter (CtrlStatusAuth)
     last: int = 0
     seen: int = 0xFFFF
     pending: dict[int, bytes] = field(default_factory=dict)
@@ -127,18 +132,20 @@ class Verifier:
                 self.rejected["unauth"] += 1
             self.pending[can_id] = bytes(data)
             return []
-        if can_id != self.auth_id:
+        if can_id != self.auth_id and can_id not in self.extra_auth:
             return []
+        auth_id = can_id
         if len(data) != 8:
             self.rejected["hygiene"] += 1
             return []
         link = data[0]
-        if self.auth_id == CTRL_AUTH and link == 0:
+        pair = auth_id == CTRL_AUTH and link == 0
+        if pair:
             parts = [(i, self.pending[i]) for i in DRIVE_IDS if i in self.pending]
         else:
-            sid = secured_id(self.auth_id, link)
+            sid = secured_id(auth_id, link)
             parts = [(sid, self.pending[sid])] if sid in self.pending else []
-        if not parts or (self.auth_id == CTRL_AUTH and link == 0 and len(parts) != 2):
+        if not parts or (pair and len(parts) != 2):
             self.rejected["unauth"] += 1
             return []
         lo = int.from_bytes(data[1:3], "little")

@@ -40,7 +40,7 @@ def vectors() -> dict:
                       "frames": [[0x200, dw.hex()], [0x201, td.hex()]],
                       "auth": S.auth_frame(key, 0, [(0x200, dw), (0x201, td)], epoch, counter).hex()})
     st = bytes(r.randrange(256) for _ in range(8))
-    cases.append({"key": keys[0].hex(), "epoch": 3, "counter": 9, "auth_id": S.CTRL_AUTH,
+    cases.append({"key": keys[0].hex(), "epoch": 3, "counter": 9, "auth_id": S.CTRL_STATUS_AUTH,
                   "frames": [[S.SEC_STATUS, st.hex()]],
                   "auth": S.auth_frame(keys[0], S.SEC_STATUS & 0xFF, [(S.SEC_STATUS, st)], 3, 9).hex()})
     return {"doc": "auth frames (AuthLink, AuthFresh LE, 40-bit MAC) of firmware/lib/secoc.py's layout; "
