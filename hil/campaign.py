@@ -371,6 +371,7 @@ class CampaignRun(R.Run):
                 if fid == M.ID_RIG_IO and len(data) == M.DLC_RIG_IO and getsig(data, M.ESTOP):
                     self._estop_frames += 1
                     self._estop_seen = self._estop_frames >= ESTOP_FRAMES
+        self._io_auth.end_step()
         for fid, data in out:
             self.ctrl_cmd.apply(fid, data)
             self.ctrl_view.apply(fid, data)

@@ -58,6 +58,8 @@ class SecureNodes:
         return out
 
     def incoming(self, frames: list[Frame]) -> list[Frame]:
+        """One control step's frames from the controller (call once per step)."""
+        self.ctrl.end_step()
         out: list[Frame] = []
         for fid, data in frames:
             if fid in S.DRIVE_IDS:

@@ -125,12 +125,25 @@ class Verifier:
     pending: dict[int, bytes] = field(default_factory=dict)
     rejected: dict[str, int] = field(default_factory=lambda: {r: 0 for r in REASONS})
     accepted: int = 0
+    step_no: int = 0                   # end_step() counts control steps, as the firmware's SecBus
+    adv_step: int = 0
+    pending_step: dict[int, int] = field(default_factory=dict)
+
+    def end_step(self) -> None:
+        """After a control step: held frames older than one step expire (UNAUTH), and
+        the window below the last counter closes one step after it advanced - the
+        firmware's rules (call it once per step to mirror them)."""
+        self.step_no += 1
+        for i in [i for i, st in self.pending_step.items() if self.step_no - st > 1 and i in self.pending]:
+            del self.pending[i]
+            self.rejected["unauth"] += 1
 
     def push(self, can_id: int, data: bytes) -> list[tuple[int, bytes]]:
         if can_id in self.ids:
             if can_id in self.pending:
                 self.rejected["unauth"] += 1
             self.pending[can_id] = bytes(data)
+            self.pending_step[can_id] = self.step_no
             return []
         if can_id != self.auth_id and can_id not in self.extra_auth:
             return []
@@ -171,6 +184,8 @@ class Verifier:
         want = auth_frame(self.key, link, parts, self.epoch, counter)
         if not hmac.compare_digest(want[3:], bytes(data[3:8])):
             self.rejected["bad_mac"] += 1
+            for i, _ in parts:                    # one MAC check per held frame
+                self.pending.pop(i, None)
             return []
         self._advance(counter)
         for i, _ in parts:
@@ -185,7 +200,8 @@ class Verifier:
         if delta > 0xFFFF - WINDOW + 1:
             back = 0x10000 - delta
             c = self.last - back
-            return None if c < 0 or (self.seen >> back) & 1 else c
+            late = self.step_no - self.adv_step > 1       # reordering only, not a held-back frame
+            return None if c < 0 or late or (self.seen >> back) & 1 else c
         return self.last + delta
 
     def _advance(self, counter: int) -> None:
@@ -195,6 +211,7 @@ class Verifier:
             d = counter - self.last
             self.seen = ((self.seen << d) | 1) & 0xFFFF if d < WINDOW else 1
             self.last = counter
+            self.adv_step = self.step_no
 
     def new_epoch(self, epoch: int) -> None:
         """The controller restarted (a verified SecStatus with a newer epoch): the
