@@ -332,6 +332,8 @@ class CampaignRun(R.Run):
         # a RigIO frame counts only with its auth frame intact (the controller verifies
         # before it acts): the campaign verifies the same stream (the HIL's key, epoch 1)
         self._io_auth = SC.Verifier(SC.TEST_KEY, SC.RIG_IO_AUTH, (M.ID_RIG_IO,), epoch=1)
+        self._io_seq: int | None = None
+        self._io_stale = 0
         self._prev_seq = 0
         self._fired: set[str] = set()
         self.triggered: list[dict] = []
@@ -368,7 +370,17 @@ class CampaignRun(R.Run):
     def _seen(self, frames: list, out: list) -> None:
         for f in frames:
             for fid, data in self._io_auth.push(*f):
-                if fid == M.ID_RIG_IO and len(data) == M.DLC_RIG_IO and getsig(data, M.ESTOP):
+                if fid != M.ID_RIG_IO or len(data) != M.DLC_RIG_IO:
+                    continue
+                # and only when its RigIOSeq is fresh, as the controller requires (a
+                # delayed older frame, or a repeat, is ignored there)
+                q = getsig(data, M.RIG_IOSEQ)
+                if self._io_seq is not None and not 0 < ((q - self._io_seq) & 0xFF) < 128 and (
+                        q == self._io_seq or self._io_stale < 2):
+                    self._io_stale += 1          # the third stale one in a row resynchronises
+                    continue
+                self._io_seq, self._io_stale = q, 0
+                if getsig(data, M.ESTOP):
                     self._estop_frames += 1
                     self._estop_seen = self._estop_frames >= ESTOP_FRAMES
         self._io_auth.end_step()
