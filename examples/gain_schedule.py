@@ -174,7 +174,8 @@ def step_test(sched_file: Path, layer: str, out: Path, plant: dict | None = None
     # a true step, as tune predicts it, and no ROP limit in reach: the ROP loop proposes
     # "applied + 0.2 * (limit - block velocity)", which caps how fast the command may
     # rise back after the step whenever the limit (5 mm/s) is near the 3 mm/s drilled
-    sc.firmware = {"sequence.wob_ramp_n_s": 1e5, "limits.rop_max_m_s": 0.02}
+    # and no drill-off check (docs/safety.md) inside the measured steps: it lifts the bit
+    sc.firmware = {"sequence.wob_ramp_n_s": 1e5, "limits.rop_max_m_s": 0.02, "safety.drift_check_s": 3600.0}
     sc.program.rop_limit_m_s = 0.02
     runner.run(sc, runner.Options(out=out / f"step_{layer}", progress=False))
     rows = _rows(out / f"step_{layer}" / "timeseries.csv")
