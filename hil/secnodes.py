@@ -78,8 +78,8 @@ class SecureNodes:
                         for sg in self.signers.values():
                             sg.on_verified(vid, vdata)
                         self.epoch = self.ctrl.epoch
-                if self.ctrl.rejected != before:
-                    self.drive_rejected += 1
+                if fid == S.CTRL_AUTH and self.ctrl.rejected != before:
+                    self.drive_rejected += 1      # a drive pair refused (not a SecStatus/SecFresh)
                 continue
             out.append((fid, data))
         return out
